@@ -1,0 +1,26 @@
+"""spharm-tools: SPHARM surface modeling and landmark-guided registration for Blender.
+
+Outside Blender, use `spharm_tools.core` (no bpy needed). Inside Blender this package is the
+add-on; bpy is imported only when Blender registers it.
+"""
+bl_info = {
+    "name": "SPHARM Tools",
+    "author": "spharm-tools developers",
+    "version": (0, 1, 0),
+    "blender": (3, 4, 0),
+    "location": "View3D > Sidebar > SPHARM",
+    "description": "Spherical-harmonic surface modeling, registration and morphing (Shen, Kim & Saykin 2009)",
+    "category": "Mesh",
+}
+
+
+def register():
+    from .blender import register as _register
+
+    _register()
+
+
+def unregister():
+    from .blender import unregister as _unregister
+
+    _unregister()

@@ -1,0 +1,33 @@
+"""spharm-tools public Python API: plain Python and numpy, no Blender needed.
+
+    import spharm_tools.core as sp
+    V, F = sp.load_mesh("bunny.ply")
+    sp.check_mesh(V, F)
+    S = sp.parameterize(V, F)
+    C = sp.expand(V, S, 85)
+    Vi, Fi = sp.icosphere(5)
+    R = sp.reconstruct(C, Vi)
+
+Each name lives in the module of its step (one per step of the paper); this module only
+gathers them. Conventions are stated in spharm_tools.expansion.
+"""
+from .errors import Cancelled, MeshError, SpharmError
+from .mesh_io import load_mesh
+from .mesh_check import check_mesh
+from .expansion import expand, sph_harm, sphere_angles, vertex_sphere_areas
+from .reconstruction import compression_ratio, reconstruct, reconstruction_error
+from .sampling import icosphere, latlong_grid
+from .distortion import distortion_costs
+from .parameterization import parameterization_quality, parameterize
+from .registration import align_foe, align_landmarks, register_landmarks, stps
+
+__all__ = [
+    "Cancelled", "MeshError", "SpharmError",
+    "load_mesh", "check_mesh",
+    "expand", "sph_harm", "sphere_angles", "vertex_sphere_areas",
+    "reconstruct", "reconstruction_error", "compression_ratio",
+    "icosphere", "latlong_grid",
+    "distortion_costs",
+    "parameterize", "parameterization_quality",
+    "align_landmarks", "stps", "register_landmarks", "align_foe",
+]

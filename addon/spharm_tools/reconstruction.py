@@ -1,0 +1,41 @@
+"""Reconstruction from SPHARM coefficients and the paper's error measures (section 5.1)."""
+import numpy as np
+
+from . import _native, _validate
+from .errors import SpharmError
+
+
+def reconstruct(C, S2, degree=None, progress=None):
+    """Surface points at sphere points S2 (K, 3) from coefficients C ((L+1)^2, 3).
+
+    degree: keep only l <= degree (a low-pass filter; equals the expansion truncated there).
+    """
+    C, L = _validate.coefficients(C)
+    S2 = _validate.points(S2, "S2")
+    if degree is None:
+        degree = L
+    degree = _validate.degree(degree, "degree")
+    if degree > L:
+        raise SpharmError(f"degree {degree} exceeds the expansion degree {L} of C")
+    if np.any(np.linalg.norm(S2, axis=1) == 0):
+        raise SpharmError("S2 has zero vectors; sphere points must be unit vectors")
+    S2 = S2 / np.linalg.norm(S2, axis=1, keepdims=True)
+    return _native.reconstruct(C, S2, degree, progress)
+
+
+def reconstruction_error(V, R):
+    """(E_m, E_a) of the paper: max and RMS vertex distance, both point sets moved and
+    uniformly scaled so that V's bounding box fits [0, 1]^3 (its longest side 1)."""
+    V = _validate.points(V, "V")
+    R = _validate.points(R, "R")
+    if V.shape != R.shape:
+        raise SpharmError(f"V {V.shape} and R {R.shape} must correspond row by row")
+    return _native.reconstruction_error(V, R)
+
+
+def compression_ratio(n_vertices, L):
+    """Table 1's CR: (N * 3) / ((L+1)^2 * 2 * 3) (complex coefficients as two reals)."""
+    L = _validate.degree(L)
+    if int(n_vertices) < 0:
+        raise SpharmError("n_vertices must be >= 0")
+    return _native.compression_ratio(int(n_vertices), L)

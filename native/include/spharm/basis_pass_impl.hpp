@@ -1,0 +1,53 @@
+// Template body of for_each_basis_block (see basis_pass.hpp).
+#pragma once
+#include <algorithm>
+#include <exception>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace spharm {
+
+template <class Fn>
+void for_each_basis_block(const SpherePoints& pts, const LegendreTable& table, int l_begin,
+                          int l_end, Fn&& fn, const Progress& progress, double p0, double p1,
+                          Eigen::Index block_rows) {
+  const Eigen::Index n = pts.size();
+  const Eigen::Index cols = num_coeffs(l_end) - Eigen::Index(l_begin) * l_begin;
+  if (block_rows <= 0) {
+    // About 2 MB of basis per block: stays in L2/L3 while the callback reads it.
+    block_rows = std::clamp<Eigen::Index>((Eigen::Index(1) << 18) / std::max<Eigen::Index>(cols, 1), 16, 1024);
+  }
+  const Eigen::Index n_blocks = (n + block_rows - 1) / block_rows;
+  const int nt = num_threads();
+  // Groups of blocks between progress calls: enough to keep every thread busy.
+  const Eigen::Index group = progress ? std::max<Eigen::Index>(nt * 4, n_blocks / 50 + 1) : n_blocks;
+  std::vector<Eigen::MatrixXd> buffers(nt);
+  std::exception_ptr error;
+  for (Eigen::Index g0 = 0; g0 < n_blocks; g0 += group) {
+    const Eigen::Index g1 = std::min(n_blocks, g0 + group);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(nt)
+    for (Eigen::Index b = g0; b < g1; ++b) {
+      int tid = 0;
+#ifdef _OPENMP
+      tid = omp_get_thread_num();
+#endif
+      try {
+        const Eigen::Index r0 = b * block_rows, rows = std::min(block_rows, n - r0);
+        Eigen::MatrixXd& buf = buffers[tid];
+        if (buf.rows() != rows || buf.cols() != cols) buf.resize(rows, cols);
+        real_basis_block(table, pts.z.data() + r0, pts.cphi.data() + r0, pts.sphi.data() + r0,
+                         rows, buf.data(), rows, l_begin, l_end);
+        fn(tid, r0, static_cast<const Eigen::MatrixXd&>(buf));
+      } catch (...) {
+#pragma omp critical(spharm_pass_error)
+        if (!error) error = std::current_exception();
+      }
+    }
+    if (error) std::rethrow_exception(error);
+    report(progress, p0 + (p1 - p0) * double(g1) / double(n_blocks));
+  }
+}
+
+}  // namespace spharm

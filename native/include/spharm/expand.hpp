@@ -1,0 +1,59 @@
+// SPHARM expansion (paper section 3): least-squares coefficients of a surface v(theta, phi)
+// sampled at vertices V with sphere positions S.
+//
+//   lsf  exact least squares through the normal equations (B^T B) a = B^T V, Gram matrix
+//        accumulated block by block (never the N x K design matrix), Cholesky solve.
+//        O(N K^2) time, O(K^2) memory: the reference, slow at high degree.
+//   irf  the paper's iterative residual fitting: an exact fit of degrees 0..initial_degree,
+//        then bands of `band` degrees each fitted to the residual of all before; `passes`
+//        sweeps (block Gauss-Seidel over degree bands; more passes converge to lsf).
+//   cg   conjugate gradients on the normal equations, matrix-free: each iteration is one
+//        streaming pass of the basis (B^T B p in one go). Converges to the lsf answer.
+//   auto the fastest of these that reaches the lsf answer: cg, with lsf as the fallback
+//        when cg stalls (for very irregular samplings) and the Gram matrix fits in memory.
+//
+// Coefficients come out in the real orthonormal basis of sh_basis.hpp; real_to_complex()
+// gives the complex ones of the public API.
+#pragma once
+#include <Eigen/Dense>
+#include <string>
+
+#include "spharm/progress.hpp"
+#include "spharm/sh_basis.hpp"
+
+namespace spharm {
+
+enum class ExpandMethod { Auto, Lsf, Irf, Cg };
+
+struct ExpandOptions {
+  ExpandMethod method = ExpandMethod::Auto;
+  // irf: degrees fitted first, degrees per band, sweeps over all bands.
+  int irf_initial_degree = 10;
+  int irf_band = 5;
+  int irf_passes = 1;
+  // cg: stop when ||B^T(V - B a)|| <= tol ||B^T V|| per coordinate, or after max_iter.
+  double cg_tol = 1e-11;
+  int cg_max_iter = 300;
+  // Optional per-point quadrature weights (e.g. spherical vertex areas, summing to 4 pi):
+  // only the starting guess of cg uses them (a = B^T W V); the answer is unweighted LS.
+  Eigen::VectorXd weights;
+  // lsf refuses to build a Gram matrix larger than this (bytes).
+  double max_gram_bytes = 4e9;
+};
+
+struct ExpandResult {
+  MatrixX3d coeffs;             // real basis, ((L+1)^2, 3)
+  ExpandMethod method_used = ExpandMethod::Lsf;
+  int iterations = 0;           // cg iterations or irf passes
+  double relative_residual = 0; // max over x, y, z of ||B^T r|| / ||B^T V||
+};
+
+// Throws std::invalid_argument for unusable inputs (shapes, L < 0, fewer points than
+// coefficients, non-unit sphere points); Cancelled if progress asks to stop.
+ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const MatrixX3d>& S,
+                    int L, const ExpandOptions& options = {}, const Progress& progress = {});
+
+ExpandMethod parse_expand_method(const std::string& name);
+std::string to_string(ExpandMethod m);
+
+}  // namespace spharm

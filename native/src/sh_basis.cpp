@@ -1,0 +1,177 @@
+#include "spharm/sh_basis.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <vector>
+
+namespace spharm {
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+}
+
+void sphere_to_angles(const Eigen::Ref<const MatrixX3d>& S, Eigen::VectorXd& theta,
+                      Eigen::VectorXd& phi) {
+  const Eigen::Index n = S.rows();
+  theta.resize(n);
+  phi.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double x = S(i, 0), y = S(i, 1), z = S(i, 2);
+    // atan2 of (rho, z) keeps full accuracy near the poles, unlike acos(z).
+    theta[i] = std::atan2(std::hypot(x, y), z);
+    double p = std::atan2(y, x);
+    if (p < 0) p += 2 * kPi;
+    if (p >= 2 * kPi) p = 0;  // -0 and rounding
+    phi[i] = p;
+  }
+}
+
+LegendreTable::LegendreTable(int L_) : L(L_) {
+  if (L < 0) throw std::invalid_argument("degree L must be >= 0");
+  const Eigen::Index n = Eigen::Index(L + 1) * (L + 2) / 2;
+  a = Eigen::VectorXd::Zero(n);
+  b = Eigen::VectorXd::Zero(n);
+  diag = Eigen::VectorXd::Zero(L + 1);
+  for (int m = 1; m <= L; ++m) diag[m] = std::sqrt((2.0 * m + 1) / (2.0 * m));
+  for (int m = 0; m <= L; ++m)
+    for (int l = m + 1; l <= L; ++l) {
+      const double ll = double(l) * l, mm = double(m) * m, l1 = double(l - 1) * (l - 1);
+      a[idx(l, m)] = std::sqrt((4 * ll - 1) / (ll - mm));
+      b[idx(l, m)] = std::sqrt((l1 - mm) / (4 * l1 - 1));
+    }
+}
+
+void real_basis_block(const LegendreTable& t, const double* z, const double* cphi,
+                      const double* sphi, Eigen::Index n, double* out, Eigen::Index ld,
+                      int l_begin, int l_end) {
+  if (l_end < 0) l_end = t.L;
+  if (l_end > t.L || l_begin < 0 || l_begin > l_end)
+    throw std::invalid_argument("real_basis_block: degree band out of range");
+  const Eigen::Index k0 = Eigen::Index(l_begin) * l_begin;
+  const double sqrt2 = std::sqrt(2.0);
+  // Per point state, carried across m: sectoral Pbar_mm, cos(m phi), sin(m phi).
+  std::vector<double> pmm(n, 1.0 / std::sqrt(4 * kPi)), sint(n), cm(n, 1.0), sm(n, 0.0);
+  std::vector<double> p0(n), p1(n), wc(n), ws(n);
+  for (Eigen::Index i = 0; i < n; ++i) sint[i] = std::sqrt((1 - z[i]) * (1 + z[i]));
+  auto col = [&](int l, int m) { return out + (coeff_index(l, m) - k0) * ld; };
+
+  for (int m = 0; m <= l_end; ++m) {
+    if (m > 0) {
+      const double d = -t.diag[m];  // Condon-Shortley phase
+      for (Eigen::Index i = 0; i < n; ++i) {
+        pmm[i] *= d * sint[i];
+        const double c = cm[i] * cphi[i] - sm[i] * sphi[i];
+        const double s = sm[i] * cphi[i] + cm[i] * sphi[i];
+        cm[i] = c;
+        sm[i] = s;
+      }
+      for (Eigen::Index i = 0; i < n; ++i) {
+        wc[i] = sqrt2 * cm[i];
+        ws[i] = sqrt2 * sm[i];
+      }
+    }
+    // p1 = Pbar_(l-1)m, p0 = Pbar_(l-2)m while l runs up from m.
+    double* prev = p1.data();
+    double* prev2 = p0.data();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      prev[i] = pmm[i];
+      prev2[i] = 0.0;
+    }
+    for (int l = m; l <= l_end; ++l) {
+      if (l > m) {
+        const double a = t.a[t.idx(l, m)], ab = a * t.b[t.idx(l, m)];
+        for (Eigen::Index i = 0; i < n; ++i) prev2[i] = a * z[i] * prev[i] - ab * prev2[i];
+        std::swap(prev, prev2);  // prev now holds Pbar_lm
+      }
+      if (l < l_begin) continue;
+      if (m == 0) {
+        double* o = col(l, 0);
+        for (Eigen::Index i = 0; i < n; ++i) o[i] = prev[i];
+      } else {
+        double* oc = col(l, m);
+        double* os = col(l, -m);
+        for (Eigen::Index i = 0; i < n; ++i) {
+          oc[i] = prev[i] * wc[i];
+          os[i] = prev[i] * ws[i];
+        }
+      }
+    }
+  }
+}
+
+Eigen::MatrixXcd sph_harm(int L, const Eigen::Ref<const Eigen::VectorXd>& theta,
+                          const Eigen::Ref<const Eigen::VectorXd>& phi) {
+  if (theta.size() != phi.size())
+    throw std::invalid_argument("sph_harm: theta and phi must have the same length");
+  const Eigen::Index n = theta.size(), K = num_coeffs(L);
+  LegendreTable table(L);
+  Eigen::VectorXd z(n), c(n), s(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    z[i] = std::cos(theta[i]);
+    c[i] = std::cos(phi[i]);
+    s[i] = std::sin(phi[i]);
+  }
+  Eigen::MatrixXd R(n, K);
+  real_basis_block(table, z.data(), c.data(), s.data(), n, R.data(), n);
+  // Back from the real basis: for m > 0, Y_lm = (u_lm + i u_l,-m)/sqrt(2) and
+  // Y_l,-m = (-1)^m conj(Y_lm).
+  Eigen::MatrixXcd Y(n, K);
+  const double r2 = 1.0 / std::sqrt(2.0);
+  for (int l = 0; l <= L; ++l) {
+    Y.col(coeff_index(l, 0)) = R.col(coeff_index(l, 0)).cast<std::complex<double>>();
+    for (int m = 1; m <= l; ++m) {
+      const double sign = (m % 2) ? -1.0 : 1.0;
+      for (Eigen::Index i = 0; i < n; ++i) {
+        const std::complex<double> y(r2 * R(i, coeff_index(l, m)), r2 * R(i, coeff_index(l, -m)));
+        Y(i, coeff_index(l, m)) = y;
+        Y(i, coeff_index(l, -m)) = sign * std::conj(y);
+      }
+    }
+  }
+  return Y;
+}
+
+MatrixX3cd real_to_complex(const Eigen::Ref<const MatrixX3d>& a) {
+  const Eigen::Index K = a.rows();
+  const int L = int(std::lround(std::sqrt(double(K)))) - 1;
+  if (num_coeffs(L) != K) throw std::invalid_argument("coefficient rows must be (L+1)^2");
+  MatrixX3cd c(K, 3);
+  const double r2 = 1.0 / std::sqrt(2.0);
+  for (int l = 0; l <= L; ++l) {
+    c.row(coeff_index(l, 0)) = a.row(coeff_index(l, 0)).cast<std::complex<double>>();
+    for (int m = 1; m <= l; ++m) {
+      const double sign = (m % 2) ? -1.0 : 1.0;
+      for (int j = 0; j < 3; ++j) {
+        const std::complex<double> v(r2 * a(coeff_index(l, m), j), -r2 * a(coeff_index(l, -m), j));
+        c(coeff_index(l, m), j) = v;
+        c(coeff_index(l, -m), j) = sign * std::conj(v);
+      }
+    }
+  }
+  return c;
+}
+
+MatrixX3d complex_to_real(const Eigen::Ref<const MatrixX3cd>& c) {
+  const Eigen::Index K = c.rows();
+  const int L = int(std::lround(std::sqrt(double(K)))) - 1;
+  if (num_coeffs(L) != K) throw std::invalid_argument("coefficient rows must be (L+1)^2");
+  MatrixX3d a(K, 3);
+  const double s2 = std::sqrt(2.0);
+  for (int l = 0; l <= L; ++l) {
+    a.row(coeff_index(l, 0)) = c.row(coeff_index(l, 0)).real();
+    for (int m = 1; m <= l; ++m) {
+      // Average the two stored halves so a slightly non-Hermitian input is projected onto
+      // the real surfaces rather than half ignored.
+      const double sign = (m % 2) ? -1.0 : 1.0;
+      for (int j = 0; j < 3; ++j) {
+        const std::complex<double> v =
+            0.5 * (c(coeff_index(l, m), j) + sign * std::conj(c(coeff_index(l, -m), j)));
+        a(coeff_index(l, m), j) = s2 * v.real();
+        a(coeff_index(l, -m), j) = -s2 * v.imag();
+      }
+    }
+  }
+  return a;
+}
+
+}  // namespace spharm
