@@ -1,0 +1,16 @@
+"""Everything of spharm-tools that imports bpy: the add-on's UI and the scripting API (api)."""
+import bpy
+
+from . import operators, panels, properties
+
+
+def register():
+    properties.register()
+    for c in operators.classes + panels.classes:
+        bpy.utils.register_class(c)
+
+
+def unregister():
+    for c in reversed(operators.classes + panels.classes):
+        bpy.utils.unregister_class(c)
+    properties.unregister()

@@ -1,0 +1,435 @@
+"""Scripting API of the Blender add-on: the pipeline on bpy objects, for users' own scripts.
+
+    import spharm_tools.blender.api as spb
+    spb.check(obj)                                   # raises MeshError naming the defect
+    spb.parameterize(obj)                            # or spb.set_sphere(obj, S) / sphere_from_object
+    spb.expand(obj, 15)                              # coefficients stored on obj.data
+    rec = spb.reconstruct(obj, 8, sampling="icosphere", level=4)   # a new object
+    spb.register(ind, tpl, method="r-hstps", prefix="LM_")
+    m = spb.morph(tpl, ind, frame_start=1, frame_end=60, intermediate_degrees=(3, 6))
+
+Every function leaves the geometry of the objects it is given unchanged: it adds point
+attributes and custom properties (see `storage`) or creates new objects. Errors a user can
+fix raise `spharm_tools.errors.SpharmError` (MeshError for unusable meshes); a step whose
+core function is not in this build raises `NotAvailable`.
+
+The long steps (parameterize, expand, register) are also `Job` classes: the constructor reads
+Blender data, `run(progress)` only computes (safe in a worker thread), `finish(result)` writes
+back. The operators use them so the UI can run them in the background and cancel them.
+"""
+import numpy as np
+
+from .. import core as sp
+from ..errors import SpharmError
+from . import mesh_io, morph as _morph, storage
+
+REGISTRATION_METHODS = ("object", "bstps", "hstps", "r-bstps", "r-hstps")
+DEFAULT_PREFIX = "LM_"
+
+
+class NotAvailable(RuntimeError):
+    """The core function behind a step has not landed in this build yet."""
+
+
+def _core(name, *args, **kwargs):
+    try:
+        return getattr(sp, name)(*args, **kwargs)
+    except NotImplementedError:
+        raise NotAvailable(f"{name} is not available yet in this build of spharm-tools") from None
+
+
+def _mesh(obj):
+    if obj is None or getattr(obj, "type", None) != 'MESH':
+        raise SpharmError(f"{getattr(obj, 'name', obj)!r} is not a mesh object: select a mesh")
+    return mesh_io.mesh_arrays(obj)
+
+
+def _sphere(obj, registered=False):
+    name = storage.SPHERE_REGISTERED if registered else storage.SPHERE
+    S = storage.load_sphere(obj.data, name)
+    if S is None:
+        step = "Register it" if registered else "Parameterize it (or set its sphere map)"
+        raise SpharmError(f"{obj.name} has no sphere map ({name} attribute): {step} first")
+    return S
+
+
+def coefficients(obj, registered=False):
+    """(C, meta) stored on obj; SpharmError if missing or stale (vertex count changed)."""
+    key = storage.COEFFS_REGISTERED if registered else storage.COEFFS
+    C, meta = storage.load_coefficients(obj.data, key)
+    if C is None:
+        step = "Register it" if registered else "Expand it"
+        raise SpharmError(f"{obj.name} has no SPHARM coefficients ({key}): {step} first")
+    return C, meta
+
+
+def _as_dict(x):
+    if isinstance(x, dict):
+        return dict(x)
+    return {k: v for k, v in vars(x).items() if np.isscalar(v)}
+
+
+# --- step 1: mesh check -------------------------------------------------------------------
+
+def check(obj):
+    """Raise MeshError (with .defect and .elements) if obj cannot be used; record the verdict
+    in obj.data["spharm_check"]."""
+    V, F, _ = _mesh(obj)
+    try:
+        _core("check_mesh", V, F)
+    except sp.MeshError as e:
+        obj.data[storage.CHECK] = str(e)
+        raise
+    obj.data[storage.CHECK] = "ok"
+
+
+def defect_elements(obj, err):
+    """(vertex indices, polygon indices) of a MeshError's elements on obj, for selection.
+    Defects about faces (orientation, degenerate triangles) give triangle indices, mapped back
+    to Blender polygons; every other defect gives vertex indices."""
+    elements = np.asarray(getattr(err, "elements", []), dtype=np.int64).ravel()
+    defect = str(getattr(err, "defect", "") or "")
+    kind = getattr(err, "element_type", None) or ("faces" if ("face" in defect or "orient" in defect
+                                                              or "degenerate" in defect) else "vertices")
+    if kind.startswith("face"):
+        _, F, P = mesh_io.mesh_arrays(obj)
+        return np.zeros(0, np.int64), np.unique(P[elements[elements < len(P)]])
+    return elements[elements < len(obj.data.vertices)], np.zeros(0, np.int64)
+
+
+# --- step 2: parameterization -----------------------------------------------------------
+
+def map_quality(V, F, S):
+    """Quality figures of a sphere map: the paper's distortion costs (ADC/LDC, flips) of the
+    map from the surface to the sphere, plus the core's parameterization_quality when present."""
+    q = dict(sp.distortion_costs(F, V, S))
+    try:
+        q.update(_as_dict(sp.parameterization_quality(V, F, S)))
+    except NotImplementedError:
+        pass
+    return q
+
+
+class ParameterizeJob:
+    def __init__(self, obj, method=None, **options):
+        self.obj, self.method, self.options = obj, method, options
+        self.V, self.F, _ = _mesh(obj)
+
+    def run(self, progress=None):
+        try:
+            _core("check_mesh", self.V, self.F)
+        except NotAvailable:
+            pass  # parameterize does its own checks
+        kwargs = dict(self.options)
+        if self.method:
+            kwargs["method"] = self.method
+        S = _core("parameterize", self.V, self.F, progress=progress, **kwargs)
+        if isinstance(S, tuple):  # (S, info)
+            S = S[0]
+        S = np.asarray(S, dtype=np.float64)
+        return S, map_quality(self.V, self.F, S)
+
+    def finish(self, result):
+        S, quality = result
+        set_sphere(self.obj, S, quality=quality)
+        return S, quality
+
+
+def parameterize(obj, method=None, progress=None, **options):
+    """Spherical parameterization of obj by the core; stores it and its quality figures.
+    Returns (S, quality dict)."""
+    job = ParameterizeJob(obj, method, **options)
+    return job.finish(job.run(progress))
+
+
+def set_sphere(obj, S, quality=None, registered=False):
+    """Store a sphere map S (N, 3; rows are normalised) on obj; computes its quality figures
+    unless given. Invalidates coefficients fitted on an earlier map."""
+    V, F, _ = _mesh(obj)
+    S = np.asarray(S, dtype=np.float64)
+    if S.shape != V.shape:
+        raise SpharmError(f"a sphere map for {obj.name} needs {len(V)} rows, got {S.shape}")
+    r = np.linalg.norm(S, axis=1, keepdims=True)
+    if np.any(r == 0) or not np.all(np.isfinite(S)):
+        raise SpharmError("the sphere map has zero or non-finite rows")
+    S = S / r
+    me = obj.data
+    if registered:
+        storage.save_sphere(me, S, storage.SPHERE_REGISTERED)
+        me.pop(storage.COEFFS_REGISTERED, None)
+        return S
+    storage.save_sphere(me, S)
+    storage.save_dict(me, storage.QUALITY, quality if quality is not None else map_quality(V, F, S))
+    for key in (storage.COEFFS, storage.COEFFS_REGISTERED, storage.REGISTRATION):
+        me.pop(key, None)
+    if storage.SPHERE_REGISTERED in me.attributes:
+        me.attributes.remove(me.attributes[storage.SPHERE_REGISTERED])
+    return S
+
+
+def sphere_from_object(obj, source):
+    """Use the vertex positions of `source` (same vertex count and order, e.g. a reference
+    sphere imported from a file), centred and normalised, as obj's sphere map."""
+    V, _, _ = _mesh(obj)
+    Vs, _, _ = _mesh(source)
+    if len(Vs) != len(V):
+        raise SpharmError(f"{source.name} has {len(Vs)} vertices, {obj.name} has {len(V)}: "
+                          "a sphere map must correspond vertex by vertex")
+    return set_sphere(obj, Vs - Vs.mean(axis=0))
+
+
+def sphere_object(obj, registered=False, collection=None):
+    """A new object showing obj's sphere map: a copy of its mesh with vertices on the unit
+    sphere (n-gons, UVs and attributes kept), at obj's location."""
+    S = _sphere(obj, registered)
+    me = obj.data.copy()
+    me.name = obj.name + ("_sphere_registered" if registered else "_sphere")
+    if me.shape_keys is not None:
+        raise SpharmError(f"{obj.name} has shape keys: show the map of a mesh without them")
+    mesh_io.set_coords(me, S)
+    out = _new_object(me.name, me, collection)
+    out.location = obj.matrix_world.translation
+    return out
+
+
+def _new_object(name, mesh, collection=None):
+    import bpy
+
+    out = bpy.data.objects.new(name, mesh)
+    (collection or bpy.context.collection).objects.link(out)
+    return out
+
+
+# --- step 3: expansion ------------------------------------------------------------------
+
+class ExpandJob:
+    def __init__(self, obj, degree, method="auto", registered=False, **options):
+        self.obj, self.degree, self.method, self.registered = obj, int(degree), method, registered
+        self.options = options
+        self.V, self.F, _ = _mesh(obj)
+        if registered:  # fitted on the object-space-aligned surface stored by register()
+            reg = storage.load_dict(obj.data, storage.REGISTRATION)
+            if "matrix" in reg:
+                self.V = _apply(np.array(reg["matrix"]).reshape(4, 4), self.V)
+        self.S = _sphere(obj, registered)
+
+    def run(self, progress=None):
+        return sp.expand(self.V, self.S, self.degree, self.method, faces=self.F, progress=progress,
+                         return_info=True, **self.options)
+
+    def finish(self, result):
+        C, info = result
+        key = storage.COEFFS_REGISTERED if self.registered else storage.COEFFS
+        storage.save_coefficients(self.obj.data, C, key, method=str(info.get("method", self.method)),
+                                  sphere=storage.SPHERE_REGISTERED if self.registered else storage.SPHERE)
+        return C
+
+
+def expand(obj, degree, method="auto", progress=None, registered=False, **options):
+    """SPHARM coefficients of obj up to `degree` on its sphere map (the registered map with
+    registered=True), stored on obj.data. Options go to spharm_tools.core.expand. Returns C."""
+    job = ExpandJob(obj, degree, method, registered, **options)
+    return job.finish(job.run(progress))
+
+
+# --- step 4: reconstruction -------------------------------------------------------------
+
+SAMPLINGS = ("icosphere", "latlong")
+
+
+def sampling_mesh(sampling="icosphere", level=4, n_theta=64, n_phi=128):
+    """(S2, F2) unit-sphere sampling: an icosphere of `level` or an n_theta x n_phi grid."""
+    if sampling == "icosphere":
+        return sp.icosphere(int(level))
+    if sampling == "latlong":
+        return sp.latlong_grid(int(n_theta), int(n_phi))
+    raise SpharmError(f"unknown sampling {sampling!r}: choose one of {', '.join(SAMPLINGS)}")
+
+
+def reconstruct(obj, degree=None, sampling="icosphere", level=4, n_theta=64, n_phi=128,
+                registered=False, name=None, collection=None):
+    """A new object: obj's surface rebuilt from its coefficients truncated at `degree`
+    (default: the expansion degree) on a sampling mesh. The new object carries its sphere map
+    and the truncated coefficients, so every step works on it again."""
+    C, meta = coefficients(obj, registered)
+    L = int(meta["degree"])
+    degree = L if degree is None else int(degree)
+    if not 0 <= degree <= L:
+        raise SpharmError(f"degree {degree} must be in 0..{L} (the expansion degree of {obj.name})")
+    S2, F2 = sampling_mesh(sampling, level, n_theta, n_phi)
+    R = sp.reconstruct(C, S2, degree)
+    out = mesh_io.new_mesh_object(name or f"{obj.name}_L{degree}", R, F2, collection)
+    out.matrix_world = obj.matrix_world.copy()
+    _store_result(out, S2, C[: (degree + 1) ** 2], meta, source=obj.name)
+    return out
+
+
+def _store_result(out, S2, C, meta, source):
+    storage.save_sphere(out.data, S2)
+    storage.save_coefficients(out.data, C, method=str(meta.get("method", "")), sphere=storage.SPHERE,
+                              source=source)
+
+
+# --- step 5: landmarks and registration ------------------------------------------------
+
+def landmarks(obj, prefix=DEFAULT_PREFIX):
+    """Landmark names of obj: its vertex groups named `prefix`..., in natural order
+    (LM_2 before LM_10). A group may hold one vertex (usual) or several (weighted mean)."""
+    return [g[0] for g in mesh_io.landmark_groups(obj, prefix)]
+
+
+def _landmark_points(groups, X, unit):
+    P = np.array([np.average(X[ix], axis=0, weights=w) for _, ix, w in groups])
+    if unit:
+        n = np.linalg.norm(P, axis=1, keepdims=True)
+        if np.any(n < 1e-9):
+            raise SpharmError("a landmark group's vertices average to the sphere centre")
+        P = P / n
+    return P
+
+
+def _apply(M, V):
+    return V @ M[:3, :3].T + M[:3, 3]
+
+
+def _alignment_matrix(res, V):
+    """4x4 matrix of the core's object-space alignment of V, from what align_landmarks gives:
+    aligned vertices, a 4x4 matrix, or an object/dict with .matrix or .rotation (+ .scale,
+    .translation)."""
+    if isinstance(res, dict):
+        res = type("AlignResult", (), res)
+    for candidate in (res, getattr(res, "V", None), getattr(res, "matrix", None),
+                      getattr(res, "transform", None)):
+        if isinstance(candidate, np.ndarray) and candidate.shape == V.shape:
+            return _fit_affine(V, candidate)
+        if candidate is not None and np.shape(candidate) == (4, 4):
+            return np.asarray(candidate, dtype=np.float64)
+    if hasattr(res, "rotation"):
+        M = np.eye(4)
+        M[:3, :3] = float(getattr(res, "scale", 1.0)) * np.asarray(res.rotation)
+        M[:3, 3] = np.asarray(getattr(res, "translation", np.zeros(3)))
+        return M
+    raise SpharmError("align_landmarks returned a result the add-on cannot read")
+
+
+class RegisterJob:
+    """Object-space alignment of ind's landmarks to tpl's (similarity), then, unless
+    method='object', spherical registration of ind's map so its landmarks meet tpl's, then
+    expansion of the aligned individual on the registered map at the template's degree."""
+
+    def __init__(self, ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None,
+                 expand_method="auto"):
+        if method not in REGISTRATION_METHODS:
+            raise SpharmError(f"unknown registration {method!r}: one of {', '.join(REGISTRATION_METHODS)}")
+        if tpl is None or tpl == ind:
+            raise SpharmError("pick a template object other than the individual")
+        self.ind, self.tpl, self.method, self.expand_method = ind, tpl, method, expand_method
+        self.V, self.F, _ = _mesh(ind)
+        self.S = _sphere(ind)
+        Vt, _, _ = _mesh(tpl)
+        St = _sphere(tpl)
+        gi, gt = mesh_io.landmark_groups(ind, prefix), mesh_io.landmark_groups(tpl, prefix)
+        ni, nt = [g[0] for g in gi], [g[0] for g in gt]
+        if ni != nt:
+            raise SpharmError(
+                f"landmark names differ: only on {ind.name}: {sorted(set(ni) - set(nt)) or '-'}; "
+                f"only on {tpl.name}: {sorted(set(nt) - set(ni)) or '-'} (prefix {prefix!r})")
+        if len(ni) < 3:
+            raise SpharmError(f"{len(ni)} landmarks named {prefix}*: registration needs at least 3")
+        self.names = ni
+        self.lm_ind_xyz, self.lm_tpl_xyz = _landmark_points(gi, self.V, False), _landmark_points(gt, Vt, False)
+        self.lm_ind_s, self.lm_tpl_s = _landmark_points(gi, self.S, True), _landmark_points(gt, St, True)
+        if degree is None:
+            Ct, meta = coefficients(tpl)
+            degree = int(meta["degree"])
+        self.degree = int(degree)
+
+    def run(self, progress=None):
+        res = _core("align_landmarks", self.V, self.lm_ind_xyz, self.lm_tpl_xyz, scale=True)
+        M = _alignment_matrix(res, self.V)
+        V_al = _apply(M, self.V)
+        info = {"template": self.tpl.name, "method": self.method, "landmarks": len(self.names),
+                "object_landmark_rms": float(np.sqrt(np.mean(np.sum(
+                    (_apply(M, self.lm_ind_xyz) - self.lm_tpl_xyz) ** 2, axis=1))))}
+        S_reg = self.S
+        if self.method != "object":
+            reg = _core("register_landmarks", self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
+                        method=self.method)
+            S_reg = np.asarray(reg.sphere, dtype=np.float64)
+            info.update({f"cost_{k}": v for k, v in _as_dict(reg.costs).items() if np.isscalar(v)})
+            if getattr(reg, "landmark_error", None) is not None:
+                info["landmark_error"] = float(np.max(np.asarray(reg.landmark_error)))
+        C, xinfo = sp.expand(V_al, S_reg, self.degree, self.expand_method, faces=self.F,
+                             progress=progress, return_info=True)
+        info["matrix"] = M.ravel()
+        return S_reg, C, info, xinfo
+
+    def finish(self, result):
+        S_reg, C, info, xinfo = result
+        me = self.ind.data
+        storage.save_sphere(me, S_reg, storage.SPHERE_REGISTERED)
+        storage.save_coefficients(me, C, storage.COEFFS_REGISTERED, method=str(xinfo.get("method", "")),
+                                  sphere=storage.SPHERE_REGISTERED, template=self.tpl.name)
+        me[storage.REGISTRATION] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                                    for k, v in info.items()}
+        return storage.load_dict(me, storage.REGISTRATION)
+
+
+def _fit_affine(V, W):
+    """4x4 affine matrix mapping V onto W in the least-squares sense."""
+    A = np.hstack([V, np.ones((len(V), 1))])
+    X, *_ = np.linalg.lstsq(A, W, rcond=None)
+    M = np.eye(4)
+    M[:3, :] = X.T
+    return M
+
+
+def register(ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None, progress=None):
+    """Register individual `ind` to template `tpl` by their landmark vertex groups (same names
+    on both, see `landmarks`). Stores ind's registered map, registered coefficients (degree:
+    the template's expansion degree unless given) and a report; returns the report dict
+    (template, method, costs, landmark errors, the object-space matrix)."""
+    job = RegisterJob(ind, tpl, method, prefix, degree)
+    return job.finish(job.run(progress))
+
+
+# --- step 6: morph --------------------------------------------------------------------
+
+def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_phi=128,
+          frame_start=1, frame_end=60, intermediate_degrees=(), name=None, collection=None,
+          set_scene_range=True):
+    """One new object morphing tpl into ind: its Basis is the template and ind's registered
+    coefficients (its plain ones if it was not registered) are blended in, on one sampling
+    mesh. Shape keys "L<d>" for each intermediate degree d and for `degree` (default: the
+    lower expansion degree): key L<d> is the template with its degrees 0..d replaced by the
+    individual's, so the keys, animated one after another from frame_start to frame_end,
+    morph coarse shape first, detail last. Returns the object."""
+    Ct, mt = coefficients(tpl)
+    registered = storage.COEFFS_REGISTERED in ind.data
+    Ci, mi = coefficients(ind, registered)
+    Lmax = min(int(mt["degree"]), int(mi["degree"]))
+    L = Lmax if degree is None else int(degree)
+    if not 0 <= L <= Lmax:
+        raise SpharmError(f"morph degree {L} must be in 0..{Lmax} (the lower expansion degree)")
+    degrees = sorted({int(d) for d in intermediate_degrees if 0 <= int(d) < L}) + [L]
+    if frame_end - frame_start < len(degrees):
+        raise SpharmError(f"frames {frame_start}..{frame_end} are too few for {len(degrees)} keys")
+    S2, F2 = sampling_mesh(sampling, level, n_theta, n_phi)
+    K = (L + 1) ** 2
+    basis = sp.reconstruct(Ct[:K], S2)
+    keys = []
+    for d in degrees:
+        Cm = Ct[:K].copy()
+        Cm[: (d + 1) ** 2] = Ci[: (d + 1) ** 2]
+        keys.append((f"L{d}", sp.reconstruct(Cm, S2)))
+    out = _morph.build(name or f"morph_{tpl.name}_{ind.name}", basis, F2, keys, frame_start,
+                       frame_end, collection)
+    out.matrix_world = tpl.matrix_world.copy()
+    _store_result(out, S2, Ct[:K], mt, source=tpl.name)
+    out["spharm_morph"] = {"template": tpl.name, "individual": ind.name, "registered": registered,
+                           "degrees": degrees}
+    if set_scene_range:
+        import bpy
+
+        bpy.context.scene.frame_start, bpy.context.scene.frame_end = frame_start, frame_end
+    return out

@@ -1,0 +1,170 @@
+"""The SPHARM tab of the 3D View sidebar: one sub-panel per step of the pipeline, each showing
+what the active object already carries (see `storage`)."""
+import bpy
+
+from . import storage
+
+
+class _Panel:
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "SPHARM"
+
+
+class SPHARM_PT_main(_Panel, bpy.types.Panel):
+    bl_label = "SPHARM"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        job = context.window_manager.spharm_job
+        if job.running:
+            if hasattr(layout, "progress"):  # Blender 4.0+
+                layout.progress(factor=job.progress, text=f"{job.running}: Esc cancels")
+            else:
+                layout.prop(job, "progress", text=f"{job.running} (Esc cancels)", slider=True)
+        if obj is None or obj.type != 'MESH':
+            layout.label(text="Select a closed genus-0 mesh", icon='INFO')
+            return
+        me = obj.data
+        col = layout.column(align=True)
+        col.label(text=f"{obj.name}: {len(me.vertices)} vertices", icon='MESH_DATA')
+        verdict = me.get(storage.CHECK)
+        if verdict is None:
+            col.label(text="Not checked yet")
+        elif verdict == "ok":
+            col.label(text="Closed genus-0 mesh", icon='CHECKMARK')
+        else:
+            for line in _wrap(verdict, 38):
+                col.label(text=line, icon='ERROR')
+        layout.operator("spharm.check_mesh", icon='VIEWZOOM')
+
+
+class SPHARM_PT_map(_Panel, bpy.types.Panel):
+    bl_label = "1. Sphere Map"
+    bl_parent_id = "SPHARM_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return _mesh(context)
+
+    def draw(self, context):
+        layout, s, me = self.layout, context.scene.spharm, context.active_object.data
+        layout.prop(s, "param_method")
+        layout.operator("spharm.parameterize", icon='SPHERE')
+        row = layout.row(align=True)
+        row.prop(s, "sphere_source", text="")
+        row.operator("spharm.sphere_from_object", text="Use")
+        if storage.SPHERE in me.attributes:
+            q = storage.load_dict(me, storage.QUALITY)
+            box = layout.box().column(align=True)
+            box.label(text=f"Map stored ({storage.SPHERE})", icon='CHECKMARK')
+            for key, label in (("flipped", "Flipped faces"), ("adc_avg", "Area distortion avg"),
+                               ("adc_worst", "Area distortion worst"), ("ldc_avg", "Length distortion avg")):
+                if key in q:
+                    box.label(text=f"{label}: {q[key]:.4g}")
+            layout.operator("spharm.sphere_object", icon='MESH_UVSPHERE')
+
+
+class SPHARM_PT_expand(_Panel, bpy.types.Panel):
+    bl_label = "2. Expansion"
+    bl_parent_id = "SPHARM_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return _mesh(context)
+
+    def draw(self, context):
+        layout, s, me = self.layout, context.scene.spharm, context.active_object.data
+        row = layout.row(align=True)
+        row.prop(s, "degree")
+        row.prop(s, "expand_method", text="")
+        layout.prop(s, "use_registered")
+        layout.operator("spharm.expand", icon='FORCE_HARMONIC')
+        for key, label in ((storage.COEFFS, "Coefficients"), (storage.COEFFS_REGISTERED, "Registered")):
+            g = me.get(key)
+            if g is not None:
+                layout.label(text=f"{label}: degree {g['degree']} ({g.get('method', '')})", icon='CHECKMARK')
+
+
+class SPHARM_PT_reconstruct(_Panel, bpy.types.Panel):
+    bl_label = "3. Reconstruction"
+    bl_parent_id = "SPHARM_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return _mesh(context)
+
+    def draw(self, context):
+        layout, s = self.layout, context.scene.spharm
+        layout.prop(s, "recon_degree")
+        layout.prop(s, "sampling")
+        if s.sampling == "icosphere":
+            layout.prop(s, "ico_level")
+        else:
+            row = layout.row(align=True)
+            row.prop(s, "n_theta")
+            row.prop(s, "n_phi")
+        layout.operator("spharm.reconstruct", icon='MOD_REMESH')
+
+
+class SPHARM_PT_register(_Panel, bpy.types.Panel):
+    bl_label = "4. Landmarks & Registration"
+    bl_parent_id = "SPHARM_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return _mesh(context)
+
+    def draw(self, context):
+        layout, s, obj = self.layout, context.scene.spharm, context.active_object
+        layout.prop(s, "landmark_prefix")
+        names = [g.name for g in obj.vertex_groups if g.name.startswith(s.landmark_prefix)]
+        layout.label(text=f"{len(names)} landmark groups on {obj.name}", icon='GROUP_VERTEX')
+        layout.prop(s, "template")
+        layout.prop(s, "reg_method")
+        layout.operator("spharm.register", icon='SNAP_ON')
+        info = storage.load_dict(obj.data, storage.REGISTRATION)
+        if info:
+            box = layout.box().column(align=True)
+            box.label(text=f"Registered to {info.get('template', '?')} ({info.get('method', '')})")
+            for k, v in info.items():
+                if (k.startswith("cost_") or k.endswith(("_error", "_rms"))) and isinstance(v, (int, float)):
+                    box.label(text=f"{k}: {v:.4g}")
+
+
+class SPHARM_PT_morph(_Panel, bpy.types.Panel):
+    bl_label = "5. Morph"
+    bl_parent_id = "SPHARM_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return _mesh(context)
+
+    def draw(self, context):
+        layout, s = self.layout, context.scene.spharm
+        layout.label(text="Template -> active object")
+        row = layout.row(align=True)
+        row.prop(s, "frame_start")
+        row.prop(s, "frame_end")
+        layout.prop(s, "morph_degrees")
+        layout.operator("spharm.morph", icon='SHAPEKEY_DATA')
+
+
+def _mesh(context):
+    return context.active_object is not None and context.active_object.type == 'MESH'
+
+
+def _wrap(text, width):
+    lines, line = [], ""
+    for word in text.split():
+        if line and len(line) + len(word) + 1 > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}".strip()
+    return lines + ([line] if line else [])
+
+
+classes = (SPHARM_PT_main, SPHARM_PT_map, SPHARM_PT_expand, SPHARM_PT_reconstruct,
+           SPHARM_PT_register, SPHARM_PT_morph)
