@@ -427,7 +427,8 @@ def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_ph
     out.matrix_world = tpl.matrix_world.copy()
     _store_result(out, S2, Ct[:K], mt, source=tpl.name)
     out["spharm_morph"] = {"template": tpl.name, "individual": ind.name, "registered": registered,
-                           "degrees": degrees}
+                           "degrees": degrees,
+                           "frames": _morph.stage_frames(frame_start, frame_end, len(degrees))}
     if set_scene_range:
         import bpy
 

@@ -27,9 +27,9 @@ def mesh_arrays(obj):
     return V.reshape(-1, 3), F.reshape(-1, 3).astype(np.int64), P.astype(np.int64)
 
 
-def new_mesh_object(name, V, F, collection=None):
-    """A new object with a new triangle mesh (V, F), linked to `collection` (default: the
-    scene's active collection). Returns the object."""
+def new_mesh_object(name, V, F, collection=None, smooth=True):
+    """A new object with a new triangle mesh (V, F), smooth-shaded unless smooth=False, linked
+    to `collection` (default: the scene's active collection). Returns the object."""
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
     me = bpy.data.meshes.new(name)
@@ -42,6 +42,7 @@ def new_mesh_object(name, V, F, collection=None):
     if bpy.app.version < (4, 0, 0):  # 4.0 derives polygon sizes from the offsets
         me.polygons.foreach_set("loop_total", np.full(len(F), 3, dtype=np.int32))
     me.update(calc_edges=True)
+    me.polygons.foreach_set("use_smooth", np.full(len(F), smooth, dtype=bool))
     obj = bpy.data.objects.new(name, me)
     (collection or bpy.context.collection).objects.link(obj)
     return obj

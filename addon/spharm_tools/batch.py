@@ -1,0 +1,296 @@
+"""Headless pipeline: check, parameterize, expand, register, morph, save, render.
+
+    blender --background --python-exit-code 1 --python addon/spharm_tools/batch.py -- \
+        --blend in.blend --template template --individual individual --degree 12 \
+        --output out/morph.blend --render out/morph.png
+
+Template and individual are object names in --blend, or mesh files (PLY/OBJ/OFF/STL...) with
+optional --*-sphere files (same vertices on a sphere) and --*-landmarks JSON files
+({"LM_01": vertex index, ...}, or {"landmark_vertices": [...]} named <prefix>01, 02, ...).
+Prints one line per step; exits 1 on the first failure. A step whose core function is not in
+this build yet is reported and skipped (registration then falls back to the unregistered maps).
+"""
+import argparse
+import json
+import sys
+from pathlib import Path
+
+if __package__:
+    from . import core as sp, expansion
+    from .blender import api, mesh_io, storage
+else:  # run as a script by blender --python
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    import spharm_tools.core as sp
+    from spharm_tools import expansion
+    from spharm_tools.blender import api, mesh_io, storage
+
+import bpy
+import numpy as np
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="batch.py", description="spharm-tools headless pipeline "
+                                "(arguments after blender's `--`)")
+    p.add_argument("--blend", help="open this .blend first; template/individual name objects in it")
+    p.add_argument("--template", required=True, help="object name (with --blend) or mesh file")
+    p.add_argument("--individual", required=True, help="object name (with --blend) or mesh file")
+    for who in ("template", "individual"):
+        p.add_argument(f"--{who}-sphere", help=f"mesh file: the {who}'s vertices on a sphere")
+        p.add_argument(f"--{who}-landmarks", help=f"JSON file of the {who}'s landmark vertices")
+    p.add_argument("--landmark-prefix", default=api.DEFAULT_PREFIX, help="default %(default)s")
+    p.add_argument("--param-method", default=None, help="core parameterization method (default: core's)")
+    p.add_argument("--reparameterize", action="store_true",
+                   help="parameterize even objects that already carry a sphere map")
+    p.add_argument("--degree", type=int, default=15, help="expansion degree (default %(default)s)")
+    p.add_argument("--expand-method", default="auto", choices=expansion.METHODS)
+    p.add_argument("--register", default="r-hstps", choices=api.REGISTRATION_METHODS + ("none",),
+                   help="registration after object-space alignment (default %(default)s)")
+    p.add_argument("--sampling", default="icosphere", choices=api.SAMPLINGS)
+    p.add_argument("--level", type=int, default=4, help="icosphere level (default %(default)s)")
+    p.add_argument("--n-theta", type=int, default=64)
+    p.add_argument("--n-phi", type=int, default=128)
+    p.add_argument("--lod", default="", help="comma-separated degrees: also reconstruct the "
+                   "individual at each (level-of-detail objects)")
+    p.add_argument("--frames", type=int, nargs=2, default=(1, 60), metavar=("START", "END"))
+    p.add_argument("--stages", default="", help="comma-separated intermediate morph degrees")
+    p.add_argument("--output", required=True, help=".blend file to write")
+    p.add_argument("--render", help="PNG to write: the render frames side by side")
+    p.add_argument("--render-frames", default="", help="comma-separated frames (default: start, "
+                   "stage ends)")
+    p.add_argument("--engine", default="CYCLES", choices=("CYCLES", "WORKBENCH"),
+                   help="CYCLES renders without a display; WORKBENCH needs one (xvfb-run)")
+    p.add_argument("--samples", type=int, default=16, help="Cycles samples (default %(default)s)")
+    p.add_argument("--resolution", type=int, nargs=2, default=(480, 360), metavar=("X", "Y"))
+    return p.parse_args(argv)
+
+
+def _ints(text):
+    return [int(t) for t in text.replace(" ", "").split(",") if t]
+
+
+class Failed(Exception):
+    pass
+
+
+def say(step, text):
+    print(f"{step}: {text}", flush=True)
+
+
+def read_mesh(path):
+    """(V, F) of a mesh file: the core's reader, or meshio while that is not in this build."""
+    try:
+        return sp.load_mesh(path)
+    except NotImplementedError:
+        import meshio
+
+        m = meshio.read(path)
+        return np.asarray(m.points, dtype=np.float64)[:, :3], m.get_cells_type("triangle")
+
+
+def read_landmarks(path, prefix):
+    """{name: vertex index} from a landmark JSON file."""
+    data = json.loads(Path(path).read_text())
+    if "landmark_vertices" in data:
+        return {f"{prefix}{k + 1:02d}": int(v) for k, v in enumerate(data["landmark_vertices"])}
+    return {str(k): int(v) for k, v in data.items()}
+
+
+def load_object(spec, sphere_file, landmark_file, prefix, from_blend):
+    """The object named spec in the open .blend, or a new object read from the file spec."""
+    if from_blend:
+        obj = bpy.data.objects.get(spec)
+        if obj is None or obj.type != 'MESH':
+            raise Failed(f"no mesh object {spec!r} in {bpy.data.filepath}")
+    else:
+        V, F = read_mesh(spec)
+        obj = mesh_io.new_mesh_object(Path(spec).stem, V, F)
+    if sphere_file:
+        S, _ = read_mesh(sphere_file)
+        api.set_sphere(obj, S - S.mean(axis=0))
+    if landmark_file:
+        for name, v in read_landmarks(landmark_file, prefix).items():
+            group = obj.vertex_groups.get(name) or obj.vertex_groups.new(name=name)
+            group.add([v], 1.0, 'REPLACE')
+    return obj
+
+
+def progress_printer(step):
+    """A progress callback printing tenths on one line (headless has no progress bar)."""
+    state = {"next": 0.1}
+
+    def progress(f):
+        if f >= state["next"]:
+            print(f"{step}: {100 * f:.0f}%", flush=True)
+            state["next"] = np.floor(f * 10) / 10 + 0.1
+        return True
+
+    return progress
+
+
+def prepare(obj, args):
+    """check, parameterize (unless the object has a map), expand: one line each."""
+    V = len(obj.data.vertices)
+    try:
+        api.check(obj)
+        say("check", f"{obj.name}: closed genus-0 mesh ({V} vertices)")
+    except api.NotAvailable as e:
+        say("check", f"{obj.name}: skipped ({e})")
+    if args.reparameterize or storage.load_sphere(obj.data) is None:
+        S, q = api.parameterize(obj, args.param_method, progress=progress_printer("parameterize"))
+        say("parameterize", f"{obj.name}: flipped {q.get('flipped')}, ADC avg {q.get('adc_avg', 0):.4g}")
+    else:
+        q = storage.load_dict(obj.data, storage.QUALITY)
+        say("parameterize", f"{obj.name}: stored sphere map (flipped {q.get('flipped')}, "
+                            f"ADC avg {q.get('adc_avg', float('nan')):.4g})")
+    C = api.expand(obj, args.degree, args.expand_method, progress=progress_printer("expand"))
+    R = sp.reconstruct(C, storage.load_sphere(obj.data))
+    Em, Ea = sp.reconstruction_error(api.mesh_io.mesh_arrays(obj)[0], R)
+    say("expand", f"{obj.name}: degree {args.degree}, {len(C)} coefficients, E_m {Em:.3g}, E_a {Ea:.3g}")
+
+
+def register_step(ind, tpl, args):
+    if args.register == "none":
+        say("register", "skipped (--register none): morph on the unregistered maps")
+        return
+    try:
+        info = api.register(ind, tpl, args.register, args.landmark_prefix, degree=args.degree)
+    except api.NotAvailable as e:
+        say("register", f"skipped ({e}): morph on the unregistered maps")
+        return
+    costs = ", ".join(f"{k[5:]} {v:.4g}" for k, v in info.items() if k.startswith("cost_")
+                      and isinstance(v, (int, float)))
+    say("register", f"{ind.name} -> {tpl.name} by {args.register}: {info['landmarks']} landmarks, "
+                    f"object-space RMS {info['object_landmark_rms']:.3g}" + (f", {costs}" if costs else ""))
+
+
+def setup_render(scene, obj, args):
+    """Camera framing obj, a sun, a plain world; the chosen engine at the chosen size."""
+    M = np.array(obj.matrix_world)
+    P = np.vstack([np.array([k.co for k in kb.data]) for kb in obj.data.shape_keys.key_blocks]
+                  if obj.data.shape_keys else [mesh_io.mesh_arrays(obj)[0]])
+    P = P @ M[:3, :3].T + M[:3, 3]
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    cam = bpy.data.objects.new("SPHARM camera", bpy.data.cameras.new("SPHARM camera"))
+    scene.collection.objects.link(cam)
+    direction = np.array([0.9, -1.6, 0.7]) / np.linalg.norm([0.9, -1.6, 0.7])
+    cam.location = centre + direction * size * 1.4
+    cam.rotation_euler = _look_rotation(direction)
+    scene.camera = cam
+    mat = bpy.data.materials.new("SPHARM surface")
+    mat.diffuse_color = (0.35, 0.55, 0.8, 1.0)  # Workbench
+    mat.use_nodes = True
+    bsdf = mat.node_tree.nodes.get("Principled BSDF")
+    if bsdf is not None:
+        bsdf.inputs["Base Color"].default_value = (0.35, 0.55, 0.8, 1.0)
+    obj.data.materials.append(mat)
+    sun = bpy.data.objects.new("SPHARM sun", bpy.data.lights.new("SPHARM sun", 'SUN'))
+    sun.data.energy = 4.0
+    sun.rotation_euler = _look_rotation(np.array([0.5, -0.3, 1.0]))
+    scene.collection.objects.link(sun)
+    if scene.world is None:
+        scene.world = bpy.data.worlds.new("SPHARM world")
+    scene.world.color = (0.05, 0.05, 0.06)
+    r = scene.render
+    r.resolution_x, r.resolution_y, r.resolution_percentage = *args.resolution, 100
+    r.image_settings.file_format = 'PNG'
+    if args.engine == "CYCLES":
+        r.engine = 'CYCLES'
+        scene.cycles.samples = args.samples
+        scene.cycles.use_denoising = False  # Debian's Blender has no OpenImageDenoise
+        scene.cycles.device = 'CPU'
+    else:
+        r.engine = 'BLENDER_WORKBENCH'
+
+
+def _look_rotation(back):
+    """Euler rotation turning an object's +Z towards `back` (its -Z looks the other way)."""
+    from mathutils import Vector
+
+    return Vector(back).to_track_quat('Z', 'Y').to_euler()
+
+
+def render_strip(scene, frames, path):
+    """Render each frame and write them side by side as one PNG; checks the file exists
+    (Blender exits 0 even when rendering fails)."""
+    tiles = []
+    for f in frames:
+        scene.frame_set(f)
+        bpy.ops.render.render()
+        result = bpy.data.images["Render Result"]
+        tmp = str(Path(path).with_suffix(f".frame{f}.png"))
+        result.save_render(filepath=tmp)
+        img = bpy.data.images.load(tmp)
+        px = np.empty(img.size[0] * img.size[1] * 4, dtype=np.float32)
+        img.pixels.foreach_get(px)
+        tiles.append(px.reshape(img.size[1], img.size[0], 4))
+        bpy.data.images.remove(img)
+        Path(tmp).unlink()
+    strip = np.concatenate(tiles, axis=1)
+    out = bpy.data.images.new("SPHARM strip", strip.shape[1], strip.shape[0], alpha=True)
+    out.pixels.foreach_set(strip.ravel())
+    out.filepath_raw, out.file_format = str(path), 'PNG'
+    out.save()
+    if not Path(path).is_file() or Path(path).stat().st_size == 0:
+        raise Failed(f"rendering wrote no image at {path}")
+
+
+def run(args):
+    from_blend = bool(args.blend)
+    if from_blend:
+        bpy.ops.wm.open_mainfile(filepath=str(Path(args.blend).resolve()))
+    else:
+        bpy.ops.wm.read_homefile(use_empty=True)
+    tpl = load_object(args.template, args.template_sphere, args.template_landmarks,
+                      args.landmark_prefix, from_blend)
+    ind = load_object(args.individual, args.individual_sphere, args.individual_landmarks,
+                      args.landmark_prefix, from_blend)
+    say("load", f"template {tpl.name} ({len(tpl.data.vertices)} vertices, "
+                f"{len(api.landmarks(tpl, args.landmark_prefix))} landmarks), individual {ind.name} "
+                f"({len(ind.data.vertices)} vertices, {len(api.landmarks(ind, args.landmark_prefix))} landmarks)")
+    for obj in (tpl, ind):
+        prepare(obj, args)
+    register_step(ind, tpl, args)
+    registered = storage.COEFFS_REGISTERED in ind.data
+    scene = bpy.context.scene
+    results = bpy.data.collections.new("SPHARM results")
+    scene.collection.children.link(results)
+    for d in _ints(args.lod):
+        rec = api.reconstruct(ind, d, args.sampling, args.level, args.n_theta, args.n_phi,
+                              registered=registered, collection=results)
+        rec.hide_render = True
+        say("reconstruct", f"{rec.name}: degree {d}, {len(rec.data.vertices)} vertices")
+    stages = _ints(args.stages)
+    m = api.morph(tpl, ind, args.degree, args.sampling, args.level, args.n_theta, args.n_phi,
+                  args.frames[0], args.frames[1], stages, collection=results)
+    keys = [k.name for k in m.data.shape_keys.key_blocks[1:]]
+    say("morph", f"{m.name}: {len(m.data.vertices)} vertices, shape keys {', '.join(keys)}, "
+                 f"frames {args.frames[0]}-{args.frames[1]}" + ("" if registered else " (unregistered)"))
+    for obj in (tpl, ind):  # the renders show the morph only
+        obj.hide_render = True
+    if args.render:
+        setup_render(scene, m, args)
+    out = Path(args.output).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(out))
+    say("save", str(out))
+    if args.render:
+        frames = _ints(args.render_frames) or list(m["spharm_morph"]["frames"])
+        render_strip(scene, frames, Path(args.render).resolve())
+        say("render", f"{args.render}: frames {', '.join(map(str, frames))} ({args.engine})")
+
+
+def main(argv=None):
+    if argv is None:
+        argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    args = parse_args(argv)
+    try:
+        run(args)
+    except (Failed, sp.SpharmError, api.NotAvailable, OSError) as e:
+        print(f"error: {e}", file=sys.stderr, flush=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""The bundled example: a template and an individual, generated (no third-party meshes).
+
+Both are star-shaped "creatures": an ellipsoid with Gaussian bumps, r(u) = 1 + sum a_k
+exp(-(1 - u.d_k) / w_k), so the radial map u -> surface is a bijection and u is an exact
+sphere map, stored as the spharm_sphere attribute. The individual uses another tessellation
+(a randomly rotated, coarser icosphere), bumps moved by about 12 degrees on the sphere and
+resized, and a rotated, scaled and shifted pose, so both object-space alignment and spherical
+registration have work to do. Landmarks: vertex groups LM_01..LM_08 on the bump tips and the
+ends of the long axis.
+
+    blender -b --factory-startup --python-exit-code 1 --python blend_examples/make_example.py \
+        -- --output out/example.blend
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ADDON = Path(__file__).resolve().parents[1] / "addon"
+
+# (direction, amplitude, width) of the bumps: a head, four legs and a tail.
+BUMPS = [((1.0, 0.0, 0.45), 0.55, 0.05), ((0.45, 0.6, -0.75), 0.45, 0.03),
+         ((0.45, -0.6, -0.75), 0.45, 0.03), ((-0.45, 0.6, -0.75), 0.45, 0.03),
+         ((-0.45, -0.6, -0.75), 0.45, 0.03), ((-1.0, 0.0, 0.2), 0.35, 0.02)]
+AXES = (1.6, 0.8, 0.7)
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _rotation(axis, angle):
+    """Rodrigues rotation matrix."""
+    k = _unit(axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def creature(U, bumps, axes):
+    """Surface points of the creature over sphere points U, and the landmark directions."""
+    dirs = _unit([b[0] for b in bumps])
+    r = np.ones(len(U))
+    for d, (_, a, w) in zip(dirs, bumps):
+        r += a * np.exp(-(1 - U @ d) / w)
+    V = U * r[:, None] * np.asarray(axes)
+    ends = np.array([[1.0, 0, 0], [-1.0, 0, 0]])
+    return V, np.vstack([dirs, _unit(ends @ _rotation((0, 1, 0), 0.35).T)])
+
+
+def individual_params(seed=7):
+    """Bumps moved ~12 degrees and resized, axes changed, and a pose (similarity)."""
+    rng = np.random.default_rng(seed)
+    bumps = []
+    for d, a, w in BUMPS:
+        R = _rotation(rng.normal(size=3), np.radians(12))
+        bumps.append((R @ _unit(d), a * rng.uniform(0.7, 1.4), w * rng.uniform(0.8, 1.3)))
+    axes = np.asarray(AXES) * (1.15, 0.9, 1.1)
+    pose = 1.2 * _rotation((0.2, 0.1, 1.0), np.radians(25)), np.array([0.3, -0.2, 0.1])
+    return bumps, axes, pose
+
+
+def make_pair(collection=None, template_level=5, individual_level=4, seed=7):
+    """Create the objects "template" and "individual" in Blender; returns them."""
+    if str(ADDON) not in sys.path:
+        sys.path.insert(0, str(ADDON))
+    import spharm_tools.core as sp
+    from spharm_tools.blender import api, mesh_io
+
+    rng = np.random.default_rng(seed)
+    Ut, Ft = sp.icosphere(template_level)
+    Vt, lm_t = creature(Ut, BUMPS, AXES)
+    Ui, Fi = sp.icosphere(individual_level)
+    Ui = Ui @ _rotation(rng.normal(size=3), rng.uniform(0, np.pi)).T  # another tessellation
+    bumps, axes, (M, t) = individual_params(seed)
+    Vi, lm_i = creature(Ui, bumps, axes)
+    Vi = Vi @ M.T + t
+    out = []
+    for name, V, F, U, lm in (("template", Vt, Ft, Ut, lm_t), ("individual", Vi, Fi, Ui, lm_i)):
+        obj = mesh_io.new_mesh_object(name, V, F, collection)
+        api.set_sphere(obj, U)
+        for k, d in enumerate(lm):
+            obj.vertex_groups.new(name=f"LM_{k + 1:02d}").add([int(np.argmax(U @ d))], 1.0, 'REPLACE')
+        out.append(obj)
+    out[1].location.x = 4.0  # side by side in the viewport; the vertices carry the pose
+    return tuple(out)
+
+
+def main(argv):
+    import bpy
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--output", required=True, help="the .blend file to write")
+    args = p.parse_args(argv)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    tpl, ind = make_pair()
+    Path(args.output).resolve().parent.mkdir(parents=True, exist_ok=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(Path(args.output).resolve()))
+    print(f"example: {tpl.name} ({len(tpl.data.vertices)} vertices), {ind.name} "
+          f"({len(ind.data.vertices)} vertices), 8 landmarks each -> {args.output}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else [])

@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The README's first command: builds the bundled example (a generated template and individual
+# with landmark vertex groups), runs the headless pipeline on it in Debian's Blender, and writes
+# out/morph.blend (shape-key morph animation) and out/morph.png (rendered morph stages).
+# OUT picks the output folder, DEGREE the expansion degree; extra arguments go to batch.py.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install_deps.sh
+bash scripts/build.sh
+out=${OUT:-out}
+mkdir -p "$out"
+blender=(blender --background --factory-startup --python-exit-code 1)
+"${blender[@]}" --python blend_examples/make_example.py -- --output "$out/example.blend" 2>&1 | grep -E '^(example|Error)' || true
+"${blender[@]}" --python addon/spharm_tools/batch.py -- \
+  --blend "$out/example.blend" --template template --individual individual \
+  --degree "${DEGREE:-12}" --stages 3,6 --lod 3,6 --frames 1 60 \
+  --output "$out/morph.blend" --render "$out/morph.png" "$@" 2>&1 | grep -vE '^(Fra:|Blender |Read blend|Info: |$)' || true
+# Blender exits 0 even when rendering failed: the files are the verdict.
+for f in "$out/example.blend" "$out/morph.blend" "$out/morph.png"; do
+  [ -s "$f" ] || { echo "demo: $f was not written" >&2; exit 1; }
+done
+echo "demo: wrote $out/morph.blend and $out/morph.png"
