@@ -9,12 +9,20 @@ bash scripts/install_deps.sh
 bash scripts/build.sh
 out=${OUT:-out}
 mkdir -p "$out"
-blender=(blender --background --factory-startup --python-exit-code 1)
-"${blender[@]}" --python blend_examples/make_example.py -- --output "$out/example.blend" 2>&1 | grep -E '^(example|Error)' || true
-"${blender[@]}" --python addon/spharm_tools/batch.py -- \
+rm -f "$out/example.blend" "$out/morph.blend" "$out/morph.png"
+# Blender's own chatter (render progress, file messages) goes to the log; step lines are shown.
+run() {
+  local log="$out/$1.log"; shift
+  local rc=0
+  blender --background --factory-startup --python-exit-code 1 "$@" >"$log" 2>&1 || rc=$?
+  grep -vE '^(Fra:|Blender [0-9]|Read blend|Info: |Blender quit|$)' "$log" || true
+  [ "$rc" -eq 0 ] || { echo "demo: blender failed (exit $rc), see $log" >&2; exit "$rc"; }
+}
+run example --python blend_examples/make_example.py -- --output "$out/example.blend"
+run batch --python addon/spharm_tools/batch.py -- \
   --blend "$out/example.blend" --template template --individual individual \
   --degree "${DEGREE:-12}" --stages 3,6 --lod 3,6 --frames 1 60 \
-  --output "$out/morph.blend" --render "$out/morph.png" "$@" 2>&1 | grep -vE '^(Fra:|Blender |Read blend|Info: |$)' || true
+  --output "$out/morph.blend" --render "$out/morph.png" "$@"
 # Blender exits 0 even when rendering failed: the files are the verdict.
 for f in "$out/example.blend" "$out/morph.blend" "$out/morph.png"; do
   [ -s "$f" ] || { echo "demo: $f was not written" >&2; exit 1; }
