@@ -1,0 +1,96 @@
+// Landmark-guided SPHARM registration (paper section 4).
+//
+// Object space: size normalisation and a least-squares rigid fit of corresponding landmarks
+// (ICP with known correspondence converges in one closed-form step: Kabsch, no reflection).
+//
+// Parameter space: the individual's map S is warped by an STPS (stps.hpp) so that its landmarks
+// land on the template's. The four methods of section 4.3:
+//   Bstps   Alg. 1: one STPS on the maps as they are.
+//   Hstps   Alg. 2: the individual's net is first rotated; rotations are sampled
+//           hierarchically (icosahedral axes at levels 1..max_level, each level only around
+//           the current top-K), every candidate is warped and scored by the selection rule of
+//           4.2.3, until the best cost stops improving.
+//   RBstps, RHstps (4.3.3): template and individual landmarks are first rotated so that the
+//           point P minimising max_i |P . P_i| becomes the north pole; the method runs there
+//           and the result is rotated back into the template's frame.
+// Choices where the paper is silent (documented in registration.py too):
+//   * The spin gamma about the pole is not sampled (paper: gamma = 0) but set in closed form to
+//     the spin that best aligns the rotated individual landmarks with the template's. For the
+//     paper's angle scheme a spin only shifts delta-phi by a constant (no change); for the
+//     rotation-equivariant schemes it is what makes gamma irrelevant to the search.
+//   * HSTPS also scores the unrotated net, so it never does worse than BSTPS on the search mesh.
+//   * Candidates are scored on the individual's own mesh when it has at most search_faces faces,
+//     otherwise on an icosphere of about that many faces; the final top-K are re-scored on the
+//     full mesh.
+//   * Selection key: (flipped faces, worst ADC, average ADC, worst LDC, average LDC),
+//     lexicographic: the paper's rule with fold count first (unfolded always wins).
+//   * fold_free: if the best full-mesh result folds, the displacement is split into 2, 4, ...,
+//     max_steps STPS steps along the landmarks' geodesics (a composition of small warps, each
+//     near the identity); landmarks still land exactly. If every top-K candidate still folds,
+//     the least-folding result is returned with folded = true (the caller raises).
+#pragma once
+#include <Eigen/Dense>
+#include <string>
+
+#include "spharm/distortion.hpp"
+#include "spharm/progress.hpp"
+#include "spharm/stps.hpp"
+
+namespace spharm {
+
+// ---- object space ----
+struct LandmarkAlignment {
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();  // x' = T [x; 1]
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  double scale = 1;
+  double rms = 0;  // landmark residual after the fit, template units
+};
+// Individual landmarks A (n, 3) onto template landmarks B (n, 3), n >= 3 not collinear.
+// scale: multiply by the ratio of landmark centroid sizes (RMS distance to the centroid).
+LandmarkAlignment align_landmarks(const Eigen::Ref<const Points>& A, const Eigen::Ref<const Points>& B,
+                                  bool scale = true);
+
+// ---- parameter-space helpers ----
+// f(P) = max_i |P . L_i| (section 4.3.3) and its global minimiser (exact enumeration of the
+// points where three constraints are equal or two vanish, for n <= 60; sampling plus a local
+// pattern search beyond).
+double pole_objective(const Eigen::Vector3d& P, const Eigen::Ref<const Points>& L);
+Eigen::Vector3d pole_point(const Eigen::Ref<const Points>& L);
+// Spin gamma about z minimising sum |Rz(gamma) a_i - b_i|^2, and Rz(gamma).
+Eigen::Matrix3d best_spin(const Eigen::Ref<const Points>& A, const Eigen::Ref<const Points>& B);
+// The selection rule of 4.2.3 (with fold count first): true if a is strictly better than b.
+bool selection_better(const DistortionCosts& a, const DistortionCosts& b);
+
+enum class RegisterMethod { Bstps, Hstps, RBstps, RHstps };
+RegisterMethod parse_register_method(const std::string& name);
+std::string to_string(RegisterMethod m);
+
+struct RegisterOptions {
+  RegisterMethod method = RegisterMethod::RHstps;
+  StpsScheme scheme = StpsScheme::Tangent;
+  int top_k = 5;
+  int max_level = 4;          // rotation samples: icosphere levels 1..max_level (42..2562 axes)
+  int search_faces = 20480;   // candidates scored on the own mesh up to this size, else an icosphere
+  bool fold_free = true;
+  int max_steps = 64;         // fold avoidance: at most this many STPS steps
+};
+
+struct RegisterResult {
+  Points sphere;                       // the individual's new map
+  DistortionCosts costs;               // of `sphere` against the original map
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();           // rigid part before the warp
+  Eigen::Matrix3d template_rotation = Eigen::Matrix3d::Identity();  // R-variants' pole rotation
+  double landmark_error = 0;           // max angle (rad) between moved and target landmarks
+  int steps = 1;                       // STPS steps of the returned warp
+  int candidates = 0;                  // rotations scored
+  int levels = 0;                      // HSTPS levels run
+  int search_faces = 0;                // faces of the mesh candidates were scored on
+  bool folded = false;
+};
+
+RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& S,
+                                  const Eigen::Ref<const Points>& P, const Eigen::Ref<const Points>& Q,
+                                  const RegisterOptions& options = {}, const Progress& progress = {});
+
+}  // namespace spharm
