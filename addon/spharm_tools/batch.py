@@ -35,7 +35,8 @@ def parse_args(argv):
     p.add_argument("--template", required=True, help="object name (with --blend) or mesh file")
     p.add_argument("--individual", required=True, help="object name (with --blend) or mesh file")
     for who in ("template", "individual"):
-        p.add_argument(f"--{who}-sphere", help=f"mesh file: the {who}'s vertices on a sphere")
+        p.add_argument(f"--{who}-sphere", help=f"mesh file: the {who}'s vertices on a sphere "
+                       "centred at the origin (any radius)")
         p.add_argument(f"--{who}-landmarks", help=f"JSON file of the {who}'s landmark vertices")
     p.add_argument("--landmark-prefix", default=api.DEFAULT_PREFIX, help="default %(default)s")
     p.add_argument("--param-method", default=None, help="core parameterization method (default: core's)")
@@ -106,7 +107,7 @@ def load_object(spec, sphere_file, landmark_file, prefix, from_blend):
         obj = mesh_io.new_mesh_object(Path(spec).stem, V, F)
     if sphere_file:
         S, _ = read_mesh(sphere_file)
-        api.set_sphere(obj, S - S.mean(axis=0))
+        api.set_sphere(obj, S)
     if landmark_file:
         for name, v in read_landmarks(landmark_file, prefix).items():
             group = obj.vertex_groups.get(name) or obj.vertex_groups.new(name=name)

@@ -84,17 +84,10 @@ def check(obj):
 
 
 def defect_elements(obj, err):
-    """(vertex indices, polygon indices) of a MeshError's elements on obj, for selection.
-    Defects about faces (orientation, degenerate triangles) give triangle indices, mapped back
-    to Blender polygons; every other defect gives vertex indices."""
+    """Vertex indices of a MeshError's elements on obj (the core always names vertices), for
+    selection in Edit Mode."""
     elements = np.asarray(getattr(err, "elements", []), dtype=np.int64).ravel()
-    defect = str(getattr(err, "defect", "") or "")
-    kind = getattr(err, "element_type", None) or ("faces" if ("face" in defect or "orient" in defect
-                                                              or "degenerate" in defect) else "vertices")
-    if kind.startswith("face"):
-        _, F, P = mesh_io.mesh_arrays(obj)
-        return np.zeros(0, np.int64), np.unique(P[elements[elements < len(P)]])
-    return elements[elements < len(obj.data.vertices)], np.zeros(0, np.int64)
+    return elements[(elements >= 0) & (elements < len(obj.data.vertices))]
 
 
 # --- step 2: parameterization -----------------------------------------------------------
@@ -169,13 +162,13 @@ def set_sphere(obj, S, quality=None, registered=False):
 
 def sphere_from_object(obj, source):
     """Use the vertex positions of `source` (same vertex count and order, e.g. a reference
-    sphere imported from a file), centred and normalised, as obj's sphere map."""
+    sphere imported from a file; centred at its origin, any radius), normalised, as obj's map."""
     V, _, _ = _mesh(obj)
     Vs, _, _ = _mesh(source)
     if len(Vs) != len(V):
         raise SpharmError(f"{source.name} has {len(Vs)} vertices, {obj.name} has {len(V)}: "
                           "a sphere map must correspond vertex by vertex")
-    return set_sphere(obj, Vs - Vs.mean(axis=0))
+    return set_sphere(obj, Vs)
 
 
 def sphere_object(obj, registered=False, collection=None):

@@ -104,37 +104,26 @@ def landmark_groups(obj, prefix):
     return [(n, *groups[n]) for n in names]
 
 
-def select_elements(obj, vertices=(), polygons=()):
-    """Select exactly the given vertices / polygons of `obj` and enter Edit Mode on it, so a
-    user sees where a defect is. Needs a view layer where obj can be made active."""
-    me = obj.data
+def select_elements(obj, vertices):
+    """Select exactly the given vertices of `obj` in Edit Mode (vertex select), so a user sees
+    where a defect is. Done through BMesh: writing edge selection with foreach_set crashes
+    bpy 5.0."""
+    import bmesh
+
+    view_layer = bpy.context.view_layer
+    if view_layer.objects.get(obj.name) is None:
+        raise ValueError(f"{obj.name} is not in the view layer: it cannot enter Edit Mode")
     if obj.mode == 'EDIT':
         bpy.ops.object.mode_set(mode='OBJECT')
-    for seq in (me.vertices, me.edges, me.polygons):
-        seq.foreach_set("select", np.zeros(len(seq), dtype=bool))
-    sel_v = np.zeros(len(me.vertices), dtype=bool)
-    sel_v[np.asarray(vertices, dtype=np.int64)] = True
-    sel_p = np.zeros(len(me.polygons), dtype=bool)
-    sel_p[np.asarray(polygons, dtype=np.int64)] = True
-    if sel_p.any():  # a selected face selects its vertices
-        loops = np.empty(len(me.loops), dtype=np.int32)
-        me.loops.foreach_get("vertex_index", loops)
-        starts = np.empty(len(me.polygons), dtype=np.int32)
-        me.polygons.foreach_get("loop_start", starts)
-        counts = np.empty(len(me.polygons), dtype=np.int32)
-        me.polygons.foreach_get("loop_total", counts)
-        owner = np.repeat(np.arange(len(me.polygons)), counts)
-        sel_v[loops[sel_p[owner]]] = True
-    me.vertices.foreach_set("select", sel_v)
-    ev = np.empty(len(me.edges) * 2, dtype=np.int32)
-    me.edges.foreach_get("vertices", ev)
-    me.edges.foreach_set("select", sel_v[ev.reshape(-1, 2)].all(axis=1))
-    me.polygons.foreach_set("select", sel_p)
-    view_layer = bpy.context.view_layer
-    if view_layer.objects.get(obj.name) is not None:
-        for o in view_layer.objects:
-            o.select_set(o == obj)
-        view_layer.objects.active = obj
-        bpy.ops.object.mode_set(mode='EDIT')
-        mode = 'FACE' if sel_p.any() else 'VERT'
-        bpy.ops.mesh.select_mode(type=mode)
+    for o in view_layer.objects:
+        o.select_set(o == obj)
+    view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.mesh.select_mode(type='VERT')
+    bpy.ops.mesh.select_all(action='DESELECT')
+    bm = bmesh.from_edit_mesh(obj.data)
+    bm.verts.ensure_lookup_table()
+    for i in np.asarray(vertices, dtype=np.int64):
+        bm.verts[int(i)].select = True
+    bm.select_flush_mode()
+    bmesh.update_edit_mesh(obj.data)

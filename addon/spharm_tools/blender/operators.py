@@ -116,9 +116,9 @@ class SPHARM_OT_check_mesh(_Step, bpy.types.Operator):
         try:
             api.check(obj)
         except MeshError as e:
-            verts, polys = api.defect_elements(obj, e)
-            if len(verts) or len(polys):
-                api.mesh_io.select_elements(obj, verts, polys)
+            verts = api.defect_elements(obj, e)
+            if len(verts):
+                api.mesh_io.select_elements(obj, verts)
             self.report({'ERROR'}, f"{obj.name}: {e}")
             return {'FINISHED'}  # the verdict is stored on the mesh and the selection made
         except USER_ERRORS as e:

@@ -1,0 +1,60 @@
+"""Objects for the add-on tests: generated star-shaped blobs and shared meshes."""
+import numpy as np
+import pytest
+
+import bpy
+import spharm_tools.core as sp
+from spharm_tools.blender import api, mesh_io
+
+
+def blob_vertices(S, a=0.3, b=0.2):
+    """A star-shaped surface over unit vectors S: its exact sphere map is S itself."""
+    return S * (1 + a * S[:, [0]] ** 2 + b * S[:, [2]] + 0.1 * S[:, [1]] ** 3)
+
+
+def blob(name, level=3, a=0.3, b=0.2, landmarks=0, rotate=None):
+    """A blob object on icosphere(level) with its sphere map stored and `landmarks` vertex
+    groups LM_01.. on fixed directions."""
+    S, F = sp.icosphere(level)
+    if rotate is not None:
+        S = S @ rotate.T
+    obj = mesh_io.new_mesh_object(name, blob_vertices(S, a, b), F)
+    api.set_sphere(obj, S)
+    dirs = sp.icosphere(0)[0][:landmarks]
+    for k, d in enumerate(dirs):
+        obj.vertex_groups.new(name=f"LM_{k + 1:02d}").add([int(np.argmax(S @ d))], 1.0, 'REPLACE')
+    return obj
+
+
+def activate(obj):
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    return obj
+
+
+def read_mesh(path):
+    from spharm_tools.batch import read_mesh as _read
+
+    return _read(str(path))
+
+
+def mesh_object(path, name=None):
+    V, F = read_mesh(path)
+    return mesh_io.new_mesh_object(name or path.stem, V, F)
+
+
+def coords(obj):
+    return mesh_io.mesh_arrays(obj)[0]
+
+
+def run(op, **kwargs):
+    """Run an operator as the panel would; skip the test when it says its core function is not
+    in this build yet (the test then passes as soon as that function lands)."""
+    try:
+        return op(**kwargs)
+    except RuntimeError as e:
+        if "not available yet" in str(e):
+            pytest.skip(str(e).strip())
+        raise
