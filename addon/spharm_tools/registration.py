@@ -1,17 +1,311 @@
-"""Landmark-guided registration (placeholder until the registration work lands)."""
+"""Landmark-guided SPHARM registration (paper section 4) and landmark-free FOE alignment.
 
+Object space (section 4, first paragraph): ``align_landmarks`` scales the individual so that
+its landmarks' centroid size equals the template's, then fits the landmarks rigidly in the
+least-squares sense (ICP with known correspondence: one closed-form Kabsch step, no
+reflection).
+
+Parameter space (sections 4.1-4.3): ``stps`` is Wahba's thin-plate pseudo-spline (m = 2,
+eqs. 4-6) as a warp of the sphere; ``register_landmarks`` runs BSTPS, HSTPS, R-BSTPS or
+R-HSTPS and scores every candidate with ``distortion_costs`` (eqs. 7-10) under the selection
+rule of 4.2.3 (worst ADC, then average ADC, worst LDC, average LDC; the number of flipped
+faces is compared first, so an unfolded result always beats a folded one).
+
+Displacement schemes (``scheme=``):
+  "tangent" (default) the geodesic displacement of each landmark, a tangent vector at it, is
+            splined in 3D, projected on the tangent plane of each point and applied with the
+            exponential map. No pole or date-line singularity; rotating landmarks and points
+            together rotates the result.
+  "chord"   the chord Q_i - P_i is splined in 3D and X + u(X) is put back on the sphere.
+  "angles"  the paper's (delta theta, delta phi) scheme; singular at the poles (which is why
+            the paper rotates landmarks away from them).
+
+Choices where the paper is silent:
+  * The spin gamma about the pole is not sampled (the paper sets gamma = 0) but set in closed
+    form to the spin that best aligns the rotated individual landmarks with the template's;
+    for the angle scheme a spin changes nothing but the delta-phi wrap, for the equivariant
+    schemes it makes the search over (alpha, beta) complete.
+  * HSTPS samples the axes of icosphere levels 1..max_level (42, 162, 642, 2562), level 1
+    exhaustively, later levels only within one level-(r-1) spacing of the current top_k, and
+    stops when a level does not improve the best; the unrotated net is a candidate too.
+  * Candidates are scored on the individual's own mesh when it has at most search_faces faces,
+    otherwise on an icosphere with about search_faces faces (the warp's distortion does not
+    depend on the mesh it is measured on, up to sampling); the final top_k are re-scored on the
+    full mesh.
+  * fold_free (default for "r-hstps" only; the paper's three methods return folded maps with
+    infinite worst costs, as in its Table 3): if the best full-mesh result folds, the
+    displacement is split into 2, 4, ..., max_steps STPS steps along the landmarks' geodesics
+    (a composition of near-identity warps); landmarks still land exactly. If every candidate
+    still folds, RegistrationFoldError is raised (it carries the least-folding result).
+"""
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from . import _native, _validate
+from .distortion import distortion_costs
+from .errors import SpharmError
+from .expansion import expand
+
+METHODS = ("bstps", "hstps", "r-bstps", "r-hstps")
+SCHEMES = ("tangent", "chord", "angles")
+
+
+class RegistrationFoldError(SpharmError):
+    """Every candidate folded the map even with max_steps STPS steps; ``result`` holds the
+    least-folding Registration for inspection."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+
+
+def _landmarks(X, name, tol=1e-2):
+    """(n, 3) landmark positions on the sphere, normalised (published targets are rounded)."""
+    A = _validate.points(X, name)
+    r = np.linalg.norm(A, axis=1)
+    bad = np.flatnonzero(np.abs(r - 1) > tol)
+    if bad.size:
+        raise SpharmError(f"{name} must lie on the unit sphere: row {int(bad[0])} has norm {r[bad[0]]:.6g}")
+    return A / r[:, None]
+
+
+def _choice(value, allowed, name):
+    if value not in allowed:
+        raise SpharmError(f"unknown {name} {value!r}: choose one of {', '.join(allowed)}")
+    return value
+
+
+def _native_call(fn, *args):
+    try:
+        return fn(*args)
+    except ValueError as e:  # C++ std::invalid_argument
+        raise SpharmError(str(e)) from None
+
+
+# ---------------------------------------------------------------- object space
 
 def align_landmarks(V_ind, lm_ind_xyz, lm_tpl_xyz, scale=True):
-    raise NotImplementedError
+    """Object-space alignment of an individual to a template by corresponding landmarks.
+
+    scale=True multiplies by the ratio of landmark centroid sizes (RMS distance to the
+    centroid), template over individual; then the least-squares rotation (no reflection) and
+    translation take the individual's landmarks onto the template's.
+    Returns (Vn, T): the moved vertices and the 4x4 transform, Vn = (T @ [V, 1]^T)^T[:, :3].
+    """
+    V = _validate.points(V_ind, "V_ind")
+    A = _validate.points(lm_ind_xyz, "lm_ind_xyz")
+    B = _validate.points(lm_tpl_xyz, "lm_tpl_xyz")
+    if A.shape != B.shape:
+        raise SpharmError(f"lm_ind_xyz {A.shape} and lm_tpl_xyz {B.shape} must correspond row by row")
+    fit = _native_call(_native.align_landmarks, A, B, bool(scale))
+    T = np.asarray(fit["T"])
+    return V @ T[:3, :3].T + T[:3, 3], T
 
 
-def stps(P, Q):
-    raise NotImplementedError
+# ---------------------------------------------------------------- STPS
+
+class STPS:
+    """Wahba's spherical thin-plate pseudo-spline warp (m = 2) taking P_i to Q_i.
+
+    u(X) maps sphere points X (k, 3) to their new unit-vector positions; u.field(X) is the
+    splined displacement itself ((k, 3) tangent/chord vectors, or (k, 2) (dtheta, dphi)).
+    """
+
+    def __init__(self, P, Q, scheme="tangent"):
+        P = _landmarks(P, "P")
+        Q = _landmarks(Q, "Q")
+        if P.shape != Q.shape:
+            raise SpharmError(f"P {P.shape} and Q {Q.shape} must correspond row by row")
+        self.scheme = _choice(scheme, SCHEMES, "scheme")
+        self.P, self.Q = P, Q
+        self._warp = _native_call(_native.Stps, P, Q, scheme)
+
+    def __call__(self, X):
+        return self._warp(_landmarks(X, "X", tol=1e-6))
+
+    def field(self, X):
+        return self._warp.field(_landmarks(X, "X", tol=1e-6))
 
 
-def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hstps", **options):
-    raise NotImplementedError
+def stps(P, Q, scheme="tangent"):
+    """The STPS warp taking unit vectors P (n, 3) to Q (n, 3); see STPS."""
+    return STPS(P, Q, scheme)
 
 
-def align_foe(V, S, L):
-    raise NotImplementedError
+def stps_kernel(z):
+    """Wahba's pseudo-spline kernel R(z) = (q2(z) - 1/3) / (4 pi), m = 2 (eq. 4)."""
+    return _native.stps_kernel(np.asarray(z, dtype=np.float64))
+
+
+def pole_point(L):
+    """Section 4.3.3: the unit P minimising max_i |P . L_i| (landmarks L (n, 3)); the
+    R-variants rotate P to the north pole. Either sign of P is a minimiser."""
+    return np.asarray(_native_call(_native.pole_point, _landmarks(L, "L")))
+
+
+def selection_order(costs):
+    """Indices of a list of distortion-cost dicts, best first, by the selection rule of 4.2.3
+    (flipped faces first, then worst ADC, average ADC, worst LDC, average LDC)."""
+    return list(_native.selection_order([dict(c) for c in costs]))
+
+
+# ---------------------------------------------------------------- parameter space
+
+@dataclass
+class Registration:
+    """Result of register_landmarks.
+
+    sphere: the individual's new map (N, 3); costs: distortion_costs of it against the
+    original map; rotation: the rigid rotation applied to the individual's net before the
+    warp, in the template's frame; template_rotation: the R-variants' pole rotation of the
+    template (identity otherwise); landmark_error: max angle (rad) between moved and target
+    landmarks; steps: STPS steps of the warp (1 unless fold avoidance split it); candidates:
+    rotations scored; levels: HSTPS levels run; search_faces: faces of the scoring mesh;
+    coeffs: SPHARM coefficients recomputed on the new map when V and L were given.
+    """
+    sphere: np.ndarray
+    costs: dict
+    rotation: np.ndarray
+    landmark_error: float
+    method: str
+    scheme: str
+    steps: int = 1
+    candidates: int = 0
+    levels: int = 0
+    search_faces: int = 0
+    template_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    coeffs: Optional[np.ndarray] = None
+
+    @property
+    def folded(self):
+        return self.costs["flipped"] > 0
+
+
+def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hstps", *,
+                       scheme="tangent", top_k=5, max_level=4, search_faces=20480, fold_free=None,
+                       max_steps=64, V=None, L=None, expand_options=None, progress=None):
+    """Warp the individual's spherical map so that its landmarks land on the template's.
+
+    S_ind (N, 3) unit vectors and F_ind (M, 3) faces: the individual's map. lm_ind_sphere:
+    the individual's landmarks on S_ind, as (n, 3) points or as n vertex indices into S_ind;
+    lm_tpl_sphere (n, 3): their targets on the template's sphere. method: "bstps", "hstps",
+    "r-bstps", "r-hstps" (default). scheme: "tangent" (default), "chord", "angles" (the
+    paper's). top_k (5): candidates kept per HSTPS level; max_level (4): finest icosphere
+    level of rotation axes; search_faces (20480): scoring-mesh size (module docstring);
+    fold_free (default True for r-hstps only) with max_steps (64): fold avoidance.
+    V and L: the individual's surface and a degree, to recompute its SPHARM coefficients on
+    the new map (res.coeffs, by expand(V, res.sphere, L, faces=F_ind, **expand_options)).
+    progress: callable(fraction) -> bool; False cancels (raises Cancelled).
+    Returns a Registration; raises RegistrationFoldError when fold_free cannot be met.
+    """
+    S = _validate.unit_vectors(S_ind, "S_ind")
+    F = _validate.faces(F_ind, len(S), "F_ind")
+    method = _choice(method, METHODS, "method")
+    scheme = _choice(scheme, SCHEMES, "scheme")
+    idx = np.asarray(lm_ind_sphere)
+    if idx.ndim == 1 and np.issubdtype(idx.dtype, np.integer):
+        if idx.size == 0 or idx.min() < 0 or idx.max() >= len(S):
+            raise SpharmError(f"landmark vertex indices must lie in 0..{len(S) - 1}")
+        P = S[idx]
+    else:
+        P = _landmarks(lm_ind_sphere, "lm_ind_sphere")
+    Q = _landmarks(lm_tpl_sphere, "lm_tpl_sphere")
+    if P.shape != Q.shape:
+        raise SpharmError(f"{len(P)} individual landmarks but {len(Q)} template landmarks")
+    if fold_free is None:
+        fold_free = method == "r-hstps"
+    for name, v in (("top_k", top_k), ("max_level", max_level), ("search_faces", search_faces),
+                    ("max_steps", max_steps)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise SpharmError(f"{name} must be an integer, got {v!r}")
+    if (V is None) != (L is None):
+        raise SpharmError("pass both V and L to recompute the coefficients, or neither")
+    if V is not None:
+        V = _validate.points(V, "V")
+        if len(V) != len(S):
+            raise SpharmError(f"V has {len(V)} vertices but S_ind has {len(S)}")
+    out = _native_call(_native.register_landmarks, F, S, P, Q, method, scheme, int(top_k),
+                       int(max_level), int(search_faces), bool(fold_free), int(max_steps), progress)
+    res = Registration(sphere=out["sphere"], costs=distortion_costs(F, S, out["sphere"]),
+                       rotation=out["rotation"], landmark_error=float(out["landmark_error"]),
+                       method=method, scheme=scheme, steps=out["steps"], candidates=out["candidates"],
+                       levels=out["levels"], search_faces=out["search_faces"],
+                       template_rotation=out["template_rotation"])
+    if fold_free and res.folded:
+        raise RegistrationFoldError(
+            f"{method} could not find a fold-free warp: the best result still flips "
+            f"{res.costs['flipped']} faces with {res.steps} STPS steps. The landmarks may be "
+            "inconsistent (their order on the two spheres differs); check them, or raise "
+            "max_steps/top_k", res)
+    if V is not None:
+        res.coeffs = expand(V, res.sphere, L, faces=F, **(expand_options or {}))
+    return res
+
+
+# ---------------------------------------------------------------- landmark-free: FOE
+
+_Y1 = np.sqrt(3 / (8 * np.pi))
+
+
+def _degree1_matrix(C):
+    """A (3x3, real) with the degree-1 part of the surface equal to A @ p for unit p:
+    Y_1^{+-1} = -+sqrt(3/8pi)(x +- iy), Y_1^0 = sqrt(3/4pi) z (Condon-Shortley)."""
+    cm, c0, cp = C[1], C[2], C[3]  # rows l*l + l + m for m = -1, 0, 1
+    return np.real(np.stack([_Y1 * (cm - cp), -1j * _Y1 * (cm + cp), np.sqrt(2) * _Y1 * c0], axis=1))
+
+
+def align_foe(V, S, L, *, return_info=False, **expand_options):
+    """Landmark-free first-order-ellipsoid (FOE) normalisation (Brechbuhler et al. 1995).
+
+    The degree-1 part of the expansion is an ellipsoid x(p) = c + A p, A = U diag(s) W^T.
+    The surface is centred (c removed), rotated in object space by U^T and its map rotated by
+    W^T, so that the ellipsoid's axes, longest first, lie along x, y, z of the object and the
+    parameter point (1, 0, 0) (theta = pi/2, phi = 0) maps onto the longest axis, the north
+    pole onto the shortest (A becomes diag(s1, s2, s3)).
+    Sign conventions (the SVD fixes each axis only up to a sign shared by object and map):
+      * both rotations are proper (det +1); if det A < 0 (map and surface orientations
+        disagree) the third semi-axis is reported negative (no rotation removes a reflection);
+      * of the four remaining half-turns about a common axis, the one making the third moments
+        of the aligned surface over the sphere, mean(x^3) and mean(y^3), non-negative is taken
+        (shapes symmetric under such a half-turn, e.g. an exact ellipsoid, stay ambiguous).
+    Returns C ((L+1)^2, 3) complex, the coefficients of the normalised surface on the rotated
+    map; with return_info=True also a dict: R (object rotation), Q (map rotation, p' = Q p),
+    center, axes (s1, s2, +-s3), sphere (the rotated map), vertices (the moved surface).
+    """
+    V = _validate.points(V, "V")
+    S = _validate.unit_vectors(S, "S")
+    L = _validate.degree(L)
+    if L < 1:
+        raise SpharmError("the first-order ellipsoid needs L >= 1")
+    C = expand(V, S, L, **expand_options)
+    center = np.real(C[0]) / np.sqrt(4 * np.pi)
+    U, s, Wt = np.linalg.svd(_degree1_matrix(C))
+    W = Wt.T
+    if np.linalg.det(U) < 0:  # flip a shared sign: A unchanged
+        U[:, 2] *= -1
+        W[:, 2] *= -1
+    if np.linalg.det(W) < 0:  # orientation disagrees: only the map's axis can flip
+        W[:, 2] *= -1
+        s = s * np.array([1, 1, -1])
+    # Third moments of the aligned surface on a near-uniform sampling of the new map.
+    ico, _ = _native.icosphere(4)
+    from .reconstruction import reconstruct
+    X = (reconstruct(C, ico @ W.T) - center) @ U
+    m = np.mean(X ** 3, axis=0)
+    D = np.ones(3)
+    if m[0] < 0 and m[1] < 0:
+        D[[0, 1]] = -1
+    elif m[0] < 0:
+        D[[0, 2]] = -1
+    elif m[1] < 0:
+        D[[1, 2]] = -1
+    R = (U * D).T          # object rotation: x' = R (x - c)
+    Q = (W * D).T          # map rotation: p' = Q p
+    V2 = (V - center) @ R.T
+    S2 = S @ Q.T
+    C2 = expand(V2, S2, L, **expand_options)
+    if return_info:
+        return C2, dict(R=R, Q=Q, center=center, axes=s, sphere=S2, vertices=V2)
+    return C2
