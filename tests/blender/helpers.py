@@ -13,15 +13,13 @@ def blob_vertices(S, a=0.3, b=0.2):
 
 
 def blob(name, level=3, a=0.3, b=0.2, landmarks=0, rotate=None):
-    """A blob object on icosphere(level) with its sphere map stored and `landmarks` vertex
-    groups LM_01.. on fixed directions."""
+    """A blob object on icosphere(level) with its sphere map stored (turned by the rotation
+    matrix `rotate` if given, which registration then has to undo) and `landmarks` vertex
+    groups LM_01.. on fixed directions of the surface."""
     S, F = sp.icosphere(level)
-    if rotate is not None:
-        S = S @ rotate.T
     obj = mesh_io.new_mesh_object(name, blob_vertices(S, a, b), F)
-    api.set_sphere(obj, S)
-    dirs = sp.icosphere(0)[0][:landmarks]
-    for k, d in enumerate(dirs):
+    api.set_sphere(obj, S if rotate is None else S @ rotate.T)
+    for k, d in enumerate(sp.icosphere(0)[0][:landmarks]):
         obj.vertex_groups.new(name=f"LM_{k + 1:02d}").add([int(np.argmax(S @ d))], 1.0, 'REPLACE')
     return obj
 

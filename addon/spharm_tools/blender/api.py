@@ -285,24 +285,9 @@ def _apply(M, V):
     return V @ M[:3, :3].T + M[:3, 3]
 
 
-def _alignment_matrix(res, V):
-    """4x4 matrix of the core's object-space alignment of V, from what align_landmarks gives:
-    aligned vertices, a 4x4 matrix, or an object/dict with .matrix or .rotation (+ .scale,
-    .translation)."""
-    if isinstance(res, dict):
-        res = type("AlignResult", (), res)
-    for candidate in (res, getattr(res, "V", None), getattr(res, "matrix", None),
-                      getattr(res, "transform", None)):
-        if isinstance(candidate, np.ndarray) and candidate.shape == V.shape:
-            return _fit_affine(V, candidate)
-        if candidate is not None and np.shape(candidate) == (4, 4):
-            return np.asarray(candidate, dtype=np.float64)
-    if hasattr(res, "rotation"):
-        M = np.eye(4)
-        M[:3, :3] = float(getattr(res, "scale", 1.0)) * np.asarray(res.rotation)
-        M[:3, 3] = np.asarray(getattr(res, "translation", np.zeros(3)))
-        return M
-    raise SpharmError("align_landmarks returned a result the add-on cannot read")
+def _check_template(tpl, ind):
+    if tpl is None or tpl == ind:
+        raise SpharmError("pick a Template object other than the individual (the active object)")
 
 
 class RegisterJob:
@@ -314,8 +299,7 @@ class RegisterJob:
                  expand_method="auto"):
         if method not in REGISTRATION_METHODS:
             raise SpharmError(f"unknown registration {method!r}: one of {', '.join(REGISTRATION_METHODS)}")
-        if tpl is None or tpl == ind:
-            raise SpharmError("pick a template object other than the individual")
+        _check_template(tpl, ind)
         self.ind, self.tpl, self.method, self.expand_method = ind, tpl, method, expand_method
         self.V, self.F, _ = _mesh(ind)
         self.S = _sphere(ind)
@@ -338,43 +322,30 @@ class RegisterJob:
         self.degree = int(degree)
 
     def run(self, progress=None):
-        res = _core("align_landmarks", self.V, self.lm_ind_xyz, self.lm_tpl_xyz, scale=True)
-        M = _alignment_matrix(res, self.V)
-        V_al = _apply(M, self.V)
+        V_al, T = _core("align_landmarks", self.V, self.lm_ind_xyz, self.lm_tpl_xyz, scale=True)
+        rms = np.sqrt(np.mean(np.sum((_apply(T, self.lm_ind_xyz) - self.lm_tpl_xyz) ** 2, axis=1)))
         info = {"template": self.tpl.name, "method": self.method, "landmarks": len(self.names),
-                "object_landmark_rms": float(np.sqrt(np.mean(np.sum(
-                    (_apply(M, self.lm_ind_xyz) - self.lm_tpl_xyz) ** 2, axis=1))))}
-        S_reg = self.S
-        if self.method != "object":
-            reg = _core("register_landmarks", self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
-                        method=self.method)
-            S_reg = np.asarray(reg.sphere, dtype=np.float64)
-            info.update({f"cost_{k}": v for k, v in _as_dict(reg.costs).items() if np.isscalar(v)})
-            if getattr(reg, "landmark_error", None) is not None:
-                info["landmark_error"] = float(np.max(np.asarray(reg.landmark_error)))
-        C, xinfo = sp.expand(V_al, S_reg, self.degree, self.expand_method, faces=self.F,
-                             progress=progress, return_info=True)
-        info["matrix"] = M.ravel()
-        return S_reg, C, info, xinfo
+                "object_landmark_rms": float(rms), "matrix": np.asarray(T).ravel()}
+        if self.method == "object":
+            return self.S, sp.expand(V_al, self.S, self.degree, self.expand_method, faces=self.F,
+                                     progress=progress), info
+        reg = _core("register_landmarks", self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
+                    method=self.method, V=V_al, L=self.degree,
+                    expand_options={"method": self.expand_method}, progress=progress)
+        info.update({f"cost_{k}": v for k, v in reg.costs.items() if np.isscalar(v)})
+        info.update(landmark_error_deg=float(np.degrees(reg.landmark_error)), steps=reg.steps,
+                    candidates=reg.candidates)
+        return np.asarray(reg.sphere, dtype=np.float64), reg.coeffs, info
 
     def finish(self, result):
-        S_reg, C, info, xinfo = result
+        S_reg, C, info = result
         me = self.ind.data
         storage.save_sphere(me, S_reg, storage.SPHERE_REGISTERED)
-        storage.save_coefficients(me, C, storage.COEFFS_REGISTERED, method=str(xinfo.get("method", "")),
+        storage.save_coefficients(me, C, storage.COEFFS_REGISTERED, method=self.expand_method,
                                   sphere=storage.SPHERE_REGISTERED, template=self.tpl.name)
         me[storage.REGISTRATION] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                                     for k, v in info.items()}
         return storage.load_dict(me, storage.REGISTRATION)
-
-
-def _fit_affine(V, W):
-    """4x4 affine matrix mapping V onto W in the least-squares sense."""
-    A = np.hstack([V, np.ones((len(V), 1))])
-    X, *_ = np.linalg.lstsq(A, W, rcond=None)
-    M = np.eye(4)
-    M[:3, :] = X.T
-    return M
 
 
 def register(ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None, progress=None):
@@ -397,6 +368,7 @@ def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_ph
     lower expansion degree): key L<d> is the template with its degrees 0..d replaced by the
     individual's, so the keys, animated one after another from frame_start to frame_end,
     morph coarse shape first, detail last. Returns the object."""
+    _check_template(tpl, ind)
     Ct, mt = coefficients(tpl)
     registered = storage.COEFFS_REGISTERED in ind.data
     Ci, mi = coefficients(ind, registered)

@@ -250,7 +250,7 @@ def _make_active(context, obj):
 
 def _figures(d):
     """The headline numbers of a quality or registration dict, as one line."""
-    keys = ("adc_avg", "adc_worst", "ldc_avg", "ldc_worst", "flipped", "landmark_error",
+    keys = ("adc_avg", "adc_worst", "ldc_avg", "ldc_worst", "flipped", "landmark_error_deg",
             "object_landmark_rms")
     keys += tuple(k for k in d if k.startswith("cost_"))
     return ", ".join(f"{k} {d[k]:.4g}" for k in keys if isinstance(d.get(k), (int, float))) or "done"
