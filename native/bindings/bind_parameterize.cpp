@@ -1,0 +1,42 @@
+#include "common.hpp"
+#include "spharm/parameterize.hpp"
+
+SPHARM_BIND(parameterize) {
+  namespace py = pybind11;
+  m.def(
+      "parameterize",
+      [](const spharm::Points& V, const spharm::Faces& F, const std::string& method,
+         double length_weight, double level_growth, int level_sweeps, int final_sweeps,
+         int vertex_iterations, double tolerance, const spharm::Points& initial,
+         const py::object& progress) {
+        spharm::ParameterizeOptions o;
+        o.method = spharm::parse_parameterize_method(method);
+        o.length_weight = length_weight;
+        o.level_growth = level_growth;
+        o.level_sweeps = level_sweeps;
+        o.final_sweeps = final_sweeps;
+        o.vertex_iterations = vertex_iterations;
+        o.tolerance = tolerance;
+        const spharm::Progress p = spharm::bind::progress_from(progress);
+        py::gil_scoped_release release;
+        return spharm::parameterize(V, F, o, p, initial);
+      },
+      py::arg("V"), py::arg("F"), py::arg("method"), py::arg("length_weight"),
+      py::arg("level_growth"), py::arg("level_sweeps"), py::arg("final_sweeps"),
+      py::arg("vertex_iterations"), py::arg("tolerance"), py::arg("initial"), py::arg("progress"));
+  m.def(
+      "certify_sphere_map",
+      [](const spharm::Points& V, const spharm::Faces& F, const spharm::Points& S, double tol) {
+        const auto c = spharm::certify_sphere_map(V, F, S, tol);
+        py::dict d;
+        d["bijective"] = c.bijective;
+        d["flipped"] = c.flipped;
+        d["area_sum"] = c.area_sum;
+        return d;
+      },
+      py::arg("V"), py::arg("F"), py::arg("S"), py::arg("tol") = 1e-8);
+  m.def(
+      "require_genus0",
+      [](const spharm::Points& V, const spharm::Faces& F) { spharm::require_genus0(V, F); },
+      py::arg("V"), py::arg("F"));
+}

@@ -1,0 +1,78 @@
+// Spherical parameterization of a closed genus-0 mesh (paper section 2): a bijective,
+// near equal-area map of every vertex to a unit vector, and its bijectivity certificate.
+//
+// Method (coarse to fine, in the spirit of Praun and Hoppe 2003):
+//  1. A progressive mesh: shortest surface edges are collapsed (link condition kept, so
+//     every intermediate mesh is a valid genus-0 triangulation) down to a tetrahedron,
+//     which is mapped to a regular tetrahedron on the sphere.
+//  2. Vertices are split back in reverse order. Each new vertex starts next to its parent,
+//     inside the wedge of faces it takes over, where every face is positively oriented for
+//     a small enough offset; then it and its parent are relaxed locally.
+//  3. Whenever the vertex count has grown by `level_growth`, every vertex is relaxed:
+//     Gauss-Seidel sweeps of vertex-local descent of the energy below. A move is taken only
+//     if it lowers the energy, and the energy is infinite for a folded triangle, so no step
+//     ever inverts a face (the certificate is checked again at the end).
+//
+// Energy per face f (surface area fraction a_f, area ratio r_f = sphere fraction / a_f):
+//     a_f (r_f + 1/r_f)                               area distortion (an ADC-like barrier)
+//   + length_weight * a_f |J_f|^2 (1 + 1/r_f^2) / 2    symmetric Dirichlet (length distortion)
+// with J_f the Jacobian of the linear map of the surface triangle to the sphere chord
+// triangle, both normalised to total area 1.
+#pragma once
+#include <Eigen/Dense>
+#include <string>
+
+#include "spharm/progress.hpp"
+#include "spharm/sampling.hpp"
+
+namespace spharm {
+
+enum class ParameterizeMethod {
+  EqualArea,   // area distortion first, a small length term (length_weight 0.1)
+  LowStretch,  // area and length distortion balanced (length_weight 1)
+};
+
+struct ParameterizeOptions {
+  ParameterizeMethod method = ParameterizeMethod::EqualArea;
+  // Weight of the symmetric Dirichlet (length distortion) term; negative means the
+  // method's default.
+  double length_weight = -1;
+  // Relax every vertex whenever the vertex count has grown by this factor (> 1).
+  double level_growth = 1.5;
+  // Gauss-Seidel sweeps over all vertices at each level, and at the finest level.
+  int level_sweeps = 2;
+  int final_sweeps = 40;
+  // Descent iterations per vertex visit.
+  int vertex_iterations = 3;
+  // Stop the final sweeps when the energy drops by less than this fraction per sweep.
+  double tolerance = 1e-5;
+};
+
+struct Certificate {
+  bool bijective = false;
+  Eigen::Index flipped = 0;  // faces not oriented like the surface (det <= 0)
+  double area_sum = 0;       // signed spherical areas, relative to the surface's orientation
+};
+
+// Signed, orientation-corrected bijectivity check of S (unit vectors) as a map of (V, F):
+// every face positively oriented relative to the surface's own orientation (judged by its
+// signed volume) and spherical areas summing to 4 pi (to `tol` relative).
+Certificate certify_sphere_map(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F,
+                               const Eigen::Ref<const Points>& S, double tol = 1e-8);
+
+// Checks that (V, F) is a closed, oriented, manifold, connected genus-0 triangle mesh with
+// finite coordinates; throws std::invalid_argument naming the first defect found.
+void require_genus0(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F);
+
+// The map. `initial` (optional, empty or (N, 3)) is a sphere map the caller already has:
+// it must be certified bijective (else invalid_argument) and is only improved by the final
+// sweeps (energy never increases). Throws std::runtime_error if the result could not be
+// certified (never returned silently), Cancelled if progress returns false.
+Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F,
+                    const ParameterizeOptions& options = {}, const Progress& progress = {},
+                    const Eigen::Ref<const Points>& initial = Points());
+
+ParameterizeMethod parse_parameterize_method(const std::string& name);
+std::string to_string(ParameterizeMethod m);
+
+}  // namespace spharm

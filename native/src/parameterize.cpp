@@ -1,0 +1,569 @@
+// Spherical parameterization: progressive mesh (collapse to a tetrahedron), fold-free
+// vertex splits, and vertex-local descent of the area + length energy (see parameterize.hpp).
+#include "spharm/parameterize.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <queue>
+#include <stdexcept>
+#include <tuple>
+#include <cstdio>
+#include <cstdlib>
+#include <vector>
+
+#include "spharm/distortion.hpp"
+
+namespace spharm {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+// Floors of a face's surface area fraction, times the face count: faces of the coarse
+// meshes can be nearly degenerate on the surface, and their sphere area must not follow
+// them to zero (the splits inside them need room); at full resolution only true slivers.
+constexpr double kCoarseFloor = 0.05, kFineFloor = 1e-4;
+using Vec3 = Eigen::Vector3d;
+using Tri = std::array<int, 3>;
+
+// ---------------------------------------------------------------------------------------
+// Dynamic triangulation with edge collapses and their exact inverse (vertex splits).
+
+struct Collapse {
+  int v, u;                  // v was merged into u
+  int fa, fb;                // the two faces that held the edge (u, v)
+  std::vector<int> changed;  // faces where v became u
+};
+
+class ProgressiveMesh {
+ public:
+  ProgressiveMesh(const Eigen::Ref<const Faces>& F, Eigen::Index n)
+      : faces_(F.rows()), face_alive_(F.rows(), 1), vf_(n), vertex_alive_(n, 1), alive_(int(n)) {
+    for (Eigen::Index f = 0; f < F.rows(); ++f) {
+      faces_[f] = {F(f, 0), F(f, 1), F(f, 2)};
+      for (int k = 0; k < 3; ++k) vf_[F(f, k)].push_back(int(f));
+    }
+  }
+
+  const Tri& face(int f) const { return faces_[f]; }
+  bool face_alive(int f) const { return face_alive_[f] != 0; }
+  bool vertex_alive(int v) const { return vertex_alive_[v] != 0; }
+  int alive_vertices() const { return alive_; }
+  int face_count() const { return int(faces_.size()); }
+
+  // Alive faces around v (dead ones are dropped from the list on the way).
+  const std::vector<int>& star(int v) {
+    auto& s = vf_[v];
+    s.erase(std::remove_if(s.begin(), s.end(), [&](int f) { return !face_alive_[f]; }), s.end());
+    return s;
+  }
+
+  std::vector<int> neighbours(int v) {
+    std::vector<int> out;
+    for (int f : star(v))
+      for (int k = 0; k < 3; ++k)
+        if (faces_[f][k] != v) out.push_back(faces_[f][k]);
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+    return out;
+  }
+
+  // Collapses v into u if the edge exists and the link condition holds (the result is then
+  // again a genus-0 triangulation); returns false otherwise.
+  bool collapse(int u, int v, Collapse& rec) {
+    if (!vertex_alive_[u] || !vertex_alive_[v] || alive_ <= 4) return false;
+    int shared[2], ns = 0;
+    for (int f : star(v)) {
+      const Tri& t = faces_[f];
+      if (t[0] == u || t[1] == u || t[2] == u) {
+        if (ns == 2) return false;
+        shared[ns++] = f;
+      }
+    }
+    if (ns != 2) return false;
+    const std::vector<int> nu = neighbours(u), nv = neighbours(v);
+    std::vector<int> common;
+    std::set_intersection(nu.begin(), nu.end(), nv.begin(), nv.end(), std::back_inserter(common));
+    if (common.size() != 2) return false;
+    rec.u = u;
+    rec.v = v;
+    rec.fa = shared[0];
+    rec.fb = shared[1];
+    rec.changed.clear();
+    face_alive_[rec.fa] = face_alive_[rec.fb] = 0;
+    for (int f : star(v)) {
+      for (int k = 0; k < 3; ++k)
+        if (faces_[f][k] == v) faces_[f][k] = u;
+      rec.changed.push_back(f);
+      vf_[u].push_back(f);
+    }
+    vf_[v].clear();
+    vertex_alive_[v] = 0;
+    --alive_;
+    return true;
+  }
+
+  void split(const Collapse& rec) {
+    for (int f : rec.changed)
+      for (int k = 0; k < 3; ++k)
+        if (faces_[f][k] == rec.u) faces_[f][k] = rec.v;
+    face_alive_[rec.fa] = face_alive_[rec.fb] = 1;
+    vertex_alive_[rec.v] = 1;
+    ++alive_;
+    vf_[rec.v] = rec.changed;
+    vf_[rec.v].push_back(rec.fa);
+    vf_[rec.v].push_back(rec.fb);
+    auto& su = vf_[rec.u];
+    su.erase(std::remove_if(su.begin(), su.end(),
+                            [&](int f) {
+                              const Tri& t = faces_[f];
+                              return !face_alive_[f] || (t[0] != rec.u && t[1] != rec.u && t[2] != rec.u);
+                            }),
+             su.end());
+    for (int f : {rec.fa, rec.fb})
+      for (int k = 0; k < 3; ++k) {
+        auto& s = vf_[faces_[f][k]];
+        if (std::find(s.begin(), s.end(), f) == s.end()) s.push_back(f);
+      }
+  }
+
+ private:
+  std::vector<Tri> faces_;
+  std::vector<char> face_alive_;
+  std::vector<std::vector<int>> vf_;
+  std::vector<char> vertex_alive_;
+  int alive_;
+};
+
+// Shortest surface edge first, down to a tetrahedron. Returns the collapses in order.
+std::vector<Collapse> simplify(ProgressiveMesh& pm, const Eigen::Ref<const Points>& V,
+                               const Eigen::Ref<const Faces>& F, const Progress& progress) {
+  using Item = std::tuple<double, int, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+  auto push = [&](int a, int b) {
+    if (a > b) std::swap(a, b);
+    queue.emplace((V.row(a) - V.row(b)).squaredNorm(), a, b);
+  };
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k)
+      if (F(f, k) < F(f, (k + 1) % 3)) push(F(f, k), F(f, (k + 1) % 3));
+  const int n = int(V.rows());
+  std::vector<Collapse> out;
+  out.reserve(n);
+  Collapse rec;
+  bool rescanned = false;
+  while (pm.alive_vertices() > 4) {
+    if (queue.empty()) {
+      // Edges refused by the link condition may have become collapsible since.
+      if (rescanned) break;
+      rescanned = true;
+      for (int v = 0; v < n; ++v)
+        if (pm.vertex_alive(v))
+          for (int w : pm.neighbours(v))
+            if (v < w) push(v, w);
+      continue;
+    }
+    const auto [len, a, b] = queue.top();
+    queue.pop();
+    (void)len;
+    // Keep the vertex with more neighbours: it stays closer to the surface's shape.
+    const int da = int(pm.star(a).size()), db = int(pm.star(b).size());
+    const int u = da >= db ? a : b, v = da >= db ? b : a;
+    if (!pm.collapse(u, v, rec)) continue;
+    rescanned = false;
+    for (int w : pm.neighbours(u)) push(u, w);
+    out.push_back(rec);
+    if ((out.size() & 8191) == 0) report(progress, 0.1 * double(out.size()) / n);
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------
+// Energy of one face with its moving vertex first: (P, Q, R) on the sphere, (X0, X1, X2) on
+// the surface. inv_a, inv_b normalise surface and sphere areas to total 1; a_min is the
+// floor of the surface area fraction (degenerate faces). Gradient with respect to P.
+
+struct EnergyParams {
+  double inv_a = 1, inv_b = 1, a_min = 0, lambda = 0;
+};
+
+double face_energy(const Vec3& P, const Vec3& Q, const Vec3& R, const Vec3& X0, const Vec3& X1,
+                   const Vec3& X2, const EnergyParams& ep, Vec3* grad) {
+  // Two sphere areas: the chord triangle's (what the distortion costs measure) for the
+  // expansion term, and det[P, Q, R] / 2 (the chord area times the distance of the face's
+  // plane to the centre) for the contraction term: equal for small faces, and the latter
+  // vanishes exactly when a face folds, so 1/r is a true barrier even for the huge faces of
+  // coarse meshes (whose chord area stays large as their plane passes the centre).
+  const Vec3 d1 = Q - P, d2 = R - P, n = d1.cross(d2);
+  const double det = P.dot(n);
+  if (!(det > 0)) return kInf;
+  const Vec3 e1 = X1 - X0, e2 = X2 - X0, nr = e1.cross(e2);
+  const double nrn = nr.norm();
+  const double a0 = 0.5 * nrn * ep.inv_a;
+  const double a = std::max(a0, ep.a_min);
+  const double nn = n.norm();
+  const double bc = 0.5 * nn * ep.inv_b, bd = 0.5 * det * ep.inv_b;
+  const double r = bd / a;
+  double e = bc + a / r;
+  Vec3 db = Vec3::Zero();
+  if (grad) {
+    db = (0.5 * ep.inv_b) * Q.cross(R);
+    *grad = (0.5 * ep.inv_b / nn) * n.cross(R - Q) - db / (r * r);
+  }
+  if (ep.lambda > 0 && a0 > ep.a_min) {
+    // Surface triangle in its own frame: (0, 0), (s2, 0), (s3, t3), lengths normalised.
+    const double k = std::sqrt(ep.inv_a), kb = std::sqrt(ep.inv_b);
+    const double l1 = e1.norm();
+    const Vec3 u1 = e1 / l1, u2 = (nr / nrn).cross(u1);
+    const double s2 = l1 * k, s3 = e2.dot(u1) * k, t3 = e2.dot(u2) * k;
+    const double two_a = s2 * t3;
+    const Vec3 Ss = (t3 * kb / two_a) * d1;
+    const Vec3 St = (kb / two_a) * ((s3 - s2) * P - s3 * Q + s2 * R);
+    const double D = Ss.squaredNorm() + St.squaredNorm();
+    const double ir2 = 1 / (r * r);
+    e += 0.5 * ep.lambda * a * D * (1 + ir2);
+    if (grad) {
+      const double aP = -t3 * kb / two_a, bP = (s3 - s2) * kb / two_a;
+      const Vec3 dD = 2 * (aP * Ss + bP * St);
+      *grad += 0.5 * ep.lambda * a * (dD * (1 + ir2) - (2 * D * ir2 / r) * db / a);
+    }
+  }
+  return e;
+}
+
+// ---------------------------------------------------------------------------------------
+
+class Relaxer {
+ public:
+  Relaxer(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, double lambda, int iterations)
+      : V_(V), pm_(pm), S_(S), step_(V.rows(), 0.0), iterations_(iterations) {
+    ep_.lambda = lambda;
+  }
+
+  // Surface and sphere totals over the alive faces (normalisation of the energy).
+  void renormalise(double floor) {
+    double sa = 0, sb = 0;
+    int m = 0;
+    for (int f = 0; f < pm_.face_count(); ++f) {
+      if (!pm_.face_alive(f)) continue;
+      const Tri& t = pm_.face(f);
+      sa += 0.5 * (V_.row(t[1]) - V_.row(t[0])).cross(V_.row(t[2]) - V_.row(t[0])).norm();
+      sb += 0.5 * (S_.row(t[1]) - S_.row(t[0])).cross(S_.row(t[2]) - S_.row(t[0])).norm();
+      ++m;
+    }
+    ep_.inv_a = 1 / sa;
+    ep_.inv_b = 1 / sb;
+    ep_.a_min = floor / m;
+  }
+
+  double total_energy() {
+    double e = 0;
+    for (int f = 0; f < pm_.face_count(); ++f)
+      if (pm_.face_alive(f)) e += eval_face(f, 0, nullptr, nullptr);
+    return e;
+  }
+
+  // Energy of the star of vertex i with i at p (gradient optional).
+  double star_energy(int i, const Vec3& p, Vec3* grad) {
+    double e = 0;
+    if (grad) grad->setZero();
+    Vec3 g;
+    for (int f : pm_.star(i)) {
+      const Tri& t = pm_.face(f);
+      const int k = t[0] == i ? 0 : (t[1] == i ? 1 : 2);
+      e += eval_face(f, k, &p, grad ? &g : nullptr);
+      if (!(e < kInf)) return kInf;
+      if (grad) *grad += g;
+    }
+    return e;
+  }
+
+  void set_step(int i, double s) { step_[i] = s; }
+
+  // A few descent steps of vertex i on the sphere; a step is taken only if it lowers the
+  // star's energy (which is infinite for any folded face).
+  void relax(int i) {
+    Vec3 p = S_.row(i), g;
+    double e0 = star_energy(i, p, &g);
+    if (!(e0 < kInf)) return;
+    double& h = step_[i];
+    if (!(h > 0)) h = initial_step(i);
+    for (int it = 0; it < iterations_; ++it) {
+      const Vec3 gt = g - g.dot(p) * p;
+      const double gn = gt.norm();
+      if (!(gn > 0)) return;
+      const Vec3 d = -gt / gn;
+      bool moved = false;
+      for (int tries = 0; tries < 40; ++tries) {
+        const Vec3 p1 = (p + h * d).normalized();
+        const double e1 = star_energy(i, p1, nullptr);
+        if (e1 < e0) {
+          // Parabola through e0 (slope -gn) and e1: try its minimiser if it lies further out.
+          const double c = (e1 - e0 + gn * h) / (h * h);
+          Vec3 pb = p1;
+          double eb = e1, hb = h;
+          if (c > 0) {
+            const double hs = std::min(gn / (2 * c), 4 * h);
+            if (hs > 1.2 * h) {
+              const Vec3 p2 = (p + hs * d).normalized();
+              const double e2 = star_energy(i, p2, nullptr);
+              if (e2 < eb) {
+                pb = p2;
+                eb = e2;
+                hb = hs;
+              }
+            }
+          }
+          p = pb;
+          h = hb;
+          moved = true;
+          break;
+        }
+        // Shrink towards the parabola's minimiser, at least halving.
+        const double c = (e1 - e0 + gn * h) / (h * h);
+        const double hs = (c > 0 && e1 < kInf) ? gn / (2 * c) : 0.5 * h;
+        h = std::max(0.1 * h, std::min(0.5 * h, hs));
+      }
+      if (!moved) return;
+      S_.row(i) = p;
+      e0 = star_energy(i, p, &g);
+    }
+  }
+
+  double initial_step(int i) {
+    double s = 0;
+    int c = 0;
+    for (int f : pm_.star(i)) {
+      const Tri& t = pm_.face(f);
+      for (int k = 0; k < 3; ++k)
+        if (t[k] != i) {
+          s += (S_.row(t[k]) - S_.row(i)).norm();
+          ++c;
+        }
+    }
+    return c ? 0.1 * s / c : 1e-3;
+  }
+
+ private:
+  double eval_face(int f, int k, const Vec3* p, Vec3* grad) const {
+    const Tri& t = pm_.face(f);
+    const int i0 = t[k], i1 = t[(k + 1) % 3], i2 = t[(k + 2) % 3];
+    const Vec3 P = p ? *p : Vec3(S_.row(i0));
+    return face_energy(P, S_.row(i1), S_.row(i2), V_.row(i0), V_.row(i1), V_.row(i2), ep_, grad);
+  }
+
+  const Eigen::Ref<const Points>& V_;
+  ProgressiveMesh& pm_;
+  Points& S_;
+  std::vector<double> step_;
+  EnergyParams ep_;
+  int iterations_;
+};
+
+bool star_valid(ProgressiveMesh& pm, const Points& S, int i) {
+  for (int f : pm.star(i)) {
+    const Tri& t = pm.face(f);
+    const Vec3 a = S.row(t[0]), b = S.row(t[1]), c = S.row(t[2]);
+    if (!(a.dot((b - a).cross(c - a)) > 0)) return false;
+  }
+  return true;
+}
+
+// Places the split vertex v next to u, along the bisector of the wedge of faces v takes
+// over (seen in u's tangent plane, where det[u, x, y] is the orientation of the directions
+// to x and y), close enough that every face around u and v is positively oriented.
+bool place_split(ProgressiveMesh& pm, Points& S, const Collapse& rec) {
+  const Vec3 pu = S.row(rec.u);
+  const Vec3 t1 = pu.unitOrthogonal(), t2 = pu.cross(t1);
+  auto angle = [&](int w) {
+    const Vec3 x = S.row(w);
+    return std::atan2(x.dot(t2), x.dot(t1));
+  };
+  // The two vertices shared by u and v, and one vertex only v has (if any).
+  const std::vector<int> nu = pm.neighbours(rec.u);
+  int shared[2] = {-1, -1}, ns = 0, own = -1;
+  for (int w : pm.neighbours(rec.v)) {
+    if (w == rec.u) continue;
+    if (std::binary_search(nu.begin(), nu.end(), w)) {
+      if (ns < 2) shared[ns++] = w;
+    } else {
+      own = w;
+    }
+  }
+  if (ns != 2) return false;
+  const double two_pi = 2 * 3.14159265358979323846;
+  auto ccw = [&](double from, double to) {  // CCW angle from `from` to `to`, in [0, 2 pi)
+    double d = std::fmod(to - from, two_pi);
+    return d < 0 ? d + two_pi : d;
+  };
+  const double ta = angle(shared[0]), tb = angle(shared[1]);
+  double start = ta, span = ccw(ta, tb);
+  if (own >= 0) {
+    // The wedge is the arc between the shared vertices that holds v's own ring.
+    if (ccw(ta, angle(own)) > span) {
+      start = tb;
+      span = ccw(tb, ta);
+    }
+  } else if (span > 0.5 * two_pi) {
+    // v had degree 3: its wedge is the angle of the face (u, a, b), under pi.
+    start = tb;
+    span = ccw(tb, ta);
+  }
+  const double th = start + 0.5 * span;
+  const Vec3 d = std::cos(th) * t1 + std::sin(th) * t2;
+  double len = 0;
+  for (int w : pm.neighbours(rec.v)) len = std::max(len, (S.row(w) - S.row(rec.u)).norm());
+  double eps = 0.3 * len;
+  for (int tries = 0; tries < 80; ++tries, eps *= 0.5) {
+    S.row(rec.v) = (pu + eps * d).normalized();
+    if (star_valid(pm, S, rec.v) && star_valid(pm, S, rec.u)) {
+      if (std::getenv("SPHARM_PARAM_DEBUG") && tries > 10) {
+        fprintf(stderr, "tries %d eps %g len %g span %g own %d\n", tries, eps, len, span, own);
+        for (int vv : {rec.v, rec.u}) for (int f : pm.star(vv)) {
+          const Tri& t = pm.face(f);
+          const Vec3 a = S.row(t[0]), b = S.row(t[1]), c = S.row(t[2]);
+          fprintf(stderr, "  star of %d face %d (%d %d %d) det %g angles %g %g %g\n", vv, f, t[0], t[1], t[2], a.dot((b - a).cross(c - a)), angle(t[0]), angle(t[1]), angle(t[2]));
+        }
+      }
+      return true;
+    }
+  }
+  if (std::getenv("SPHARM_PARAM_DEBUG")) {
+    fprintf(stderr, "alive %d fail v=%d u=%d a=%d b=%d own=%d ta=%g tb=%g start=%g span=%g\n", pm.alive_vertices(), rec.v, rec.u, shared[0], shared[1], own, ta, tb, start, span);
+    for (int vv : {rec.v, rec.u}) for (int f : pm.star(vv)) {
+      const Tri& t = pm.face(f);
+      const Vec3 a = S.row(t[0]), b = S.row(t[1]), c = S.row(t[2]);
+      fprintf(stderr, "  star of %d face %d (%d %d %d) det %g angles %g %g %g\n", vv, f, t[0], t[1], t[2], a.dot((b - a).cross(c - a)), angle(t[0]), angle(t[1]), angle(t[2]));
+    }
+  }
+  return false;
+}
+
+void place_tetrahedron(ProgressiveMesh& pm, Points& S, int n) {
+  std::vector<int> w;
+  for (int v = 0; v < n; ++v)
+    if (pm.vertex_alive(v)) w.push_back(v);
+  const double s = 1 / std::sqrt(3.0);
+  const double corners[4][3] = {{s, s, s}, {s, -s, -s}, {-s, s, -s}, {-s, -s, s}};
+  for (int k = 0; k < 4; ++k) S.row(w[k]) << corners[k][0], corners[k][1], corners[k][2];
+  if (!star_valid(pm, S, w[0])) S.row(w[0]).swap(S.row(w[1]));
+  for (int v : w)
+    if (!star_valid(pm, S, v)) throw std::runtime_error("parameterize: base tetrahedron is not valid");
+}
+
+void sweep(Relaxer& rx, ProgressiveMesh& pm, int n) {
+  for (int v = 0; v < n; ++v)
+    if (pm.vertex_alive(v)) rx.relax(v);
+}
+
+}  // namespace
+
+ParameterizeMethod parse_parameterize_method(const std::string& name) {
+  if (name == "equal_area") return ParameterizeMethod::EqualArea;
+  if (name == "low_stretch") return ParameterizeMethod::LowStretch;
+  throw std::invalid_argument("unknown parameterization method '" + name +
+                              "' (choose equal_area or low_stretch)");
+}
+
+std::string to_string(ParameterizeMethod m) {
+  return m == ParameterizeMethod::EqualArea ? "equal_area" : "low_stretch";
+}
+
+Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F0,
+                    const ParameterizeOptions& o, const Progress& progress,
+                    const Eigen::Ref<const Points>& initial) {
+  require_genus0(V, F0);
+  if (!(o.level_growth > 1) || o.level_sweeps < 0 || o.final_sweeps < 0 || o.vertex_iterations < 1 ||
+      !(o.tolerance >= 0))
+    throw std::invalid_argument("parameterize: invalid options (level_growth > 1, sweeps >= 0, "
+                                "vertex_iterations >= 1, tolerance >= 0)");
+  const int n = int(V.rows());
+  // Work with outward faces; the map's orientation then follows the surface's own.
+  Faces F = F0;
+  if (signed_volume(F0, V) < 0) F.col(1).swap(F.col(2));
+  const double lambda = o.length_weight >= 0 ? o.length_weight
+                                             : (o.method == ParameterizeMethod::EqualArea ? 0.1 : 1.0);
+  ProgressiveMesh pm(F, n);
+  Points S(n, 3);
+  Relaxer rx(V, pm, S, lambda, o.vertex_iterations);
+  const bool has_initial = initial.rows() > 0;
+  if (has_initial) {
+    if (initial.rows() != n) throw std::invalid_argument("the initial sphere must have one point per vertex");
+    if (!initial.allFinite()) throw std::invalid_argument("the initial sphere has NaN or Inf");
+    S = initial;
+    S.rowwise().normalize();
+    const Certificate c = certify_sphere_map(V, F0, S);
+    if (!c.bijective)
+      throw std::invalid_argument("the initial sphere is not bijective (" + std::to_string(c.flipped) +
+                                  " flipped faces, area sum " + std::to_string(c.area_sum) + ")");
+    report(progress, 0.5);
+  } else {
+    std::vector<Collapse> hist = simplify(pm, V, F, progress);
+    if (pm.alive_vertices() != 4)
+      throw std::runtime_error("parameterize: the mesh could not be simplified to a tetrahedron");
+    place_tetrahedron(pm, S, n);
+    rx.renormalise(kCoarseFloor);
+    for (int s = 0; s < 4 * o.level_sweeps; ++s) sweep(rx, pm, n);
+    double next_level = 4 * o.level_growth;
+    const std::size_t K = hist.size();
+    for (std::size_t k = K; k-- > 0;) {
+      const Collapse& rec = hist[k];
+      if (std::getenv("SPHARM_PARAM_DEBUG")) {
+        for (int f = 0; f < pm.face_count(); ++f) if (pm.face_alive(f)) {
+          const Tri& t = pm.face(f);
+          const Vec3 a = S.row(t[0]), b = S.row(t[1]), c = S.row(t[2]);
+          
+          if (!(a.dot((b - a).cross(c - a)) > 0)) fprintf(stderr, "invalid face %d before split; det %g %zu (v=%d u=%d) alive %d\n", f, a.dot((b - a).cross(c - a)), k, rec.v, rec.u, pm.alive_vertices());
+        }
+      }
+      pm.split(rec);
+      if (!place_split(pm, S, rec))
+        throw std::runtime_error("parameterize: could not place split vertex " + std::to_string(rec.v));
+      rx.set_step(rec.v, 0);
+      auto mindet = [&](const char* where) {
+        if (!std::getenv("SPHARM_PARAM_DEBUG")) return;
+        double md = 1e300;
+        for (int f = 0; f < pm.face_count(); ++f) if (pm.face_alive(f)) {
+          const Tri& t = pm.face(f);
+          const Vec3 a = S.row(t[0]), b = S.row(t[1]), c = S.row(t[2]);
+          md = std::min(md, a.dot((b - a).cross(c - a)));
+        }
+        if (md < 1e-10) fprintf(stderr, "%s: alive %d min det %g (v=%d u=%d)\n", where, pm.alive_vertices(), md, rec.v, rec.u);
+      };
+      mindet("placed");
+      rx.relax(rec.v);
+      rx.relax(rec.u);
+      rx.relax(rec.v);
+      mindet("relaxed");
+      if (pm.alive_vertices() >= next_level || k == 0) {
+        rx.renormalise(k == 0 ? kFineFloor : kCoarseFloor);
+        for (int s = 0; s < o.level_sweeps; ++s) sweep(rx, pm, n);
+        next_level = pm.alive_vertices() * o.level_growth;
+        if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "level %d energy %g\n", pm.alive_vertices(), rx.total_energy());
+        report(progress, 0.1 + 0.4 * double(K - k) / K);
+      }
+    }
+  }
+  // Final sweeps at full resolution until the energy stalls.
+  rx.renormalise(kFineFloor);
+  double e_prev = rx.total_energy();
+  for (int s = 0; s < o.final_sweeps; ++s) {
+    sweep(rx, pm, n);
+    rx.renormalise(kFineFloor);
+    const double e = rx.total_energy();
+    if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "final sweep %d energy %g\n", s, e);
+    report(progress, 0.5 + 0.5 * double(s + 1) / o.final_sweeps);
+    if (e_prev - e <= o.tolerance * e_prev) break;
+    e_prev = e;
+  }
+  const Certificate c = certify_sphere_map(V, F0, S);
+  if (!c.bijective)
+    throw std::runtime_error("parameterize: the map could not be certified bijective (" +
+                             std::to_string(c.flipped) + " flipped faces, area sum " +
+                             std::to_string(c.area_sum) + ")");
+  report(progress, 1.0);
+  return S;
+}
+
+}  // namespace spharm
