@@ -62,6 +62,7 @@ def parse_args(argv):
                    help="CYCLES renders without a display; WORKBENCH needs one (xvfb-run)")
     p.add_argument("--samples", type=int, default=16, help="Cycles samples (default %(default)s)")
     p.add_argument("--resolution", type=int, nargs=2, default=(480, 360), metavar=("X", "Y"))
+    p.add_argument("--progress", action="store_true", help="print progress of the long steps")
     return p.parse_args(argv)
 
 
@@ -115,8 +116,10 @@ def load_object(spec, sphere_file, landmark_file, prefix, from_blend):
     return obj
 
 
-def progress_printer(step):
-    """A progress callback printing tenths on one line (headless has no progress bar)."""
+def progress_printer(step, enabled):
+    """When enabled, a callback printing each tenth done (headless has no progress bar)."""
+    if not enabled:
+        return None
     state = {"next": 0.1}
 
     def progress(f):
@@ -137,13 +140,15 @@ def prepare(obj, args):
     except api.NotAvailable as e:
         say("check", f"{obj.name}: skipped ({e})")
     if args.reparameterize or storage.load_sphere(obj.data) is None:
-        S, q = api.parameterize(obj, args.param_method, progress=progress_printer("parameterize"))
+        S, q = api.parameterize(obj, args.param_method,
+                                progress=progress_printer("parameterize", args.progress))
         say("parameterize", f"{obj.name}: flipped {q.get('flipped')}, ADC avg {q.get('adc_avg', 0):.4g}")
     else:
         q = storage.load_dict(obj.data, storage.QUALITY)
         say("parameterize", f"{obj.name}: stored sphere map (flipped {q.get('flipped')}, "
                             f"ADC avg {q.get('adc_avg', float('nan')):.4g})")
-    C = api.expand(obj, args.degree, args.expand_method, progress=progress_printer("expand"))
+    C = api.expand(obj, args.degree, args.expand_method,
+                   progress=progress_printer("expand", args.progress))
     R = sp.reconstruct(C, storage.load_sphere(obj.data))
     Em, Ea = sp.reconstruction_error(api.mesh_io.mesh_arrays(obj)[0], R)
     say("expand", f"{obj.name}: degree {args.degree}, {len(C)} coefficients, E_m {Em:.3g}, E_a {Ea:.3g}")
@@ -154,14 +159,18 @@ def register_step(ind, tpl, args):
         say("register", "skipped (--register none): morph on the unregistered maps")
         return
     try:
-        info = api.register(ind, tpl, args.register, args.landmark_prefix, degree=args.degree)
+        info = api.register(ind, tpl, args.register, args.landmark_prefix, degree=args.degree,
+                            progress=progress_printer("register", args.progress))
     except api.NotAvailable as e:
         say("register", f"skipped ({e}): morph on the unregistered maps")
         return
-    costs = ", ".join(f"{k[5:]} {v:.4g}" for k, v in info.items() if k.startswith("cost_")
-                      and isinstance(v, (int, float)))
-    say("register", f"{ind.name} -> {tpl.name} by {args.register}: {info['landmarks']} landmarks, "
-                    f"object-space RMS {info['object_landmark_rms']:.3g}" + (f", {costs}" if costs else ""))
+    text = (f"{ind.name} -> {tpl.name} by {args.register}: {info['landmarks']} landmarks, "
+            f"object-space RMS {info['object_landmark_rms']:.3g}")
+    if "cost_adc_avg" in info:
+        text += (f", landmark error {info['landmark_error_deg']:.2g} deg, ADC avg {info['cost_adc_avg']:.4g}"
+                 f" worst {info['cost_adc_worst']:.4g}, LDC avg {info['cost_ldc_avg']:.4g}, "
+                 f"flipped {info['cost_flipped']:.0f}")
+    say("register", text)
 
 
 def setup_render(scene, obj, args):
@@ -180,7 +189,8 @@ def setup_render(scene, obj, args):
     scene.camera = cam
     mat = bpy.data.materials.new("SPHARM surface")
     mat.diffuse_color = (0.35, 0.55, 0.8, 1.0)  # Workbench
-    mat.use_nodes = True
+    if mat.node_tree is None:  # Blender 5 materials always have nodes
+        mat.use_nodes = True
     bsdf = mat.node_tree.nodes.get("Principled BSDF")
     if bsdf is not None:
         bsdf.inputs["Base Color"].default_value = (0.35, 0.55, 0.8, 1.0)
@@ -239,6 +249,8 @@ def render_strip(scene, frames, path):
 def run(args):
     from_blend = bool(args.blend)
     if from_blend:
+        if not Path(args.blend).is_file():
+            raise Failed(f"no .blend file at {args.blend}")
         bpy.ops.wm.open_mainfile(filepath=str(Path(args.blend).resolve()))
     else:
         bpy.ops.wm.read_homefile(use_empty=True)
