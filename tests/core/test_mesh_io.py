@@ -81,38 +81,34 @@ def test_stl_is_welded_by_exact_position(tmp_path, binary):
     assert sp.check_mesh(V, G)["genus"] == 0
 
 
-def test_off_variants_become_fans(tmp_path):
-    (tmp_path / "a.off").write_text(
-        "COFF 6 3 0  # counts on the header line, colours after the coordinates\n"
-        "0 0 0 255 0 0 255\n1 0 0 255 0 0 255\n1 1 0 0 0 0 255\n0 1 0 0 0 0 255\n"
-        "0 0 1 0 0 0 255\n\n2 0 1 0 0 0 255\n"
-        "4 0 1 2 3 10 20 30\n5 0 1 2 3 4\n3 3 4 5\n")
-    V, F = sp.load_mesh(tmp_path / "a.off")
-    assert V.shape == (6, 3) and V[5].tolist() == [2, 0, 1]
-    assert F.tolist() == [[0, 1, 2], [0, 2, 3], [0, 1, 2], [0, 2, 3], [0, 3, 4], [3, 4, 5]]
-    (tmp_path / "b.off").write_text("OFF\n# comment\n\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
-    assert sp.load_mesh(tmp_path / "b.off")[1].tolist() == [[0, 1, 2]]
+SQUARE = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
 
 
-def test_obj_polygons_texture_indices_and_relative_indices(tmp_path):
-    (tmp_path / "a.obj").write_text(
-        "# quads, v with colours, fewer vt than v\nv 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 1 1 0\n"
-        "v 0 1 0\nvt 0 0\nvn 0 0 1\ng part\nusemtl m\ns off\nf 1/1/1 2/1/1 3/1/1 4/1/1\n"
-        "v 0 0 1\nf -5//1 -4//1 -1//1\nl 1 2\n")
-    V, F = sp.load_mesh(tmp_path / "a.obj")
-    assert V.tolist() == [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1]]
-    assert F.tolist() == [[0, 1, 2], [0, 2, 3], [0, 1, 4]]
-
-
-def test_ascii_ply_with_quads(tmp_path):
-    (tmp_path / "a.ply").write_text(
-        "ply\nformat ascii 1.0\ncomment made by hand\nelement vertex 5\nproperty double x\n"
-        "property double y\nproperty double z\nelement face 3\n"
-        "property list uchar int vertex_indices\nend_header\n"
-        "0 0 0\n1 0 0\n1 1 0\n0 1 0\n0.5 0.5 1\n4 3 2 1 0\n3 0 1 4\n3 1 2 4\n")
-    V, F = sp.load_mesh(tmp_path / "a.ply")
-    assert V.shape == (5, 3) and V[4].tolist() == [0.5, 0.5, 1]
-    assert F.tolist() == [[3, 2, 1], [3, 1, 0], [0, 1, 4], [1, 2, 4]]
+@pytest.mark.parametrize("name, text, V, F", [
+    ("colours.off",
+     "COFF 6 3 0  # counts on the header line, colours after the coordinates\n"
+     "0 0 0 255 0 0 255\n1 0 0 255 0 0 255\n1 1 0 0 0 0 255\n0 1 0 0 0 0 255\n"
+     "0 0 1 0 0 0 255\n\n2 0 1 0 0 0 255\n4 0 1 2 3 10 20 30\n5 0 1 2 3 4\n3 3 4 5\n",
+     SQUARE + [[0, 0, 1], [2, 0, 1]],
+     [[0, 1, 2], [0, 2, 3], [0, 1, 2], [0, 2, 3], [0, 3, 4], [3, 4, 5]]),
+    ("comments.off", "OFF\n# comment\n\n3 1 0\n0 0 0\n1 0 0\n1 1 0\n3 0 1 2\n",
+     SQUARE[:3], [[0, 1, 2]]),
+    ("textured.obj",
+     "# quads, v with colours, fewer vt than v\nv 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 1 1 0\n"
+     "v 0 1 0\nvt 0 0\nvn 0 0 1\ng part\nusemtl m\ns off\nf 1/1/1 2/1/1 3/1/1 4/1/1\n"
+     "v 0 0 1\nf -5//1 -4//1 -1//1\nl 1 2\n",  # relative indices count from the last v so far
+     SQUARE + [[0, 0, 1]], [[0, 1, 2], [0, 2, 3], [0, 1, 4]]),
+    ("quads.ply",
+     "ply\nformat ascii 1.0\ncomment made by hand\nelement vertex 5\nproperty double x\n"
+     "property double y\nproperty double z\nelement face 3\n"
+     "property list uchar int vertex_indices\nend_header\n"
+     "0 0 0\n1 0 0\n1 1 0\n0 1 0\n0.5 0.5 1\n4 3 2 1 0\n3 0 1 4\n3 1 2 4\n",
+     SQUARE + [[0.5, 0.5, 1]], [[3, 2, 1], [3, 1, 0], [0, 1, 4], [1, 2, 4]]),
+])
+def test_text_formats_keep_vertices_and_split_polygons_into_fans(tmp_path, name, text, V, F):
+    (tmp_path / name).write_text(text)
+    V2, F2 = sp.load_mesh(tmp_path / name)
+    assert V2.tolist() == V and F2.tolist() == F
 
 
 @pytest.mark.parametrize("name, text, words", [
