@@ -28,7 +28,7 @@ def _arrays(V, F):
     if Fa.ndim != 2 or Fa.shape[1] != 3:
         raise MeshError(f"F must have shape (M, 3) (triangles; load_mesh splits polygons), "
                         f"got {Fa.shape}", defect="bad_shape")
-    if Va.dtype.kind not in "biuf":
+    if Va.dtype.kind not in "iuf":
         raise MeshError(f"V must hold real coordinates, got dtype {Va.dtype}", defect="bad_shape")
     if Fa.dtype.kind not in "iu":
         raise MeshError(f"F must hold integer vertex indices, got dtype {Fa.dtype}",

@@ -113,6 +113,7 @@ def test_random_arrays():
     assert "bad_shape" in outcomes and "empty" in outcomes and "none" in outcomes
 
 
+@pytest.mark.filterwarnings("ignore::FutureWarning")  # meshio's PLY reader on 1-index rows
 @pytest.mark.parametrize("ext", [".ply", ".obj", ".off", ".stl"])
 def test_random_file_bytes(tmp_path, shared_data, ext):
     rng = np.random.default_rng(len(ext) + ord(ext[1]))
