@@ -33,10 +33,15 @@ Choices where the paper is silent:
     depend on the mesh it is measured on, up to sampling); the final top_k are re-scored on the
     full mesh.
   * fold_free (default for "r-hstps" only; the paper's three methods return folded maps with
-    infinite worst costs, as in its Table 3): if the best full-mesh result folds, the
-    displacement is split into 2, 4, ..., max_steps STPS steps along the landmarks' geodesics
-    (a composition of near-identity warps); landmarks still land exactly. If every candidate
-    still folds, RegistrationFoldError is raised (it carries the least-folding result).
+    infinite worst costs, as in its Table 3): a result flipping only a few faces (at most
+    max(16, M/1000); typically slivers of the input map, which any warp that is not affine at
+    their scale flips) is untangled locally: vertices of the flipped faces, never a landmark
+    vertex, move to the mean of their 1-ring, the movable set growing ring by ring until no
+    face is flipped (res.repaired counts the vertices moved). Otherwise the displacement is
+    split into 2, 4, ..., max_steps STPS steps along the landmarks' geodesics (a composition
+    of near-identity warps), each again untangled if needed; landmarks still land exactly. If
+    every candidate still folds, RegistrationFoldError is raised (it carries the least-folding
+    result).
 """
 from dataclasses import dataclass, field
 from typing import Optional
@@ -163,6 +168,7 @@ class Registration:
     template (identity otherwise); landmark_error: max angle (rad) between moved and target
     landmarks; steps: STPS steps of the warp (1 unless fold avoidance split it); candidates:
     rotations scored; levels: HSTPS levels run; search_faces: faces of the scoring mesh;
+    repaired: vertices moved by the local untangling of fold_free (0 when none was needed);
     coeffs: SPHARM coefficients recomputed on the new map when V and L were given.
     """
     sphere: np.ndarray
@@ -175,6 +181,7 @@ class Registration:
     candidates: int = 0
     levels: int = 0
     search_faces: int = 0
+    repaired: int = 0
     template_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     coeffs: Optional[np.ndarray] = None
 
@@ -185,7 +192,7 @@ class Registration:
 
 def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hstps", *,
                        scheme="tangent", top_k=5, max_level=4, search_faces=20480, fold_free=None,
-                       max_steps=64, V=None, L=None, expand_options=None, progress=None):
+                       max_steps=64, repair_faces=None, V=None, L=None, expand_options=None, progress=None):
     """Warp the individual's spherical map so that its landmarks land on the template's.
 
     S_ind (N, 3) unit vectors and F_ind (M, 3) faces: the individual's map. lm_ind_sphere:
@@ -194,7 +201,8 @@ def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hst
     "r-bstps", "r-hstps" (default). scheme: "tangent" (default), "chord", "angles" (the
     paper's). top_k (5): candidates kept per HSTPS level; max_level (4): finest icosphere
     level of rotation axes; search_faces (20480): scoring-mesh size (module docstring);
-    fold_free (default True for r-hstps only) with max_steps (64): fold avoidance.
+    fold_free (default True for r-hstps only) with max_steps (64) and repair_faces (default
+    max(16, M/1000); 0 disables the local untangling): fold avoidance.
     V and L: the individual's surface and a degree, to recompute its SPHARM coefficients on
     the new map (res.coeffs, by expand(V, res.sphere, L, faces=F_ind, **expand_options)).
     progress: callable(fraction) -> bool; False cancels (raises Cancelled).
@@ -216,8 +224,10 @@ def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hst
         raise SpharmError(f"{len(P)} individual landmarks but {len(Q)} template landmarks")
     if fold_free is None:
         fold_free = method == "r-hstps"
+    if repair_faces is None:
+        repair_faces = -1  # the native default
     for name, v in (("top_k", top_k), ("max_level", max_level), ("search_faces", search_faces),
-                    ("max_steps", max_steps)):
+                    ("max_steps", max_steps), ("repair_faces", repair_faces)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
             raise SpharmError(f"{name} must be an integer, got {v!r}")
     if (V is None) != (L is None):
@@ -227,12 +237,13 @@ def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hst
         if len(V) != len(S):
             raise SpharmError(f"V has {len(V)} vertices but S_ind has {len(S)}")
     out = _native_call(_native.register_landmarks, F, S, P, Q, method, scheme, int(top_k),
-                       int(max_level), int(search_faces), bool(fold_free), int(max_steps), progress)
+                       int(max_level), int(search_faces), bool(fold_free), int(max_steps),
+                       int(repair_faces), progress)
     res = Registration(sphere=out["sphere"], costs=distortion_costs(F, S, out["sphere"]),
                        rotation=out["rotation"], landmark_error=float(out["landmark_error"]),
                        method=method, scheme=scheme, steps=out["steps"], candidates=out["candidates"],
                        levels=out["levels"], search_faces=out["search_faces"],
-                       template_rotation=out["template_rotation"])
+                       repaired=out["repaired"], template_rotation=out["template_rotation"])
     if fold_free and res.folded:
         raise RegistrationFoldError(
             f"{method} could not find a fold-free warp: the best result still flips "

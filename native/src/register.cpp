@@ -126,6 +126,73 @@ LandmarkAlignment align_landmarks(const Eigen::Ref<const Points>& A, const Eigen
   return out;
 }
 
+int untangle(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& S, Points& Y,
+             const std::vector<bool>& fixed, int max_rings) {
+  const double orient = signed_volume(F, S) < 0 ? -1.0 : 1.0;
+  const Eigen::Index nv = Y.rows(), nf = F.rows();
+  // Vertex -> incident faces (CSR).
+  std::vector<Eigen::Index> first(size_t(nv) + 1, 0), faces(size_t(3 * nf));
+  for (Eigen::Index f = 0; f < nf; ++f)
+    for (int k = 0; k < 3; ++k) ++first[size_t(F(f, k)) + 1];
+  for (size_t v = 0; v < size_t(nv); ++v) first[v + 1] += first[v];
+  std::vector<Eigen::Index> fill(first.begin(), first.end() - 1);
+  for (Eigen::Index f = 0; f < nf; ++f)
+    for (int k = 0; k < 3; ++k) faces[size_t(fill[size_t(F(f, k))]++)] = f;
+  auto good = [&](Eigen::Index f) {
+    const Eigen::Vector3d a = Y.row(F(f, 0)), b = Y.row(F(f, 1)), c = Y.row(F(f, 2));
+    return orient * a.dot(b.cross(c)) > 0;
+  };
+  auto bad_around = [&](Eigen::Index v) {
+    int n = 0;
+    for (Eigen::Index i = first[size_t(v)]; i < first[size_t(v) + 1]; ++i) n += !good(faces[size_t(i)]);
+    return n;
+  };
+  std::set<Eigen::Index> active, moved;
+  for (Eigen::Index f = 0; f < nf; ++f)
+    if (!good(f))
+      for (int k = 0; k < 3; ++k) active.insert(F(f, k));
+  if (active.empty()) return 0;
+  for (int ring = 0; ring <= max_rings; ++ring) {
+    for (int sweep = 0; sweep < 20; ++sweep) {
+      bool changed = false;
+      for (Eigen::Index v : active) {
+        if (fixed[size_t(v)]) continue;
+        const int before = bad_around(v);
+        Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+        for (Eigen::Index i = first[size_t(v)]; i < first[size_t(v) + 1]; ++i)
+          for (int k = 0; k < 3; ++k)
+            if (F(faces[size_t(i)], k) != v) mean += Y.row(F(faces[size_t(i)], k)).transpose();
+        if (mean.norm() < 1e-300) continue;
+        const Eigen::RowVector3d old = Y.row(v);
+        Y.row(v) = mean.normalized().transpose();
+        const int after = bad_around(v);
+        // Strict progress where faces are flipped; smoothing (no new flips) in the outer rings.
+        if (after < before || (before == 0 && after == 0 && (Y.row(v) - old).norm() > 1e-15)) {
+          moved.insert(v);
+          changed = changed || after < before;
+        } else {
+          Y.row(v) = old;
+        }
+      }
+      if (!changed) break;
+    }
+    bool clean = true;
+    for (Eigen::Index v : active) clean = clean && bad_around(v) == 0;
+    if (clean) {
+      bool all = true;
+      for (Eigen::Index f = 0; f < nf && all; ++f) all = good(f);
+      if (all) return int(moved.size());
+    }
+    // Grow the movable set by one ring.
+    std::set<Eigen::Index> grown = active;
+    for (Eigen::Index v : active)
+      for (Eigen::Index i = first[size_t(v)]; i < first[size_t(v) + 1]; ++i)
+        for (int k = 0; k < 3; ++k) grown.insert(F(faces[size_t(i)], k));
+    active.swap(grown);
+  }
+  return -1;
+}
+
 double pole_objective(const Eigen::Vector3d& P, const Eigen::Ref<const Points>& L) {
   return (L * P).cwiseAbs().maxCoeff();
 }
@@ -321,34 +388,56 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
   const Scorer full{F, Sr, P, Q, o.scheme};
   if (!own_mesh) full.score(top);
   sort_candidates(top);
-  Candidate chosen = top.front();
   report(progress, 0.8);
-  if (chosen.costs.flipped > 0 && o.fold_free) {
-    Candidate least = chosen;
-    bool found = false;
-    for (const auto& base : top) {
-      for (int steps = 2; steps <= o.max_steps && !found; steps *= 2) {
-        Candidate c = base;
-        c.steps = steps;
-        c.costs = full(c);
-        if (selection_better(c.costs, least.costs)) least = c;
-        if (c.costs.flipped == 0) chosen = c, found = true;
-      }
-      if (found) break;
-      report(progress, 0.9);
+  // Vertices that carry a landmark never move in the untangling.
+  std::vector<bool> fixed(size_t(S.rows()), false);
+  for (Eigen::Index i = 0; i < S.rows(); ++i)
+    for (Eigen::Index j = 0; j < P0.rows(); ++j)
+      if ((S.row(i) - P0.row(j)).squaredNorm() < 1e-24) fixed[size_t(i)] = true;
+  const Eigen::Index repair_limit =
+      o.repair_faces >= 0 ? Eigen::Index(o.repair_faces) : std::max<Eigen::Index>(16, F.rows() / 1000);
+  struct Realised {
+    Candidate c;
+    Points Y;
+    DistortionCosts costs;
+    int moved = 0;
+  };
+  auto realise = [&](const Candidate& c) {
+    Realised r{c, warp(c.G, P, Q, Sr, c.steps, o.scheme), {}, 0};
+    r.costs = distortion_costs(F, Sr, r.Y);
+    if (o.fold_free && r.costs.flipped > 0 && r.costs.flipped <= repair_limit) {
+      Points Yr = r.Y;
+      const int moved = untangle(F, Sr, Yr, fixed);
+      if (moved >= 0) r.Y = Yr, r.moved = moved, r.costs = distortion_costs(F, Sr, r.Y);
     }
-    if (!found) chosen = least;
+    return r;
+  };
+  Realised chosen = realise(top.front());
+  if (chosen.costs.flipped > 0 && o.fold_free) {
+    Realised least = chosen;
+    bool found = false;
+    for (size_t k = 0; k < top.size() && !found; ++k) {
+      for (int steps = k == 0 ? 2 : 1; steps <= o.max_steps && !found; steps *= 2) {
+        Candidate c = top[k];
+        c.steps = steps;
+        Realised r = realise(c);
+        found = r.costs.flipped == 0;
+        if (found || selection_better(r.costs, least.costs)) least = std::move(r);
+      }
+      report(progress, 0.8 + 0.15 * double(k + 1) / double(top.size()));
+    }
+    chosen = std::move(least);
   }
 
   // The result in the template's frame, its costs against the original map, landmark error.
-  const Points Y = warp(chosen.G, P, Q, Sr, chosen.steps, o.scheme);
-  out.sphere = rotate_rows(Y, Rt.transpose());
+  out.sphere = rotate_rows(chosen.Y, Rt.transpose());
   out.costs = distortion_costs(F, S, out.sphere);
   out.folded = out.costs.flipped > 0;
-  out.steps = chosen.steps;
+  out.steps = chosen.c.steps;
+  out.repaired = chosen.moved;
   out.template_rotation = Rt;
-  out.rotation = Rt.transpose() * chosen.G * Ri;
-  const Points moved = rotate_rows(warp(chosen.G, P, Q, P, chosen.steps, o.scheme), Rt.transpose());
+  out.rotation = Rt.transpose() * chosen.c.G * Ri;
+  const Points moved = rotate_rows(warp(chosen.c.G, P, Q, P, chosen.c.steps, o.scheme), Rt.transpose());
   for (Eigen::Index i = 0; i < P0.rows(); ++i)
     out.landmark_error = std::max(out.landmark_error, angle_between(moved.row(i).transpose(), Q0.row(i).transpose()));
   report(progress, 1);

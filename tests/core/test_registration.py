@@ -270,14 +270,25 @@ def test_fold_avoidance_splits_the_displacement():
     assert res.steps > 1 and res.costs["flipped"] == 0 and res.landmark_error < 1e-9
 
 
-def test_impossible_landmarks_raise_instead_of_folding():
-    # Two landmarks swapping places while eight stay: every geodesic path collides.
+def test_swapped_landmarks_still_give_a_fold_free_map():
+    # Two landmarks trading places while eight stay (a braid: possible on the sphere, but every
+    # single STPS folds): steps plus untangling find a bijective map with exact landmarks.
     S, F = sp.icosphere(3)
     P = unit(np.random.default_rng(0).normal(size=(10, 3)))
     Q = P.copy()
     Q[[0, 1]] = P[[1, 0]]
-    with pytest.raises(rg.RegistrationFoldError) as e:
-        sp.register_landmarks(S, F, P, Q, "r-hstps", max_steps=8)
+    assert sp.register_landmarks(S, F, P, Q, "r-hstps", fold_free=False).costs["flipped"] > 0
+    res = sp.register_landmarks(S, F, P, Q, "r-hstps", max_steps=8)
+    assert res.costs["flipped"] == 0 and res.landmark_error < 1e-9
+
+
+def test_fold_free_failure_raises_with_the_least_folding_result():
+    S, F = sp.icosphere(3)
+    P = unit(np.random.default_rng(0).normal(size=(10, 3)))
+    Q = P.copy()
+    Q[[0, 1]] = P[[1, 0]]
+    with pytest.raises(rg.RegistrationFoldError, match="fold-free") as e:
+        sp.register_landmarks(S, F, P, Q, "r-hstps", max_steps=1, repair_faces=0)
     assert e.value.result.costs["flipped"] > 0
 
 
@@ -328,3 +339,21 @@ def test_progress_and_cancel(generated_case):
     assert seen[0] == 0 and seen[-1] == 1 and seen == sorted(seen)
     with pytest.raises(sp.Cancelled):
         sp.register_landmarks(S, F, idx, Q, progress=lambda f: f < 0.5)
+
+
+def test_a_sliver_flipped_by_the_warp_is_untangled_locally():
+    # A map with one sliver (a vertex 1e-4 from its opposite edge): a smooth warp flips it,
+    # fold_free moves a few vertices around it and keeps every landmark exact.
+    S, F = sp.icosphere(3)
+    a, b, c = F[100]
+    m = unit(((S[b] + S[c]) / 2)[None])[0]
+    S = S.copy()
+    S[a] = unit((m + 1e-4 * (S[a] - m))[None])[0]
+    assert sp.distortion_costs(F, S, S)["flipped"] == 0
+    idx = np.random.default_rng(4).choice(len(S), 10, replace=False)
+    X = S[idx]
+    Q = unit(X + 0.2 * np.c_[np.sin(3 * X[:, 1]), np.sin(3 * X[:, 2]), np.sin(3 * X[:, 0])])
+    assert sp.register_landmarks(S, F, idx, Q, "bstps").costs["flipped"] == 1
+    res = sp.register_landmarks(S, F, idx, Q, "bstps", fold_free=True)
+    assert res.costs["flipped"] == 0 and 0 < res.repaired <= 10 and res.steps == 1
+    assert res.landmark_error < 1e-9 and np.allclose(res.sphere[idx], Q, atol=1e-12)

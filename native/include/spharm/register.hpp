@@ -24,13 +24,18 @@
 //     full mesh.
 //   * Selection key: (flipped faces, worst ADC, average ADC, worst LDC, average LDC),
 //     lexicographic: the paper's rule with fold count first (unfolded always wins).
-//   * fold_free: if the best full-mesh result folds, the displacement is split into 2, 4, ...,
-//     max_steps STPS steps along the landmarks' geodesics (a composition of small warps, each
-//     near the identity); landmarks still land exactly. If every top-K candidate still folds,
-//     the least-folding result is returned with folded = true (the caller raises).
+//   * fold_free: a result that flips only a few faces (at most repair_faces; typically slivers
+//     of the input map, which any warp that is not affine at their scale flips) is untangled
+//     locally: vertices of flipped faces (never a landmark vertex) move to the mean of their
+//     1-ring, the set growing ring by ring until no face is flipped. Otherwise the displacement
+//     is split into 2, 4, ..., max_steps STPS steps along the landmarks' geodesics (a
+//     composition of small warps, each near the identity), again with the local untangling.
+//     Landmarks still land exactly. If every top-K candidate still folds, the least-folding
+//     result is returned with folded = true (the caller raises).
 #pragma once
 #include <Eigen/Dense>
 #include <string>
+#include <vector>
 
 #include "spharm/distortion.hpp"
 #include "spharm/progress.hpp"
@@ -57,6 +62,12 @@ LandmarkAlignment align_landmarks(const Eigen::Ref<const Points>& A, const Eigen
 // pattern search beyond).
 double pole_objective(const Eigen::Vector3d& P, const Eigen::Ref<const Points>& L);
 Eigen::Vector3d pole_point(const Eigen::Ref<const Points>& L);
+// Local untangling (see fold_free above) of the map Y of S (same faces): moves vertices of
+// flipped faces, except `fixed` ones, to the normalised mean of their 1-ring. Returns the number
+// of vertices moved, or -1 if faces are still flipped after max_rings ring expansions.
+int untangle(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& S, Points& Y,
+             const std::vector<bool>& fixed, int max_rings = 8);
+
 // Spin gamma about z minimising sum |Rz(gamma) a_i - b_i|^2, and Rz(gamma).
 Eigen::Matrix3d best_spin(const Eigen::Ref<const Points>& A, const Eigen::Ref<const Points>& B);
 // The selection rule of 4.2.3 (with fold count first): true if a is strictly better than b.
@@ -74,6 +85,7 @@ struct RegisterOptions {
   int search_faces = 20480;   // candidates scored on the own mesh up to this size, else an icosphere
   bool fold_free = true;
   int max_steps = 64;         // fold avoidance: at most this many STPS steps
+  int repair_faces = -1;      // untangle locally up to this many flipped faces (-1: max(16, M/1000))
 };
 
 struct RegisterResult {
@@ -86,6 +98,7 @@ struct RegisterResult {
   int candidates = 0;                  // rotations scored
   int levels = 0;                      // HSTPS levels run
   int search_faces = 0;                // faces of the mesh candidates were scored on
+  int repaired = 0;                    // vertices moved by the local untangling
   bool folded = false;
 };
 
