@@ -10,7 +10,8 @@ a message while it is unavailable):
     (individual map: sp.parameterize).
   * fsaverage5 white -> pial: individual fsaverage5_white_lh on its Praun-Hoppe map, template
     fsaverage5_pial_lh on the FreeSurfer sphere; 22 shared-numbering vertices of
-    data/landmarks/fsaverage5_lh_landmarks.json (object space aligned by align_landmarks).
+    data/landmarks/fsaverage5_lh_landmarks.json (object space aligned by align_landmarks);
+    and the same pair the other way round.
   * cow_2904 -> bull_6k: the 8 landmarks of data/landmarks/cow_bull_landmarks.json, both maps
     by sp.parameterize.
 """
@@ -72,6 +73,7 @@ def cases():
     S_ind = sphere("fsaverage5_white_lh_sphere_praunhoppe")
     S_tpl = sphere("fsaverage5_sphere_lh")
     yield ("fsaverage5 white (P-H map) -> pial (FreeSurfer)", S_ind, F, idx, S_tpl[idx], None)
+    yield ("fsaverage5 pial (FreeSurfer) -> white (P-H map)", S_tpl, F, idx, S_ind[idx], None)
 
     lm = json.loads((LANDMARKS / "cow_bull_landmarks.json").read_text())
     Vc, Fc = mesh("cow_2904")
@@ -122,7 +124,7 @@ def table3(lines):
             for m in METHODS:
                 r, dt, note = res[m]
                 notes.append(f"{name}, {scheme}, {LABELS[m]}: {dt:.2f} s, {r.candidates} rotations, "
-                             f"{r.levels} levels, {r.steps} STPS step(s), landmark error "
+                             f"{r.levels} levels, {r.steps} STPS step(s), {r.repaired} vertices untangled, landmark error "
                              f"{r.landmark_error:.1e} rad, flipped {r.costs['flipped']}"
                              + (f", {note}" if note else ""))
             print("\n".join(lines[-2:]), flush=True)
@@ -150,7 +152,7 @@ def speed(lines):
     S_h = sphere("horse_48k_sphere_praunhoppe")
     _, F_h = mesh("horse_48k")
     lines += ["", "| individual | vertices | faces | R-HSTPS time (s) | rotations | ADC (avg, worst) "
-              "| LDC (avg, worst) | flipped | landmark error (rad) |", "|---|---|---|---|---|---|---|---|---|"]
+              "| LDC (avg, worst) | flipped | untangled | landmark error (rad) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, (S, F) in (("Fibonacci sphere", fibonacci_mesh(50000)), ("horse_48k (P-H map)", (S_h, F_h))):
         idx = rng.choice(len(S), 22, replace=False)
         X = S[idx]
@@ -165,7 +167,7 @@ def speed(lines):
         c = r.costs
         lines.append(f"| {name} | {len(S)} | {len(F)} | {min(times):.2f} (median {np.median(times):.2f}) | "
                      f"{r.candidates} | {fmt(c['adc_avg'], c['adc_worst'])} | {fmt(c['ldc_avg'], c['ldc_worst'])} "
-                     f"| {c['flipped']} | {r.landmark_error:.1e} |")
+                     f"| {c['flipped']} | {r.repaired} | {r.landmark_error:.1e} |")
         print(lines[-1], flush=True)
 
 
