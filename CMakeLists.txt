@@ -13,6 +13,8 @@ endif()
 option(SPHARM_MARCH_NATIVE "Tune for the CPU that builds (users build from source)" ON)
 option(SPHARM_BUILD_TESTS "Build the GoogleTest units when GTest is found" ON)
 option(SPHARM_BUILD_PYTHON "Build the pybind11 module" ON)
+set(SPHARM_MODULE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/addon/spharm_tools" CACHE PATH
+    "Where an in-tree build places the _native module")
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
@@ -55,7 +57,7 @@ if(SPHARM_BUILD_PYTHON)
   else()
     # In-tree build: the module lands beside the Python files of the add-on.
     set_target_properties(_native PROPERTIES
-      LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/addon/spharm_tools)
+      LIBRARY_OUTPUT_DIRECTORY ${SPHARM_MODULE_DIR})
   endif()
 endif()
 

@@ -43,25 +43,27 @@ def vertex_sphere_areas(S, F):
     return w
 
 
-def expand(V, S, L, method="auto", *, faces=None, irf_initial_degree=10, irf_band=5,
-           irf_passes=1, tol=1e-11, max_iter=300, max_gram_gb=4.0, progress=None,
+def expand(V, S, L, method="auto", *, irf_initial_degree=10, irf_band=5, irf_passes=50,
+           irf_tol=1e-3, tol=1e-11, max_iter=300, max_gram_gb=4.0, progress=None,
            return_info=False):
     """Least-squares SPHARM coefficients of the surface V (N, 3) mapped to sphere points S.
 
     method:
-      "auto" (default): the fastest method that reaches the exact least-squares answer
-             (direct solve for small degrees, matrix-free conjugate gradients otherwise,
-             direct solve again if CG stalls and the Gram matrix fits in memory).
-      "lsf": exact least squares by the normal equations (slow at high degree; memory
-             (L+1)^4 * 8 bytes per thread, refused above max_gram_gb).
+      "auto" (default): the fastest method that reaches the exact least-squares answer:
+             the direct solve for small degrees; otherwise preconditioned conjugate
+             gradients while their observed rate beats the direct solve's cost, handing
+             over to the direct solve on very uneven samplings.
+      "lsf": exact least squares by the normal equations (memory (L+1)^4 * 8 bytes per
+             thread, refused above max_gram_gb).
       "irf": the paper's iterative residual fitting: degrees 0..irf_initial_degree fitted
-             first, then bands of irf_band degrees fitted to the residual; irf_passes sweeps.
-      "cg":  conjugate gradients to relative normal-equation residual tol (max_iter steps).
-    faces: optional (M, 3) triangles of the map; their spherical vertex areas then give CG
-           its starting guess (a better start on irregular samplings, same answer).
+             first, then bands of irf_band degrees fitted to the residual; sweeps repeat
+             (at most irf_passes) until a sweep lowers the residual by less than irf_tol
+             (relative). irf_passes=1 is the paper's single sweep.
+      "cg":  preconditioned conjugate gradients to relative normal-equation residual tol
+             (at most max_iter passes).
     progress: optional callable(fraction) returning False to cancel (raises Cancelled).
     Returns C ((L+1)^2, 3) complex128, or (C, info) with return_info=True, info holding the
-    method used, iterations and the final relative residual.
+    method used, iterations (CG passes or IRF sweeps) and the final relative residual.
     """
     V = _validate.points(V, "V")
     S = _validate.unit_vectors(S, "S")
@@ -70,10 +72,8 @@ def expand(V, S, L, method="auto", *, faces=None, irf_initial_degree=10, irf_ban
         raise SpharmError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
     if len(V) != len(S):
         raise SpharmError(f"V has {len(V)} rows but S has {len(S)}: they must correspond")
-    weights = np.zeros(0)
-    if faces is not None:
-        weights = vertex_sphere_areas(S, _validate.faces(faces, len(S)))
     out = _native.expand(V, S, L, method, int(irf_initial_degree), int(irf_band), int(irf_passes),
-                         float(tol), int(max_iter), weights, float(max_gram_gb) * 1e9, progress)
+                         float(irf_tol), float(tol), int(max_iter), float(max_gram_gb) * 1e9,
+                         progress)
     C = out.pop("coeffs")
     return (C, out) if return_info else C

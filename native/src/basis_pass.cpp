@@ -27,4 +27,130 @@ int num_threads() {
 #endif
 }
 
+Packed pack(const Eigen::Ref<const MatrixX3d>& a, int L) {
+  Packed p = Packed::Zero(num_packed(L), 6);
+  for (int m = 0; m <= L; ++m)
+    for (int l = m; l <= L; ++l) {
+      const Eigen::Index r = packed_offset(L, m) + (l - m);
+      p.block<1, 3>(r, 0) = a.row(coeff_index(l, m));
+      if (m > 0) p.block<1, 3>(r, 3) = a.row(coeff_index(l, -m));
+    }
+  return p;
+}
+
+MatrixX3d unpack(const Packed& p, int L) {
+  MatrixX3d a(num_coeffs(L), 3);
+  for (int m = 0; m <= L; ++m)
+    for (int l = m; l <= L; ++l) {
+      const Eigen::Index r = packed_offset(L, m) + (l - m);
+      a.row(coeff_index(l, m)) = p.block<1, 3>(r, 0);
+      if (m > 0) a.row(coeff_index(l, -m)) = p.block<1, 3>(r, 3);
+    }
+  return a;
+}
+
+namespace {
+
+using Block6 = Eigen::Matrix<double, Eigen::Dynamic, 6>;
+
+// Walks m = 0..L for one block of points, keeping sqrt(2) cos(m phi), sqrt(2) sin(m phi)
+// per point by rotation, and calls f(m, Pm, wc, ws) with Pm the (rows x (L-m+1)) Legendre
+// columns of order m.
+template <class F>
+void for_each_order(const LegendreTable& t, const SpherePoints& pts, Eigen::Index r0,
+                    const Eigen::MatrixXd& P, F&& f) {
+  const Eigen::Index rows = P.rows();
+  const int L = t.L;
+  const double s2 = std::sqrt(2.0);
+  Eigen::ArrayXd c = Eigen::ArrayXd::Constant(rows, s2), s = Eigen::ArrayXd::Zero(rows);
+  const auto cp = pts.cphi.segment(r0, rows).array(), sp = pts.sphi.segment(r0, rows).array();
+  for (int m = 0; m <= L; ++m) {
+    if (m > 0) {
+      const Eigen::ArrayXd cn = c * cp - s * sp;
+      s = s * cp + c * sp;
+      c = cn;
+    }
+    const Eigen::Map<const Eigen::MatrixXd> Pm(P.data() + packed_offset(L, m) * rows, rows, L - m + 1);
+    f(m, Pm, c, s);
+  }
+}
+
+// t = B c for one block (rows x 3).
+MatrixX3d block_synthesize(const LegendreTable& t, const SpherePoints& pts, Eigen::Index r0,
+                           const Eigen::MatrixXd& P, const Packed& cf) {
+  MatrixX3d out = MatrixX3d::Zero(P.rows(), 3);
+  Block6 T(P.rows(), 6);
+  for_each_order(t, pts, r0, P, [&](int m, const auto& Pm, const auto& c, const auto& s) {
+    T.noalias() = Pm * cf.middleRows(packed_offset(t.L, m), Pm.cols());
+    if (m == 0) {
+      out += T.leftCols<3>();  // u_l0 = Pbar_l0: no sqrt(2)
+    } else {
+      out.array() += T.leftCols<3>().array().colwise() * c + T.rightCols<3>().array().colwise() * s;
+    }
+  });
+  return out;
+}
+
+// acc += B^T X for one block.
+void block_analyse(const LegendreTable& t, const SpherePoints& pts, Eigen::Index r0,
+                   const Eigen::MatrixXd& P, const MatrixX3d& X, Packed& acc) {
+  Block6 X6(P.rows(), 6);
+  for_each_order(t, pts, r0, P, [&](int m, const auto& Pm, const auto& c, const auto& s) {
+    if (m == 0) {
+      X6.leftCols<3>() = X;
+      X6.rightCols<3>().setZero();
+    } else {
+      X6.leftCols<3>() = X.array().colwise() * c;
+      X6.rightCols<3>() = X.array().colwise() * s;
+    }
+    acc.middleRows(packed_offset(t.L, m), Pm.cols()).noalias() += Pm.transpose() * X6;
+  });
+}
+
+template <class Fn>
+void for_each_legendre_block(const SpherePoints& pts, const LegendreTable& t, Fn&& fn,
+                             const Progress& progress = {}) {
+  detail::for_each_block(
+      pts.size(), num_packed(t.L),
+      [&](Eigen::Index r0, Eigen::Index rows, Eigen::MatrixXd& buf) {
+        legendre_block(t, pts.z.data() + r0, rows, buf.data(), rows);
+      },
+      fn, progress, 0, 1);
+}
+
+Packed reduce(std::vector<Packed>& parts) {
+  for (size_t i = 1; i < parts.size(); ++i) parts[0] += parts[i];
+  return parts[0];
+}
+
+}  // namespace
+
+MatrixX3d synthesize(const SpherePoints& pts, const LegendreTable& t, const Packed& c,
+                     const Progress& progress) {
+  MatrixX3d R(pts.size(), 3);
+  for_each_legendre_block(
+      pts, t,
+      [&](int, Eigen::Index r0, const Eigen::MatrixXd& P) {
+        R.middleRows(r0, P.rows()) = block_synthesize(t, pts, r0, P, c);
+      },
+      progress);
+  return R;
+}
+
+Packed analyse(const SpherePoints& pts, const LegendreTable& t, const Eigen::Ref<const MatrixX3d>& X) {
+  std::vector<Packed> acc(num_threads(), Packed::Zero(num_packed(t.L), 6));
+  for_each_legendre_block(pts, t, [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& P) {
+    block_analyse(t, pts, r0, P, X.middleRows(r0, P.rows()), acc[tid]);
+  });
+  return reduce(acc);
+}
+
+Packed normal_apply(const SpherePoints& pts, const LegendreTable& t, const Packed& p) {
+  std::vector<Packed> acc(num_threads(), Packed::Zero(num_packed(t.L), 6));
+  for_each_legendre_block(pts, t, [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& P) {
+    block_analyse(t, pts, r0, P, block_synthesize(t, pts, r0, P, p), acc[tid]);
+  });
+  return reduce(acc);
+}
+
 }  // namespace spharm

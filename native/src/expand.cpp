@@ -1,17 +1,22 @@
 #include "spharm/expand.hpp"
 
+#include <chrono>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
 
 #include "spharm/basis_pass.hpp"
+#include "spharm/sphere_grid.hpp"
 
 namespace spharm {
 
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
+// Rows per Gram update: rank-512 products run near GEMM speed (a 16-row update of a
+// 7396^2 Gram matrix is memory bound and ~10x slower).
+constexpr Eigen::Index kGramRows = 512;
 
 void validate(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const MatrixX3d>& S, int L) {
   if (L < 0) throw std::invalid_argument("degree L must be >= 0");
@@ -48,116 +53,153 @@ M reduce(std::vector<M>& parts) {
   return parts[0];
 }
 
-// Exact least squares over degrees [l_begin, l_end] against right-hand side `rhs_points`
-// (N x 3): normal equations accumulated block by block, Cholesky solve.
-MatrixX3d solve_band(const SpherePoints& pts, const LegendreTable& table, int l_begin, int l_end,
-                     const Eigen::Ref<const MatrixX3d>& rhs_points, const Progress& progress,
-                     double p0, double p1) {
-  const Eigen::Index k = num_coeffs(l_end) - Eigen::Index(l_begin) * l_begin;
-  const int nt = num_threads();
-  std::vector<Eigen::MatrixXd> G(nt, Eigen::MatrixXd::Zero(k, k));
-  std::vector<MatrixX3d> b(nt, MatrixX3d::Zero(k, 3));
-  for_each_basis_block(
-      pts, table, l_begin, l_end,
-      [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& B) {
-        G[tid].selfadjointView<Eigen::Lower>().rankUpdate(B.transpose());
-        b[tid].noalias() += B.transpose() * rhs_points.middleRows(r0, B.rows());
-      },
-      progress, p0, p1);
-  Eigen::MatrixXd Gs = reduce(G);
-  MatrixX3d bs = reduce(b);
-  Eigen::LLT<Eigen::MatrixXd, Eigen::Lower> llt(Gs);
+double gram_bytes(int L) {
+  const double K = double(num_coeffs(L));
+  return K * K * 8.0 * (num_threads() + 1);
+}
+
+Eigen::LLT<Eigen::MatrixXd, Eigen::Lower> factor(const Eigen::MatrixXd& G) {
+  Eigen::LLT<Eigen::MatrixXd, Eigen::Lower> llt(G);
   if (llt.info() != Eigen::Success)
     throw std::invalid_argument(
         "the sphere points do not determine the expansion (rank-deficient sampling: points "
         "coincide or cluster); lower the degree or fix the spherical map");
-  return llt.solve(bs);
+  return llt;
 }
 
+// Exact least squares over all degrees <= L: normal equations accumulated block by block,
+// Cholesky solve.
 MatrixX3d expand_lsf(const SpherePoints& pts, const LegendreTable& table, int L,
                      const Eigen::Ref<const MatrixX3d>& V, const ExpandOptions& opt,
                      const Progress& progress) {
-  const double K = double(num_coeffs(L));
-  const double bytes = K * K * 8.0 * (num_threads() + 1);
-  if (bytes > opt.max_gram_bytes) {
+  if (gram_bytes(L) > opt.max_gram_bytes) {
     std::ostringstream os;
-    os << "method 'lsf' at degree " << L << " needs " << bytes / 1e9
+    os << "method 'lsf' at degree " << L << " needs " << gram_bytes(L) / 1e9
        << " GB for its Gram matrices (limit " << opt.max_gram_bytes / 1e9
        << " GB); use method 'auto', 'cg' or 'irf', which stream the basis";
     throw std::invalid_argument(os.str());
   }
-  return solve_band(pts, table, 0, L, V, progress, 0, 1);
-}
-
-// B^T B P for the three columns of P, one streaming pass.
-MatrixX3d normal_apply(const SpherePoints& pts, const LegendreTable& table, int L,
-                       const MatrixX3d& P) {
+  const Eigen::Index k = num_coeffs(L);
   const int nt = num_threads();
-  std::vector<MatrixX3d> acc(nt, MatrixX3d::Zero(P.rows(), 3));
-  for_each_basis_block(pts, table, 0, L, [&](int tid, Eigen::Index, const Eigen::MatrixXd& B) {
-    const MatrixX3d t = B * P;
-    acc[tid].noalias() += B.transpose() * t;
-  });
-  return reduce(acc);
+  std::vector<Eigen::MatrixXd> G(nt, Eigen::MatrixXd::Zero(k, k));
+  std::vector<MatrixX3d> b(nt, MatrixX3d::Zero(k, 3));
+  for_each_basis_block(
+      pts, table, 0, L,
+      [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& B) {
+        G[tid].selfadjointView<Eigen::Lower>().rankUpdate(B.transpose());
+        b[tid].noalias() += B.transpose() * V.middleRows(r0, B.rows());
+      },
+      progress, 0, 0.95, kGramRows);
+  const MatrixX3d rhs = reduce(b);
+  return factor(reduce(G)).solve(rhs);
 }
 
-// B^T X for point data X (N x 3).
-MatrixX3d analyse(const SpherePoints& pts, const LegendreTable& table, int L,
-                  const Eigen::Ref<const MatrixX3d>& X) {
-  const int nt = num_threads();
-  std::vector<MatrixX3d> acc(nt, MatrixX3d::Zero(num_coeffs(L), 3));
-  for_each_basis_block(pts, table, 0, L, [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& B) {
-    acc[tid].noalias() += B.transpose() * X.middleRows(r0, B.rows());
-  });
-  return reduce(acc);
-}
 
-// Conjugate gradients on B^T B a = B^T V, each coordinate its own recurrence.
-// Returns false if max_iter passed without reaching the tolerance.
-bool expand_cg(const SpherePoints& pts, const LegendreTable& table, int L,
-               const Eigen::Ref<const MatrixX3d>& V, const ExpandOptions& opt,
-               const Progress& progress, ExpandResult& out) {
-  const Eigen::Index n = pts.size();
-  const MatrixX3d b = analyse(pts, table, L, V);
-  MatrixX3d x;
-  if (opt.weights.size() == n) {
-    x = analyse(pts, table, L, opt.weights.asDiagonal() * V);
-  } else {
-    x = b * (4 * kPi / double(n));  // uniform quadrature guess
+// Preconditioner for the normal equations: for points of density rho (per unit area),
+// B^T B ~ T_rho (the band-limited projection of multiplication by rho), so
+// M = T_{1/rho} ~ (B^T B)^{-1} when rho varies slowly. rho is the point measure low-pass
+// filtered at degree `smooth_degree` (a cheap pass), 1/rho is applied on an exact
+// Gauss-Legendre grid: O(L^3) per application against O(N L^2) for a pass over the points.
+class DensityPreconditioner {
+ public:
+  DensityPreconditioner(const SpherePoints& pts, int L, int smooth_degree)
+      : grid_(L, 2 * L + smooth_degree) {
+    const int Lg = std::min(L, smooth_degree);
+    const LegendreTable tg(Lg);
+    Packed rho = analyse(pts, tg, MatrixX3d::Ones(pts.size(), 3));
+    // A smooth taper of the degrees keeps the filtered density free of ringing.
+    for (int m = 0; m <= Lg; ++m)
+      for (int l = m; l <= Lg; ++l) {
+        const double t = double(l) / (Lg + 1);
+        rho.row(packed_offset(Lg, m) + (l - m)) *= (1 - t * t) * (1 - t * t);
+      }
+    const MatrixX3d g = grid_.points();
+    const Eigen::VectorXd r = synthesize(SpherePoints(g), tg, rho).col(0);
+    const double mean = double(pts.size()) / (4 * kPi);
+    inv_rho_ = r.array().max(0.05 * mean).inverse().matrix();
   }
-  MatrixX3d r = b - normal_apply(pts, table, L, x);
-  MatrixX3d p = r;
-  Eigen::Array3d rr = r.colwise().squaredNorm().transpose().array();
-  const Eigen::Array3d bnorm = b.colwise().norm().transpose().array().max(1e-300);
+  Packed apply(const Packed& p) const {
+    return grid_.integrate(inv_rho_.asDiagonal() * grid_.synthesize(p));
+  }
+
+ private:
+  SphereGrid grid_;
+  Eigen::VectorXd inv_rho_;
+};
+
+
+struct CgOutcome {
+  bool converged = false;
+  bool abandoned = false;  // stopped early: the projected cost exceeded `pass_budget`
+};
+
+// Preconditioned conjugate gradients on B^T B a = B^T V, each coordinate its own
+// recurrence, in the packed layout of the streaming kernels (one basis pass per iteration).
+// With pass_budget > 0 it gives up as soon as the observed convergence rate projects more
+// passes than that (auto then takes the direct solve).
+CgOutcome expand_cg(const SpherePoints& pts, const LegendreTable& table, int L,
+                    const Eigen::Ref<const MatrixX3d>& V, const ExpandOptions& opt,
+                    const Progress& progress, double pass_budget, ExpandResult& out) {
+  const Packed b = analyse(pts, table, V);
+  const DensityPreconditioner M(pts, L, std::max(4, std::min(32, L / 3)));
+  // Coordinate j lives in columns j (cos part) and j + 3 (sin part).
+  auto cdot = [](const Packed& u, const Packed& v, int j) {
+    return u.col(j).dot(v.col(j)) + u.col(j + 3).dot(v.col(j + 3));
+  };
+  Packed x = Packed::Zero(b.rows(), 6), r = b, z = M.apply(r), p = z;
+  Eigen::Array3d rz, rr, bnorm;
+  for (int j = 0; j < 3; ++j) {
+    rz[j] = cdot(r, z, j);
+    rr[j] = cdot(r, r, j);
+    bnorm[j] = std::max(std::sqrt(rr[j]), 1e-300);
+  }
   int it = 0;
   auto rel = [&]() { return (rr.sqrt() / bnorm).maxCoeff(); };
+  CgOutcome outcome;
   while (rel() > opt.cg_tol && it < opt.cg_max_iter) {
     report(progress, std::log(std::max(rel(), 1e-300)) / std::log(opt.cg_tol));
-    const MatrixX3d q = normal_apply(pts, table, L, p);
+    const Packed q = normal_apply(pts, table, p);
     for (int j = 0; j < 3; ++j) {
       if (rr[j] == 0) continue;
-      const double alpha = rr[j] / p.col(j).dot(q.col(j));
-      x.col(j) += alpha * p.col(j);
-      r.col(j) -= alpha * q.col(j);
-      const double rr_new = r.col(j).squaredNorm();
-      p.col(j) = r.col(j) + (rr_new / rr[j]) * p.col(j);
-      rr[j] = rr_new;
+      const double alpha = rz[j] / cdot(p, q, j);
+      for (int h : {j, j + 3}) {
+        x.col(h) += alpha * p.col(h);
+        r.col(h) -= alpha * q.col(h);
+      }
+      rr[j] = cdot(r, r, j);
+    }
+    z = M.apply(r);
+    for (int j = 0; j < 3; ++j) {
+      if (rz[j] == 0) continue;
+      const double rz_new = cdot(r, z, j), beta = rz_new / rz[j];
+      for (int h : {j, j + 3}) p.col(h) = z.col(h) + beta * p.col(h);
+      rz[j] = rz_new;
     }
     ++it;
+    if (pass_budget > 0 && it >= 6 && rel() > opt.cg_tol) {
+      const double rate = std::pow(rel(), 1.0 / it);  // rel started at 1
+      const double projected = rate < 1 ? it + std::log(opt.cg_tol / rel()) / std::log(rate) : 1e300;
+      if (projected > pass_budget) {
+        outcome.abandoned = true;
+        break;
+      }
+    }
   }
-  out.coeffs = x;
+  out.coeffs = unpack(x, L);
   out.iterations = it;
   out.relative_residual = rel();
   out.method_used = ExpandMethod::Cg;
-  return out.relative_residual <= opt.cg_tol;
+  outcome.converged = out.relative_residual <= opt.cg_tol;
+  return outcome;
 }
 
 // The paper's IRF: degrees [0, L0] first, then bands of `band` degrees fitted to the
-// residual. Each band's pass also applies the previous band's update to the residual, so
-// one sweep costs one basis pass per band.
+// residual of all before (block Gauss-Seidel over degree bands). Each band's pass also
+// applies the previous band's update to the residual, so a sweep costs one basis pass per
+// band; sweeps repeat until the residual norm drops by less than irf_tol over a sweep.
 MatrixX3d expand_irf(const SpherePoints& pts, const LegendreTable& table, int L,
                      const Eigen::Ref<const MatrixX3d>& V, const ExpandOptions& opt,
-                     const Progress& progress) {
+                     const Progress& progress, int& sweeps) {
   if (opt.irf_band < 1) throw std::invalid_argument("irf band must be >= 1 degree");
   if (opt.irf_passes < 1) throw std::invalid_argument("irf passes must be >= 1");
   const int L0 = std::max(0, std::min(opt.irf_initial_degree, L));
@@ -166,47 +208,52 @@ MatrixX3d expand_irf(const SpherePoints& pts, const LegendreTable& table, int L,
 
   const int nt = num_threads();
   MatrixX3d a = MatrixX3d::Zero(num_coeffs(L), 3);
-  MatrixX3d r = V;  // residual, updated lazily (see `pending`)
+  MatrixX3d r = V;   // residual, updated lazily (see `pending`)
   int pending = -1;  // band whose update is not yet subtracted from r
   MatrixX3d pending_delta;
-  const double steps = double(bands.size()) * opt.irf_passes;
+  double last_norm = -1;
+  sweeps = 0;
   for (int pass = 0; pass < opt.irf_passes; ++pass) {
     for (size_t j = 0; j < bands.size(); ++j) {
       const auto [lb, le] = bands[j];
       const Eigen::Index kb0 = Eigen::Index(lb) * lb, kb = num_coeffs(le) - kb0;
       int gen_lo = lb, gen_hi = le;
+      Eigen::Index pk0 = 0, pk = 0;
       if (pending >= 0) {
         gen_lo = std::min(gen_lo, bands[pending].first);
         gen_hi = std::max(gen_hi, bands[pending].second);
-      }
-      const Eigen::Index g0 = Eigen::Index(gen_lo) * gen_lo;
-      Eigen::Index pk0 = 0, pk = 0;
-      if (pending >= 0) {
         pk0 = Eigen::Index(bands[pending].first) * bands[pending].first;
         pk = num_coeffs(bands[pending].second) - pk0;
       }
+      const Eigen::Index g0 = Eigen::Index(gen_lo) * gen_lo;
       std::vector<Eigen::MatrixXd> G(nt, Eigen::MatrixXd::Zero(kb, kb));
       std::vector<MatrixX3d> rhs(nt, MatrixX3d::Zero(kb, 3));
-      const double done = double(pass * bands.size() + j);
+      std::vector<double> rnorm(nt, 0.0);
+      // Progress assumes the sweep budget; convergence usually ends earlier.
+      const double steps = double(bands.size()) * opt.irf_passes, done = double(pass * bands.size() + j);
       for_each_basis_block(
           pts, table, gen_lo, gen_hi,
           [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& B) {
             auto rb = r.middleRows(r0, B.rows());
             if (pk > 0) rb.noalias() -= B.middleCols(pk0 - g0, pk) * pending_delta;
+            if (j == 0) rnorm[tid] += rb.squaredNorm();  // residual after the last full sweep
             const auto Bb = B.middleCols(kb0 - g0, kb);
             G[tid].selfadjointView<Eigen::Lower>().rankUpdate(Bb.transpose());
             rhs[tid].noalias() += Bb.transpose() * rb;
           },
-          progress, done / steps, (done + 1) / steps);
-      Eigen::LLT<Eigen::MatrixXd, Eigen::Lower> llt(reduce(G));
-      if (llt.info() != Eigen::Success)
-        throw std::invalid_argument(
-            "the sphere points do not determine the expansion (rank-deficient sampling); "
-            "lower the degree or fix the spherical map");
-      pending_delta = llt.solve(reduce(rhs));
+          progress, done / steps, (done + 1) / steps, kGramRows);
+      const MatrixX3d rhs_sum = reduce(rhs);
+      pending_delta = factor(reduce(G)).solve(rhs_sum);
       a.middleRows(kb0, kb) += pending_delta;
       pending = int(j);
+      if (j == 0 && pass > 0) {
+        const double norm = std::sqrt(reduce(rnorm));
+        const bool settled = last_norm > 0 && (last_norm - norm) <= opt.irf_tol * norm;
+        last_norm = norm;
+        if (settled) return a;  // this band-0 refit is still an improvement: keep it
+      }
     }
+    sweeps = pass + 1;
   }
   return a;
 }
@@ -235,38 +282,41 @@ std::string to_string(ExpandMethod m) {
 ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const MatrixX3d>& S,
                     int L, const ExpandOptions& opt, const Progress& progress) {
   validate(V, S, L);
-  if (opt.weights.size() != 0 && opt.weights.size() != S.rows())
-    throw std::invalid_argument("weights must have one entry per sphere point");
   const SpherePoints pts(S);
   const LegendreTable table(L);
   ExpandResult out;
+  auto run_lsf = [&]() {
+    out.coeffs = expand_lsf(pts, table, L, V, opt, progress);
+    out.method_used = ExpandMethod::Lsf;
+    out.iterations = 0;
+    out.relative_residual = 0;
+  };
   switch (opt.method) {
     case ExpandMethod::Lsf:
-      out.coeffs = expand_lsf(pts, table, L, V, opt, progress);
-      out.method_used = ExpandMethod::Lsf;
+      run_lsf();
       break;
     case ExpandMethod::Irf:
-      out.coeffs = expand_irf(pts, table, L, V, opt, progress);
+      out.coeffs = expand_irf(pts, table, L, V, opt, progress, out.iterations);
       out.method_used = ExpandMethod::Irf;
-      out.iterations = opt.irf_passes;
       break;
     case ExpandMethod::Cg:
-      expand_cg(pts, table, L, V, opt, progress, out);
+      expand_cg(pts, table, L, V, opt, progress, 0, out);
       break;
     case ExpandMethod::Auto: {
-      // Small problems: the direct solve is both exact and quick.
+      // The direct solve costs about N K^2 flops at GEMM speed, a CG pass about 15 N K at
+      // a few times lower speed: so one direct solve is worth about K / 25 passes. Small
+      // problems go straight to it; otherwise CG runs while its observed rate projects
+      // fewer passes than that (well-spread samplings: 5-30 passes at any degree), and
+      // hands over to the direct solve where the sampling is too uneven.
       const double K = double(num_coeffs(L));
-      if (K <= 256) {
-        out.coeffs = expand_lsf(pts, table, L, V, opt, progress);
-        out.method_used = ExpandMethod::Lsf;
+      const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
+      const double budget = lsf_fits ? std::max(6.0, K / 25) : 0;
+      if (lsf_fits && K <= 400) {
+        run_lsf();
         break;
       }
-      if (!expand_cg(pts, table, L, V, opt, progress, out) &&
-          K * K * 8.0 * (num_threads() + 1) <= opt.max_gram_bytes) {
-        out.coeffs = expand_lsf(pts, table, L, V, opt, progress);
-        out.method_used = ExpandMethod::Lsf;
-        out.relative_residual = 0;
-      }
+      const CgOutcome cg = expand_cg(pts, table, L, V, opt, progress, budget, out);
+      if (!cg.converged && lsf_fits) run_lsf();
       break;
     }
   }

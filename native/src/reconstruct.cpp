@@ -26,15 +26,7 @@ MatrixX3d reconstruct_real(const Eigen::Ref<const MatrixX3d>& a,
     if (!(S.row(i).norm() > 0)) throw std::invalid_argument("sphere points must be non-zero vectors");
   const SpherePoints pts(S);
   const LegendreTable table(degree);
-  MatrixX3d R(S.rows(), 3);
-  const auto coeffs = a.topRows(num_coeffs(degree));
-  for_each_basis_block(
-      pts, table, 0, degree,
-      [&](int, Eigen::Index r0, const Eigen::MatrixXd& B) {
-        R.middleRows(r0, B.rows()).noalias() = B * coeffs;
-      },
-      progress);
-  return R;
+  return synthesize(pts, table, pack(a.topRows(num_coeffs(degree)), degree), progress);
 }
 
 ReconstructionError reconstruction_error(const Eigen::Ref<const MatrixX3d>& V,

@@ -1,5 +1,6 @@
 #include "spharm/sh_basis.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <vector>
@@ -49,51 +50,104 @@ void real_basis_block(const LegendreTable& t, const double* z, const double* cph
     throw std::invalid_argument("real_basis_block: degree band out of range");
   const Eigen::Index k0 = Eigen::Index(l_begin) * l_begin;
   const double sqrt2 = std::sqrt(2.0);
-  // Per point state, carried across m: sectoral Pbar_mm, cos(m phi), sin(m phi).
+  // Per point state carried across m: sectoral Pbar_mm, sqrt(2) cos(m phi), sqrt(2) sin(m phi).
   std::vector<double> pmm(n, 1.0 / std::sqrt(4 * kPi)), sint(n), cm(n, 1.0), sm(n, 0.0);
-  std::vector<double> p0(n), p1(n), wc(n), ws(n);
   for (Eigen::Index i = 0; i < n; ++i) sint[i] = std::sqrt((1 - z[i]) * (1 + z[i]));
   auto col = [&](int l, int m) { return out + (coeff_index(l, m) - k0) * ld; };
 
+  // The l-recurrence runs on W points at once held in registers (fixed-size loops the
+  // compiler vectorises); only the stores touch memory, one cache line per column.
+  constexpr int W = 8;
   for (int m = 0; m <= l_end; ++m) {
     if (m > 0) {
       const double d = -t.diag[m];  // Condon-Shortley phase
       for (Eigen::Index i = 0; i < n; ++i) {
         pmm[i] *= d * sint[i];
         const double c = cm[i] * cphi[i] - sm[i] * sphi[i];
-        const double s = sm[i] * cphi[i] + cm[i] * sphi[i];
+        sm[i] = sm[i] * cphi[i] + cm[i] * sphi[i];
         cm[i] = c;
-        sm[i] = s;
-      }
-      for (Eigen::Index i = 0; i < n; ++i) {
-        wc[i] = sqrt2 * cm[i];
-        ws[i] = sqrt2 * sm[i];
       }
     }
-    // p1 = Pbar_(l-1)m, p0 = Pbar_(l-2)m while l runs up from m.
-    double* prev = p1.data();
-    double* prev2 = p0.data();
-    for (Eigen::Index i = 0; i < n; ++i) {
-      prev[i] = pmm[i];
-      prev2[i] = 0.0;
-    }
-    for (int l = m; l <= l_end; ++l) {
-      if (l > m) {
-        const double a = t.a[t.idx(l, m)], ab = a * t.b[t.idx(l, m)];
-        for (Eigen::Index i = 0; i < n; ++i) prev2[i] = a * z[i] * prev[i] - ab * prev2[i];
-        std::swap(prev, prev2);  // prev now holds Pbar_lm
+    const double* am = t.a.data() + t.idx(m, m);  // a, b of (l, m) sit at idx(l, m)
+    const double* bm = t.b.data() + t.idx(m, m);
+    for (Eigen::Index c0 = 0; c0 < n; c0 += W) {
+      const int w = int(std::min<Eigen::Index>(W, n - c0));
+      double zz[W] = {}, p1[W] = {}, p0[W] = {}, wc[W] = {}, ws[W] = {};
+      for (int v = 0; v < w; ++v) {
+        zz[v] = z[c0 + v];
+        p1[v] = pmm[c0 + v];
+        wc[v] = sqrt2 * cm[c0 + v];
+        ws[v] = sqrt2 * sm[c0 + v];
       }
-      if (l < l_begin) continue;
-      if (m == 0) {
-        double* o = col(l, 0);
-        for (Eigen::Index i = 0; i < n; ++i) o[i] = prev[i];
-      } else {
-        double* oc = col(l, m);
-        double* os = col(l, -m);
-        for (Eigen::Index i = 0; i < n; ++i) {
-          oc[i] = prev[i] * wc[i];
-          os[i] = prev[i] * ws[i];
+      for (int l = m; l <= l_end; ++l) {
+        if (l > m) {
+          // idx(l, m) - idx(m, m) grows by l each step: walk it incrementally.
+          const Eigen::Index off = t.idx(l, m) - t.idx(m, m);
+          const double a = am[off], ab = a * bm[off];
+          for (int v = 0; v < W; ++v) {
+            const double next = a * zz[v] * p1[v] - ab * p0[v];
+            p0[v] = p1[v];
+            p1[v] = next;
+          }
         }
+        if (l < l_begin) continue;
+        if (m == 0) {
+          double* o = col(l, 0) + c0;
+          if (w == W)
+            for (int v = 0; v < W; ++v) o[v] = p1[v];
+          else
+            for (int v = 0; v < w; ++v) o[v] = p1[v];
+        } else {
+          double* oc = col(l, m) + c0;
+          double* os = col(l, -m) + c0;
+          if (w == W) {
+            for (int v = 0; v < W; ++v) {
+              oc[v] = p1[v] * wc[v];
+              os[v] = p1[v] * ws[v];
+            }
+          } else {
+            for (int v = 0; v < w; ++v) {
+              oc[v] = p1[v] * wc[v];
+              os[v] = p1[v] * ws[v];
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+void legendre_block(const LegendreTable& t, const double* z, Eigen::Index n, double* out,
+                    Eigen::Index ld) {
+  const int L = t.L;
+  constexpr int W = 8;  // points per register group, as in real_basis_block
+  for (Eigen::Index c0 = 0; c0 < n; c0 += W) {
+    const int w = int(std::min<Eigen::Index>(W, n - c0));
+    double zz[W] = {}, st[W] = {}, pmm[W];
+    for (int v = 0; v < W; ++v) pmm[v] = 1.0 / std::sqrt(4 * kPi);
+    for (int v = 0; v < w; ++v) {
+      zz[v] = z[c0 + v];
+      st[v] = std::sqrt((1 - zz[v]) * (1 + zz[v]));
+    }
+    for (int m = 0; m <= L; ++m) {
+      if (m > 0)
+        for (int v = 0; v < W; ++v) pmm[v] *= -t.diag[m] * st[v];
+      double p1[W], p0[W] = {};
+      for (int v = 0; v < W; ++v) p1[v] = pmm[v];
+      double* o = out + packed_offset(L, m) * ld + c0;
+      for (int l = m; l <= L; ++l, o += ld) {
+        if (l > m) {
+          const double a = t.a[t.idx(l, m)], ab = a * t.b[t.idx(l, m)];
+          for (int v = 0; v < W; ++v) {
+            const double next = a * zz[v] * p1[v] - ab * p0[v];
+            p0[v] = p1[v];
+            p1[v] = next;
+          }
+        }
+        if (w == W)
+          for (int v = 0; v < W; ++v) o[v] = p1[v];
+        else
+          for (int v = 0; v < w; ++v) o[v] = p1[v];
       }
     }
   }

@@ -1,4 +1,4 @@
-// Template body of for_each_basis_block (see basis_pass.hpp).
+// Template bodies of basis_pass.hpp.
 #pragma once
 #include <algorithm>
 #include <exception>
@@ -9,16 +9,21 @@
 
 namespace spharm {
 
-template <class Fn>
-void for_each_basis_block(const SpherePoints& pts, const LegendreTable& table, int l_begin,
-                          int l_end, Fn&& fn, const Progress& progress, double p0, double p1,
-                          Eigen::Index block_rows) {
-  const Eigen::Index n = pts.size();
-  const Eigen::Index cols = num_coeffs(l_end) - Eigen::Index(l_begin) * l_begin;
-  if (block_rows <= 0) {
-    // About 2 MB of basis per block: stays in L2/L3 while the callback reads it.
-    block_rows = std::clamp<Eigen::Index>((Eigen::Index(1) << 18) / std::max<Eigen::Index>(cols, 1), 16, 1024);
-  }
+namespace detail {
+
+// Rows per block so that a block of `cols` doubles stays near 1 MB (L2), a multiple of 8
+// (the recurrences' register width).
+inline Eigen::Index block_rows_for(Eigen::Index cols) {
+  const Eigen::Index r = (Eigen::Index(1) << 17) / std::max<Eigen::Index>(cols, 1);
+  return std::clamp<Eigen::Index>(r / 8 * 8, 16, 1024);
+}
+
+// Runs gen(first_row, rows, buffer) then fn(thread, first_row, buffer) over blocks of rows
+// [0, n) in parallel, with progress between groups of blocks on the calling thread.
+template <class Gen, class Fn>
+void for_each_block(Eigen::Index n, Eigen::Index cols, Gen&& gen, Fn&& fn,
+                    const Progress& progress, double p0, double p1, Eigen::Index block_rows = 0) {
+  if (block_rows <= 0) block_rows = block_rows_for(cols);
   const Eigen::Index n_blocks = (n + block_rows - 1) / block_rows;
   const int nt = num_threads();
   // Groups of blocks between progress calls: enough to keep every thread busy.
@@ -37,8 +42,7 @@ void for_each_basis_block(const SpherePoints& pts, const LegendreTable& table, i
         const Eigen::Index r0 = b * block_rows, rows = std::min(block_rows, n - r0);
         Eigen::MatrixXd& buf = buffers[tid];
         if (buf.rows() != rows || buf.cols() != cols) buf.resize(rows, cols);
-        real_basis_block(table, pts.z.data() + r0, pts.cphi.data() + r0, pts.sphi.data() + r0,
-                         rows, buf.data(), rows, l_begin, l_end);
+        gen(r0, rows, buf);
         fn(tid, r0, static_cast<const Eigen::MatrixXd&>(buf));
       } catch (...) {
 #pragma omp critical(spharm_pass_error)
@@ -46,8 +50,24 @@ void for_each_basis_block(const SpherePoints& pts, const LegendreTable& table, i
       }
     }
     if (error) std::rethrow_exception(error);
-    report(progress, p0 + (p1 - p0) * double(g1) / double(n_blocks));
+    report(progress, p0 + (p1 - p0) * double(g1) / double(std::max<Eigen::Index>(n_blocks, 1)));
   }
+}
+
+}  // namespace detail
+
+template <class Fn>
+void for_each_basis_block(const SpherePoints& pts, const LegendreTable& table, int l_begin,
+                          int l_end, Fn&& fn, const Progress& progress, double p0, double p1,
+                          Eigen::Index block_rows) {
+  const Eigen::Index cols = num_coeffs(l_end) - Eigen::Index(l_begin) * l_begin;
+  detail::for_each_block(
+      pts.size(), cols,
+      [&](Eigen::Index r0, Eigen::Index rows, Eigen::MatrixXd& buf) {
+        real_basis_block(table, pts.z.data() + r0, pts.cphi.data() + r0, pts.sphi.data() + r0,
+                         rows, buf.data(), rows, l_begin, l_end);
+      },
+      fn, progress, p0, p1, block_rows);
 }
 
 }  // namespace spharm

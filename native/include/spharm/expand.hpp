@@ -5,12 +5,14 @@
 //        accumulated block by block (never the N x K design matrix), Cholesky solve.
 //        O(N K^2) time, O(K^2) memory: the reference, slow at high degree.
 //   irf  the paper's iterative residual fitting: an exact fit of degrees 0..initial_degree,
-//        then bands of `band` degrees each fitted to the residual of all before; `passes`
-//        sweeps (block Gauss-Seidel over degree bands; more passes converge to lsf).
+//        then bands of `band` degrees each fitted to the residual of all before; sweeps
+//        repeat (block Gauss-Seidel over degree bands, converging to lsf) until the residual
+//        settles. One sweep is the paper's method as published.
 //   cg   conjugate gradients on the normal equations, matrix-free: each iteration is one
 //        streaming pass of the basis (B^T B p in one go). Converges to the lsf answer.
-//   auto the fastest of these that reaches the lsf answer: cg, with lsf as the fallback
-//        when cg stalls (for very irregular samplings) and the Gram matrix fits in memory.
+//   auto the fastest of these that reaches the lsf answer: lsf for small degrees, else cg
+//        while its observed convergence rate beats the cost of the direct solve, handing
+//        over to lsf when the sampling is too uneven (and the Gram matrix fits in memory).
 //
 // Coefficients come out in the real orthonormal basis of sh_basis.hpp; real_to_complex()
 // gives the complex ones of the public API.
@@ -30,13 +32,11 @@ struct ExpandOptions {
   // irf: degrees fitted first, degrees per band, sweeps over all bands.
   int irf_initial_degree = 10;
   int irf_band = 5;
-  int irf_passes = 1;
+  int irf_passes = 50;   // at most; sweeps stop once the residual settles (irf_tol)
+  double irf_tol = 1e-3;  // stop when a sweep lowers ||residual|| by less than this fraction
   // cg: stop when ||B^T(V - B a)|| <= tol ||B^T V|| per coordinate, or after max_iter.
   double cg_tol = 1e-11;
   int cg_max_iter = 300;
-  // Optional per-point quadrature weights (e.g. spherical vertex areas, summing to 4 pi):
-  // only the starting guess of cg uses them (a = B^T W V); the answer is unweighted LS.
-  Eigen::VectorXd weights;
   // lsf refuses to build a Gram matrix larger than this (bytes).
   double max_gram_bytes = 4e9;
 };
@@ -44,7 +44,7 @@ struct ExpandOptions {
 struct ExpandResult {
   MatrixX3d coeffs;             // real basis, ((L+1)^2, 3)
   ExpandMethod method_used = ExpandMethod::Lsf;
-  int iterations = 0;           // cg iterations or irf passes
+  int iterations = 0;           // cg iterations or irf sweeps
   double relative_residual = 0; // max over x, y, z of ||B^T r|| / ||B^T V||
 };
 

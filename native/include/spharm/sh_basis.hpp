@@ -54,6 +54,17 @@ void real_basis_block(const LegendreTable& table, const double* z, const double*
                       const double* sphi, Eigen::Index n_points, double* out,
                       Eigen::Index ld_out, int l_begin = 0, int l_end = -1);
 
+// Normalised Legendre values only (no azimuth factor) for a block of points, m-major:
+// column packed_index(L, l, m) = packed_offset(L, m) + (l - m), m = 0..L, l = m..L, written
+// column-major into `out` (n_points x num_packed(L), leading dimension ld_out). Half the
+// values of the real basis: the streaming kernels apply cos(m phi), sin(m phi) on the fly.
+void legendre_block(const LegendreTable& table, const double* z, Eigen::Index n_points,
+                    double* out, Eigen::Index ld_out);
+inline Eigen::Index packed_offset(int L, int m) {
+  return Eigen::Index(m) * (L + 1) - Eigen::Index(m) * (m - 1) / 2;
+}
+inline Eigen::Index num_packed(int L) { return Eigen::Index(L + 1) * (L + 2) / 2; }
+
 // Complex coefficients from real ones (both laid out by l*l+l+m) and back.
 MatrixX3cd real_to_complex(const Eigen::Ref<const MatrixX3d>& a);
 MatrixX3d complex_to_real(const Eigen::Ref<const MatrixX3cd>& c);
