@@ -1,9 +1,11 @@
 """Screenshot of the SPHARM sidebar in Blender's real UI (for docs/panel.png).
 
 Needs a display: run under Xvfb on a machine without one, on a .blend the demo wrote (a file
-given on the command line also keeps the splash screen away):
+given on the command line also keeps the splash screen away). Blender 3.x has no Python access
+to the sidebar's active tab, so the script clicks it with a simulated event, which needs
+--enable-event-simulate:
 
-    xvfb-run -a -s "-screen 0 1600x900x24" blender out/morph.blend \
+    xvfb-run -a -s "-screen 0 1600x1400x24" blender --enable-event-simulate out/morph.blend \
         --python blend_examples/panel_screenshot.py -- --output docs/panel.png
 """
 import argparse
@@ -24,21 +26,6 @@ p.add_argument("--template", default="template")
 args = p.parse_args(argv)
 
 
-def sidebar_first():
-    """Put the SPHARM tab first in the 3D View sidebar (the first tab is the active one in
-    Blender 3.x, which has no Python access to the active tab): re-register the other
-    sidebar panels after ours."""
-    others = [c for c in bpy.types.Panel.__subclasses__()
-              if getattr(c, "bl_space_type", "") == 'VIEW_3D' and getattr(c, "bl_region_type", "") == 'UI'
-              and getattr(c, "bl_category", "") != "SPHARM" and getattr(c, "is_registered", False)]
-    roots = [c for c in others if not getattr(c, "bl_parent_id", "")]
-    children = [c for c in others if getattr(c, "bl_parent_id", "")]
-    for c in children + roots:
-        bpy.utils.unregister_class(c)
-    for c in roots + children:
-        bpy.utils.register_class(c)
-
-
 def setup():
     scene = bpy.context.scene
     ind, tpl = bpy.data.objects.get(args.active), bpy.data.objects.get(args.template)
@@ -48,6 +35,11 @@ def setup():
         o.select_set(o == ind)
     bpy.context.view_layer.objects.active = ind
     scene.frame_set((scene.frame_start + scene.frame_end) // 2)
+    for o in bpy.data.objects:
+        if o.type in {'CAMERA', 'LIGHT'}:
+            o.hide_set(True)
+        elif "spharm_morph" in o:  # the morph sits on the template: show it beside it
+            o.location.x -= 4.0
     for window in bpy.context.window_manager.windows:
         for area in window.screen.areas:
             if area.type == 'VIEW_3D':
@@ -57,9 +49,32 @@ def setup():
                 with bpy.context.temp_override(window=window, area=area, region=region):
                     bpy.ops.view3d.view_all()
                 for r in area.regions:
-                    if r.type == 'UI' and hasattr(r, "active_panel_category"):
-                        r.active_panel_category = "SPHARM"
+                    if r.type == 'UI':
+                        show_tab(window, r, "SPHARM")
                     r.tag_redraw()
+
+
+def show_tab(window, region, category):
+    if hasattr(region, "active_panel_category"):  # Blender 4.1+
+        region.active_panel_category = category
+        return
+    # 3.x has no Python access to the active tab: click ours, the last of the strip at the
+    # sidebar's right edge, after the built-in Item, Tool and View (factory UI scale)
+    x, y = region.x + region.width - 14, region.y + region.height - 165
+    window.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
+    window.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y)
+    window.event_simulate('LEFTMOUSE', 'RELEASE', x=x, y=y)
+    widen(window, region)
+
+
+def widen(window, region, pixels=120):
+    """Drag the sidebar's left edge outwards so labels fit."""
+    x, y = region.x + 1, region.y + region.height // 2
+    window.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
+    window.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y)
+    for dx in range(10, pixels + 1, 10):
+        window.event_simulate('MOUSEMOVE', 'NOTHING', x=x - dx, y=y)
+    window.event_simulate('LEFTMOUSE', 'RELEASE', x=x - pixels, y=y)
 
 
 def guarded(step):
@@ -89,7 +104,6 @@ def start():
     import spharm_tools
 
     spharm_tools.register()
-    sidebar_first()
 
 
 guarded(start)()

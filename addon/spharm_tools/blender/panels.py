@@ -50,19 +50,15 @@ class SPHARM_PT_map(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         layout, s, me = self.layout, context.scene.spharm, context.active_object.data
-        layout.prop(s, "param_method")
-        layout.operator("spharm.parameterize", icon='SPHERE')
+        row = layout.row(align=True)
+        row.prop(s, "param_method", text="")
+        row.operator("spharm.parameterize", icon='SPHERE')
         row = layout.row(align=True)
         row.prop(s, "sphere_source", text="")
-        row.operator("spharm.sphere_from_object", text="Use")
+        row.operator("spharm.sphere_from_object", text="Use as Map")
         if storage.SPHERE in me.attributes:
-            q = storage.load_dict(me, storage.QUALITY)
-            box = layout.box().column(align=True)
-            box.label(text=f"Map stored ({storage.SPHERE})", icon='CHECKMARK')
-            for key, label in (("flipped", "Flipped faces"), ("adc_avg", "Area distortion avg"),
-                               ("adc_worst", "Area distortion worst"), ("ldc_avg", "Length distortion avg")):
-                if key in q:
-                    box.label(text=f"{label}: {q[key]:.4g}")
+            _costs(layout.box().column(align=True), storage.load_dict(me, storage.QUALITY),
+                   "Map stored", "")
             layout.operator("spharm.sphere_object", icon='MESH_UVSPHERE')
 
 
@@ -84,7 +80,7 @@ class SPHARM_PT_expand(_Panel, bpy.types.Panel):
         for key, label in ((storage.COEFFS, "Coefficients"), (storage.COEFFS_REGISTERED, "Registered")):
             g = me.get(key)
             if g is not None:
-                layout.label(text=f"{label}: degree {g['degree']} ({g.get('method', '')})", icon='CHECKMARK')
+                layout.label(text=f"{label}: L = {g['degree']}, {g.get('method', '')}", icon='CHECKMARK')
 
 
 class SPHARM_PT_reconstruct(_Panel, bpy.types.Panel):
@@ -97,8 +93,9 @@ class SPHARM_PT_reconstruct(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         layout, s = self.layout, context.scene.spharm
-        layout.prop(s, "recon_degree")
-        layout.prop(s, "sampling")
+        row = layout.row(align=True)
+        row.prop(s, "recon_degree", text="Degree (-1: all)")
+        row.prop(s, "sampling", text="")
         if s.sampling == "icosphere":
             layout.prop(s, "ico_level")
         else:
@@ -120,17 +117,18 @@ class SPHARM_PT_register(_Panel, bpy.types.Panel):
         layout, s, obj = self.layout, context.scene.spharm, context.active_object
         layout.prop(s, "landmark_prefix")
         names = [g.name for g in obj.vertex_groups if g.name.startswith(s.landmark_prefix)]
-        layout.label(text=f"{len(names)} landmark groups on {obj.name}", icon='GROUP_VERTEX')
+        layout.label(text=f"{len(names)} landmarks", icon='GROUP_VERTEX')
         layout.prop(s, "template")
-        layout.prop(s, "reg_method")
-        layout.operator("spharm.register", icon='SNAP_ON')
+        row = layout.row(align=True)
+        row.prop(s, "reg_method", text="")
+        row.operator("spharm.register", icon='SNAP_ON')
         info = storage.load_dict(obj.data, storage.REGISTRATION)
         if info:
             box = layout.box().column(align=True)
-            box.label(text=f"Registered to {info.get('template', '?')} ({info.get('method', '')})")
-            for k, v in info.items():
-                if (k.startswith("cost_") or k.endswith(("_error", "_rms"))) and isinstance(v, (int, float)):
-                    box.label(text=f"{k}: {v:.4g}")
+            _costs(box, info, f"To {info.get('template', '?')} ({info.get('method', '')})", "cost_")
+            box.label(text=f"Object-space RMS {info.get('object_landmark_rms', 0):.3g}")
+            if "landmark_error_deg" in info:
+                box.label(text=f"Sphere error {info['landmark_error_deg']:.2g} deg")
 
 
 class SPHARM_PT_morph(_Panel, bpy.types.Panel):
@@ -143,12 +141,20 @@ class SPHARM_PT_morph(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         layout, s = self.layout, context.scene.spharm
-        layout.label(text="Template -> active object")
         row = layout.row(align=True)
         row.prop(s, "frame_start")
         row.prop(s, "frame_end")
         layout.prop(s, "morph_degrees")
         layout.operator("spharm.morph", icon='SHAPEKEY_DATA')
+
+
+def _costs(col, d, title, prefix):
+    """Distortion costs (paper eqs. 7-10) of a quality / registration dict, compactly."""
+    col.label(text=title, icon='CHECKMARK')
+    g = lambda k: d.get(prefix + k, float("nan"))  # noqa: E731
+    col.label(text=f"Flipped faces: {g('flipped'):.0f}")
+    col.label(text=f"ADC avg {g('adc_avg'):.3f}, worst {g('adc_worst'):.3g}")
+    col.label(text=f"LDC avg {g('ldc_avg'):.3f}, worst {g('ldc_worst'):.3g}")
 
 
 def _mesh(context):
