@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.append(str(ROOT / "addon"))  # after PYTHONPATH
 import spharm_tools.core as sp  # noqa: E402
 from spharm_tools import _native  # noqa: E402
+from spharm_tools import registration as rg  # noqa: E402
 from spharm_tools.registration import METHODS, RegistrationFoldError  # noqa: E402
 
 DATA = ROOT / ".." / "shared" / "data"
@@ -95,6 +96,18 @@ def run(S, F, idx, Q, method, scheme):
     return r, time.perf_counter() - t, note
 
 
+def pole_note(P, Q):
+    """Section 4.3.3's objective for both landmark sets, and how far apart their minimax poles
+    are once the individual is rotated onto the template (Kabsch): R-BSTPS rotates each set by
+    its own pole, so far-apart poles mean large STPS displacements."""
+    pt, pi = rg.pole_point(Q), rg.pole_point(P)
+    U, _, Vt = np.linalg.svd(P.T @ Q)
+    K = Vt.T @ np.diag([1, 1, np.sign(np.linalg.det(Vt.T @ U.T))]) @ U.T
+    gap = np.degrees(np.arccos(min(1.0, abs((K @ pi) @ pt))))
+    return (f"pole objective max|P.P_i| template {np.abs(Q @ pt).max():.2f}, individual "
+            f"{np.abs(P @ pi).max():.2f}; their minimax poles {gap:.0f} deg apart after the best rotation")
+
+
 def fmt(a, w):
     f = lambda x: "Inf" if not np.isfinite(x) else (f"{x:.1e}" if x >= 1e3 else f"{x:.2f}")
     return f"({f(a)}, {f(w)})"
@@ -109,6 +122,7 @@ def table3(lines):
             lines.append(f"| {name} | - | - | " + " | ".join(["not run"] * len(METHODS)) + " |")
             notes.append(f"{name}: not run: {why}")
             continue
+        notes.append(f"{name}: {pole_note(S[idx], Q)}")
         for scheme in ("angles", "tangent"):
             res = {m: run(S, F, idx, Q, m, scheme) for m in METHODS}
             for cost in ("ADC", "LDC"):

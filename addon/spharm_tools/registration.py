@@ -22,7 +22,8 @@ Displacement schemes (``scheme=``):
 
 Choices where the paper is silent:
   * The spin gamma about the pole is not sampled (the paper sets gamma = 0) but set in closed
-    form to the spin that best aligns the rotated individual landmarks with the template's;
+    form to the spin that best aligns the rotated individual landmarks with the template's
+    (spin="zero" keeps the paper's gamma = 0);
     for the angle scheme a spin changes nothing but the delta-phi wrap, for the equivariant
     schemes it makes the search over (alpha, beta) complete.
   * HSTPS samples the axes of icosphere levels 1..max_level (42, 162, 642, 2562), level 1
@@ -192,19 +193,21 @@ class Registration:
 
 def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hstps", *,
                        scheme="tangent", top_k=5, max_level=4, search_faces=20480, fold_free=None,
-                       max_steps=64, repair_faces=None, V=None, L=None, expand_options=None, progress=None):
+                       max_steps=64, repair_faces=None, spin="fit", V=None, L=None,
+                       expand_options=None, progress=None):
     """Warp the individual's spherical map so that its landmarks land on the template's.
 
     S_ind (N, 3) unit vectors and F_ind (M, 3) faces: the individual's map. lm_ind_sphere:
     the individual's landmarks on S_ind, as (n, 3) points or as n vertex indices into S_ind;
     lm_tpl_sphere (n, 3): their targets on the template's sphere. method: "bstps", "hstps",
     "r-bstps", "r-hstps" (default). scheme: "tangent" (default), "chord", "angles" (the
-    paper's). top_k (5): candidates kept per HSTPS level; max_level (4): finest icosphere
+    paper's). spin: "fit" (default, closed-form spin about the pole) or "zero" (the paper's
+    gamma = 0). top_k (5): candidates kept per HSTPS level; max_level (4): finest icosphere
     level of rotation axes; search_faces (20480): scoring-mesh size (module docstring);
     fold_free (default True for r-hstps only) with max_steps (64) and repair_faces (default
     max(16, M/1000); 0 disables the local untangling): fold avoidance.
     V and L: the individual's surface and a degree, to recompute its SPHARM coefficients on
-    the new map (res.coeffs, by expand(V, res.sphere, L, faces=F_ind, **expand_options)).
+    the new map (res.coeffs, by expand(V, res.sphere, L, **expand_options)).
     progress: callable(fraction) -> bool; False cancels (raises Cancelled).
     Returns a Registration; raises RegistrationFoldError when fold_free cannot be met.
     """
@@ -222,6 +225,7 @@ def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hst
     Q = _landmarks(lm_tpl_sphere, "lm_tpl_sphere")
     if P.shape != Q.shape:
         raise SpharmError(f"{len(P)} individual landmarks but {len(Q)} template landmarks")
+    _choice(spin, ("fit", "zero"), "spin")
     if fold_free is None:
         fold_free = method == "r-hstps"
     if repair_faces is None:
@@ -238,7 +242,7 @@ def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hst
             raise SpharmError(f"V has {len(V)} vertices but S_ind has {len(S)}")
     out = _native_call(_native.register_landmarks, F, S, P, Q, method, scheme, int(top_k),
                        int(max_level), int(search_faces), bool(fold_free), int(max_steps),
-                       int(repair_faces), progress)
+                       int(repair_faces), spin == "fit", progress)
     res = Registration(sphere=out["sphere"], costs=distortion_costs(F, S, out["sphere"]),
                        rotation=out["rotation"], landmark_error=float(out["landmark_error"]),
                        method=method, scheme=scheme, steps=out["steps"], candidates=out["candidates"],
@@ -251,7 +255,7 @@ def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hst
             "inconsistent (their order on the two spheres differs); check them, or raise "
             "max_steps/top_k", res)
     if V is not None:
-        res.coeffs = expand(V, res.sphere, L, faces=F, **(expand_options or {}))
+        res.coeffs = expand(V, res.sphere, L, **(expand_options or {}))
     return res
 
 

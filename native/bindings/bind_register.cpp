@@ -48,7 +48,7 @@ SPHARM_BIND(register) {
       "register_landmarks",
       [](const spharm::Faces& F, const spharm::Points& S, const spharm::Points& P, const spharm::Points& Q,
          const std::string& method, const std::string& scheme, int top_k, int max_level, int search_faces,
-         bool fold_free, int max_steps, int repair_faces, const py::object& progress) {
+         bool fold_free, int max_steps, int repair_faces, bool fit_spin, const py::object& progress) {
         spharm::RegisterOptions o;
         o.method = spharm::parse_register_method(method);
         o.scheme = spharm::parse_stps_scheme(scheme);
@@ -58,6 +58,7 @@ SPHARM_BIND(register) {
         o.fold_free = fold_free;
         o.max_steps = max_steps;
         o.repair_faces = repair_faces;
+        o.fit_spin = fit_spin;
         const spharm::Progress p = spharm::bind::progress_from(progress);
         spharm::RegisterResult r;
         {
@@ -79,5 +80,5 @@ SPHARM_BIND(register) {
       },
       py::arg("F"), py::arg("S"), py::arg("P"), py::arg("Q"), py::arg("method"), py::arg("scheme"),
       py::arg("top_k"), py::arg("max_level"), py::arg("search_faces"), py::arg("fold_free"),
-      py::arg("max_steps"), py::arg("repair_faces"), py::arg("progress"));
+      py::arg("max_steps"), py::arg("repair_faces"), py::arg("fit_spin"), py::arg("progress"));
 }

@@ -312,7 +312,7 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
     for (double sgn : {1.0, -1.0}) {
       const Eigen::Matrix3d R0 = rotation_between(sgn * pi, Eigen::Vector3d::UnitZ());
       const Points Pr = rotate_rows(P0, R0);
-      const Eigen::Matrix3d R = best_spin(Pr, Qt) * R0;
+      const Eigen::Matrix3d R = o.fit_spin ? Eigen::Matrix3d(best_spin(Pr, Qt) * R0) : R0;
       const double miss = (rotate_rows(P0, R) - Qt).squaredNorm();
       if (miss < best) best = miss, Ri = R;
     }
@@ -337,7 +337,7 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
     Candidate c;
     c.axis = axis.normalized();
     const Eigen::Matrix3d R0 = rotation_between(c.axis, Eigen::Vector3d::UnitZ());
-    c.G = best_spin(rotate_rows(P, R0), Q) * R0;
+    c.G = o.fit_spin ? Eigen::Matrix3d(best_spin(rotate_rows(P, R0), Q) * R0) : R0;
     return c;
   };
 

@@ -257,7 +257,7 @@ def test_r_hstps_recomputes_coefficients(generated_case):
     V = S * [2.0, 1.5, 1.0]
     res = sp.register_landmarks(S, F, idx, Q, V=V, L=6)
     assert res.coeffs.shape == (49, 3)
-    assert np.allclose(res.coeffs, sp.expand(V, res.sphere, 6, faces=F), atol=1e-10)
+    assert np.allclose(res.coeffs, sp.expand(V, res.sphere, 6), atol=1e-10)
 
 
 def test_fold_avoidance_splits_the_displacement():
@@ -357,3 +357,20 @@ def test_a_sliver_flipped_by_the_warp_is_untangled_locally():
     res = sp.register_landmarks(S, F, idx, Q, "bstps", fold_free=True)
     assert res.costs["flipped"] == 0 and 0 < res.repaired <= 10 and res.steps == 1
     assert res.landmark_error < 1e-9 and np.allclose(res.sphere[idx], Q, atol=1e-12)
+
+
+def test_angle_scheme_ignores_a_spin_about_z():
+    # The paper's reason for gamma = 0 (its Fig. 4): spinning the individual's net about z only
+    # shifts delta-phi by a constant, which the spline reproduces exactly. Exactly so only
+    # off the poles: a vertex on a pole has no azimuth (the scheme's singularity), so the
+    # icosphere is tilted off them; landmarks stay away so that no delta-phi wraps round.
+    S, F = sp.icosphere(3)
+    S = S @ Rotation.from_euler("x", 0.1).as_matrix().T
+    idx = np.random.default_rng(2).choice(np.flatnonzero(np.abs(S[:, 2]) < 0.7), 9, replace=False)
+    Q = smooth_warp(S[idx], 0.1)
+    Rz = Rotation.from_euler("z", 0.7).as_matrix()
+    a = sp.register_landmarks(S, F, idx, Q, "bstps", scheme="angles")
+    b = sp.register_landmarks(S @ Rz.T, F, idx, Q, "bstps", scheme="angles")
+    assert np.allclose(a.sphere, b.sphere, atol=1e-12)
+    c = sp.register_landmarks(S, F, idx, Q, "hstps", scheme="angles", spin="zero")
+    assert c.landmark_error < 1e-9

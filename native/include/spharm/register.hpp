@@ -15,7 +15,8 @@
 //           and the result is rotated back into the template's frame.
 // Choices where the paper is silent (documented in registration.py too):
 //   * The spin gamma about the pole is not sampled (paper: gamma = 0) but set in closed form to
-//     the spin that best aligns the rotated individual landmarks with the template's. For the
+//     the spin that best aligns the rotated individual landmarks with the template's
+//     (fit_spin = false keeps the paper's gamma = 0). For the
 //     paper's angle scheme a spin only shifts delta-phi by a constant (no change); for the
 //     rotation-equivariant schemes it is what makes gamma irrelevant to the search.
 //   * HSTPS also scores the unrotated net, so it never does worse than BSTPS on the search mesh.
@@ -85,6 +86,7 @@ struct RegisterOptions {
   int search_faces = 20480;   // candidates scored on the own mesh up to this size, else an icosphere
   bool fold_free = true;
   int max_steps = 64;         // fold avoidance: at most this many STPS steps
+  bool fit_spin = true;       // spin about the pole in closed form; false: gamma = 0 (the paper)
   int repair_faces = -1;      // untangle locally up to this many flipped faces (-1: max(16, M/1000))
 };
 
