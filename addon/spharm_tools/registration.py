@@ -23,9 +23,14 @@ Displacement schemes (``scheme=``):
 Choices where the paper is silent:
   * The spin gamma about the pole is not sampled (the paper sets gamma = 0) but set in closed
     form to the spin that best aligns the rotated individual landmarks with the template's
-    (spin="zero" keeps the paper's gamma = 0);
-    for the angle scheme a spin changes nothing but the delta-phi wrap, for the equivariant
-    schemes it makes the search over (alpha, beta) complete.
+    (spin="zero" keeps the paper's gamma = 0). For the angle scheme a spin changes nothing but
+    the delta-phi wrap; for the equivariant schemes it makes the search over (alpha, beta)
+    complete.
+  * R-variants: each landmark set is rotated so that its own minimiser of max_i |P . P_i|
+    becomes the north pole (4.3.3); of the two minimisers +-P of the individual's set, and for
+    the spin, the choice closest to the rotated template landmarks is taken. With the
+    rotation-equivariant schemes the template's rotation cancels when the result is rotated
+    back, so R-HSTPS differs from HSTPS only by where the rotation samples fall.
   * HSTPS samples the axes of icosphere levels 1..max_level (42, 162, 642, 2562), level 1
     exhaustively, later levels only within one level-(r-1) spacing of the current top_k, and
     stops when a level does not improve the best; the unrotated net is a candidate too.
