@@ -199,7 +199,7 @@ class ExpandJob:
     def __init__(self, obj, degree, method="auto", registered=False, **options):
         self.obj, self.degree, self.method, self.registered = obj, int(degree), method, registered
         self.options = options
-        self.V, self.F, _ = _mesh(obj)
+        self.V, _, _ = _mesh(obj)
         if registered:  # fitted on the object-space-aligned surface stored by register()
             reg = storage.load_dict(obj.data, storage.REGISTRATION)
             if "matrix" in reg:
@@ -207,7 +207,7 @@ class ExpandJob:
         self.S = _sphere(obj, registered)
 
     def run(self, progress=None):
-        return sp.expand(self.V, self.S, self.degree, self.method, faces=self.F, progress=progress,
+        return sp.expand(self.V, self.S, self.degree, self.method, progress=progress,
                          return_info=True, **self.options)
 
     def finish(self, result):
@@ -327,7 +327,7 @@ class RegisterJob:
         info = {"template": self.tpl.name, "method": self.method, "landmarks": len(self.names),
                 "object_landmark_rms": float(rms), "matrix": np.asarray(T).ravel()}
         if self.method == "object":
-            return self.S, sp.expand(V_al, self.S, self.degree, self.expand_method, faces=self.F,
+            return self.S, sp.expand(V_al, self.S, self.degree, self.expand_method,
                                      progress=progress), info
         reg = _core("register_landmarks", self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
                     method=self.method, V=V_al, L=self.degree,
