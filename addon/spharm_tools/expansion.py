@@ -43,7 +43,7 @@ def vertex_sphere_areas(S, F):
     return w
 
 
-def expand(V, S, L, method="auto", *, irf_initial_degree=10, irf_band=5, irf_passes=50,
+def expand(V, S, L, method="auto", *, irf_initial_degree=10, irf_band=5, irf_passes=200,
            irf_tol=1e-3, tol=1e-11, max_iter=300, max_gram_gb=4.0, progress=None,
            return_info=False):
     """Least-squares SPHARM coefficients of the surface V (N, 3) mapped to sphere points S.

@@ -7,12 +7,14 @@ namespace spharm {
 SpherePoints::SpherePoints(const Eigen::Ref<const MatrixX3d>& S) {
   const Eigen::Index n = S.rows();
   z.resize(n);
+  sint.resize(n);
   cphi.resize(n);
   sphi.resize(n);
   for (Eigen::Index i = 0; i < n; ++i) {
     const double r = S.row(i).norm(), x = S(i, 0) / r, y = S(i, 1) / r;
     const double rho = std::hypot(x, y);
     z[i] = std::clamp(S(i, 2) / r, -1.0, 1.0);
+    sint[i] = std::min(rho, 1.0);
     // At a pole the azimuth is arbitrary; phi = 0 matches atan2(0, 0).
     cphi[i] = rho > 0 ? x / rho : 1.0;
     sphi[i] = rho > 0 ? y / rho : 0.0;
@@ -113,7 +115,7 @@ void for_each_legendre_block(const SpherePoints& pts, const LegendreTable& t, Fn
   detail::for_each_block(
       pts.size(), num_packed(t.L),
       [&](Eigen::Index r0, Eigen::Index rows, Eigen::MatrixXd& buf) {
-        legendre_block(t, pts.z.data() + r0, rows, buf.data(), rows);
+        legendre_block(t, pts.z.data() + r0, pts.sint.data() + r0, rows, buf.data(), rows);
       },
       fn, progress, 0, 1);
 }

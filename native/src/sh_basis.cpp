@@ -42,7 +42,7 @@ LegendreTable::LegendreTable(int L_) : L(L_) {
     }
 }
 
-void real_basis_block(const LegendreTable& t, const double* z, const double* cphi,
+void real_basis_block(const LegendreTable& t, const double* z, const double* st, const double* cphi,
                       const double* sphi, Eigen::Index n, double* out, Eigen::Index ld,
                       int l_begin, int l_end) {
   if (l_end < 0) l_end = t.L;
@@ -52,7 +52,7 @@ void real_basis_block(const LegendreTable& t, const double* z, const double* cph
   const double sqrt2 = std::sqrt(2.0);
   // Per point state carried across m: sectoral Pbar_mm, sqrt(2) cos(m phi), sqrt(2) sin(m phi).
   std::vector<double> pmm(n, 1.0 / std::sqrt(4 * kPi)), sint(n), cm(n, 1.0), sm(n, 0.0);
-  for (Eigen::Index i = 0; i < n; ++i) sint[i] = std::sqrt((1 - z[i]) * (1 + z[i]));
+  for (Eigen::Index i = 0; i < n; ++i) sint[i] = st[i];
   auto col = [&](int l, int m) { return out + (coeff_index(l, m) - k0) * ld; };
 
   // The l-recurrence runs on W points at once held in registers (fixed-size loops the
@@ -117,7 +117,7 @@ void real_basis_block(const LegendreTable& t, const double* z, const double* cph
   }
 }
 
-void legendre_block(const LegendreTable& t, const double* z, Eigen::Index n, double* out,
+void legendre_block(const LegendreTable& t, const double* z, const double* sint, Eigen::Index n, double* out,
                     Eigen::Index ld) {
   const int L = t.L;
   constexpr int W = 8;  // points per register group, as in real_basis_block
@@ -127,7 +127,7 @@ void legendre_block(const LegendreTable& t, const double* z, Eigen::Index n, dou
     for (int v = 0; v < W; ++v) pmm[v] = 1.0 / std::sqrt(4 * kPi);
     for (int v = 0; v < w; ++v) {
       zz[v] = z[c0 + v];
-      st[v] = std::sqrt((1 - zz[v]) * (1 + zz[v]));
+      st[v] = sint[c0 + v];
     }
     for (int m = 0; m <= L; ++m) {
       if (m > 0)
@@ -159,14 +159,15 @@ Eigen::MatrixXcd sph_harm(int L, const Eigen::Ref<const Eigen::VectorXd>& theta,
     throw std::invalid_argument("sph_harm: theta and phi must have the same length");
   const Eigen::Index n = theta.size(), K = num_coeffs(L);
   LegendreTable table(L);
-  Eigen::VectorXd z(n), c(n), s(n);
+  Eigen::VectorXd z(n), st(n), c(n), s(n);
   for (Eigen::Index i = 0; i < n; ++i) {
     z[i] = std::cos(theta[i]);
+    st[i] = std::abs(std::sin(theta[i]));
     c[i] = std::cos(phi[i]);
     s[i] = std::sin(phi[i]);
   }
   Eigen::MatrixXd R(n, K);
-  real_basis_block(table, z.data(), c.data(), s.data(), n, R.data(), n);
+  real_basis_block(table, z.data(), st.data(), c.data(), s.data(), n, R.data(), n);
   // Back from the real basis: for m > 0, Y_lm = (u_lm + i u_l,-m)/sqrt(2) and
   // Y_l,-m = (-1)^m conj(Y_lm).
   Eigen::MatrixXcd Y(n, K);

@@ -28,7 +28,8 @@ SphereGrid::SphereGrid(int L, int exact_degree) : L_(L) {
   for (int r = 0; r < n_lat_; ++r) w_.segment(Eigen::Index(r) * n_lon_, n_lon_).setConstant(gw[r] * 2 * kPi / n_lon_);
   const LegendreTable table(L);
   Eigen::MatrixXd Pc(n_lat_, num_packed(L));
-  legendre_block(table, z_.data(), n_lat_, Pc.data(), n_lat_);
+  const Eigen::VectorXd st = (1 - z_.array().square()).sqrt();  // Gauss nodes avoid the poles
+  legendre_block(table, z_.data(), st.data(), n_lat_, Pc.data(), n_lat_);
   P_ = Pc;
   cos_.resize(n_lon_, L + 1);
   sin_.resize(n_lon_, L + 1);

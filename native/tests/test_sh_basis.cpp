@@ -37,7 +37,7 @@ TEST(ShBasis, RealComplexRoundTrip) {
 
 TEST(ShBasis, RejectsBadBand) {
   spharm::LegendreTable t(4);
-  double z = 0, c = 1, s = 0, out[25];
-  EXPECT_THROW(spharm::real_basis_block(t, &z, &c, &s, 1, out, 1, 3, 6), std::invalid_argument);
+  double z = 0, st = 1, c = 1, s = 0, out[25];
+  EXPECT_THROW(spharm::real_basis_block(t, &z, &st, &c, &s, 1, out, 1, 3, 6), std::invalid_argument);
   EXPECT_THROW(spharm::LegendreTable(-1), std::invalid_argument);
 }

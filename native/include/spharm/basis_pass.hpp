@@ -13,9 +13,9 @@
 
 namespace spharm {
 
-// Per-point values the recurrence needs, computed once per call: z = cos(theta), cos/sin(phi).
+// Per-point values the recurrences need, computed once per call: cos/sin of theta and phi.
 struct SpherePoints {
-  Eigen::VectorXd z, cphi, sphi;
+  Eigen::VectorXd z, sint, cphi, sphi;
   explicit SpherePoints(const Eigen::Ref<const MatrixX3d>& S);
   Eigen::Index size() const { return z.size(); }
 };

@@ -64,7 +64,8 @@ void for_each_basis_block(const SpherePoints& pts, const LegendreTable& table, i
   detail::for_each_block(
       pts.size(), cols,
       [&](Eigen::Index r0, Eigen::Index rows, Eigen::MatrixXd& buf) {
-        real_basis_block(table, pts.z.data() + r0, pts.cphi.data() + r0, pts.sphi.data() + r0,
+        real_basis_block(table, pts.z.data() + r0, pts.sint.data() + r0, pts.cphi.data() + r0,
+                         pts.sphi.data() + r0,
                          rows, buf.data(), rows, l_begin, l_end);
       },
       fn, progress, p0, p1, block_rows);

@@ -32,7 +32,7 @@ struct ExpandOptions {
   // irf: degrees fitted first, degrees per band, sweeps over all bands.
   int irf_initial_degree = 10;
   int irf_band = 5;
-  int irf_passes = 50;   // at most; sweeps stop once the residual settles (irf_tol)
+  int irf_passes = 200;  // at most; sweeps stop once the residual settles (irf_tol)
   double irf_tol = 1e-3;  // stop when a sweep lowers ||residual|| by less than this fraction
   // cg: stop when ||B^T(V - B a)|| <= tol ||B^T V|| per coordinate, or after max_iter.
   double cg_tol = 1e-11;

@@ -49,8 +49,9 @@ struct LegendreTable {
 // Real orthonormal basis (layout above) for a block of points, written column-major into
 // `out` with shape (n_points, (L+1)^2), columns [k_begin, k_end) only when given: the
 // recurrence still runs from l = m, but only those columns are stored (used by IRF bands).
-// z = cos(theta); cos/sin(phi) are passed so no trigonometric call is repeated.
-void real_basis_block(const LegendreTable& table, const double* z, const double* cphi,
+// z = cos(theta), st = sin(theta) (passed, not derived from z: near a pole z rounds to 1
+// and sqrt(1 - z^2) would lose every digit); cos/sin(phi) so no trigonometry is repeated.
+void real_basis_block(const LegendreTable& table, const double* z, const double* st, const double* cphi,
                       const double* sphi, Eigen::Index n_points, double* out,
                       Eigen::Index ld_out, int l_begin = 0, int l_end = -1);
 
@@ -58,7 +59,7 @@ void real_basis_block(const LegendreTable& table, const double* z, const double*
 // column packed_index(L, l, m) = packed_offset(L, m) + (l - m), m = 0..L, l = m..L, written
 // column-major into `out` (n_points x num_packed(L), leading dimension ld_out). Half the
 // values of the real basis: the streaming kernels apply cos(m phi), sin(m phi) on the fly.
-void legendre_block(const LegendreTable& table, const double* z, Eigen::Index n_points,
+void legendre_block(const LegendreTable& table, const double* z, const double* st, Eigen::Index n_points,
                     double* out, Eigen::Index ld_out);
 inline Eigen::Index packed_offset(int L, int m) {
   return Eigen::Index(m) * (L + 1) - Eigen::Index(m) * (m - 1) / 2;

@@ -1,0 +1,170 @@
+"""Expansion: every method against exact band-limited data and against a dense least-squares
+solve in numpy; the paper's IRF on real meshes with their reference spheres."""
+import numpy as np
+import pytest
+
+import spharm_tools.core as sp
+from spharm_tools.errors import Cancelled
+
+from test_basis import random_sphere
+
+
+def band_limited(L, S, seed):
+    """Random real surface of degree L (Hermitian complex coefficients) and its samples."""
+    rng = np.random.default_rng(seed)
+    C = np.zeros(((L + 1) ** 2, 3), complex)
+    for l in range(L + 1):
+        C[l * l + l] = rng.normal(size=3)
+        for m in range(1, l + 1):
+            c = rng.normal(size=3) + 1j * rng.normal(size=3)
+            C[l * l + l + m] = c
+            C[l * l + l - m] = (-1) ** m * np.conj(c)
+    Y = sp.sph_harm(L, *sp.sphere_angles(S))
+    return C, (Y @ C).real
+
+
+@pytest.mark.parametrize("method", ["lsf", "irf", "cg", "auto"])
+def test_recovers_band_limited_coefficients_from_scattered_points(method):
+    L = 18
+    S = random_sphere(1500, 3)
+    C, V = band_limited(L, S, 4)
+    got = sp.expand(V, S, L, method)
+    assert got.shape == C.shape and got.dtype == np.complex128
+    assert np.abs(got - C).max() < 1e-8
+
+
+def test_cg_recovers_at_high_degree():
+    L = 40
+    S = random_sphere(6000, 5)
+    C, V = band_limited(L, S, 6)
+    got, info = sp.expand(V, S, L, "cg", return_info=True)
+    assert info["method"] == "cg" and info["relative_residual"] <= 1e-11
+    assert np.abs(got - C).max() < 1e-8
+
+
+def test_matches_dense_least_squares_on_noisy_data():
+    # Not band-limited: the answer is the least-squares one, checked against numpy's lstsq.
+    L = 12
+    S = random_sphere(800, 7)
+    rng = np.random.default_rng(8)
+    V = S * (1 + 0.3 * np.sin(5 * S[:, :1]) * S[:, 1:2]) + 0.01 * rng.normal(size=S.shape)
+    Y = sp.sph_harm(L, *sp.sphere_angles(S))
+    ref = np.linalg.lstsq(Y, V.astype(complex), rcond=None)[0]
+    for method in ("lsf", "cg", "auto"):
+        assert np.abs(sp.expand(V, S, L, method) - ref).max() < 1e-9, method
+    # IRF sweeps converge to the same answer.
+    irf = sp.expand(V, S, L, "irf", irf_initial_degree=4, irf_band=3, irf_tol=1e-12, irf_passes=400)
+    assert np.abs(irf - ref).max() < 1e-6
+
+
+def test_single_irf_sweep_is_the_papers_residual_fit():
+    # One sweep = fit degrees 0..L0, then each band to the residual of all before.
+    L, L0, band = 9, 3, 3
+    S = random_sphere(600, 9)
+    V = np.cos(3 * S) + S ** 3
+    Y = sp.sph_harm(L, *sp.sphere_angles(S))
+    r = V.astype(complex)
+    C = np.zeros(((L + 1) ** 2, 3), complex)
+    for lo, hi in [(0, L0), (4, 6), (7, 9)]:
+        cols = slice(lo * lo, (hi + 1) ** 2)
+        d = np.linalg.lstsq(Y[:, cols], r, rcond=None)[0]
+        C[cols] += d
+        r = r - Y[:, cols] @ d
+    got = sp.expand(V, S, L, "irf", irf_initial_degree=L0, irf_band=band, irf_passes=1)
+    assert np.abs(got - C).max() < 1e-9
+
+
+def test_real_surface_gives_hermitian_coefficients():
+    S = random_sphere(500, 10)
+    C = sp.expand(S * [1, 2, 3], S, 6)
+    for l in range(7):
+        for m in range(1, l + 1):
+            assert np.allclose(C[l * l + l - m], (-1) ** m * np.conj(C[l * l + l + m]), atol=1e-12)
+
+
+def test_ellipsoid_is_degree_one():
+    # x, y, z on the unit sphere are degree-1 harmonics: an ellipsoid has no higher content.
+    S = random_sphere(400, 11)
+    C = sp.expand(S * [1.0, 2.0, 3.0], S, 8)
+    assert np.abs(C[4:]).max() < 1e-12
+    assert np.abs(C[1:4]).max() > 0.5
+
+
+def test_errors_a_user_can_cause():
+    S = random_sphere(50, 12)
+    with pytest.raises(ValueError, match="use degree <="):
+        sp.expand(S, S, 10)  # 121 coefficients, 50 points
+    with pytest.raises(ValueError, match="unit vectors"):
+        sp.expand(S, S * 2, 3)
+    with pytest.raises(ValueError, match="correspond"):
+        sp.expand(S[:-1], S, 3)
+    with pytest.raises(ValueError, match="unknown method"):
+        sp.expand(S, S, 3, "fft")
+    bad = S.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        sp.expand(bad, S, 3)
+    with pytest.raises(ValueError, match="lsf"):
+        sp.expand(S, S, 3, "lsf", max_gram_gb=1e-9)
+    before = S.copy()
+    with pytest.raises(ValueError):
+        sp.expand(S, S * 2, 3)
+    assert np.array_equal(S, before)  # inputs untouched
+
+
+def test_coincident_points_are_refused_not_garbage():
+    S = np.repeat(random_sphere(10, 13), 20, axis=0)  # 200 points, only 10 distinct
+    with pytest.raises(ValueError, match="rank-deficient"):
+        sp.expand(S, S, 5, "lsf")
+
+
+def test_progress_reports_and_cancels():
+    S = random_sphere(3000, 14)
+    seen = []
+    sp.expand(S, S, 30, "cg", progress=lambda f: seen.append(f))
+    assert seen and all(0 <= f <= 1 for f in seen)
+    with pytest.raises(Cancelled):
+        sp.expand(S, S, 30, "cg", progress=lambda f: False)
+    with pytest.raises(Cancelled):
+        sp.expand(S, S, 30, "lsf", progress=lambda f: False)
+
+
+def test_degree_200_on_50k_points_fits_in_memory():
+    # The issue's reach target: L = 200 on 50K points. Only a few CG passes here (the
+    # benchmark runs it to convergence); the point is that it runs in bounded memory.
+    S = random_sphere(50000, 15)
+    C, info = sp.expand(S, S, 200, "cg", max_iter=2, return_info=True)
+    assert C.shape == (201 ** 2, 3) and np.isfinite(C).all()
+    assert info["iterations"] <= 2
+    # Degree 1 of the identity map is exact after the first preconditioned step.
+    assert np.abs(C[1:4]).max() > 0.5
+
+
+def load_pair(shared_data, surface, sphere):
+    V, F = sp.load_mesh(shared_data / "meshes" / f"{surface}.ply")
+    S, F2 = sp.load_mesh(shared_data / "spheres" / f"{sphere}.ply")
+    assert np.array_equal(F, F2)
+    return V, F, S / np.linalg.norm(S, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("surface,sphere", [
+    ("fsaverage5_white_lh", "fsaverage5_sphere_lh"),
+    ("spot_2930", "spot_2930_sphere_praunhoppe"),
+    ("bunny_closed_37k", "bunny_closed_37k_sphere_praunhoppe"),
+])
+def test_irf_reaches_lsf_error_on_reference_spheres(shared_data, surface, sphere):
+    V, F, S = load_pair(shared_data, surface, sphere)
+    L = 40 if len(V) > 5000 else 20
+    ea = {}
+    for method in ("lsf", "irf", "auto"):
+        C = sp.expand(V, S, L, method)
+        ea[method] = sp.reconstruction_error(V, sp.reconstruct(C, S))[1]
+    assert ea["irf"] <= ea["lsf"] * 1.01
+    assert ea["auto"] == pytest.approx(ea["lsf"], rel=1e-9)
+
+
+def test_bunny_matches_the_independent_measurement(shared_data):
+    # NOTES.md section 5: E_a = 1.49e-3 at L = 40 by an independent numpy least squares.
+    V, F, S = load_pair(shared_data, "bunny_closed_37k", "bunny_closed_37k_sphere_praunhoppe")
+    C = sp.expand(V, S, 40)
+    assert sp.reconstruction_error(V, sp.reconstruct(C, S))[1] == pytest.approx(1.49e-3, rel=0.01)
