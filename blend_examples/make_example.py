@@ -2,7 +2,8 @@
 
 Both are star-shaped "creatures": an ellipsoid with Gaussian bumps, r(u) = 1 + sum a_k
 exp(-(1 - u.d_k) / w_k), so the radial map u -> surface is a bijection and u is an exact
-sphere map, stored as the spharm_sphere attribute. The individual uses another tessellation
+sphere map; with --radial-maps it is stored as the spharm_sphere attribute (otherwise the
+pipeline parameterizes them, as it would any mesh). The individual uses another tessellation
 (a randomly rotated, coarser icosphere), bumps moved by about 12 degrees on the sphere and
 resized, and a rotated, scaled and shifted pose, so both object-space alignment and spherical
 registration have work to do. Landmarks: vertex groups LM_01..LM_08 on the bump tips and the
@@ -61,8 +62,9 @@ def individual_params(seed=7):
     return bumps, axes, pose
 
 
-def make_pair(collection=None, template_level=5, individual_level=4, seed=7):
-    """Create the objects "template" and "individual" in Blender; returns them."""
+def make_pair(collection=None, template_level=5, individual_level=4, seed=7, radial_maps=False):
+    """Create the objects "template" and "individual" in Blender (with their exact radial
+    sphere maps if radial_maps); returns them."""
     if str(ADDON) not in sys.path:
         sys.path.insert(0, str(ADDON))
     import spharm_tools.core as sp
@@ -79,7 +81,8 @@ def make_pair(collection=None, template_level=5, individual_level=4, seed=7):
     out = []
     for name, V, F, U, lm in (("template", Vt, Ft, Ut, lm_t), ("individual", Vi, Fi, Ui, lm_i)):
         obj = mesh_io.new_mesh_object(name, V, F, collection)
-        api.set_sphere(obj, U)
+        if radial_maps:
+            api.set_sphere(obj, U)
         for k, d in enumerate(lm):
             obj.vertex_groups.new(name=f"LM_{k + 1:02d}").add([int(np.argmax(U @ d))], 1.0, 'REPLACE')
         out.append(obj)
@@ -92,9 +95,10 @@ def main(argv):
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--output", required=True, help="the .blend file to write")
+    p.add_argument("--radial-maps", action="store_true", help="store the exact radial sphere maps")
     args = p.parse_args(argv)
     bpy.ops.wm.read_homefile(use_empty=True)
-    tpl, ind = make_pair()
+    tpl, ind = make_pair(radial_maps=args.radial_maps)
     Path(args.output).resolve().parent.mkdir(parents=True, exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=str(Path(args.output).resolve()))
     print(f"example: {tpl.name} ({len(tpl.data.vertices)} vertices), {ind.name} "

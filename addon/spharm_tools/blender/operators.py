@@ -49,11 +49,18 @@ class _JobOperator(_Step):
             finally:
                 wm.progress_end()
             return self.done(context, job.finish(result))
-        except USER_ERRORS as e:
-            return self.fail(e)
-        except Cancelled:
+        except (*USER_ERRORS, RuntimeError) as e:
+            return self.failed(e)
+
+    def failed(self, err):
+        """Report a job's failure: cancelled, a user error, or the core giving up (RuntimeError,
+        e.g. a map it could not certify)."""
+        if isinstance(err, Cancelled):
             self.report({'WARNING'}, f"{self.bl_label} cancelled")
             return {'CANCELLED'}
+        if isinstance(err, USER_ERRORS):
+            return self.fail(err)
+        return self.fail(f"{self.bl_label} failed: {err}")
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
@@ -97,11 +104,8 @@ class _JobOperator(_Step):
         state.running, state.progress = "", 0.0
         kind, value = self._out
         if kind == "error":
-            if isinstance(value, Cancelled):
-                self.report({'WARNING'}, f"{self.bl_label} cancelled")
-                return {'CANCELLED'}
-            if isinstance(value, USER_ERRORS):
-                return self.fail(value)
+            if isinstance(value, (*USER_ERRORS, RuntimeError)):
+                return self.failed(value)
             raise value
         return self.done(context, self._job.finish(value))
 
