@@ -66,10 +66,6 @@ def parse_args(argv):
     return p.parse_args(argv)
 
 
-def _ints(text):
-    return [int(t) for t in text.replace(" ", "").split(",") if t]
-
-
 class Failed(Exception):
     pass
 
@@ -268,12 +264,12 @@ def run(args):
     scene = bpy.context.scene
     results = bpy.data.collections.new("SPHARM results")
     scene.collection.children.link(results)
-    for d in _ints(args.lod):
+    for d in api.int_list(args.lod, "--lod"):
         rec = api.reconstruct(ind, d, args.sampling, args.level, args.n_theta, args.n_phi,
                               registered=registered, collection=results)
         rec.hide_render = True
         say("reconstruct", f"{rec.name}: degree {d}, {len(rec.data.vertices)} vertices")
-    stages = _ints(args.stages)
+    stages = api.int_list(args.stages, "--stages")
     m = api.morph(tpl, ind, args.degree, args.sampling, args.level, args.n_theta, args.n_phi,
                   args.frames[0], args.frames[1], stages, collection=results)
     keys = [k.name for k in m.data.shape_keys.key_blocks[1:]]
@@ -288,7 +284,7 @@ def run(args):
     bpy.ops.wm.save_as_mainfile(filepath=str(out))
     say("save", str(out))
     if args.render:
-        frames = _ints(args.render_frames) or list(m["spharm_morph"]["frames"])
+        frames = api.int_list(args.render_frames, "--render-frames") or list(m["spharm_morph"]["frames"])
         render_strip(scene, frames, Path(args.render).resolve())
         say("render", f"{args.render}: frames {', '.join(map(str, frames))} ({args.engine})")
 

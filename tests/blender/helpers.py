@@ -1,4 +1,7 @@
 """Objects for the add-on tests: generated star-shaped blobs and shared meshes."""
+import os
+import sys
+
 import numpy as np
 import pytest
 
@@ -56,3 +59,11 @@ def run(op, **kwargs):
         if "not available yet" in str(e):
             pytest.skip(str(e).strip())
         raise
+
+
+def blender_env():
+    """Environment for starting Debian's Blender from these tests: it finds its Python's prefix
+    through PATH, so leave out the bin folder a pyenv interpreter running them puts first."""
+    own_bin = os.path.join(sys.prefix, "bin")
+    path = [p for p in os.environ["PATH"].split(os.pathsep) if sys.prefix == "/usr" or p != own_bin]
+    return dict(os.environ, PATH=os.pathsep.join(path))

@@ -1,11 +1,9 @@
 """The headless pipeline (addon/spharm_tools/batch.py) and the bundled example it runs on."""
 import importlib.util
 import json
-import os
 import re
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -16,6 +14,7 @@ from spharm_tools import batch
 from spharm_tools.blender import morph, storage
 
 from conftest import ROOT
+from helpers import blender_env
 
 LANDMARKS = [0, 1500, 3000, 4500, 6000, 7500, 9000, 10000]  # shared vertex numbering
 
@@ -66,14 +65,10 @@ def test_batch_refuses_an_invalid_mesh(ctx, data, tmp_path, capsys):
 def test_batch_command_line_exit_codes(tmp_path):
     cmd = ["blender", "--background", "--factory-startup", "--python-exit-code", "1",
            "--python", str(ROOT / "addon" / "spharm_tools" / "batch.py"), "--"]
-    # Debian's Blender finds its Python's prefix through PATH: leave out the bin folder a
-    # pyenv interpreter running these tests puts first
-    own_bin = os.path.join(sys.prefix, "bin")
-    path = [p for p in os.environ["PATH"].split(os.pathsep) if sys.prefix == "/usr" or p != own_bin]
     bad = subprocess.run(cmd + ["--blend", str(tmp_path / "missing.blend"), "--template", "a",
                                 "--individual", "b", "--output", str(tmp_path / "o.blend")],
                          capture_output=True, text=True, timeout=120,
-                         env=dict(os.environ, PATH=os.pathsep.join(path)))
+                         env=blender_env())
     assert bad.returncode == 1 and "error:" in bad.stderr
 
 

@@ -1,30 +1,21 @@
 """The interactive path (worker thread, modal handler, Esc cancels) in Debian's Blender with its
 real UI under Xvfb. Run once, from the bpy-module session (it starts its own Blender)."""
 import json
-import os
 import shutil
 import subprocess
-import sys
 
 import pytest
 
 import bpy
 
 from conftest import ROOT
+from helpers import blender_env
 
 pytestmark = [
     pytest.mark.skipif(shutil.which("blender") is None or shutil.which("xvfb-run") is None,
                        reason="needs Debian's blender and xvfb-run"),
     pytest.mark.skipif(bool(bpy.app.binary_path), reason="run from the bpy-module session only"),
 ]
-
-
-def blender_env():
-    """Debian's Blender finds its Python's prefix through PATH: leave out the bin folder a pyenv
-    interpreter running these tests puts first."""
-    own_bin = os.path.join(sys.prefix, "bin")
-    path = [p for p in os.environ["PATH"].split(os.pathsep) if sys.prefix == "/usr" or p != own_bin]
-    return dict(os.environ, PATH=os.pathsep.join(path))
 
 
 def test_expand_runs_in_the_background_and_esc_cancels(tmp_path):

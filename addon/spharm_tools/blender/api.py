@@ -31,6 +31,14 @@ class NotAvailable(RuntimeError):
     """The core function behind a step has not landed in this build yet."""
 
 
+def int_list(text, what="degrees"):
+    """[ints] of a comma-separated string such as "3, 6, 10" (SpharmError otherwise)."""
+    try:
+        return [int(t) for t in str(text).replace(" ", "").split(",") if t]
+    except ValueError:
+        raise SpharmError(f"{what} must be comma-separated integers, got {text!r}") from None
+
+
 def _core(name, *args, **kwargs):
     try:
         return getattr(sp, name)(*args, **kwargs)
@@ -317,7 +325,7 @@ class RegisterJob:
         self.lm_ind_xyz, self.lm_tpl_xyz = _landmark_points(gi, self.V, False), _landmark_points(gt, Vt, False)
         self.lm_ind_s, self.lm_tpl_s = _landmark_points(gi, self.S, True), _landmark_points(gt, St, True)
         if degree is None:
-            Ct, meta = coefficients(tpl)
+            _, meta = coefficients(tpl)
             degree = int(meta["degree"])
         self.degree = int(degree)
 

@@ -230,10 +230,7 @@ class SPHARM_OT_morph(_Step, bpy.types.Operator):
     def execute(self, context):
         s = _settings(context)
         try:
-            stages = [int(t) for t in s.morph_degrees.replace(" ", "").split(",") if t]
-        except ValueError:
-            return self.fail(SpharmError(f"Stages must be comma-separated degrees, got {s.morph_degrees!r}"))
-        try:
+            stages = api.int_list(s.morph_degrees, "Stages")
             out = api.morph(s.template, _active_mesh(context), None, s.sampling, s.ico_level,
                             s.n_theta, s.n_phi, s.frame_start, s.frame_end, stages)
         except USER_ERRORS as e:
