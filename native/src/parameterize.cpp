@@ -11,7 +11,14 @@
 #include <tuple>
 #include <cstdio>
 #include <cstdlib>
+#include <chrono>
 #include <vector>
+
+#include <Eigen/Sparse>
+#include <Eigen/SparseCholesky>
+#ifdef SPHARM_HAVE_CHOLMOD
+#include <Eigen/CholmodSupport>
+#endif
 
 #include "spharm/distortion.hpp"
 
@@ -185,7 +192,7 @@ std::vector<Collapse> simplify(ProgressiveMesh& pm, const Eigen::Ref<const Point
 // floor of the surface area fraction (degenerate faces). Gradient with respect to P.
 
 struct EnergyParams {
-  double inv_a = 1, inv_b = 1, a_min = 0, lambda = 0;
+  double inv_a = 1, inv_b = 1, a_min = 0, lambda = 0, power = 1;
 };
 
 double face_energy(const Vec3& P, const Vec3& Q, const Vec3& R, const Vec3& X0, const Vec3& X1,
@@ -205,11 +212,13 @@ double face_energy(const Vec3& P, const Vec3& Q, const Vec3& R, const Vec3& X0, 
   const double nn = n.norm();
   const double bc = 0.5 * nn * ep.inv_b, bd = 0.5 * det * ep.inv_b;
   const double r = bd / a;
-  double e = bc + a / r;
+  const double rc = bc / a, p = ep.power;
+  const double rcp = p == 1 ? rc : std::pow(rc, p), rdp = p == 1 ? r : std::pow(r, p);
+  double e = a * (rcp + 1 / rdp) / p;
   Vec3 db = Vec3::Zero();
   if (grad) {
     db = (0.5 * ep.inv_b) * Q.cross(R);
-    *grad = (0.5 * ep.inv_b / nn) * n.cross(R - Q) - db / (r * r);
+    *grad = (rcp / rc * 0.5 * ep.inv_b / nn) * n.cross(R - Q) - db / (rdp * r);
   }
   if (ep.lambda > 0 && a0 > ep.a_min) {
     // Surface triangle in its own frame: (0, 0), (s2, 0), (s3, t3), lengths normalised.
@@ -236,9 +245,11 @@ double face_energy(const Vec3& P, const Vec3& Q, const Vec3& R, const Vec3& X0, 
 
 class Relaxer {
  public:
-  Relaxer(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, double lambda, int iterations)
+  Relaxer(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, double lambda, double power,
+          int iterations)
       : V_(V), pm_(pm), S_(S), step_(V.rows(), 0.0), iterations_(iterations) {
     ep_.lambda = lambda;
+    ep_.power = power;
   }
 
   // Surface and sphere totals over the alive faces (normalisation of the energy).
@@ -280,16 +291,28 @@ class Relaxer {
   }
 
   void set_step(int i, double s) { step_[i] = s; }
+  const EnergyParams& params() const { return ep_; }
 
   // A few descent steps of vertex i on the sphere; a step is taken only if it lowers the
   // star's energy (which is infinite for any folded face).
-  void relax(int i) {
+  void relax(int i) { relax(i, iterations_); }
+
+  // Area distortion max(r, 1/r) of an alive face, as the costs measure it.
+  double face_distortion(int f) const {
+    const Tri& t = pm_.face(f);
+    const Vec3 P = S_.row(t[0]), Q = S_.row(t[1]), R = S_.row(t[2]);
+    const double a = std::max(0.5 * (V_.row(t[1]) - V_.row(t[0])).cross(V_.row(t[2]) - V_.row(t[0])).norm() * ep_.inv_a, ep_.a_min);
+    const double b = 0.5 * (Q - P).cross(R - P).norm() * ep_.inv_b;
+    return std::max(b / a, a / b);
+  }
+
+  void relax(int i, int iterations) {
     Vec3 p = S_.row(i), g;
     double e0 = star_energy(i, p, &g);
     if (!(e0 < kInf)) return;
     double& h = step_[i];
     if (!(h > 0)) h = initial_step(i);
-    for (int it = 0; it < iterations_; ++it) {
+    for (int it = 0; it < iterations; ++it) {
       const Vec3 gt = g - g.dot(p) * p;
       const double gn = gt.norm();
       if (!(gn > 0)) return;
@@ -361,6 +384,170 @@ class Relaxer {
   int iterations_;
 };
 
+// Global descent steps at full resolution: the gradient of the whole energy smoothed by a
+// fixed graph Laplacian (near the optimum the energy's Hessian is close to a combinatorial
+// Laplacian: each face contributes O(1) whatever its size), factorised once and reused.
+// This moves whole regions at once, which vertex-local sweeps do only slowly.
+class GlobalStepper {
+ public:
+  GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) : V_(V), F_(F), n_(int(V.rows())) {
+    // Vertex -> (face, slot) lists in CSR form, for a deterministic parallel gradient.
+    std::vector<int> count(n_ + 1, 0);
+    for (Eigen::Index f = 0; f < F.rows(); ++f)
+      for (int k = 0; k < 3; ++k) ++count[F(f, k) + 1];
+    for (int i = 0; i < n_; ++i) count[i + 1] += count[i];
+    offset_ = count;
+    slots_.resize(3 * F.rows());
+    for (Eigen::Index f = 0; f < F.rows(); ++f)
+      for (int k = 0; k < 3; ++k) slots_[count[F(f, k)]++] = {int(f), k};
+    std::vector<Eigen::Triplet<double>> trip;
+    trip.reserve(7 * F.rows());
+    for (Eigen::Index f = 0; f < F.rows(); ++f)
+      for (int k = 0; k < 3; ++k) {
+        const int a = F(f, k), b = F(f, (k + 1) % 3);
+        // Each interior edge is seen by two faces: weight 1/2 each.
+        trip.emplace_back(a, b, -0.5);
+        trip.emplace_back(b, a, -0.5);
+        trip.emplace_back(a, a, 0.5);
+        trip.emplace_back(b, b, 0.5);
+      }
+    for (int i = 0; i < n_; ++i) trip.emplace_back(i, i, 1e-2);
+    Eigen::SparseMatrix<double> K(n_, n_);
+    K.setFromTriplets(trip.begin(), trip.end());
+    solver_.compute(K);
+    if (solver_.info() != Eigen::Success) throw std::runtime_error("parameterize: factorisation failed");
+    fe_.resize(F.rows());
+  }
+
+  double energy(const Points& X, const EnergyParams& ep) {
+    const Eigen::Index m = F_.rows();
+#pragma omp parallel for schedule(static) if (m > 40000)
+    for (Eigen::Index f = 0; f < m; ++f) {
+      const int i0 = F_(f, 0), i1 = F_(f, 1), i2 = F_(f, 2);
+      fe_[f] = face_energy(X.row(i0), X.row(i1), X.row(i2), V_.row(i0), V_.row(i1), V_.row(i2), ep, nullptr);
+    }
+    double e = 0;  // summed in face order: the same answer for any thread count
+    for (Eigen::Index f = 0; f < m; ++f) e += fe_[f];
+    return e;
+  }
+
+  // Tangent gradient of the whole energy at X (rows: vertices).
+  Eigen::MatrixXd gradient(const Points& X, const EnergyParams& ep) const {
+    Eigen::MatrixXd G(n_, 3);
+#pragma omp parallel for schedule(dynamic, 256) if (n_ > 20000)
+    for (int i = 0; i < n_; ++i) {
+      Vec3 g = Vec3::Zero(), gf;
+      for (int s = offset_[i]; s < offset_[i + 1]; ++s) {
+        const auto [f, k] = slots_[s];
+        const int i0 = F_(f, k), i1 = F_(f, (k + 1) % 3), i2 = F_(f, (k + 2) % 3);
+        face_energy(X.row(i0), X.row(i1), X.row(i2), V_.row(i0), V_.row(i1), V_.row(i2), ep, &gf);
+        g += gf;
+      }
+      const Vec3 p = X.row(i);
+      G.row(i) = (g - g.dot(p) * p).transpose();
+    }
+    return G;
+  }
+
+  // `iterations` steps of L-BFGS (memory `memory`) with the Laplacian as the initial inverse
+  // Hessian, each with a backtracking line search that never accepts a fold (the energy is
+  // infinite there) or an increase. Positions are kept on the sphere by normalising.
+  void run(Points& S, const EnergyParams& ep, int iterations, int memory = 6) {
+    std::vector<Eigen::MatrixXd> sv, yv;
+    std::vector<double> rho;
+    double e0 = energy(S, ep);
+    Eigen::MatrixXd G = gradient(S, ep);
+    Points X(n_, 3);
+    for (int it = 0; it < iterations; ++it) {
+      Eigen::MatrixXd q = G;
+      const int k = int(sv.size());
+      std::vector<double> alpha(k);
+      for (int j = k - 1; j >= 0; --j) {
+        alpha[j] = rho[j] * (sv[j].array() * q.array()).sum();
+        q -= alpha[j] * yv[j];
+      }
+      Eigen::MatrixXd r = solver_.solve(q);
+      if (k > 0) {
+        const Eigen::MatrixXd Ky = solver_.solve(yv[k - 1]);
+        const double yKy = (yv[k - 1].array() * Ky.array()).sum();
+        if (yKy > 0) r *= 1 / (rho[k - 1] * yKy);
+      }
+      for (int j = 0; j < k; ++j) {
+        const double beta = rho[j] * (yv[j].array() * r.array()).sum();
+        r += (alpha[j] - beta) * sv[j];
+      }
+      Eigen::MatrixXd D = -r;
+      for (int i = 0; i < n_; ++i) {
+        const Vec3 p = S.row(i);
+        Vec3 d = D.row(i);
+        D.row(i) = (d - d.dot(p) * p).transpose();
+      }
+      double slope = (D.array() * G.array()).sum();
+      if (!(slope < 0)) {  // not a descent direction: restart from the preconditioned gradient
+        sv.clear();
+        yv.clear();
+        rho.clear();
+        D = -solver_.solve(G);
+        for (int i = 0; i < n_; ++i) {
+          const Vec3 p = S.row(i);
+          Vec3 d = D.row(i);
+          D.row(i) = (d - d.dot(p) * p).transpose();
+        }
+        slope = (D.array() * G.array()).sum();
+        if (!(slope < 0)) return;
+      }
+      // With memory the natural step is 1; without, reuse the last accepted scale.
+      double t = sv.empty() ? t_ : 1.0;
+      bool accepted = false;
+      double e1 = e0;
+      for (int tries = 0; tries < 30; ++tries, t *= 0.5) {
+#pragma omp parallel for schedule(static) if (n_ > 20000)
+        for (int i = 0; i < n_; ++i) X.row(i) = (S.row(i) + t * D.row(i)).normalized();
+        e1 = energy(X, ep);
+        if (e1 <= e0 + 1e-4 * t * slope) {
+          accepted = true;
+          break;
+        }
+      }
+      if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "  lbfgs it %d k %d t %g e %.6f -> %.6f slope %g\n", it, k, t, e0, e1, slope);
+      if (!accepted) return;
+      if (sv.empty()) t_ = 2 * t;
+      const Eigen::MatrixXd G1 = gradient(X, ep);
+      Eigen::MatrixXd sk = X - S, yk = G1 - G;
+      const double sy = (sk.array() * yk.array()).sum();
+      if (sy > 1e-12 * sk.squaredNorm()) {
+        if (int(sv.size()) == memory) {
+          sv.erase(sv.begin());
+          yv.erase(yv.begin());
+          rho.erase(rho.begin());
+        }
+        sv.push_back(std::move(sk));
+        yv.push_back(std::move(yk));
+        rho.push_back(1 / sy);
+      }
+      S = X;
+      G = G1;
+      const double de = e0 - e1;
+      e0 = e1;
+      if (de <= 1e-9 * std::abs(e0)) return;
+    }
+  }
+
+ private:
+  const Eigen::Ref<const Points> V_;
+  const Faces& F_;
+  int n_;
+  std::vector<int> offset_;
+  std::vector<std::pair<int, int>> slots_;
+  std::vector<double> fe_;
+  double t_ = 1;
+#ifdef SPHARM_HAVE_CHOLMOD
+  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> solver_;
+#else
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver_;
+#endif
+};
+
 bool star_valid(ProgressiveMesh& pm, const Points& S, int i) {
   for (int f : pm.star(i)) {
     const Tri& t = pm.face(f);
@@ -418,23 +605,7 @@ bool place_split(ProgressiveMesh& pm, Points& S, const Collapse& rec) {
   for (int tries = 0; tries < 80; ++tries, eps *= 0.5) {
     S.row(rec.v) = (pu + eps * d).normalized();
     if (star_valid(pm, S, rec.v) && star_valid(pm, S, rec.u)) {
-      if (std::getenv("SPHARM_PARAM_DEBUG") && tries > 10) {
-        fprintf(stderr, "tries %d eps %g len %g span %g own %d\n", tries, eps, len, span, own);
-        for (int vv : {rec.v, rec.u}) for (int f : pm.star(vv)) {
-          const Tri& t = pm.face(f);
-          const Vec3 a = S.row(t[0]), b = S.row(t[1]), c = S.row(t[2]);
-          fprintf(stderr, "  star of %d face %d (%d %d %d) det %g angles %g %g %g\n", vv, f, t[0], t[1], t[2], a.dot((b - a).cross(c - a)), angle(t[0]), angle(t[1]), angle(t[2]));
-        }
-      }
       return true;
-    }
-  }
-  if (std::getenv("SPHARM_PARAM_DEBUG")) {
-    fprintf(stderr, "alive %d fail v=%d u=%d a=%d b=%d own=%d ta=%g tb=%g start=%g span=%g\n", pm.alive_vertices(), rec.v, rec.u, shared[0], shared[1], own, ta, tb, start, span);
-    for (int vv : {rec.v, rec.u}) for (int f : pm.star(vv)) {
-      const Tri& t = pm.face(f);
-      const Vec3 a = S.row(t[0]), b = S.row(t[1]), c = S.row(t[2]);
-      fprintf(stderr, "  star of %d face %d (%d %d %d) det %g angles %g %g %g\n", vv, f, t[0], t[1], t[2], a.dot((b - a).cross(c - a)), angle(t[0]), angle(t[1]), angle(t[2]));
     }
   }
   return false;
@@ -452,9 +623,54 @@ void place_tetrahedron(ProgressiveMesh& pm, Points& S, int n) {
     if (!star_valid(pm, S, v)) throw std::runtime_error("parameterize: base tetrahedron is not valid");
 }
 
+// L-BFGS on the current level's mesh (alive vertices and faces, compacted).
+void level_global(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, const EnergyParams& ep,
+                  int iterations) {
+  const int n = int(V.rows());
+  std::vector<int> idx(n, -1), verts;
+  for (int v = 0; v < n; ++v)
+    if (pm.vertex_alive(v)) {
+      idx[v] = int(verts.size());
+      verts.push_back(v);
+    }
+  int m = 0;
+  for (int f = 0; f < pm.face_count(); ++f) m += pm.face_alive(f);
+  Faces Fl(m, 3);
+  m = 0;
+  for (int f = 0; f < pm.face_count(); ++f)
+    if (pm.face_alive(f)) {
+      const Tri& t = pm.face(f);
+      Fl.row(m++) << idx[t[0]], idx[t[1]], idx[t[2]];
+    }
+  Points Vl(verts.size(), 3), Sl(verts.size(), 3);
+  for (std::size_t i = 0; i < verts.size(); ++i) {
+    Vl.row(i) = V.row(verts[i]);
+    Sl.row(i) = S.row(verts[i]);
+  }
+  GlobalStepper gs(Vl, Fl);
+  gs.run(Sl, ep, iterations);
+  for (std::size_t i = 0; i < verts.size(); ++i) S.row(verts[i]) = Sl.row(i);
+}
+
 void sweep(Relaxer& rx, ProgressiveMesh& pm, int n) {
   for (int v = 0; v < n; ++v)
     if (pm.vertex_alive(v)) rx.relax(v);
+}
+
+// Extra local iterations around the most distorted faces (distortion above `threshold`):
+// their vertices and those vertices' neighbours.
+void polish_worst(Relaxer& rx, ProgressiveMesh& pm, double threshold, int iterations) {
+  std::vector<int> verts;
+  for (int f = 0; f < pm.face_count(); ++f)
+    if (pm.face_alive(f) && rx.face_distortion(f) > threshold)
+      for (int v : pm.face(f)) {
+        verts.push_back(v);
+        for (int w : pm.neighbours(v)) verts.push_back(w);
+      }
+  std::sort(verts.begin(), verts.end());
+  verts.erase(std::unique(verts.begin(), verts.end()), verts.end());
+  for (int round = 0; round < 3; ++round)
+    for (int v : verts) rx.relax(v, iterations);
 }
 
 }  // namespace
@@ -473,6 +689,7 @@ std::string to_string(ParameterizeMethod m) {
 Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F0,
                     const ParameterizeOptions& o, const Progress& progress,
                     const Eigen::Ref<const Points>& initial) {
+  const double t_start = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
   require_genus0(V, F0);
   if (!(o.level_growth > 1) || o.level_sweeps < 0 || o.final_sweeps < 0 || o.vertex_iterations < 1 ||
       !(o.tolerance >= 0))
@@ -483,10 +700,10 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
   Faces F = F0;
   if (signed_volume(F0, V) < 0) F.col(1).swap(F.col(2));
   const double lambda = o.length_weight >= 0 ? o.length_weight
-                                             : (o.method == ParameterizeMethod::EqualArea ? 0.1 : 1.0);
+                                             : (o.method == ParameterizeMethod::EqualArea ? 0.3 : 1.0);
   ProgressiveMesh pm(F, n);
   Points S(n, 3);
-  Relaxer rx(V, pm, S, lambda, o.vertex_iterations);
+  Relaxer rx(V, pm, S, lambda, o.area_power, o.vertex_iterations);
   const bool has_initial = initial.rows() > 0;
   if (has_initial) {
     if (initial.rows() != n) throw std::invalid_argument("the initial sphere must have one point per vertex");
@@ -509,35 +726,19 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
     const std::size_t K = hist.size();
     for (std::size_t k = K; k-- > 0;) {
       const Collapse& rec = hist[k];
-      if (std::getenv("SPHARM_PARAM_DEBUG")) {
-        for (int f = 0; f < pm.face_count(); ++f) if (pm.face_alive(f)) {
-          const Tri& t = pm.face(f);
-          const Vec3 a = S.row(t[0]), b = S.row(t[1]), c = S.row(t[2]);
-          
-          if (!(a.dot((b - a).cross(c - a)) > 0)) fprintf(stderr, "invalid face %d before split; det %g %zu (v=%d u=%d) alive %d\n", f, a.dot((b - a).cross(c - a)), k, rec.v, rec.u, pm.alive_vertices());
-        }
-      }
       pm.split(rec);
       if (!place_split(pm, S, rec))
         throw std::runtime_error("parameterize: could not place split vertex " + std::to_string(rec.v));
       rx.set_step(rec.v, 0);
-      auto mindet = [&](const char* where) {
-        if (!std::getenv("SPHARM_PARAM_DEBUG")) return;
-        double md = 1e300;
-        for (int f = 0; f < pm.face_count(); ++f) if (pm.face_alive(f)) {
-          const Tri& t = pm.face(f);
-          const Vec3 a = S.row(t[0]), b = S.row(t[1]), c = S.row(t[2]);
-          md = std::min(md, a.dot((b - a).cross(c - a)));
-        }
-        if (md < 1e-10) fprintf(stderr, "%s: alive %d min det %g (v=%d u=%d)\n", where, pm.alive_vertices(), md, rec.v, rec.u);
-      };
-      mindet("placed");
       rx.relax(rec.v);
       rx.relax(rec.u);
       rx.relax(rec.v);
-      mindet("relaxed");
       if (pm.alive_vertices() >= next_level || k == 0) {
         rx.renormalise(k == 0 ? kFineFloor : kCoarseFloor);
+        if (o.level_global_steps > 0 && pm.alive_vertices() >= 100 && k > 0) {
+          level_global(V, pm, S, rx.params(), o.level_global_steps);
+          rx.renormalise(kCoarseFloor);
+        }
         for (int s = 0; s < o.level_sweeps; ++s) sweep(rx, pm, n);
         next_level = pm.alive_vertices() * o.level_growth;
         if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "level %d energy %g\n", pm.alive_vertices(), rx.total_energy());
@@ -545,14 +746,28 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
       }
     }
   }
-  // Final sweeps at full resolution until the energy stalls.
+  // Final passes at full resolution (a global step, then a local sweep) until the energy
+  // stalls.
+  auto now = [] { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); };
+  const double t_fine = now();
+  if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "hierarchy %.2f s\n", t_fine - t_start);
+  if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "hierarchy done\n");
+  GlobalStepper global(V, F);
+  double t_global = 0, t_sweep = 0;
   rx.renormalise(kFineFloor);
   double e_prev = rx.total_energy();
   for (int s = 0; s < o.final_sweeps; ++s) {
+    const double t0 = now();
+    global.run(S, rx.params(), o.global_steps);
+    rx.renormalise(kFineFloor);
+    const double t1 = now();
     sweep(rx, pm, n);
+    polish_worst(rx, pm, 3.0, 20);
+    t_sweep += now() - t1;
+    t_global += t1 - t0;
     rx.renormalise(kFineFloor);
     const double e = rx.total_energy();
-    if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "final sweep %d energy %g\n", s, e);
+    if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "final sweep %d energy %g  (fine %.2f s: global %.2f sweeps %.2f)\n", s, e, now() - t_fine, t_global, t_sweep);
     report(progress, 0.5 + 0.5 * double(s + 1) / o.final_sweeps);
     if (e_prev - e <= o.tolerance * e_prev) break;
     e_prev = e;

@@ -108,7 +108,7 @@ Certificate certify_sphere_map(const Eigen::Ref<const Points>& V, const Eigen::R
     const Eigen::Vector3d a = S.row(F(f, 0)).normalized(), b = S.row(F(f, 1)).normalized(),
                           cc = S.row(F(f, 2)).normalized();
     // a.((b - a) x (c - a)) = det[a, b, c], without the cancellation of a.(b x c).
-    if (orient * a.dot((b - a).cross(cc - a)) <= 0) ++flipped;
+    if (!(orient * a.dot((b - a).cross(cc - a)) > 0)) ++flipped;  // NaN counts as folded
   }
   // The area sum is accumulated in face order, outside OpenMP, for identical answers.
   for (Eigen::Index f = 0; f < F.rows(); ++f)

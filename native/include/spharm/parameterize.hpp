@@ -28,7 +28,7 @@
 namespace spharm {
 
 enum class ParameterizeMethod {
-  EqualArea,   // area distortion first, a small length term (length_weight 0.1)
+  EqualArea,   // area distortion first, a small length term (length_weight 0.3)
   LowStretch,  // area and length distortion balanced (length_weight 1)
 };
 
@@ -37,11 +37,17 @@ struct ParameterizeOptions {
   // Weight of the symmetric Dirichlet (length distortion) term; negative means the
   // method's default.
   double length_weight = -1;
+  // Exponent p of the area term a (r^p + r^-p) / p: above 1 it weighs the worst faces more.
+  double area_power = 1;
   // Relax every vertex whenever the vertex count has grown by this factor (> 1).
   double level_growth = 1.5;
   // Gauss-Seidel sweeps over all vertices at each level, and at the finest level.
   int level_sweeps = 2;
-  int final_sweeps = 40;
+  // Global (Laplacian-preconditioned L-BFGS) steps at each level from 100 vertices on.
+  int level_global_steps = 20;
+  int final_sweeps = 3;
+  // Global (Laplacian-preconditioned) descent steps before each final sweep.
+  int global_steps = 30;
   // Descent iterations per vertex visit.
   int vertex_iterations = 3;
   // Stop the final sweeps when the energy drops by less than this fraction per sweep.

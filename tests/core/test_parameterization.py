@@ -1,0 +1,239 @@
+"""Spherical parameterization: bijectivity certificate (checked here independently with
+numpy), quality against the shipped reference spheres, generated shapes, initial maps,
+cancellation, determinism and refusal of unusable input."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import spharm_tools.core as sp
+from spharm_tools import _native
+from spharm_tools.errors import Cancelled, SpharmError
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="../shared/data (real meshes) is absent")
+
+
+def load(sub, name):
+    return sp.load_mesh(DATA / sub / f"{name}.ply")
+
+
+def signed_sphere_areas(S, F):
+    """Oracle: signed areas of the spherical triangles (Van Oosterom-Strackee formula)."""
+    S = S / np.linalg.norm(S, axis=1, keepdims=True)
+    a, b, c = S[F[:, 0]], S[F[:, 1]], S[F[:, 2]]
+    num = np.einsum("ij,ij->i", a, np.cross(b, c))
+    den = 1 + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, c) + np.einsum("ij,ij->i", c, a)
+    return 2 * np.arctan2(num, den)
+
+
+def surface_orientation(V, F):
+    vol = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6
+    return 1.0 if vol > 0 else -1.0
+
+
+def assert_bijective(V, F, S):
+    """Unit vectors, every face oriented like the surface, areas summing to 4 pi."""
+    assert S.shape == V.shape and np.isfinite(S).all()
+    np.testing.assert_allclose(np.linalg.norm(S, axis=1), 1, atol=1e-12)
+    sa = surface_orientation(V, F) * signed_sphere_areas(S, F)
+    assert (sa > 0).all(), f"{int((sa <= 0).sum())} folded faces"
+    assert abs(sa.sum() - 4 * np.pi) < 1e-8
+    q = sp.parameterization_quality(V, F, S)
+    assert q["bijective"] and q["flipped"] == 0
+    assert q["area_sum"] == pytest.approx(4 * np.pi, rel=1e-10)
+    return q
+
+
+# Reference spheres shipped with the data, by surface (same faces and vertex order).
+REFERENCES = {
+    "spot_2930": ["spot_2930_sphere_praunhoppe"],
+    "fsaverage5_white_lh": ["fsaverage5_sphere_lh", "fsaverage5_white_lh_sphere_praunhoppe"],
+}
+
+
+@needs_data
+@pytest.mark.parametrize("name", sorted(REFERENCES))
+def test_beats_reference_spheres(name):
+    V, F = load("meshes", name)
+    S = sp.parameterize(V, F)
+    q = assert_bijective(V, F, S)
+    for ref in REFERENCES[name]:
+        Sr, Fr = load("spheres", ref)
+        assert np.array_equal(Fr, F)
+        qr = sp.parameterization_quality(V, F, Sr)
+        assert q["adc_avg"] < qr["adc_avg"], (ref, q, qr)
+        assert q["adc_worst"] < qr["adc_worst"], (ref, q, qr)
+    # Length distortion stays moderate while area is equalised.
+    assert q["ldc_avg"] < 2.0
+
+
+@needs_data
+@pytest.mark.parametrize("name", ["triceratops_2832", "cow_2904", "screwdriver_3k", "hand_1197"])
+def test_hard_meshes_are_bijective(name):
+    """Slivers under 0.001 degrees, coincident vertices, sharp CAD edges, thin fingers."""
+    V, F = load("meshes", name)
+    q = assert_bijective(V, F, sp.parameterize(V, F))
+    assert q["adc_avg"] < 1.5
+
+
+@needs_data
+def test_inward_faces_give_a_map_oriented_like_the_surface():
+    V, F = load("meshes", "spot_2930")
+    Fi = F[:, ::-1].copy()  # the same surface, faces inward (like horse_48k)
+    S = sp.parameterize(V, Fi)
+    assert_bijective(V, Fi, S)
+    assert (signed_sphere_areas(S, Fi) < 0).all()
+
+
+def ellipsoid(level=4, axes=(1.0, 2.0, 4.0)):
+    V, F = sp.icosphere(level)
+    return V * np.asarray(axes), F
+
+
+def test_sphere_maps_to_itself_up_to_rotation():
+    """An icosphere is its own equal-area map: the result is a rotation of it."""
+    V, F = sp.icosphere(3)
+    S = sp.parameterize(V, F)
+    q = assert_bijective(V, F, S)
+    assert q["adc_avg"] < 1.01 and q["ldc_avg"] < 1.02
+    # Best rotation (Kabsch) takes V onto S.
+    U, _, Wt = np.linalg.svd(S.T @ V)
+    R = U @ np.diag([1, 1, np.linalg.det(U @ Wt)]) @ Wt
+    assert np.abs(V @ R.T - S).max() < 0.05
+
+
+def test_elongated_ellipsoid_is_near_equal_area():
+    V, F = ellipsoid()
+    q = assert_bijective(V, F, sp.parameterize(V, F))
+    assert q["adc_avg"] < 1.1 and q["adc_worst"] < 2.5
+
+
+def test_low_stretch_trades_area_for_length():
+    V, F = ellipsoid(3, (1.0, 1.0, 5.0))
+    qa = assert_bijective(V, F, sp.parameterize(V, F))
+    ql = assert_bijective(V, F, sp.parameterize(V, F, method="low_stretch"))
+    assert qa["adc_avg"] < ql["adc_avg"]
+    assert ql["ldc_avg"] < qa["ldc_avg"]
+
+
+@needs_data
+def test_initial_sphere_is_only_improved():
+    V, F = load("meshes", "fsaverage5_white_lh")
+    S0, _ = load("spheres", "fsaverage5_sphere_lh")  # FreeSurfer's, radius 100
+    q0 = sp.parameterization_quality(V, F, S0)
+    assert q0["bijective"]
+    S0_copy = S0.copy()
+    S = sp.parameterize(V, F, initial=S0)
+    assert np.array_equal(S0, S0_copy)  # the caller's array is untouched
+    q = assert_bijective(V, F, S)
+    assert q["adc_avg"] < q0["adc_avg"] and q["adc_worst"] < q0["adc_worst"]
+
+
+def test_initial_sphere_that_folds_is_refused():
+    V, F = ellipsoid(2)
+    S0 = V / np.linalg.norm(V, axis=1, keepdims=True)
+    S0[[0, 1]] = S0[[1, 0]]  # two vertices swapped: faces fold
+    q = sp.parameterization_quality(V, F, S0)
+    assert not q["bijective"] and q["flipped"] > 0 and q["adc_worst"] == np.inf
+    with pytest.raises(SpharmError, match="not bijective"):
+        sp.parameterize(V, F, initial=S0)
+
+
+def test_progress_and_cancellation():
+    V, F = ellipsoid(3)
+    seen = []
+    sp.parameterize(V, F, progress=lambda f: seen.append(f) or True)
+    assert seen and seen[-1] == 1.0 and all(0 <= f <= 1 for f in seen)
+    assert all(b >= a for a, b in zip(seen, seen[1:]))
+    calls = []
+
+    def stop(f):
+        calls.append(f)
+        return len(calls) < 3
+
+    with pytest.raises(Cancelled):
+        sp.parameterize(V, F, progress=stop)
+    assert len(calls) == 3
+
+
+def test_deterministic():
+    V, F = ellipsoid(3, (1.0, 1.5, 3.0))
+    assert np.array_equal(sp.parameterize(V, F), sp.parameterize(V, F))
+
+
+def torus(n=12, m=8):
+    u, v = np.meshgrid(np.arange(n) * 2 * np.pi / n, np.arange(m) * 2 * np.pi / m, indexing="ij")
+    V = np.stack([(2 + np.cos(v)) * np.cos(u), (2 + np.cos(v)) * np.sin(u), np.sin(v)], -1).reshape(-1, 3)
+    idx = lambda i, j: (i % n) * m + (j % m)
+    F = [[idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)] for i in range(n) for j in range(m)]
+    F += [[idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)] for i in range(n) for j in range(m)]
+    return V, np.array(F, np.int32)
+
+
+def test_garbage_is_refused():
+    V, F = ellipsoid(1)
+    with pytest.raises(SpharmError):
+        sp.parameterize(V[:, :2], F)
+    with pytest.raises(SpharmError):
+        sp.parameterize(V, F + len(V))
+    Vn = V.copy()
+    Vn[3, 1] = np.nan
+    with pytest.raises(SpharmError):
+        sp.parameterize(Vn, F)
+    with pytest.raises(SpharmError, match="unknown method"):
+        sp.parameterize(V, F, method="conformal")
+    with pytest.raises(SpharmError, match="unknown option"):
+        sp.parameterize(V, F, sweeps=3)
+    with pytest.raises(SpharmError):
+        sp.parameterize(V, F[:-1])  # open: one face missing
+    with pytest.raises(SpharmError):
+        sp.parameterize(*torus())
+
+
+def test_native_core_refuses_bad_meshes_by_itself():
+    """Without the Python-side mesh check, the core raises ValueError, never crashes."""
+    def call(V, F):
+        V = np.ascontiguousarray(V, float)
+        F = np.ascontiguousarray(F, np.int32)
+        return _native.parameterize(V, F, "equal_area", 0.3, 1.0, 1.5, 2, 20, 3, 3, 30, 1e-5,
+                                    np.zeros((0, 3)), None)
+
+    V, F = ellipsoid(1)
+    bad = {
+        "torus": torus(),
+        "open": (V, F[:-1]),
+        "flipped face": (V, np.vstack([F[:1, ::-1], F[1:]])),
+        "repeated vertex": (V, np.vstack([[[0, 0, 1]], F[1:]])),
+        "out of range": (V, F + 1),
+        "unreferenced vertex": (np.vstack([V, [[9.0, 9.0, 9.0]]]), F),
+        "two components": (np.vstack([V, V + 5]), np.vstack([F, F + len(V)])),
+        "nan": (np.where(np.arange(len(V))[:, None] == 2, np.nan, V), F),
+    }
+    for what, (Vb, Fb) in bad.items():
+        with pytest.raises(ValueError):
+            call(Vb, Fb)
+        assert what
+
+
+@needs_data
+@pytest.mark.parametrize("name", ["neg_cow_pinch_2903", "neg_eight_genus2", "neg_blobby_shuffled",
+                                  "neg_blobby_3cc"])
+def test_shared_invalid_meshes_are_refused(name):
+    V, F = load("invalid", name)
+    with pytest.raises(SpharmError):
+        sp.parameterize(V, F)
+
+
+@needs_data
+def test_good_for_spharm_low_degree():
+    """E_a after expansion at degrees 10 and 20 on our map is close to (or better than) the
+    Praun-Hoppe map's (the paper's source of maps) on the same surface."""
+    V, F = load("meshes", "spot_2930")
+    Sr, _ = load("spheres", "spot_2930_sphere_praunhoppe")
+    Sr = Sr / np.linalg.norm(Sr, axis=1, keepdims=True)
+    S = sp.parameterize(V, F)
+    for L in (10, 20):
+        ours = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, S, L), S))[1]
+        ref = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, Sr, L), Sr))[1]
+        assert ours < 1.15 * ref, (L, ours, ref)
