@@ -1,0 +1,111 @@
+// Units for the spherical parameterization: certified maps of generated closed meshes,
+// the certificate itself, refusal of unusable meshes, cancellation, determinism.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <stdexcept>
+
+#include "spharm/distortion.hpp"
+#include "spharm/parameterize.hpp"
+#include "spharm/sampling.hpp"
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+spharm::SphereMesh ellipsoid(int level, double a, double b, double c) {
+  spharm::SphereMesh m = spharm::icosphere(level);
+  m.V.col(0) *= a;
+  m.V.col(1) *= b;
+  m.V.col(2) *= c;
+  return m;
+}
+
+}  // namespace
+
+TEST(Parameterize, EllipsoidIsCertifiedAndNearEqualArea) {
+  const auto m = ellipsoid(3, 1, 2, 4);
+  const spharm::Points S = spharm::parameterize(m.V, m.F);
+  const auto c = spharm::certify_sphere_map(m.V, m.F, S);
+  EXPECT_TRUE(c.bijective);
+  EXPECT_EQ(c.flipped, 0);
+  EXPECT_NEAR(c.area_sum, 4 * kPi, 1e-9);
+  const auto q = spharm::distortion_costs(m.F, m.V, S, true);
+  EXPECT_LT(q.adc_avg, 1.1);
+  EXPECT_LT(q.adc_worst, 2.5);
+}
+
+TEST(Parameterize, InwardFacesGiveAnInwardMap) {
+  auto m = ellipsoid(2, 1, 1, 3);
+  m.F.col(1).swap(m.F.col(2));
+  const spharm::Points S = spharm::parameterize(m.V, m.F);
+  EXPECT_TRUE(spharm::certify_sphere_map(m.V, m.F, S).bijective);
+  for (Eigen::Index f = 0; f < m.F.rows(); ++f) {
+    const Eigen::Vector3d a = S.row(m.F(f, 0)), b = S.row(m.F(f, 1)), c = S.row(m.F(f, 2));
+    EXPECT_LT(a.dot(b.cross(c)), 0);
+  }
+}
+
+TEST(Parameterize, CertificateSeesFoldsAndDoubleCovers) {
+  const auto m = spharm::icosphere(2);
+  EXPECT_TRUE(spharm::certify_sphere_map(m.V, m.F, m.V).bijective);
+  spharm::Points S = m.V;
+  S.row(0).swap(S.row(1));
+  const auto c = spharm::certify_sphere_map(m.V, m.F, S);
+  EXPECT_FALSE(c.bijective);
+  EXPECT_GT(c.flipped, 0);
+  // A mirror image: every face inverted, area sum -4 pi.
+  spharm::Points M = m.V;
+  M.col(0) *= -1;
+  const auto cm = spharm::certify_sphere_map(m.V, m.F, M);
+  EXPECT_EQ(cm.flipped, m.F.rows());
+  EXPECT_NEAR(cm.area_sum, -4 * kPi, 1e-9);
+}
+
+TEST(Parameterize, InitialMapIsOnlyImproved) {
+  const auto m = ellipsoid(3, 1, 1, 2);
+  // The radial projection of the ellipsoid is bijective but not equal-area.
+  const spharm::Points S0 = m.V.rowwise().normalized();
+  const auto q0 = spharm::distortion_costs(m.F, m.V, S0, true);
+  const spharm::Points S = spharm::parameterize(m.V, m.F, {}, {}, S0);
+  EXPECT_TRUE(spharm::certify_sphere_map(m.V, m.F, S).bijective);
+  const auto q = spharm::distortion_costs(m.F, m.V, S, true);
+  EXPECT_LT(q.adc_avg, q0.adc_avg);
+  EXPECT_LT(q.adc_worst, q0.adc_worst);
+  spharm::Points bad = S0;
+  bad.row(0).swap(bad.row(5));
+  EXPECT_THROW(spharm::parameterize(m.V, m.F, {}, {}, bad), std::invalid_argument);
+}
+
+TEST(Parameterize, RefusesUnusableMeshes) {
+  const auto m = spharm::icosphere(1);
+  spharm::Faces open = m.F.topRows(m.F.rows() - 1);
+  EXPECT_THROW(spharm::parameterize(m.V, open), std::invalid_argument);
+  spharm::Faces flipped = m.F;
+  flipped.row(0) = flipped.row(0).reverse().eval();
+  EXPECT_THROW(spharm::parameterize(m.V, flipped), std::invalid_argument);
+  spharm::Faces out = m.F;
+  out(3, 1) = int(m.V.rows());
+  EXPECT_THROW(spharm::parameterize(m.V, out), std::invalid_argument);
+  spharm::Points nan = m.V;
+  nan(2, 2) = std::nan("");
+  EXPECT_THROW(spharm::parameterize(nan, m.F), std::invalid_argument);
+  // Two copies: two components (Euler characteristic 4).
+  spharm::Points V2(2 * m.V.rows(), 3);
+  V2 << m.V, m.V.array() + 3.0;
+  spharm::Faces F2(2 * m.F.rows(), 3);
+  F2 << m.F, m.F.array() + int(m.V.rows());
+  EXPECT_THROW(spharm::parameterize(V2, F2), std::invalid_argument);
+  spharm::ParameterizeOptions o;
+  o.level_growth = 1;
+  EXPECT_THROW(spharm::parameterize(m.V, m.F, o), std::invalid_argument);
+  EXPECT_THROW(spharm::parse_parameterize_method("conformal"), std::invalid_argument);
+}
+
+TEST(Parameterize, CancelsAndIsDeterministic) {
+  const auto m = ellipsoid(3, 1, 1.5, 3);
+  int calls = 0;
+  EXPECT_THROW(spharm::parameterize(m.V, m.F, {}, [&](double) { return ++calls < 2; }), spharm::Cancelled);
+  const spharm::Points a = spharm::parameterize(m.V, m.F), b = spharm::parameterize(m.V, m.F);
+  EXPECT_EQ((a - b).cwiseAbs().maxCoeff(), 0.0);
+}
