@@ -145,3 +145,12 @@ def test_sphere_object_shows_the_map(ctx):
     P = coords(sph)
     assert len(sph.data.polygons) == len(obj.data.polygons)
     assert np.abs(np.linalg.norm(P, axis=1) - 1).max() < 1e-6
+
+
+def test_stale_coefficients_are_refused(ctx):
+    """Coefficients fitted before the mesh was edited (vertex count changed) are not used."""
+    obj = blob("blob", level=2)
+    expand(obj, 4)
+    obj.data.vertices.add(1)
+    with pytest.raises(RuntimeError, match="fitted on 162 vertices"):
+        bpy.ops.spharm.reconstruct()

@@ -68,13 +68,10 @@ def coefficients(obj, registered=False):
     if C is None:
         step = "Register it" if registered else "Expand it"
         raise SpharmError(f"{obj.name} has no SPHARM coefficients ({key}): {step} first")
+    if meta.get("n_vertices", len(obj.data.vertices)) != len(obj.data.vertices):
+        raise SpharmError(f"{obj.name}'s coefficients were fitted on {meta['n_vertices']} vertices, "
+                          f"it now has {len(obj.data.vertices)}: parameterize and expand it again")
     return C, meta
-
-
-def _as_dict(x):
-    if isinstance(x, dict):
-        return dict(x)
-    return {k: v for k, v in vars(x).items() if np.isscalar(v)}
 
 
 # --- step 1: mesh check -------------------------------------------------------------------
@@ -101,14 +98,12 @@ def defect_elements(obj, err):
 # --- step 2: parameterization -----------------------------------------------------------
 
 def map_quality(V, F, S):
-    """Quality figures of a sphere map: the paper's distortion costs (ADC/LDC, flips) of the
-    map from the surface to the sphere, plus the core's parameterization_quality when present."""
-    q = dict(sp.distortion_costs(F, V, S))
+    """Quality figures of a sphere map: the core's parameterization_quality (the paper's ADC/LDC,
+    flips, bijectivity), or the bare distortion costs in a build without it."""
     try:
-        q.update(_as_dict(sp.parameterization_quality(V, F, S)))
+        return dict(sp.parameterization_quality(V, F, S))
     except NotImplementedError:
-        pass
-    return q
+        return dict(sp.distortion_costs(F, V, S))
 
 
 class ParameterizeJob:
@@ -117,17 +112,10 @@ class ParameterizeJob:
         self.V, self.F, _ = _mesh(obj)
 
     def run(self, progress=None):
-        try:
-            _core("check_mesh", self.V, self.F)
-        except NotAvailable:
-            pass  # parameterize does its own checks
         kwargs = dict(self.options)
         if self.method:
             kwargs["method"] = self.method
-        S = _core("parameterize", self.V, self.F, progress=progress, **kwargs)
-        if isinstance(S, tuple):  # (S, info)
-            S = S[0]
-        S = np.asarray(S, dtype=np.float64)
+        S = np.asarray(_core("parameterize", self.V, self.F, progress=progress, **kwargs))  # checks the mesh
         return S, map_quality(self.V, self.F, S)
 
     def finish(self, result):
@@ -143,7 +131,7 @@ def parameterize(obj, method=None, progress=None, **options):
     return job.finish(job.run(progress))
 
 
-def set_sphere(obj, S, quality=None, registered=False):
+def set_sphere(obj, S, quality=None):
     """Store a sphere map S (N, 3; rows are normalised) on obj; computes its quality figures
     unless given. Invalidates coefficients fitted on an earlier map."""
     V, F, _ = _mesh(obj)
@@ -155,10 +143,6 @@ def set_sphere(obj, S, quality=None, registered=False):
         raise SpharmError("the sphere map has zero or non-finite rows")
     S = S / r
     me = obj.data
-    if registered:
-        storage.save_sphere(me, S, storage.SPHERE_REGISTERED)
-        me.pop(storage.COEFFS_REGISTERED, None)
-        return S
     storage.save_sphere(me, S)
     storage.save_dict(me, storage.QUALITY, quality if quality is not None else map_quality(V, F, S))
     for key in (storage.COEFFS, storage.COEFFS_REGISTERED, storage.REGISTRATION):
@@ -183,10 +167,10 @@ def sphere_object(obj, registered=False, collection=None):
     """A new object showing obj's sphere map: a copy of its mesh with vertices on the unit
     sphere (n-gons, UVs and attributes kept), at obj's location."""
     S = _sphere(obj, registered)
+    if obj.data.shape_keys is not None:
+        raise SpharmError(f"{obj.name} has shape keys: show the map of a mesh without them")
     me = obj.data.copy()
     me.name = obj.name + ("_sphere_registered" if registered else "_sphere")
-    if me.shape_keys is not None:
-        raise SpharmError(f"{obj.name} has shape keys: show the map of a mesh without them")
     mesh_io.set_coords(me, S)
     out = _new_object(me.name, me, collection)
     out.location = obj.matrix_world.translation
