@@ -90,7 +90,8 @@ class _JobOperator(_Step):
 
     def modal(self, context, event):
         if event.type == 'ESC':
-            self._cancel = True
+            self._cancel = True  # the worker stops at its next progress report
+            return {'RUNNING_MODAL'}
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}
         state = context.window_manager.spharm_job
