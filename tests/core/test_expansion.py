@@ -168,3 +168,28 @@ def test_bunny_matches_the_independent_measurement(shared_data):
     V, F, S = load_pair(shared_data, "bunny_closed_37k", "bunny_closed_37k_sphere_praunhoppe")
     C = sp.expand(V, S, 40)
     assert sp.reconstruction_error(V, sp.reconstruct(C, S))[1] == pytest.approx(1.49e-3, rel=0.01)
+
+
+def test_long_calls_release_the_gil():
+    # Another Python thread keeps running while the native expansion works.
+    import threading
+
+    S = random_sphere(20000, 16)
+    ticks = []
+    done = threading.Event()
+
+    def count():
+        while not done.is_set():
+            ticks.append(1)
+            done.wait(0.001)
+
+    t = threading.Thread(target=count)
+    t.start()
+    try:
+        before = len(ticks)
+        sp.expand(S, S, 40, "cg")
+        during = len(ticks) - before
+    finally:
+        done.set()
+        t.join()
+    assert during > 10

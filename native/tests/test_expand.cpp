@@ -1,0 +1,74 @@
+// Units for expansion and reconstruction: exact recovery of band-limited data by every
+// method, truncation, sampling-mesh counts, the paper's error measures.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "spharm/expand.hpp"
+#include "spharm/reconstruct.hpp"
+#include "spharm/sampling.hpp"
+
+namespace {
+
+spharm::MatrixX3d random_sphere(int n, unsigned seed) {
+  std::mt19937 g(seed);
+  std::normal_distribution<double> d;
+  spharm::MatrixX3d S(n, 3);
+  for (int i = 0; i < n; ++i) {
+    Eigen::RowVector3d v(d(g), d(g), d(g));
+    S.row(i) = v.normalized();
+  }
+  return S;
+}
+
+}  // namespace
+
+TEST(Expand, EveryMethodRecoversBandLimitedData) {
+  const int L = 12;
+  const spharm::MatrixX3d S = random_sphere(900, 1);
+  const spharm::MatrixX3d a = spharm::MatrixX3d::Random(spharm::num_coeffs(L), 3);
+  const spharm::MatrixX3d V = spharm::reconstruct_real(a, S);
+  for (auto m : {spharm::ExpandMethod::Lsf, spharm::ExpandMethod::Irf, spharm::ExpandMethod::Cg,
+                 spharm::ExpandMethod::Auto}) {
+    spharm::ExpandOptions o;
+    o.method = m;
+    o.irf_tol = 1e-14;
+    o.irf_passes = 1000;
+    const auto r = spharm::expand(V, S, L, o);
+    EXPECT_LT((r.coeffs - a).cwiseAbs().maxCoeff(), 1e-8) << spharm::to_string(m);
+  }
+}
+
+TEST(Expand, TruncatedReconstructionDropsHighDegrees) {
+  const int L = 6;
+  const spharm::MatrixX3d S = random_sphere(200, 2);
+  spharm::MatrixX3d a = spharm::MatrixX3d::Random(spharm::num_coeffs(L), 3);
+  const spharm::MatrixX3d low = spharm::reconstruct_real(a, S, 3);
+  a.bottomRows(spharm::num_coeffs(L) - spharm::num_coeffs(3)).setZero();
+  EXPECT_LT((low - spharm::reconstruct_real(a, S)).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_THROW(spharm::reconstruct_real(a, S, L + 1), std::invalid_argument);
+}
+
+TEST(Expand, RefusesTooFewPointsAndNonUnitSpheres) {
+  const spharm::MatrixX3d S = random_sphere(20, 3);
+  EXPECT_THROW(spharm::expand(S, S, 5), std::invalid_argument);
+  EXPECT_THROW(spharm::expand(S, S * 2.0, 2), std::invalid_argument);
+  EXPECT_THROW(spharm::parse_expand_method("fft"), std::invalid_argument);
+}
+
+TEST(Sampling, CountsAndErrorMeasures) {
+  for (int k = 0; k <= 3; ++k) {
+    const auto m = spharm::icosphere(k);
+    EXPECT_EQ(m.V.rows(), 10 * (1 << (2 * k)) + 2);
+    EXPECT_EQ(m.F.rows(), 20 * (1 << (2 * k)));
+  }
+  const auto g = spharm::latlong_grid(5, 8);
+  EXPECT_EQ(g.V.rows(), 3 * 8 + 2);
+  spharm::MatrixX3d V(2, 3), R(2, 3);
+  V << 0, 0, 0, 2, 1, 1;  // bounding box longest side 2
+  R << 0, 0, 1, 2, 1, 1;
+  const auto e = spharm::reconstruction_error(V, R);
+  EXPECT_DOUBLE_EQ(e.max, 0.5);
+  EXPECT_DOUBLE_EQ(e.rms, std::sqrt(0.125));
+  EXPECT_DOUBLE_EQ(spharm::compression_ratio(100002, 85), 100002.0 * 3 / (7396.0 * 6));
+}
