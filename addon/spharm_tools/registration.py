@@ -40,10 +40,11 @@ Choices where the paper is silent:
     full mesh.
   * fold_free (default for "r-hstps" only; the paper's three methods return folded maps with
     infinite worst costs, as in its Table 3): a result flipping only a few faces (at most
-    max(16, M/1000); typically slivers of the input map, which any warp that is not affine at
-    their scale flips) is untangled locally: vertices of the flipped faces, never a landmark
-    vertex, move to the mean of their 1-ring, the movable set growing ring by ring until no
-    face is flipped (res.repaired counts the vertices moved). Otherwise the displacement is
+    max(64, M/200); slivers of the input map, which any warp that is not affine at their
+    scale flips, or small overlaps near landmarks) is untangled locally: vertices of the
+    flipped faces, never a landmark vertex, move to maximise the smallest orientation margin
+    of their 1-ring (into its kernel), the movable set growing ring by ring until no face is
+    flipped (res.repaired counts the vertices moved). Otherwise the displacement is
     split into 2, 4, ..., max_steps STPS steps along the landmarks' geodesics (a composition
     of near-identity warps), each again untangled if needed; landmarks still land exactly. If
     every candidate still folds, RegistrationFoldError is raised (it carries the least-folding
@@ -210,7 +211,7 @@ def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hst
     gamma = 0). top_k (5): candidates kept per HSTPS level; max_level (4): finest icosphere
     level of rotation axes; search_faces (20480): scoring-mesh size (module docstring);
     fold_free (default True for r-hstps only) with max_steps (64) and repair_faces (default
-    max(16, M/1000); 0 disables the local untangling): fold avoidance.
+    max(64, M/200); 0 disables the local untangling): fold avoidance.
     V and L: the individual's surface and a degree, to recompute its SPHARM coefficients on
     the new map (res.coeffs, by expand(V, res.sphere, L, **expand_options)).
     progress: callable(fraction) -> bool; False cancels (raises Cancelled).

@@ -27,8 +27,9 @@
 //     lexicographic: the paper's rule with fold count first (unfolded always wins).
 //   * fold_free: a result that flips only a few faces (at most repair_faces; typically slivers
 //     of the input map, which any warp that is not affine at their scale flips) is untangled
-//     locally: vertices of flipped faces (never a landmark vertex) move to the mean of their
-//     1-ring, the set growing ring by ring until no face is flipped. Otherwise the displacement
+//     locally: vertices of flipped faces (never a landmark vertex) move to maximise the
+//     smallest orientation margin of their 1-ring, the set growing ring by ring until no face
+//     is flipped. Otherwise the displacement
 //     is split into 2, 4, ..., max_steps STPS steps along the landmarks' geodesics (a
 //     composition of small warps, each near the identity), again with the local untangling.
 //     Landmarks still land exactly. If every top-K candidate still folds, the least-folding
@@ -64,8 +65,8 @@ LandmarkAlignment align_landmarks(const Eigen::Ref<const Points>& A, const Eigen
 double pole_objective(const Eigen::Vector3d& P, const Eigen::Ref<const Points>& L);
 Eigen::Vector3d pole_point(const Eigen::Ref<const Points>& L);
 // Local untangling (see fold_free above) of the map Y of S (same faces): moves vertices of
-// flipped faces, except `fixed` ones, to the normalised mean of their 1-ring. Returns the number
-// of vertices moved, or -1 if faces are still flipped after max_rings ring expansions.
+// flipped faces, except `fixed` ones, into the kernel of their 1-ring (max-min margin). Returns
+// the number of vertices moved, or -1 if faces are still flipped after max_rings expansions.
 int untangle(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& S, Points& Y,
              const std::vector<bool>& fixed, int max_rings = 8);
 
@@ -87,7 +88,7 @@ struct RegisterOptions {
   bool fold_free = true;
   int max_steps = 64;         // fold avoidance: at most this many STPS steps
   bool fit_spin = true;       // spin about the pole in closed form; false: gamma = 0 (the paper)
-  int repair_faces = -1;      // untangle locally up to this many flipped faces (-1: max(16, M/1000))
+  int repair_faces = -1;      // untangle locally up to this many flipped faces (-1: max(64, M/200))
 };
 
 struct RegisterResult {
