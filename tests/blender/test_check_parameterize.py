@@ -59,6 +59,10 @@ def test_check_selects_the_hole_of_an_opened_blob(ctx):
 def test_parameterize_a_shared_mesh(ctx, data):
     obj = activate(mesh_object(data / "meshes" / "spot_2930.ply", "spot"))
     before = coords(obj)
+    ctx.scene.spharm.param_options = "nonsense"
+    with pytest.raises(RuntimeError, match="name=value"):
+        run(bpy.ops.spharm.parameterize)
+    ctx.scene.spharm.param_options = "final_sweeps=2"
     assert run(bpy.ops.spharm.parameterize) == {'FINISHED'}
     S = storage.load_sphere(obj.data)
     assert S is not None and S.shape == before.shape

@@ -39,6 +39,23 @@ def int_list(text, what="degrees"):
         raise SpharmError(f"{what} must be comma-separated integers, got {text!r}") from None
 
 
+def options_from_text(text):
+    """{name: value} of "name=value, ..." (values as Python literals: 1.5, 20, True, None), for
+    the options of the core's parameterize typed in the panel."""
+    import ast
+
+    out = {}
+    for item in filter(None, (t.strip() for t in str(text).split(","))):
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip().isidentifier():
+                raise ValueError
+            out[name.strip()] = ast.literal_eval(value.strip())
+        except (ValueError, SyntaxError):
+            raise SpharmError(f"options must read name=value, name=value: cannot read {item!r}") from None
+    return out
+
+
 def _core(name, *args, **kwargs):
     try:
         return getattr(sp, name)(*args, **kwargs)

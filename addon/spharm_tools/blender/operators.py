@@ -140,8 +140,9 @@ class SPHARM_OT_parameterize(_JobOperator, bpy.types.Operator):
     def make_job(self, context):
         from .. import parameterization
 
-        method = _settings(context).param_method if hasattr(parameterization, "METHODS") else None
-        return api.ParameterizeJob(_active_mesh(context), method)
+        s = _settings(context)
+        method = s.param_method if hasattr(parameterization, "METHODS") else None
+        return api.ParameterizeJob(_active_mesh(context), method, **api.options_from_text(s.param_options))
 
     def done(self, context, result):
         q = result[1]

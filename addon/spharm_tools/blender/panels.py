@@ -53,6 +53,7 @@ class SPHARM_PT_map(_Panel, bpy.types.Panel):
         row = layout.row(align=True)
         row.prop(s, "param_method", text="")
         row.operator("spharm.parameterize", icon='SPHERE')
+        layout.prop(s, "param_options")
         row = layout.row(align=True)
         row.prop(s, "sphere_source", text="")
         row.operator("spharm.sphere_from_object", text="Use as Map")

@@ -24,6 +24,9 @@ def _is_mesh(self, obj):
 class SPHARM_Settings(bpy.types.PropertyGroup):
     param_method: EnumProperty(name="Method", items=_param_methods,
                                description="Spherical parameterization method of the core")
+    param_options: StringProperty(name="Options", default="",
+                                  description="Options of the core's parameterize as name=value, "
+                                              "comma-separated (e.g. final_sweeps=5)")
     sphere_source: PointerProperty(name="Sphere Object", type=bpy.types.Object, poll=_is_mesh,
                                    description="A mesh with the same vertices on a sphere (e.g. an "
                                                "imported reference sphere) to use as the map")
