@@ -16,6 +16,7 @@ a message while it is unavailable):
     by sp.parameterize.
 """
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -186,9 +187,11 @@ def speed(lines):
 
 
 def main():
+    load = os.getloadavg()[0]
     lines = ["# Registration benchmark (paper section 4, Table 3)", "",
              "Command: `PYTHONPATH=addon python3 bench/bench_register.py` "
-             f"({_native.num_threads()} OpenMP threads).", "",
+             f"({_native.num_threads()} OpenMP threads; load average {load:.1f} at the start: "
+             "times are noisy when the machine is shared).", "",
              "Each entry is (average, worst) of eqs. 7-10 for the individual's new map against its "
              "original map; `folds N` marks a map with N flipped faces (its worst costs are Inf, as in "
              "the paper's Table 3). `angles` is the paper's (delta theta, delta phi) scheme, `tangent` the "
