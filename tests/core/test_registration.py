@@ -2,6 +2,7 @@
 numpy implementation of eqs. 7-10, the selection rule, the R-rotation objective, object-space
 alignment, FOE normalisation on analytic shapes, and the four methods on generated cases."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -374,3 +375,20 @@ def test_angle_scheme_ignores_a_spin_about_z():
     assert np.allclose(a.sphere, b.sphere, atol=1e-12)
     c = sp.register_landmarks(S, F, idx, Q, "hstps", scheme="angles", spin="zero")
     assert c.landmark_error < 1e-9
+
+
+def test_real_maps_fsaverage5_white_onto_pial(shared_data):
+    # Two real maps of one hemisphere (Praun-Hoppe for white, FreeSurfer for pial) with the
+    # project's 22 shared-numbering landmarks: the paper's angle scheme folds with BSTPS,
+    # R-HSTPS (default scheme) does not, and lands every landmark.
+    lm = Path(__file__).resolve().parents[2] / "data" / "landmarks" / "fsaverage5_lh_landmarks.json"
+    idx = np.array(json.loads(lm.read_text())["fsaverage5_lh"])
+
+    def sphere(name):
+        S, F = sp.load_mesh(shared_data / "spheres" / f"{name}.ply")
+        return unit(np.asarray(S, float)), np.asarray(F)
+    S_ind, F = sphere("fsaverage5_white_lh_sphere_praunhoppe")
+    S_tpl, _ = sphere("fsaverage5_sphere_lh")
+    assert sp.register_landmarks(S_ind, F, idx, S_tpl[idx], "bstps", scheme="angles").costs["flipped"] > 0
+    res = sp.register_landmarks(S_ind, F, idx, S_tpl[idx])
+    assert res.costs["flipped"] == 0 and res.landmark_error < 1e-9 and res.costs["adc_worst"] < 5
