@@ -2,8 +2,8 @@
 
 Both are star-shaped "creatures": an ellipsoid with Gaussian bumps, r(u) = 1 + sum a_k
 exp(-(1 - u.d_k) / w_k), so the radial map u -> surface is a bijection and u is an exact
-sphere map; with --radial-maps it is stored as the spharm_sphere attribute (otherwise the
-pipeline parameterizes them, as it would any mesh). The individual uses another tessellation
+sphere map, stored as the spharm_sphere attribute unless --no-maps (the demo parameterizes
+them again with the core, as it would any mesh). The individual uses another tessellation
 (a randomly rotated, coarser icosphere), bumps moved by about 12 degrees on the sphere and
 resized, and a rotated, scaled and shifted pose, so both object-space alignment and spherical
 registration have work to do. Landmarks: vertex groups LM_01..LM_08 on the bump tips and the
@@ -62,7 +62,7 @@ def individual_params(seed=7):
     return bumps, axes, pose
 
 
-def make_pair(collection=None, template_level=5, individual_level=4, seed=7, radial_maps=False):
+def make_pair(collection=None, template_level=5, individual_level=4, seed=7, radial_maps=True):
     """Create the objects "template" and "individual" in Blender (with their exact radial
     sphere maps if radial_maps); returns them."""
     if str(ADDON) not in sys.path:
@@ -95,10 +95,10 @@ def main(argv):
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--output", required=True, help="the .blend file to write")
-    p.add_argument("--radial-maps", action="store_true", help="store the exact radial sphere maps")
+    p.add_argument("--no-maps", action="store_true", help="do not store the exact radial sphere maps")
     args = p.parse_args(argv)
     bpy.ops.wm.read_homefile(use_empty=True)
-    tpl, ind = make_pair(radial_maps=args.radial_maps)
+    tpl, ind = make_pair(radial_maps=not args.no_maps)
     Path(args.output).resolve().parent.mkdir(parents=True, exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=str(Path(args.output).resolve()))
     print(f"example: {tpl.name} ({len(tpl.data.vertices)} vertices), {ind.name} "

@@ -41,7 +41,8 @@ def parse_args(argv):
     p.add_argument("--landmark-prefix", default=api.DEFAULT_PREFIX, help="default %(default)s")
     p.add_argument("--param-method", default=None, help="core parameterization method (default: core's)")
     p.add_argument("--reparameterize", action="store_true",
-                   help="parameterize even objects that already carry a sphere map")
+                   help="parameterize even objects that already carry a sphere map (kept if this "
+                        "build has no parameterize)")
     p.add_argument("--degree", type=int, default=15, help="expansion degree (default %(default)s)")
     p.add_argument("--expand-method", default="auto", choices=expansion.METHODS)
     p.add_argument("--register", default="r-hstps", choices=api.REGISTRATION_METHODS + ("none",),
@@ -128,21 +129,29 @@ def progress_printer(step, enabled):
 
 
 def prepare(obj, args):
-    """check, parameterize (unless the object has a map), expand: one line each."""
+    """check, parameterize (unless the object has a map and not --reparameterize), expand:
+    one line each."""
     V = len(obj.data.vertices)
     try:
         api.check(obj)
         say("check", f"{obj.name}: closed genus-0 mesh ({V} vertices)")
     except api.NotAvailable as e:
         say("check", f"{obj.name}: skipped ({e})")
-    if args.reparameterize or storage.load_sphere(obj.data) is None:
-        S, q = api.parameterize(obj, args.param_method,
-                                progress=progress_printer("parameterize", args.progress))
-        say("parameterize", f"{obj.name}: flipped {q.get('flipped')}, ADC avg {q.get('adc_avg', 0):.4g}")
-    else:
+    stored, note = storage.load_sphere(obj.data) is not None, ""
+    if args.reparameterize or not stored:
+        try:
+            S, q = api.parameterize(obj, args.param_method,
+                                    progress=progress_printer("parameterize", args.progress))
+            say("parameterize", f"{obj.name}: flipped {q.get('flipped')}, ADC avg {q.get('adc_avg', 0):.4g}")
+            stored = False
+        except api.NotAvailable as e:
+            if not stored:
+                raise
+            note = f"; {e}"
+    if stored:
         q = storage.load_dict(obj.data, storage.QUALITY)
         say("parameterize", f"{obj.name}: stored sphere map (flipped {q.get('flipped')}, "
-                            f"ADC avg {q.get('adc_avg', float('nan')):.4g})")
+                            f"ADC avg {q.get('adc_avg', float('nan')):.4g}{note})")
     C = api.expand(obj, args.degree, args.expand_method,
                    progress=progress_printer("expand", args.progress))
     R = sp.reconstruct(C, storage.load_sphere(obj.data))

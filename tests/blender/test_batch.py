@@ -80,7 +80,7 @@ def load_example_builder():
 
 
 def test_bundled_example_is_a_valid_pair(ctx):
-    tpl, ind = load_example_builder().make_pair(template_level=3, individual_level=3, radial_maps=True)
+    tpl, ind = load_example_builder().make_pair(template_level=3, individual_level=3)
     for obj in (tpl, ind):
         V = np.array([v.co for v in obj.data.vertices])
         F = np.array([p.vertices[:] for p in obj.data.polygons])
