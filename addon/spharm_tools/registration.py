@@ -173,7 +173,8 @@ class Registration:
     original map; rotation: the rigid rotation applied to the individual's net before the
     warp, in the template's frame; template_rotation: the R-variants' pole rotation of the
     template (identity otherwise); landmark_error: max angle (rad) between moved and target
-    landmarks; steps: STPS steps of the warp (1 unless fold avoidance split it); candidates:
+    landmarks, measured on the warp (landmark vertices never move in the untangling; a
+    landmark inside a face follows its vertices); steps: STPS steps of the warp (1 unless fold avoidance split it); candidates:
     rotations scored; levels: HSTPS levels run; search_faces: faces of the scoring mesh;
     repaired: vertices moved by the local untangling of fold_free (0 when none was needed);
     coeffs: SPHARM coefficients recomputed on the new map when V and L were given.
