@@ -36,8 +36,8 @@ def setup():
     bpy.context.view_layer.objects.active = ind
     scene.frame_set((scene.frame_start + scene.frame_end) // 2)
     for o in bpy.data.objects:
-        if o.type in {'CAMERA', 'LIGHT'}:
-            o.hide_set(True)
+        if o.type in {'CAMERA', 'LIGHT'} or (o.hide_render and o not in (ind, tpl)):
+            o.hide_set(True)  # the batch's render rig and level-of-detail objects
         elif "spharm_morph" in o:  # the morph sits on the template: show it beside it
             o.location.x -= 4.0
     for window in bpy.context.window_manager.windows:
@@ -107,5 +107,9 @@ def start():
 
 
 guarded(start)()
-bpy.app.timers.register(guarded(setup), first_interval=1.0)
-bpy.app.timers.register(guarded(shoot), first_interval=4.0)
+def setup_then_shoot():
+    setup()
+    bpy.app.timers.register(guarded(shoot), first_interval=3.0)  # after the UI has redrawn
+
+
+bpy.app.timers.register(guarded(setup_then_shoot), first_interval=1.0)
