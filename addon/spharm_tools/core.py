@@ -12,22 +12,24 @@ Each name lives in the module of its step (one per step of the paper); this modu
 gathers them. Conventions are stated in spharm_tools.expansion.
 """
 from .errors import Cancelled, MeshError, SpharmError
-from .mesh_io import load_mesh
-from .mesh_check import check_mesh
+from .mesh_io import load_mesh, save_mesh
+from .mesh_check import check_mesh, mesh_facts
 from .expansion import expand, sph_harm, sphere_angles, vertex_sphere_areas
 from .reconstruction import compression_ratio, reconstruct, reconstruction_error
 from .sampling import icosphere, latlong_grid
 from .distortion import distortion_costs
 from .parameterization import parameterization_quality, parameterize
-from .registration import align_foe, align_landmarks, register_landmarks, stps
+from .registration import (Registration, RegistrationFoldError, align_foe, align_landmarks,
+                           register_landmarks, stps)
 
 __all__ = [
     "Cancelled", "MeshError", "SpharmError",
-    "load_mesh", "check_mesh",
+    "load_mesh", "save_mesh", "check_mesh", "mesh_facts",
     "expand", "sph_harm", "sphere_angles", "vertex_sphere_areas",
     "reconstruct", "reconstruction_error", "compression_ratio",
     "icosphere", "latlong_grid",
     "distortion_costs",
     "parameterize", "parameterization_quality",
-    "align_landmarks", "stps", "register_landmarks", "align_foe",
+    "align_landmarks", "stps", "register_landmarks", "align_foe", "Registration",
+    "RegistrationFoldError",
 ]
