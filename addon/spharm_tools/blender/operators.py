@@ -36,6 +36,18 @@ class _Step:
         return {'CANCELLED'}
 
 
+class _QuickStep(_Step):
+    """A step fast enough to run in execute(): act(context) returns the message to report."""
+
+    def execute(self, context):
+        try:
+            message = self.act(context)
+        except USER_ERRORS as e:
+            return self.fail(e)
+        self.report({'INFO'}, message)
+        return {'FINISHED'}
+
+
 class _JobOperator(_Step):
     """make_job(context) -> api Job; done(context, result) reports. Threaded when invoked."""
 
@@ -150,33 +162,23 @@ class SPHARM_OT_parameterize(_JobOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-class SPHARM_OT_sphere_from_object(_Step, bpy.types.Operator):
+class SPHARM_OT_sphere_from_object(_QuickStep, bpy.types.Operator):
     """Use the chosen Sphere Object's vertices (same count and order) as the active mesh's map"""
     bl_idname = "spharm.sphere_from_object"
     bl_label = "Map From Object"
 
-    def execute(self, context):
-        try:
-            api.sphere_from_object(_active_mesh(context), _settings(context).sphere_source)
-        except USER_ERRORS as e:
-            return self.fail(e)
-        q = storage.load_dict(_active_mesh(context).data, storage.QUALITY)
-        self.report({'INFO'}, "sphere map: " + _figures(q))
-        return {'FINISHED'}
+    def act(self, context):
+        api.sphere_from_object(_active_mesh(context), _settings(context).sphere_source)
+        return "sphere map: " + _figures(storage.load_dict(_active_mesh(context).data, storage.QUALITY))
 
 
-class SPHARM_OT_sphere_object(_Step, bpy.types.Operator):
+class SPHARM_OT_sphere_object(_QuickStep, bpy.types.Operator):
     """Add an object showing the active mesh's sphere map"""
     bl_idname = "spharm.sphere_object"
     bl_label = "Show Map as Sphere"
 
-    def execute(self, context):
-        try:
-            out = api.sphere_object(_active_mesh(context), _settings(context).use_registered)
-        except USER_ERRORS as e:
-            return self.fail(e)
-        self.report({'INFO'}, f"added {out.name}")
-        return {'FINISHED'}
+    def act(self, context):
+        return f"added {api.sphere_object(_active_mesh(context), _settings(context).use_registered).name}"
 
 
 class SPHARM_OT_expand(_JobOperator, bpy.types.Operator):
@@ -193,21 +195,17 @@ class SPHARM_OT_expand(_JobOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-class SPHARM_OT_reconstruct(_Step, bpy.types.Operator):
+class SPHARM_OT_reconstruct(_QuickStep, bpy.types.Operator):
     """Rebuild the active mesh from its coefficients as a new object on a sampling mesh"""
     bl_idname = "spharm.reconstruct"
     bl_label = "Reconstruct"
 
-    def execute(self, context):
+    def act(self, context):
         s = _settings(context)
-        try:
-            out = api.reconstruct(_active_mesh(context), None if s.recon_degree < 0 else s.recon_degree,
-                                  s.sampling, s.ico_level, s.n_theta, s.n_phi, s.use_registered)
-        except USER_ERRORS as e:
-            return self.fail(e)
+        out = api.reconstruct(_active_mesh(context), None if s.recon_degree < 0 else s.recon_degree,
+                              s.sampling, s.ico_level, s.n_theta, s.n_phi, s.use_registered)
         _make_active(context, out)
-        self.report({'INFO'}, f"added {out.name} ({len(out.data.vertices)} vertices)")
-        return {'FINISHED'}
+        return f"added {out.name} ({len(out.data.vertices)} vertices)"
 
 
 class SPHARM_OT_register(_JobOperator, bpy.types.Operator):
@@ -224,23 +222,17 @@ class SPHARM_OT_register(_JobOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-class SPHARM_OT_morph(_Step, bpy.types.Operator):
+class SPHARM_OT_morph(_QuickStep, bpy.types.Operator):
     """New object morphing the template into the active mesh with animated shape keys"""
     bl_idname = "spharm.morph"
     bl_label = "Create Morph"
 
-    def execute(self, context):
+    def act(self, context):
         s = _settings(context)
-        try:
-            stages = api.int_list(s.morph_degrees, "Stages")
-            out = api.morph(s.template, _active_mesh(context), None, s.sampling, s.ico_level,
-                            s.n_theta, s.n_phi, s.frame_start, s.frame_end, stages)
-        except USER_ERRORS as e:
-            return self.fail(e)
+        out = api.morph(s.template, _active_mesh(context), None, s.sampling, s.ico_level, s.n_theta,
+                        s.n_phi, s.frame_start, s.frame_end, api.int_list(s.morph_degrees, "Stages"))
         _make_active(context, out)
-        keys = [k.name for k in out.data.shape_keys.key_blocks[1:]]
-        self.report({'INFO'}, f"added {out.name}: shape keys {', '.join(keys)}")
-        return {'FINISHED'}
+        return f"added {out.name}: shape keys {', '.join(k.name for k in out.data.shape_keys.key_blocks[1:])}"
 
 
 def _make_active(context, obj):

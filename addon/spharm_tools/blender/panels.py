@@ -11,6 +11,15 @@ class _Panel:
     bl_category = "SPHARM"
 
 
+class _StepPanel(_Panel):
+    """A sub-panel of one pipeline step, shown while a mesh is active."""
+    bl_parent_id = "SPHARM_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return context.active_object is not None and context.active_object.type == 'MESH'
+
+
 class SPHARM_PT_main(_Panel, bpy.types.Panel):
     bl_label = "SPHARM"
 
@@ -40,13 +49,8 @@ class SPHARM_PT_main(_Panel, bpy.types.Panel):
         layout.operator("spharm.check_mesh", icon='VIEWZOOM')
 
 
-class SPHARM_PT_map(_Panel, bpy.types.Panel):
+class SPHARM_PT_map(_StepPanel, bpy.types.Panel):
     bl_label = "1. Sphere Map"
-    bl_parent_id = "SPHARM_PT_main"
-
-    @classmethod
-    def poll(cls, context):
-        return _mesh(context)
 
     def draw(self, context):
         layout, s, me = self.layout, context.scene.spharm, context.active_object.data
@@ -63,13 +67,8 @@ class SPHARM_PT_map(_Panel, bpy.types.Panel):
             layout.operator("spharm.sphere_object", icon='MESH_UVSPHERE')
 
 
-class SPHARM_PT_expand(_Panel, bpy.types.Panel):
+class SPHARM_PT_expand(_StepPanel, bpy.types.Panel):
     bl_label = "2. Expansion"
-    bl_parent_id = "SPHARM_PT_main"
-
-    @classmethod
-    def poll(cls, context):
-        return _mesh(context)
 
     def draw(self, context):
         layout, s, me = self.layout, context.scene.spharm, context.active_object.data
@@ -84,13 +83,8 @@ class SPHARM_PT_expand(_Panel, bpy.types.Panel):
                 layout.label(text=f"{label}: L = {g['degree']}, {g.get('method', '')}", icon='CHECKMARK')
 
 
-class SPHARM_PT_reconstruct(_Panel, bpy.types.Panel):
+class SPHARM_PT_reconstruct(_StepPanel, bpy.types.Panel):
     bl_label = "3. Reconstruction"
-    bl_parent_id = "SPHARM_PT_main"
-
-    @classmethod
-    def poll(cls, context):
-        return _mesh(context)
 
     def draw(self, context):
         layout, s = self.layout, context.scene.spharm
@@ -106,13 +100,8 @@ class SPHARM_PT_reconstruct(_Panel, bpy.types.Panel):
         layout.operator("spharm.reconstruct", icon='MOD_REMESH')
 
 
-class SPHARM_PT_register(_Panel, bpy.types.Panel):
+class SPHARM_PT_register(_StepPanel, bpy.types.Panel):
     bl_label = "4. Landmarks & Registration"
-    bl_parent_id = "SPHARM_PT_main"
-
-    @classmethod
-    def poll(cls, context):
-        return _mesh(context)
 
     def draw(self, context):
         layout, s, obj = self.layout, context.scene.spharm, context.active_object
@@ -132,13 +121,8 @@ class SPHARM_PT_register(_Panel, bpy.types.Panel):
                 box.label(text=f"Sphere error {info['landmark_error_deg']:.2g} deg")
 
 
-class SPHARM_PT_morph(_Panel, bpy.types.Panel):
+class SPHARM_PT_morph(_StepPanel, bpy.types.Panel):
     bl_label = "5. Morph"
-    bl_parent_id = "SPHARM_PT_main"
-
-    @classmethod
-    def poll(cls, context):
-        return _mesh(context)
 
     def draw(self, context):
         layout, s = self.layout, context.scene.spharm
@@ -156,10 +140,6 @@ def _costs(col, d, title, prefix):
     col.label(text=f"Flipped faces: {g('flipped'):.0f}")
     col.label(text=f"ADC avg {g('adc_avg'):.3f}, worst {g('adc_worst'):.3g}")
     col.label(text=f"LDC avg {g('ldc_avg'):.3f}, worst {g('ldc_worst'):.3g}")
-
-
-def _mesh(context):
-    return context.active_object is not None and context.active_object.type == 'MESH'
 
 
 def _wrap(text, width):
