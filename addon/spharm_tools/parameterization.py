@@ -21,13 +21,13 @@ METHODS = ("equal_area", "low_stretch")
 OPTIONS = {
     "length_weight": None,
     "area_power": 1.0,
-    "level_growth": 1.5,
+    "level_growth": 1.2,
     "level_sweeps": 2,
     "level_global_steps": 20,
-    "final_sweeps": 3,
+    "final_sweeps": 4,
     "global_steps": 30,
     "vertex_iterations": 3,
-    "tolerance": 1e-5,
+    "tolerance": 1e-4,
 }
 
 
@@ -59,15 +59,15 @@ def parameterize(V, F, method="equal_area", progress=None, *, initial=None, **op
       area_power          p of the area term a (r^p + r^-p) / p (r = sphere / surface area
                           fraction); p > 1 weighs the worst faces more. Default 1.
       level_growth        relax the whole map each time the vertex count grows by this
-                          factor while refining (> 1). Default 1.5.
+                          factor while refining (> 1). Default 1.2.
       level_sweeps        vertex-local sweeps at each level. Default 2.
       level_global_steps  L-BFGS steps at each level (from 100 vertices). Default 20.
       final_sweeps        rounds at full resolution, each global_steps L-BFGS steps and one
-                          local sweep (plus extra work around the worst faces). Default 3.
+                          local sweep (plus extra work around the worst faces). Default 4.
       global_steps        L-BFGS steps per final round. Default 30.
       vertex_iterations   descent steps per vertex visit. Default 3.
       tolerance           stop the final rounds when the energy falls by less than this
-                          fraction in a round. Default 1e-5.
+                          fraction in a round. Default 1e-4.
     Returns S (N, 3) float64 unit vectors, certified bijective.
     Raises SpharmError / MeshError for unusable input (not genus 0, open, non-manifold,
     bad shapes, unknown method or option, a non-bijective initial sphere), Cancelled when

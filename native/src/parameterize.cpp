@@ -9,9 +9,6 @@
 #include <queue>
 #include <stdexcept>
 #include <tuple>
-#include <cstdio>
-#include <cstdlib>
-#include <chrono>
 #include <vector>
 
 #include <Eigen/Sparse>
@@ -195,8 +192,27 @@ struct EnergyParams {
   double inv_a = 1, inv_b = 1, a_min = 0, lambda = 0, power = 1;
 };
 
-double face_energy(const Vec3& P, const Vec3& Q, const Vec3& R, const Vec3& X0, const Vec3& X1,
-                   const Vec3& X2, const EnergyParams& ep, Vec3* grad) {
+// A surface triangle in its own frame: (0, 0), (s2, 0), (s3, t3); area2 = twice its area.
+struct Rest {
+  double area2 = 0, s2 = 0, s3 = 0, t3 = 0;
+};
+
+Rest rest_frame(const Vec3& X0, const Vec3& X1, const Vec3& X2) {
+  const Vec3 e1 = X1 - X0, e2 = X2 - X0, nr = e1.cross(e2);
+  Rest q;
+  q.area2 = nr.norm();
+  const double l1 = e1.norm();
+  if (q.area2 > 0 && l1 > 0) {
+    const Vec3 u1 = e1 / l1, u2 = (nr / q.area2).cross(u1);
+    q.s2 = l1;
+    q.s3 = e2.dot(u1);
+    q.t3 = e2.dot(u2);
+  }
+  return q;
+}
+
+double face_energy(const Vec3& P, const Vec3& Q, const Vec3& R, const Rest& rest, const EnergyParams& ep,
+                   Vec3* grad) {
   // Two sphere areas: the chord triangle's (what the distortion costs measure) for the
   // expansion term, and det[P, Q, R] / 2 (the chord area times the distance of the face's
   // plane to the centre) for the contraction term: equal for small faces, and the latter
@@ -205,9 +221,7 @@ double face_energy(const Vec3& P, const Vec3& Q, const Vec3& R, const Vec3& X0, 
   const Vec3 d1 = Q - P, d2 = R - P, n = d1.cross(d2);
   const double det = P.dot(n);
   if (!(det > 0)) return kInf;
-  const Vec3 e1 = X1 - X0, e2 = X2 - X0, nr = e1.cross(e2);
-  const double nrn = nr.norm();
-  const double a0 = 0.5 * nrn * ep.inv_a;
+  const double a0 = 0.5 * rest.area2 * ep.inv_a;
   const double a = std::max(a0, ep.a_min);
   const double nn = n.norm();
   const double bc = 0.5 * nn * ep.inv_b, bd = 0.5 * det * ep.inv_b;
@@ -221,11 +235,9 @@ double face_energy(const Vec3& P, const Vec3& Q, const Vec3& R, const Vec3& X0, 
     *grad = (rcp / rc * 0.5 * ep.inv_b / nn) * n.cross(R - Q) - db / (rdp * r);
   }
   if (ep.lambda > 0 && a0 > ep.a_min) {
-    // Surface triangle in its own frame: (0, 0), (s2, 0), (s3, t3), lengths normalised.
+    // Lengths normalised like the areas.
     const double k = std::sqrt(ep.inv_a), kb = std::sqrt(ep.inv_b);
-    const double l1 = e1.norm();
-    const Vec3 u1 = e1 / l1, u2 = (nr / nrn).cross(u1);
-    const double s2 = l1 * k, s3 = e2.dot(u1) * k, t3 = e2.dot(u2) * k;
+    const double s2 = rest.s2 * k, s3 = rest.s3 * k, t3 = rest.t3 * k;
     const double two_a = s2 * t3;
     const Vec3 Ss = (t3 * kb / two_a) * d1;
     const Vec3 St = (kb / two_a) * ((s3 - s2) * P - s3 * Q + s2 * R);
@@ -373,7 +385,7 @@ class Relaxer {
     const Tri& t = pm_.face(f);
     const int i0 = t[k], i1 = t[(k + 1) % 3], i2 = t[(k + 2) % 3];
     const Vec3 P = p ? *p : Vec3(S_.row(i0));
-    return face_energy(P, S_.row(i1), S_.row(i2), V_.row(i0), V_.row(i1), V_.row(i2), ep_, grad);
+    return face_energy(P, S_.row(i1), S_.row(i2), rest_frame(V_.row(i0), V_.row(i1), V_.row(i2)), ep_, grad);
   }
 
   const Eigen::Ref<const Points>& V_;
@@ -412,11 +424,15 @@ class GlobalStepper {
         trip.emplace_back(b, b, 0.5);
       }
     for (int i = 0; i < n_; ++i) trip.emplace_back(i, i, 1e-2);
-    Eigen::SparseMatrix<double> K(n_, n_);
-    K.setFromTriplets(trip.begin(), trip.end());
-    solver_.compute(K);
+    K_.resize(n_, n_);
+    K_.setFromTriplets(trip.begin(), trip.end());
+    solver_.compute(K_);
     if (solver_.info() != Eigen::Success) throw std::runtime_error("parameterize: factorisation failed");
     fe_.resize(F.rows());
+    rest_.resize(3 * F.rows());
+    for (Eigen::Index f = 0; f < F.rows(); ++f)
+      for (int k = 0; k < 3; ++k)
+        rest_[3 * f + k] = rest_frame(V.row(F(f, k)), V.row(F(f, (k + 1) % 3)), V.row(F(f, (k + 2) % 3)));
   }
 
   double energy(const Points& X, const EnergyParams& ep) {
@@ -424,7 +440,7 @@ class GlobalStepper {
 #pragma omp parallel for schedule(static) if (m > 40000)
     for (Eigen::Index f = 0; f < m; ++f) {
       const int i0 = F_(f, 0), i1 = F_(f, 1), i2 = F_(f, 2);
-      fe_[f] = face_energy(X.row(i0), X.row(i1), X.row(i2), V_.row(i0), V_.row(i1), V_.row(i2), ep, nullptr);
+      fe_[f] = face_energy(X.row(i0), X.row(i1), X.row(i2), rest_[3 * f], ep, nullptr);
     }
     double e = 0;  // summed in face order: the same answer for any thread count
     for (Eigen::Index f = 0; f < m; ++f) e += fe_[f];
@@ -440,7 +456,7 @@ class GlobalStepper {
       for (int s = offset_[i]; s < offset_[i + 1]; ++s) {
         const auto [f, k] = slots_[s];
         const int i0 = F_(f, k), i1 = F_(f, (k + 1) % 3), i2 = F_(f, (k + 2) % 3);
-        face_energy(X.row(i0), X.row(i1), X.row(i2), V_.row(i0), V_.row(i1), V_.row(i2), ep, &gf);
+        face_energy(X.row(i0), X.row(i1), X.row(i2), rest_[3 * f + k], ep, &gf);
         g += gf;
       }
       const Vec3 p = X.row(i);
@@ -468,9 +484,11 @@ class GlobalStepper {
       }
       Eigen::MatrixXd r = solver_.solve(q);
       if (k > 0) {
-        const Eigen::MatrixXd Ky = solver_.solve(yv[k - 1]);
-        const double yKy = (yv[k - 1].array() * Ky.array()).sum();
-        if (yKy > 0) r *= 1 / (rho[k - 1] * yKy);
+        // Initial scale gamma from the secant condition K s = y / gamma (one sparse
+        // product, no second solve).
+        const Eigen::MatrixXd Ks = K_ * sv[k - 1];
+        const double sKs = (sv[k - 1].array() * Ks.array()).sum();
+        if (sKs > 0) r *= sKs * rho[k - 1];
       }
       for (int j = 0; j < k; ++j) {
         const double beta = rho[j] * (yv[j].array() * r.array()).sum();
@@ -509,7 +527,6 @@ class GlobalStepper {
           break;
         }
       }
-      if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "  lbfgs it %d k %d t %g e %.6f -> %.6f slope %g\n", it, k, t, e0, e1, slope);
       if (!accepted) return;
       if (sv.empty()) t_ = 2 * t;
       const Eigen::MatrixXd G1 = gradient(X, ep);
@@ -540,8 +557,10 @@ class GlobalStepper {
   std::vector<int> offset_;
   std::vector<std::pair<int, int>> slots_;
   std::vector<double> fe_;
+  std::vector<Rest> rest_;  // per face and rotation (moving vertex first)
+  Eigen::SparseMatrix<double> K_;
   double t_ = 1;
-#ifdef SPHARM_HAVE_CHOLMOD
+#if defined(SPHARM_HAVE_CHOLMOD) && !defined(SPHARM_PARAM_SIMPLICIAL)
   Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> solver_;
 #else
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver_;
@@ -689,7 +708,6 @@ std::string to_string(ParameterizeMethod m) {
 Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F0,
                     const ParameterizeOptions& o, const Progress& progress,
                     const Eigen::Ref<const Points>& initial) {
-  const double t_start = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
   require_genus0(V, F0);
   if (!(o.level_growth > 1) || o.level_sweeps < 0 || o.final_sweeps < 0 || o.vertex_iterations < 1 ||
       !(o.tolerance >= 0))
@@ -741,33 +759,22 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
         }
         for (int s = 0; s < o.level_sweeps; ++s) sweep(rx, pm, n);
         next_level = pm.alive_vertices() * o.level_growth;
-        if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "level %d energy %g\n", pm.alive_vertices(), rx.total_energy());
         report(progress, 0.1 + 0.4 * double(K - k) / K);
       }
     }
   }
   // Final passes at full resolution (a global step, then a local sweep) until the energy
   // stalls.
-  auto now = [] { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); };
-  const double t_fine = now();
-  if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "hierarchy %.2f s\n", t_fine - t_start);
-  if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "hierarchy done\n");
   GlobalStepper global(V, F);
-  double t_global = 0, t_sweep = 0;
   rx.renormalise(kFineFloor);
   double e_prev = rx.total_energy();
   for (int s = 0; s < o.final_sweeps; ++s) {
-    const double t0 = now();
     global.run(S, rx.params(), o.global_steps);
     rx.renormalise(kFineFloor);
-    const double t1 = now();
     sweep(rx, pm, n);
     polish_worst(rx, pm, 3.0, 20);
-    t_sweep += now() - t1;
-    t_global += t1 - t0;
     rx.renormalise(kFineFloor);
     const double e = rx.total_energy();
-    if (std::getenv("SPHARM_PARAM_DEBUG")) fprintf(stderr, "final sweep %d energy %g  (fine %.2f s: global %.2f sweeps %.2f)\n", s, e, now() - t_fine, t_global, t_sweep);
     report(progress, 0.5 + 0.5 * double(s + 1) / o.final_sweeps);
     if (e_prev - e <= o.tolerance * e_prev) break;
     e_prev = e;

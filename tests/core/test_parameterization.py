@@ -196,7 +196,7 @@ def test_native_core_refuses_bad_meshes_by_itself():
     def call(V, F):
         V = np.ascontiguousarray(V, float)
         F = np.ascontiguousarray(F, np.int32)
-        return _native.parameterize(V, F, "equal_area", 0.3, 1.0, 1.5, 2, 20, 3, 3, 30, 1e-5,
+        return _native.parameterize(V, F, "equal_area", 0.3, 1.0, 1.2, 2, 20, 4, 3, 30, 1e-4,
                                     np.zeros((0, 3)), None)
 
     V, F = ellipsoid(1)

@@ -40,18 +40,18 @@ struct ParameterizeOptions {
   // Exponent p of the area term a (r^p + r^-p) / p: above 1 it weighs the worst faces more.
   double area_power = 1;
   // Relax every vertex whenever the vertex count has grown by this factor (> 1).
-  double level_growth = 1.5;
+  double level_growth = 1.2;
   // Gauss-Seidel sweeps over all vertices at each level, and at the finest level.
   int level_sweeps = 2;
   // Global (Laplacian-preconditioned L-BFGS) steps at each level from 100 vertices on.
   int level_global_steps = 20;
-  int final_sweeps = 3;
+  int final_sweeps = 4;
   // Global (Laplacian-preconditioned) descent steps before each final sweep.
   int global_steps = 30;
   // Descent iterations per vertex visit.
   int vertex_iterations = 3;
   // Stop the final sweeps when the energy drops by less than this fraction per sweep.
-  double tolerance = 1e-5;
+  double tolerance = 1e-4;
 };
 
 struct Certificate {
