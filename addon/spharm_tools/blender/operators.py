@@ -49,7 +49,7 @@ class _QuickStep(_Step):
 
 
 class _JobOperator(_Step):
-    """make_job(context) -> api Job; done(context, result) reports. Threaded when invoked."""
+    """make_job(context) -> api Job; message(result) -> what to report. Threaded when invoked."""
 
     def execute(self, context):
         try:
@@ -60,9 +60,13 @@ class _JobOperator(_Step):
                 result = job.run(lambda f: wm.progress_update(f) or True)
             finally:
                 wm.progress_end()
-            return self.done(context, job.finish(result))
+            return self.done(job.finish(result))
         except (*USER_ERRORS, RuntimeError) as e:
             return self.failed(e)
+
+    def done(self, result):
+        self.report({'INFO'}, self.message(result))
+        return {'FINISHED'}
 
     def failed(self, err):
         """Report a job's failure: cancelled, a user error, or the core giving up (RuntimeError,
@@ -120,7 +124,7 @@ class _JobOperator(_Step):
             if isinstance(value, (*USER_ERRORS, RuntimeError)):
                 return self.failed(value)
             raise value
-        return self.done(context, self._job.finish(value))
+        return self.done(self._job.finish(value))
 
 
 class SPHARM_OT_check_mesh(_Step, bpy.types.Operator):
@@ -156,10 +160,8 @@ class SPHARM_OT_parameterize(_JobOperator, bpy.types.Operator):
         method = s.param_method if hasattr(parameterization, "METHODS") else None
         return api.ParameterizeJob(_active_mesh(context), method, **api.options_from_text(s.param_options))
 
-    def done(self, context, result):
-        q = result[1]
-        self.report({'INFO'}, "sphere map: " + _figures(q))
-        return {'FINISHED'}
+    def message(self, result):
+        return "sphere map: " + _figures(result[1])
 
 
 class SPHARM_OT_sphere_from_object(_QuickStep, bpy.types.Operator):
@@ -190,9 +192,8 @@ class SPHARM_OT_expand(_JobOperator, bpy.types.Operator):
         s = _settings(context)
         return api.ExpandJob(_active_mesh(context), s.degree, s.expand_method, s.use_registered)
 
-    def done(self, context, C):
-        self.report({'INFO'}, f"{len(C)} coefficients per coordinate (degree {int(len(C) ** 0.5) - 1})")
-        return {'FINISHED'}
+    def message(self, C):
+        return f"{len(C)} coefficients per coordinate (degree {int(len(C) ** 0.5) - 1})"
 
 
 class SPHARM_OT_reconstruct(_QuickStep, bpy.types.Operator):
@@ -217,9 +218,8 @@ class SPHARM_OT_register(_JobOperator, bpy.types.Operator):
         s = _settings(context)
         return api.RegisterJob(_active_mesh(context), s.template, s.reg_method, s.landmark_prefix)
 
-    def done(self, context, info):
-        self.report({'INFO'}, "registered: " + _figures(info))
-        return {'FINISHED'}
+    def message(self, info):
+        return "registered: " + _figures(info)
 
 
 class SPHARM_OT_morph(_QuickStep, bpy.types.Operator):
