@@ -11,11 +11,11 @@ namespace spharm {
 
 namespace detail {
 
-// Rows per block so that a block of `cols` doubles stays near 1 MB (L2), a multiple of 8
-// (the recurrences' register width).
+// Rows per block so that a block of `cols` doubles stays near 1 MB (L2), a multiple of 16
+// (the recurrences' register group).
 inline Eigen::Index block_rows_for(Eigen::Index cols) {
   const Eigen::Index r = (Eigen::Index(1) << 17) / std::max<Eigen::Index>(cols, 1);
-  return std::clamp<Eigen::Index>(r / 8 * 8, 16, 1024);
+  return std::clamp<Eigen::Index>(r / 16 * 16, 16, 1024);
 }
 
 // Runs gen(first_row, rows, buffer) then fn(thread, first_row, buffer) over blocks of rows
