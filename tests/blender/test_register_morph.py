@@ -123,3 +123,21 @@ def test_register_then_morph(ctx, method):
     ctx.scene.spharm.ico_level = 2
     bpy.ops.spharm.morph()
     assert ctx.active_object["spharm_morph"]["registered"] == 1
+
+
+def test_reconstruction_keeps_landmarks_and_registers_again(ctx):
+    """Every step works on its results: a reconstruction of the individual carries its
+    landmarks, its map and coefficients, and registers to the template like the original."""
+    tpl, ind = expanded_pair(ctx, degree=6, landmarks=12)
+    ctx.scene.spharm.ico_level = 3
+    bpy.ops.spharm.reconstruct()
+    rec = ctx.active_object
+    assert api.landmarks(rec) == api.landmarks(ind)
+    S_ind, S_rec = storage.load_sphere(ind.data), storage.load_sphere(rec.data)
+    for name, ix, _ in api.mesh_io.landmark_groups(rec, "LM_"):
+        orig = ind.vertex_groups[name].index
+        v = next(v.index for v in ind.data.vertices if any(g.group == orig for g in v.groups))
+        assert S_rec[ix[0]] @ S_ind[v] > np.cos(np.radians(10))  # the nearest of 642 points
+    ctx.scene.spharm.reg_method = "bstps"
+    assert run(bpy.ops.spharm.register) == {'FINISHED'}
+    assert storage.load_dict(rec.data, storage.REGISTRATION)["landmarks"] == 12

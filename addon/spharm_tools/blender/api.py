@@ -249,10 +249,11 @@ def sampling_mesh(sampling="icosphere", level=4, n_theta=64, n_phi=128):
 
 
 def reconstruct(obj, degree=None, sampling="icosphere", level=4, n_theta=64, n_phi=128,
-                registered=False, name=None, collection=None):
+                registered=False, name=None, collection=None, prefix=DEFAULT_PREFIX):
     """A new object: obj's surface rebuilt from its coefficients truncated at `degree`
-    (default: the expansion degree) on a sampling mesh. The new object carries its sphere map
-    and the truncated coefficients, so every step works on it again."""
+    (default: the expansion degree) on a sampling mesh. The new object carries its sphere map,
+    the truncated coefficients and obj's landmark groups (each on the sampling vertex nearest
+    to it on the sphere), so every step works on it again."""
     C, meta = coefficients(obj, registered)
     L = int(meta["degree"])
     degree = L if degree is None else int(degree)
@@ -263,7 +264,17 @@ def reconstruct(obj, degree=None, sampling="icosphere", level=4, n_theta=64, n_p
     out = mesh_io.new_mesh_object(name or f"{obj.name}_L{degree}", R, F2, collection)
     out.matrix_world = obj.matrix_world.copy()
     _store_result(out, S2, C[: (degree + 1) ** 2], meta, source=obj.name)
+    _transfer_landmarks(obj, _sphere(obj, registered), out, S2, prefix)
     return out
+
+
+def _transfer_landmarks(src, S_src, dst, S2, prefix):
+    """Landmark groups of src, put on the vertex of dst (sphere points S2) nearest each one."""
+    groups = mesh_io.landmark_groups(src, prefix)
+    if groups:
+        P = _landmark_points(groups, S_src, True)
+        for (name, _, _), k in zip(groups, np.argmax(P @ S2.T, axis=1)):
+            dst.vertex_groups.new(name=name).add([int(k)], 1.0, 'REPLACE')
 
 
 def _store_result(out, S2, C, meta, source):
@@ -370,13 +381,14 @@ def register(ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None, pro
 
 def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_phi=128,
           frame_start=1, frame_end=60, intermediate_degrees=(), name=None, collection=None,
-          set_scene_range=True):
+          set_scene_range=True, prefix=DEFAULT_PREFIX):
     """One new object morphing tpl into ind: its Basis is the template and ind's registered
     coefficients (its plain ones if it was not registered) are blended in, on one sampling
     mesh. Shape keys "L<d>" for each intermediate degree d and for `degree` (default: the
     lower expansion degree): key L<d> is the template with its degrees 0..d replaced by the
     individual's, so the keys, animated one after another from frame_start to frame_end,
-    morph coarse shape first, detail last. Returns the object."""
+    morph coarse shape first, detail last. The template's landmark groups are carried over.
+    Returns the object."""
     _check_template(tpl, ind)
     Ct, mt = coefficients(tpl)
     registered = storage.COEFFS_REGISTERED in ind.data
@@ -400,6 +412,7 @@ def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_ph
                        frame_end, collection)
     out.matrix_world = tpl.matrix_world.copy()
     _store_result(out, S2, Ct[:K], mt, source=tpl.name)
+    _transfer_landmarks(tpl, _sphere(tpl), out, S2, prefix)
     out["spharm_morph"] = {"template": tpl.name, "individual": ind.name, "registered": registered,
                            "degrees": degrees,
                            "frames": _morph.stage_frames(frame_start, frame_end, len(degrees))}

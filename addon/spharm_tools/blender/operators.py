@@ -204,7 +204,8 @@ class SPHARM_OT_reconstruct(_QuickStep, bpy.types.Operator):
     def act(self, context):
         s = _settings(context)
         out = api.reconstruct(_active_mesh(context), None if s.recon_degree < 0 else s.recon_degree,
-                              s.sampling, s.ico_level, s.n_theta, s.n_phi, s.use_registered)
+                              s.sampling, s.ico_level, s.n_theta, s.n_phi, s.use_registered,
+                              prefix=s.landmark_prefix)
         _make_active(context, out)
         return f"added {out.name} ({len(out.data.vertices)} vertices)"
 
@@ -230,7 +231,8 @@ class SPHARM_OT_morph(_QuickStep, bpy.types.Operator):
     def act(self, context):
         s = _settings(context)
         out = api.morph(s.template, _active_mesh(context), None, s.sampling, s.ico_level, s.n_theta,
-                        s.n_phi, s.frame_start, s.frame_end, api.int_list(s.morph_degrees, "Stages"))
+                        s.n_phi, s.frame_start, s.frame_end, api.int_list(s.morph_degrees, "Stages"),
+                        prefix=s.landmark_prefix)
         _make_active(context, out)
         return f"added {out.name}: shape keys {', '.join(k.name for k in out.data.shape_keys.key_blocks[1:])}"
 
