@@ -1,0 +1,111 @@
+"""Expansion benchmark (issue: time and peak memory of the SPHARM expansion).
+
+    python3 bench/bench_expand.py [--degrees 10 40 85] [--methods auto lsf irf] [--quick]
+
+Per case (surface + sphere map, degree, method) one fresh subprocess, so that its peak
+resident memory is its own. Cases: the shared reference-sphere pairs (FreeSurfer fsaverage5,
+Conte69, SPHARM-PDM, Praun-Hoppe maps) and 134K scattered sphere points (uniform random,
+a band-limited surface of degree 85). Writes bench/results/expand.md.
+"""
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / ".." / "shared" / "data"
+PAIRS = [
+    ("fsaverage5_white_lh", "fsaverage5_sphere_lh"),
+    ("conte69_32k_lh", "conte69_32k_lh_sphere"),
+    ("spharmpdm_surf43k", "spharmpdm_para43k"),
+    ("bunny_closed_37k", "bunny_closed_37k_sphere_praunhoppe"),
+    ("horse_48k", "horse_48k_sphere_praunhoppe"),
+]
+SCATTERED = "scattered_134k"
+
+CHILD = r"""
+import json, resource, sys, time
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+import spharm_tools.core as sp
+case, L, method = sys.argv[2], int(sys.argv[3]), sys.argv[4]
+if case == "scattered_134k":
+    rng = np.random.default_rng(0)
+    S = rng.normal(size=(134000, 3)); S /= np.linalg.norm(S, axis=1, keepdims=True)
+    a = rng.normal(size=(86 ** 2, 3)) / (1 + np.arange(86 ** 2)[:, None]) ** 0.5
+    from spharm_tools import _native
+    V = sp.reconstruct(_native.real_to_complex(a), S)
+else:
+    surf, sph = case.split("|")
+    V, F = sp.load_mesh(sys.argv[5] + "/meshes/" + surf + ".ply")
+    S, _ = sp.load_mesh(sys.argv[5] + "/spheres/" + sph + ".ply")
+    S /= np.linalg.norm(S, axis=1, keepdims=True)
+rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+t = time.perf_counter()
+C, info = sp.expand(V, S, L, method, return_info=True)
+dt = time.perf_counter() - t
+Em, Ea = sp.reconstruction_error(V, sp.reconstruct(C, S))
+rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps(dict(n=len(V), seconds=dt, peak_mb=rss / 1024, before_mb=rss0 / 1024,
+                      Ea=Ea, Em=Em, used=info["method"], iterations=info["iterations"])))
+"""
+
+
+def run(case, L, method, pkg):
+    out = subprocess.run([sys.executable, "-c", CHILD, str(pkg), case, str(L), method, str(DATA)],
+                         capture_output=True, text=True)
+    if out.returncode != 0:
+        return dict(error=out.stderr.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--degrees", type=int, nargs="+", default=[10, 40, 85])
+    ap.add_argument("--methods", nargs="+", default=["auto", "lsf", "irf"])
+    ap.add_argument("--cases", nargs="+", default=None, help="surface names or scattered_134k")
+    ap.add_argument("--pkg", default=str(ROOT / "addon"), help="folder holding spharm_tools")
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "expand.md"))
+    args = ap.parse_args()
+    cases = [f"{s}|{p}" for s, p in PAIRS] + [SCATTERED]
+    if args.cases:
+        cases = [c for c in cases if c.split("|")[0] in args.cases]
+    rows = []
+    for case in cases:
+        for L in args.degrees:
+            for method in args.methods:
+                r = run(case, L, method, args.pkg)
+                name = case.split("|")[0] + (" / " + case.split("|")[1] if "|" in case else "")
+                rows.append((name, L, method, r))
+                if "error" in r:
+                    line = f"{name} L={L} {method}: {r['error']}"
+                else:
+                    line = (f"{name} L={L} {method}: {r['seconds']:.2f} s, peak {r['peak_mb']:.0f} MB, "
+                            f"E_a {r['Ea']:.4e} ({r['used']}, {r['iterations']} it)")
+                print(line, flush=True)
+    lines = ["# Expansion benchmark", "",
+             f"Command: `python3 bench/bench_expand.py {' '.join(sys.argv[1:])}`".rstrip(),
+             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+             f"{time.strftime('%Y-%m-%d')}; load average at the end {os.getloadavg()[0]:.1f} "
+             "(other work on the 2 cores slows every timing by about that factor over 2); peak = "
+             "the process's max resident memory (includes Python, numpy and the mesh).", "",
+             "The paper (Matlab 7.2, 35K-140K vertices, degree 85): 5 to 35 minutes per expansion.", "",
+             "| surface / map | N | L | method | used | iterations | time (s) | peak MB | E_a | paper-time ratio |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, L, method, r in rows:
+        if "error" in r:
+            lines.append(f"| {name} | | {L} | {method} | error: {r['error']} | | | | | |")
+            continue
+        ratio = f"{300 / r['seconds']:.0f}x-{2100 / r['seconds']:.0f}x" if L == 85 else ""
+        lines.append(f"| {name} | {r['n']} | {L} | {method} | {r['used']} | {r['iterations']} | "
+                     f"{r['seconds']:.2f} | {r['peak_mb']:.0f} | {r['Ea']:.4e} | {ratio} |")
+    Path(args.out).write_text("\n".join(lines) + "\n")
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    main()
