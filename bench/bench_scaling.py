@@ -1,7 +1,7 @@
 """Speed and scale: time and peak memory of each stage against vertex count and degree, with
 a well-known peer for the same least-squares job in the same run.
 
-    python3 bench/bench_scaling.py [--quick] [--timeout 600] [--series vertices degrees]
+    python3 bench/bench_scaling.py [--quick] [--timeout 240] [--series vertices degrees]
 
 Stages: sp.parameterize (our spherical map), sp.expand with method auto (the default),
 lsf (exact normal equations), irf (the paper's IRF as published: one sweep, irf_passes=1) and
@@ -9,15 +9,16 @@ irf converged (sweeps until the residual stalls, the method's default), sp.recon
 same points), and the peer pyshtools.expand.SHExpandLSQ (PyPI; LAPACK dgels on the dense
 N x (L+1)^2 real design matrix, one call per coordinate) on the very same points and degree.
 Every run is a fresh subprocess, so its peak resident memory (ru_maxrss) is its own; a run
-past --timeout seconds is stopped and reported as such.
+past --timeout seconds is stopped and reported as such, and that stage is not run on the
+larger sizes (degrees) of its series.
 
 Series (maps: Praun-Hoppe / FreeSurfer / Conte69 reference spheres where shipped, ours from
 sp.parameterize otherwise; "xK" rows are midpoint subdivisions done here in numpy, the sphere
 map subdivided the same way and renormalised):
-  vertices: 2.9K to 134K real meshes and conte69_32k_lh subdivided once (130K) and twice
-            (520K), at degree 85.
+  vertices: 5K to 134K real meshes and conte69_32k_lh subdivided twice (520K), at degree 85
+            (--vertex-meshes picks others from MESHES, e.g. spot_2930, "conte69_32k_lh x1").
   degrees:  horse_48k on its Praun-Hoppe map at degrees 10 to 200.
-The peer is run while its dense matrix stays under --peer-gb (default 3 GB) and N >= (L+1)^2
+The peer is run while its dense matrix stays under --peer-gb (default 1.5 GB) and N >= (L+1)^2
 (beyond that the least squares is underdetermined); where it stops is said in the table.
 
 Writes bench/results/scaling.md and bench/results/scaling.json (plot: bench/plot_scaling.py).
@@ -51,11 +52,16 @@ MESHES = {
     "igea_134k": ("igea_134k", None, 0),
     "conte69_32k_lh x2": ("conte69_32k_lh", "conte69_32k_lh_sphere", 2),
 }
-VERTEX_SERIES = list(MESHES)
+VERTEX_SERIES = ["conte69_5k_lh", "fsaverage5_white_lh", "conte69_32k_lh", "horse_48k", "igea_134k",
+                 "conte69_32k_lh x2"]  # spot_2930 and the x1 subdivision: --vertex-meshes
 VERTEX_DEGREE = 85
 DEGREE_MESH = "horse_48k"
 DEGREES = [10, 20, 40, 60, 85, 120, 160, 200]
 STAGES = ["parameterize", "auto", "lsf", "irf x1", "irf", "reconstruct", "pyshtools"]
+# IRF swept to convergence takes many sweeps at high degree (minutes at L=85 on 37K points):
+# measured against degree only, where it is stopped at the first timeout.
+SERIES_STAGES = {"vertices": [s for s in STAGES if s != "irf"],
+                 "degrees": [s for s in STAGES if s != "parameterize"]}
 PAPER_ANCHOR = ("The paper (Matlab 7.2, 2009 workstation): 5 to 35 minutes for IRF at degree 85 "
                 "on 35K to 140K vertices.")
 
@@ -214,10 +220,10 @@ def fmt_cell(r):
     return f"{r['seconds']:.2f} s / {r['peak_mb']:.0f} MB"
 
 
-def table(title, key_label, keys, results, lines, ea_ref):
+def table(title, key_label, keys, results, lines, ea_ref, stages):
     lines += [f"### {title}", "",
-              f"| {key_label} | " + " | ".join(STAGES) + " | E_a exact | E_a pyshtools | load |",
-              "|---|" + "---|" * (len(STAGES) + 3)]
+              f"| {key_label} | " + " | ".join(stages) + " | E_a exact | E_a pyshtools | load |",
+              "|---|" + "---|" * (len(stages) + 3)]
     for k in keys:
         row = results.get(k, {})
         ea = row.get("auto", {}).get("Ea")
@@ -225,7 +231,7 @@ def table(title, key_label, keys, results, lines, ea_ref):
         loads = [r["load"] for r in row.values() if "load" in r]
         tail = [f"{ea:.3e}" if ea is not None else "-", f"{ep:.3e}" if ep is not None else "-",
                 f"{min(loads):.1f}-{max(loads):.1f}" if loads else "-"]
-        lines.append(f"| {ea_ref(k)} | " + " | ".join([fmt_cell(row.get(s)) for s in STAGES] + tail) + " |")
+        lines.append(f"| {ea_ref(k)} | " + " | ".join([fmt_cell(row.get(s)) for s in stages] + tail) + " |")
     lines.append("")
 
 
@@ -244,8 +250,9 @@ def main():
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--series", nargs="+", default=["vertices", "degrees"], choices=["vertices", "degrees"])
     ap.add_argument("--stages", nargs="+", default=STAGES, choices=STAGES)
-    ap.add_argument("--timeout", type=float, default=600, help="seconds per run (default 600)")
-    ap.add_argument("--peer-gb", type=float, default=3.0, help="largest dense matrix for the peer")
+    ap.add_argument("--timeout", type=float, default=240, help="seconds per run (default 240)")
+    ap.add_argument("--peer-gb", type=float, default=1.5, help="largest dense matrix for the peer (GB)")
+    ap.add_argument("--vertex-meshes", nargs="+", choices=list(MESHES), help="the vertex-count series")
     ap.add_argument("--quick", action="store_true", help="small sizes and degrees only (a smoke run)")
     ap.add_argument("--out", default=str(RESULTS / "scaling.md"))
     args = ap.parse_args()
@@ -255,30 +262,33 @@ def main():
     if not DATA.is_dir():
         print(f"skipped: {DATA} is absent (the shared meshes live beside the repository)")
         return 0
-    vseries = VERTEX_SERIES[:3] if args.quick else VERTEX_SERIES
+    vseries = args.vertex_meshes or (VERTEX_SERIES[:2] if args.quick else VERTEX_SERIES)
     degrees = DEGREES[:3] if args.quick else DEGREES
     dmesh = "fsaverage5_white_lh" if args.quick else DEGREE_MESH
     vdeg = 20 if args.quick else VERTEX_DEGREE
     load0 = os.getloadavg()
     t0 = time.time()
     map_status = ensure_maps(vseries, args.timeout)
-    sizes = {}
+    plan_meshes = (vseries if "vertices" in args.series else []) + ([dmesh] if "degrees" in args.series else [])
+    sizes = {m: len(load(m)[0]) for m in dict.fromkeys(plan_meshes)}  # before any run: the peer's guard
     plan = []
     if "vertices" in args.series:
         plan += [("vertices", m, vdeg) for m in vseries]
     if "degrees" in args.series:
         plan += [("degrees", dmesh, L) for L in degrees]
     results = {"vertices": {}, "degrees": {}}
+    stopped = {}  # (series, stage) -> the size or degree where it first ran out of time
     for series, mesh, L in plan:
         key = mesh if series == "vertices" else L
         row = results[series].setdefault(key, {})
-        for stage in args.stages:
-            if stage == "parameterize" and series == "degrees":
+        for stage in [s for s in SERIES_STAGES[series] if s in args.stages]:
+            if (series, stage) in stopped:  # the series grows: a larger run would time out too
+                row[stage] = dict(error=f"not run (stopped at {stopped[series, stage]})")
                 continue
             if mesh in map_status and stage != "parameterize":
                 row[stage] = dict(error="no map: " + map_status[mesh])
                 continue
-            if stage == "pyshtools" and mesh in sizes:
+            if stage == "pyshtools":
                 why = peer_skip(sizes[mesh], L, args.peer_gb)
                 if why:
                     row[stage] = dict(error="not run: " + why)
@@ -289,9 +299,15 @@ def main():
             print(f"{series}: {mesh} L={L} {stage} ...", end=" ", flush=True)
             r = measure(mesh, stage, L, args.timeout)
             row[stage] = r
-            if "n" in r:
-                sizes[mesh] = r["n"]
+            if r.get("error", "").startswith("stopped"):
+                stopped[series, stage] = key if series == "vertices" else f"L={key}"
             print(fmt_cell(r) + (f", E_a {r['Ea']:.3e}" if "Ea" in r else ""), flush=True)
+        report(args, vseries, degrees, dmesh, vdeg, sizes, results, load0, t0)
+    return 0
+
+
+def report(args, vseries, degrees, dmesh, vdeg, sizes, results, load0, t0):
+    """Write the tables and the JSON (after every row, so that a stopped run still reports)."""
     load1 = os.getloadavg()
 
     labels = {m: f"{m} ({sizes.get(m, '?')} vertices, {map_label(m)})" for m in vseries}
@@ -312,17 +328,16 @@ def main():
              PAPER_ANCHOR, ""]
     if "vertices" in args.series:
         table(f"Against vertex count (degree {vdeg})", "mesh", vseries, results["vertices"], lines,
-              lambda k: labels[k])
+              lambda k: labels[k], SERIES_STAGES["vertices"])
     if "degrees" in args.series:
         table(f"Against degree ({dmesh}, {sizes.get(dmesh, '?')} vertices, {map_label(dmesh)})",
-              "degree", degrees, results["degrees"], lines, str)
+              "degree", degrees, results["degrees"], lines, str, SERIES_STAGES["degrees"])
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text("\n".join(lines) + "\n")
     Path(args.out).with_suffix(".json").write_text(json.dumps(dict(
         vertex_degree=vdeg, degree_mesh=dmesh, sizes=sizes, machine=machine(), load=[load0, load1],
         vertices=results["vertices"], degrees={str(k): v for k, v in results["degrees"].items()}), indent=1))
-    print(f"wrote {args.out} and {Path(args.out).with_suffix('.json')}")
-    return 0
+    print(f"  (wrote {args.out} and its .json)", flush=True)
 
 
 def map_label(name):

@@ -18,6 +18,7 @@ Writes bench/results/tables.md. Needs ../shared (skips with a message when absen
 import argparse
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,6 +28,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.append(str(ROOT / "addon"))  # after PYTHONPATH
 DATA = ROOT / ".." / "shared" / "data"
 OUT = ROOT / "bench" / "results" / "tables.md"
+# Exact-fit coefficients, reused by bench/figures/make_figures.py (fig. 7) when present.
+COEFFS = Path(tempfile.gettempdir()) / "spharm-bench-coeffs"
+
+
+def coeff_file(surface, map_label, L):
+    return COEFFS / f"{surface}__{map_label.split(' ')[0].lower()}__L{L}.npy"
 
 # (surface, map label, sphere file or None for sp.parameterize)
 CASES = [
@@ -80,9 +87,10 @@ def load_case(sp, surface, sphere, progress=print):
                          f"{q['adc_worst']:.2f})")
 
 
-def fits(sp, V, S, degrees):
+def fits(sp, V, S, degrees, surface, label):
     """{(fit, L): (E_m, E_a, seconds, info)} for the exact fit and the paper's one-sweep IRF."""
     out = {}
+    COEFFS.mkdir(exist_ok=True)
     for L in degrees:
         for fit, kw in (("exact", dict(method="auto")),
                         ("irf1", dict(method="irf", irf_passes=1))):
@@ -91,6 +99,8 @@ def fits(sp, V, S, degrees):
             dt = time.perf_counter() - t
             Em, Ea = sp.reconstruction_error(V, sp.reconstruct(C, S))
             out[fit, L] = (Em, Ea, dt, info)
+            if fit == "exact":
+                np.save(coeff_file(surface, label, L), C)
             print(f"    L={L:3d} {fit:5s} E_m {Em:.3e} E_a {Ea:.3e}  {dt:7.1f} s ({info['method']})",
                   flush=True)
     return out
@@ -121,15 +131,19 @@ def main():
     if args.cases:
         cases = [c for c in cases if c[0] in args.cases]
     degrees = sorted(args.degrees)
-    top = degrees[-1]
     load0 = os.getloadavg()
     rows = []
     for surface, label, sphere in cases:
         print(f"{surface} on {label}", flush=True)
         V, F, S, _, note = load_case(sp, surface, sphere)
-        r = fits(sp, V, S, degrees) if S is not None else None
+        r = fits(sp, V, S, degrees, surface, label) if S is not None else None
         rows.append((surface, label, len(V), len(F), r, note))
-    load1 = os.getloadavg()
+        write(sp, args, degrees, rows, load0, os.getloadavg())  # after every row: partial runs count
+    return 0
+
+
+def write(sp, args, degrees, rows, load0, load1):
+    top = degrees[-1]
 
     cmd = "python3 bench/bench_tables.py" + ("" if degrees == [10, 40, 85] else
                                              " --degrees " + " ".join(map(str, degrees)))
@@ -179,8 +193,7 @@ def main():
         L += ["", "Maps computed here:", ""] + notes
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text("\n".join(L) + "\n")
-    print(f"wrote {args.out}")
-    return 0
+    print(f"wrote {args.out} ({len(rows)} rows)", flush=True)
 
 
 if __name__ == "__main__":

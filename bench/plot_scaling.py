@@ -1,0 +1,73 @@
+"""Plot bench/results/scaling.json (written by bench/bench_scaling.py): stage time and peak
+memory against vertex count and against degree, ours next to pyshtools' SHExpandLSQ.
+
+    python3 bench/plot_scaling.py        # writes bench/figures/out/scaling.png
+"""
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "bench" / "results" / "scaling.json"
+OUT = ROOT / "bench" / "figures" / "out" / "scaling.png"
+STYLE = {"parameterize": ("tab:purple", "s"), "auto": ("tab:blue", "o"), "lsf": ("tab:green", "^"),
+         "irf x1": ("tab:orange", "v"), "irf": ("tab:brown", "<"), "reconstruct": ("tab:gray", "x"),
+         "pyshtools": ("tab:red", "D")}
+
+
+def series(rows, xs):
+    """{stage: ([x], [seconds], [peak MB])} over the runs that finished."""
+    out = {}
+    for x, row in zip(xs, rows):
+        for stage, r in row.items():
+            if "seconds" in r and "error" not in r:
+                s = out.setdefault(stage, ([], [], []))
+                s[0].append(x)
+                s[1].append(r["seconds"])
+                s[2].append(r["peak_mb"])
+    return out
+
+
+def main():
+    if not SRC.exists():
+        print(f"skipped: {SRC} is absent (run python3 bench/bench_scaling.py first)")
+        return 0
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    d = json.loads(SRC.read_text())
+    names = list(d["vertices"])
+    nv = [d["sizes"].get(n) for n in names]
+    keep = [i for i, n in enumerate(nv) if n]
+    by_n = series([d["vertices"][names[i]] for i in keep], [nv[i] for i in keep])
+    degs = sorted(d["degrees"], key=int)
+    by_L = series([d["degrees"][L] for L in degs], [int(L) for L in degs])
+    fig, ax = plt.subplots(2, 2, figsize=(11, 8))
+    for col, (data, xlabel) in enumerate(((by_n, f"vertices (degree {d['vertex_degree']})"),
+                                          (by_L, f"degree ({d['degree_mesh']})"))):
+        for stage, (x, t, m) in data.items():
+            c, mk = STYLE.get(stage, ("k", "."))
+            ax[0, col].plot(x, t, marker=mk, color=c, label=stage)
+            ax[1, col].plot(x, m, marker=mk, color=c, label=stage)
+        for row, ylabel in ((0, "wall time (s)"), (1, "peak resident memory (MB)")):
+            a = ax[row, col]
+            a.set_xscale("log")
+            a.set_yscale("log")
+            a.set_xlabel(xlabel)
+            a.set_ylabel(ylabel)
+            a.grid(True, which="both", alpha=0.3)
+    ax[0, 0].axhspan(300, 2100, color="tab:red", alpha=0.08)
+    ax[0, 0].text(3000, 400, "paper: 5-35 min (Matlab, IRF, L=85, 35K-140K)", fontsize=8, color="tab:red")
+    ax[0, 0].legend(fontsize=8)
+    load = d["load"]
+    fig.suptitle(f"spharm-tools stage cost on {d['machine'].split(',')[0]}, 2 cores; load average "
+                 f"{load[0][0]:.1f} -> {load[1][0]:.1f} (shared machine)", fontsize=9)
+    fig.tight_layout()
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(OUT, dpi=90)
+    print(f"wrote {OUT}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
