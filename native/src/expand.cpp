@@ -46,25 +46,30 @@ void validate(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const Matri
   }
 }
 
-// Sums per-thread accumulators into the first.
+// Sums per-thread accumulators into the first, freeing the others (Gram matrices are large).
 template <class M>
-M reduce(std::vector<M>& parts) {
-  for (size_t t = 1; t < parts.size(); ++t) parts[0] += parts[t];
+M& reduce(std::vector<M>& parts) {
+  for (size_t t = 1; t < parts.size(); ++t) {
+    parts[0] += parts[t];
+    parts[t] = M();
+  }
   return parts[0];
 }
 
 double gram_bytes(int L) {
   const double K = double(num_coeffs(L));
-  return K * K * 8.0 * (num_threads() + 1);
+  return K * K * 8.0 * num_threads();  // one Gram per thread, reduced and factored in place
 }
 
-Eigen::LLT<Eigen::MatrixXd, Eigen::Lower> factor(const Eigen::MatrixXd& G) {
-  Eigen::LLT<Eigen::MatrixXd, Eigen::Lower> llt(G);
+// Solves G x = b by Cholesky, factoring G in place (no second copy of a large Gram matrix).
+template <class Rhs>
+MatrixX3d solve_spd(Eigen::MatrixXd& G, const Rhs& b) {
+  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(G);
   if (llt.info() != Eigen::Success)
     throw std::invalid_argument(
         "the sphere points do not determine the expansion (rank-deficient sampling: points "
         "coincide or cluster); lower the degree or fix the spherical map");
-  return llt;
+  return llt.solve(b);
 }
 
 // Exact least squares over all degrees <= L: normal equations accumulated block by block,
@@ -91,7 +96,7 @@ MatrixX3d expand_lsf(const SpherePoints& pts, const LegendreTable& table, int L,
       },
       progress, 0, 0.95, kGramRows);
   const MatrixX3d rhs = reduce(b);
-  return factor(reduce(G)).solve(rhs);
+  return solve_spd(reduce(G), rhs);
 }
 
 
@@ -243,7 +248,7 @@ MatrixX3d expand_irf(const SpherePoints& pts, const LegendreTable& table, int L,
           },
           progress, done / steps, (done + 1) / steps, kGramRows);
       const MatrixX3d rhs_sum = reduce(rhs);
-      pending_delta = factor(reduce(G)).solve(rhs_sum);
+      pending_delta = solve_spd(reduce(G), rhs_sum);
       a.middleRows(kb0, kb) += pending_delta;
       pending = int(j);
       if (j == 0 && pass > 0) {
