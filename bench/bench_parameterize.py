@@ -9,6 +9,9 @@ with the command that made it, to bench/results/parameterize.md.
 
     python3 bench/bench_parameterize.py                       # all meshes >= 10K vertices
     python3 bench/bench_parameterize.py --meshes horse_48k bunny_closed_37k --degrees 10 40 85
+
+Degree 85 is costly on every mesh (minutes each on a shared 2-core machine): by default E_a
+is computed at 10 and 40 everywhere and at 85 on --l85-meshes (the paper's Table 1 models).
 """
 import argparse
 import json
@@ -77,11 +80,44 @@ def fmt(x, spec):
     return format(x, spec)
 
 
+def write_table(rows, all_degrees, args, final):
+    """The Markdown table of the rows so far, written to args.out (after every mesh, so a
+    long run that is interrupted still leaves its results)."""
+    head = ["mesh", "map", "N", "time s", "cpu s", "peak MB", "flipped", "ADC avg", "ADC worst",
+            "LDC avg", "LDC worst"] + [f"E_a L={L}" for L in all_degrees]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for x in rows:
+        if "error" in x:
+            lines.append(f"| {x['mesh']} | ours | FAILED: {x['error']} |")
+            continue
+        cells = [x["mesh"], x["map"], str(x["n"]), fmt(x.get("time"), ".1f"), fmt(x.get("cpu"), ".1f"),
+                 fmt(x.get("peak_mb"), ".0f"), str(x["flipped"]), f"{x['adc_avg']:.4f}",
+                 fmt(x["adc_worst"], ".2f"), f"{x['ldc_avg']:.3f}", fmt(x["ldc_worst"], ".2f")]
+        cells += [fmt(x["ea"].get(str(L), x["ea"].get(L)), ".3e") for L in all_degrees]
+        lines.append("| " + " | ".join(cells) + " |")
+    table = "\n".join(lines)
+    if final:
+        print(table)
+    cmd = "python3 bench/bench_parameterize.py " + " ".join(sys.argv[1:])
+    load = os.getloadavg()
+    text = (f"# Spherical parameterization benchmark\n\nCommand: `{cmd.strip()}`\n\n"
+            f"Machine: {platform.machine()}, {os.cpu_count()} cores, load average at the end "
+            f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (other work shares the machine: wall "
+            f"times are noisy, CPU time is the process's). Our map: method={args.method!r}, "
+            f"default options. Costs by sp.parameterization_quality (chord-triangle areas, "
+            f"eqs. 7-10), E_a by sp.expand + sp.reconstruct + sp.reconstruction_error.\n\n"
+            f"{table}\n" + ("" if final else "\n(partial: the run was still going)\n"))
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(text)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--meshes", nargs="*", help="mesh names (default: all with >= --min-vertices)")
     ap.add_argument("--min-vertices", type=int, default=10000)
-    ap.add_argument("--degrees", nargs="*", type=int, default=[10, 40, 85])
+    ap.add_argument("--degrees", nargs="*", type=int, default=[10, 40])
+    ap.add_argument("--l85-meshes", nargs="*", default=["bunny_closed_37k", "horse_48k"],
+                    help="meshes that also get E_a at degree 85")
     ap.add_argument("--method", default="equal_area")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "parameterize.md"))
     ap.add_argument("--one", help=argparse.SUPPRESS)
@@ -101,10 +137,14 @@ def main():
             n = int(head.split("element vertex")[1].split()[0])
             if n >= args.min_vertices:
                 names.append(p.stem)
+        # Meshes with reference spheres first.
+        names.sort(key=lambda m: (m not in REFERENCES, m))
     rows = []
+    all_degrees = sorted(set(args.degrees) | ({85} if args.l85_meshes else set()))
     for name in names:
+        degrees = sorted(set(args.degrees) | ({85} if name in args.l85_meshes else set()))
         cmd = [sys.executable, __file__, "--one", name, "--method", args.method, "--degrees",
-               *map(str, args.degrees)]
+               *map(str, degrees)]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             rows.append({"mesh": name, "map": "ours", "error": r.stderr.strip().splitlines()[-1]})
@@ -116,31 +156,8 @@ def main():
             print(f"{name:22s} {x['map']:38s} t={fmt(x.get('time'), '.1f')} s flipped={x['flipped']} "
                   f"ADC {x['adc_avg']:.4f}/{fmt(x['adc_worst'], '.2f')} LDC {x['ldc_avg']:.3f}/"
                   f"{fmt(x['ldc_worst'], '.2f')} E_a {x['ea']}", flush=True)
-    head = ["mesh", "map", "N", "time s", "cpu s", "peak MB", "flipped", "ADC avg", "ADC worst",
-            "LDC avg", "LDC worst"] + [f"E_a L={L}" for L in args.degrees]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for x in rows:
-        if "error" in x:
-            lines.append(f"| {x['mesh']} | ours | FAILED: {x['error']} |")
-            continue
-        cells = [x["mesh"], x["map"], str(x["n"]), fmt(x.get("time"), ".1f"), fmt(x.get("cpu"), ".1f"),
-                 fmt(x.get("peak_mb"), ".0f"), str(x["flipped"]), f"{x['adc_avg']:.4f}",
-                 fmt(x["adc_worst"], ".2f"), f"{x['ldc_avg']:.3f}", fmt(x["ldc_worst"], ".2f")]
-        cells += [fmt(x["ea"].get(str(L), x["ea"].get(L)), ".3e") for L in args.degrees]
-        lines.append("| " + " | ".join(cells) + " |")
-    table = "\n".join(lines)
-    print(table)
-    cmd = "python3 bench/bench_parameterize.py " + " ".join(sys.argv[1:])
-    load = os.getloadavg()
-    text = (f"# Spherical parameterization benchmark\n\nCommand: `{cmd.strip()}`\n\n"
-            f"Machine: {platform.machine()}, {os.cpu_count()} cores, load average at the end "
-            f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (other work shares the machine: wall "
-            f"times are noisy, CPU time is the process's). Our map: method={args.method!r}, "
-            f"default options. Costs by sp.parameterization_quality (chord-triangle areas, "
-            f"eqs. 7-10), E_a by sp.expand + sp.reconstruct + sp.reconstruction_error.\n\n"
-            f"{table}\n")
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(text)
+        write_table(rows, all_degrees, args, final=False)
+    write_table(rows, all_degrees, args, final=True)
     print(f"wrote {args.out}")
 
 
