@@ -8,16 +8,23 @@
 //  2. Vertices are split back in reverse order. Each new vertex starts next to its parent,
 //     inside the wedge of faces it takes over, where every face is positively oriented for
 //     a small enough offset; then it and its parent are relaxed locally.
-//  3. Whenever the vertex count has grown by `level_growth`, every vertex is relaxed:
-//     Gauss-Seidel sweeps of vertex-local descent of the energy below. A move is taken only
-//     if it lowers the energy, and the energy is infinite for a folded triangle, so no step
-//     ever inverts a face (the certificate is checked again at the end).
+//  3. Whenever the vertex count has grown by `level_growth`, the whole level is relaxed:
+//     L-BFGS on all its vertices (a fixed graph Laplacian, factorised once per level with
+//     CHOLMOD or Eigen, as the initial inverse Hessian), then Gauss-Seidel sweeps of
+//     vertex-local descent. A step is taken only if it lowers the energy, and the energy is
+//     infinite for a folded triangle, so no step ever inverts a face.
+//  4. At full resolution: rounds of L-BFGS, a local sweep and extra local iterations around
+//     the most distorted faces, until the energy stalls. The result is certified (every
+//     face oriented like the surface, spherical areas summing to 4 pi) or an error.
 //
-// Energy per face f (surface area fraction a_f, area ratio r_f = sphere fraction / a_f):
-//     a_f (r_f + 1/r_f)                               area distortion (an ADC-like barrier)
-//   + length_weight * a_f |J_f|^2 (1 + 1/r_f^2) / 2    symmetric Dirichlet (length distortion)
+// Energy per face f (surface area fraction a_f, sphere fraction b_f of the chord triangle,
+// d_f the same with det[P, Q, R] / 2 in place of the chord area, which vanishes exactly at a
+// fold; r = b_f / a_f, r_d = d_f / a_f, p = area_power):
+//     a_f (r^p + r_d^-p) / p                            area distortion (and fold barrier)
+//   + length_weight * a_f |J_f|^2 (1 + 1/r_d^2) / 2    symmetric Dirichlet (length distortion)
 // with J_f the Jacobian of the linear map of the surface triangle to the sphere chord
-// triangle, both normalised to total area 1.
+// triangle, both normalised to total area 1. Surface areas are floored (5% of the mean face
+// on coarse levels, 1e-4 at full resolution) so degenerate faces keep room on the sphere.
 #pragma once
 #include <Eigen/Dense>
 #include <string>
