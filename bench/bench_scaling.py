@@ -17,7 +17,7 @@ sp.parameterize otherwise; "xK" rows are midpoint subdivisions done here in nump
 map subdivided the same way and renormalised):
   vertices: 5K to 134K real meshes and conte69_32k_lh subdivided twice (520K), at degree 85
             (--vertex-meshes picks others from MESHES, e.g. spot_2930, "conte69_32k_lh x1").
-  degrees:  horse_48k on its Praun-Hoppe map at degrees 10 to 200.
+  degrees:  conte69_32k_lh on its Conte69 sphere at degrees 10 to 200 (--degree-mesh).
 The peer is run while its dense matrix stays under --peer-gb (default 1.5 GB) and N >= (L+1)^2
 (beyond that the least squares is underdetermined); where it stops is said in the table.
 
@@ -55,11 +55,14 @@ MESHES = {
 VERTEX_SERIES = ["conte69_5k_lh", "fsaverage5_white_lh", "conte69_32k_lh", "horse_48k", "igea_134k",
                  "conte69_32k_lh x2"]  # spot_2930 and the x1 subdivision: --vertex-meshes
 VERTEX_DEGREE = 85
-DEGREE_MESH = "horse_48k"
+DEGREE_MESH = "conte69_32k_lh"  # a quasi-uniform map: the cost of the degree, not of the map
 DEGREES = [10, 20, 40, 60, 85, 120, 160, 200]
 STAGES = ["parameterize", "auto", "lsf", "irf x1", "irf", "reconstruct", "pyshtools"]
 # IRF swept to convergence takes many sweeps at high degree (minutes at L=85 on 37K points):
 # measured against degree only, where it is stopped at the first timeout.
+# Stages whose work does not depend on the sampling: once one runs out of time in a series,
+# the larger sizes or degrees of that series are not tried (auto and irf depend on the map).
+MONOTONE = {"parameterize", "lsf", "irf x1", "reconstruct", "pyshtools"}
 SERIES_STAGES = {"vertices": [s for s in STAGES if s != "irf"],
                  "degrees": [s for s in STAGES if s != "parameterize"]}
 PAPER_ANCHOR = ("The paper (Matlab 7.2, 2009 workstation): 5 to 35 minutes for IRF at degree 85 "
@@ -253,7 +256,12 @@ def main():
     ap.add_argument("--timeout", type=float, default=240, help="seconds per run (default 240)")
     ap.add_argument("--peer-gb", type=float, default=1.5, help="largest dense matrix for the peer (GB)")
     ap.add_argument("--vertex-meshes", nargs="+", choices=list(MESHES), help="the vertex-count series")
+    ap.add_argument("--vertex-degree", type=int, default=VERTEX_DEGREE,
+                    help=f"degree of the vertex-count series (default {VERTEX_DEGREE})")
     ap.add_argument("--quick", action="store_true", help="small sizes and degrees only (a smoke run)")
+    ap.add_argument("--degree-mesh", default=DEGREE_MESH, choices=list(MESHES))
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the runs already in the --out JSON, measure only the missing ones")
     ap.add_argument("--out", default=str(RESULTS / "scaling.md"))
     args = ap.parse_args()
     sys.path.append(str(ROOT / "addon"))  # after PYTHONPATH
@@ -264,11 +272,11 @@ def main():
         return 0
     vseries = args.vertex_meshes or (VERTEX_SERIES[:2] if args.quick else VERTEX_SERIES)
     degrees = DEGREES[:3] if args.quick else DEGREES
-    dmesh = "fsaverage5_white_lh" if args.quick else DEGREE_MESH
-    vdeg = 20 if args.quick else VERTEX_DEGREE
+    dmesh = "fsaverage5_white_lh" if args.quick else args.degree_mesh
+    vdeg = 20 if args.quick else args.vertex_degree
     load0 = os.getloadavg()
     t0 = time.time()
-    map_status = ensure_maps(vseries, args.timeout)
+    map_status = ensure_maps(vseries if "vertices" in args.series else [dmesh], args.timeout)
     plan_meshes = (vseries if "vertices" in args.series else []) + ([dmesh] if "degrees" in args.series else [])
     sizes = {m: len(load(m)[0]) for m in dict.fromkeys(plan_meshes)}  # before any run: the peer's guard
     plan = []
@@ -277,11 +285,21 @@ def main():
     if "degrees" in args.series:
         plan += [("degrees", dmesh, L) for L in degrees]
     results = {"vertices": {}, "degrees": {}}
+    old = Path(args.out).with_suffix(".json")
+    if args.resume and old.exists():
+        prev = json.loads(old.read_text())
+        if prev.get("vertex_degree") == vdeg:
+            results["vertices"] = prev["vertices"]
+        if prev.get("degree_mesh") == dmesh:
+            results["degrees"] = {int(k): v for k, v in prev["degrees"].items()}
     stopped = {}  # (series, stage) -> the size or degree where it first ran out of time
     for series, mesh, L in plan:
         key = mesh if series == "vertices" else L
         row = results[series].setdefault(key, {})
         for stage in [s for s in SERIES_STAGES[series] if s in args.stages]:
+            done = row.get(stage, {})
+            if "seconds" in done or done.get("error", "").startswith(("stopped", "refused", "not run: ")):
+                continue  # --resume: measured before
             if (series, stage) in stopped:  # the series grows: a larger run would time out too
                 row[stage] = dict(error=f"not run (stopped at {stopped[series, stage]})")
                 continue
@@ -299,7 +317,7 @@ def main():
             print(f"{series}: {mesh} L={L} {stage} ...", end=" ", flush=True)
             r = measure(mesh, stage, L, args.timeout)
             row[stage] = r
-            if r.get("error", "").startswith("stopped"):
+            if r.get("error", "").startswith("stopped") and stage in MONOTONE:
                 stopped[series, stage] = key if series == "vertices" else f"L={key}"
             print(fmt_cell(r) + (f", E_a {r['Ea']:.3e}" if "Ea" in r else ""), flush=True)
         report(args, vseries, degrees, dmesh, vdeg, sizes, results, load0, t0)
@@ -311,7 +329,7 @@ def report(args, vseries, degrees, dmesh, vdeg, sizes, results, load0, t0):
     load1 = os.getloadavg()
 
     labels = {m: f"{m} ({sizes.get(m, '?')} vertices, {map_label(m)})" for m in vseries}
-    cmd = "python3 bench/bench_scaling.py" + (" --quick" if args.quick else "")
+    cmd = " ".join(["python3 bench/bench_scaling.py"] + sys.argv[1:])
     lines = ["# Speed and scale (stage time and peak memory)", "",
              f"Command: `{cmd}` ({time.time() - t0:.0f} s in all). Machine: {machine()}. "
              f"OpenMP threads: {os.environ.get('OMP_NUM_THREADS', 'default (2)')}.", "",

@@ -147,8 +147,9 @@ def write(sp, args, degrees, rows, load0, load1):
 
     cmd = "python3 bench/bench_tables.py" + ("" if degrees == [10, 40, 85] else
                                              " --degrees " + " ".join(map(str, degrees)))
+    cmd += " --ours" if args.ours else ""
     L = ["# Tables 1 and 2 (paper section 5.1): reconstruction error and compression", "",
-         f"Command: `{cmd}`{' --ours' if args.ours else ''}. Load average (1 min) on the 2-core "
+         f"Command: `{cmd}`. Load average (1 min) on the 2-core "
          f"machine {load0[0]:.1f} at the start, {load1[0]:.1f} at the end (times below are "
          "indicative only; speed is in bench/results/scaling.md).", "",
          "E_a = RMS and E_m = max vertex distance between the surface and its reconstruction at "

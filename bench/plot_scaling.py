@@ -1,5 +1,6 @@
-"""Plot bench/results/scaling.json (written by bench/bench_scaling.py): stage time and peak
-memory against vertex count and against degree, ours next to pyshtools' SHExpandLSQ.
+"""Plot bench/results/scaling.json and scaling_degrees.json (written by bench/bench_scaling.py;
+each series is taken from the file that has it): stage time and peak memory against vertex
+count and against degree, ours next to pyshtools' SHExpandLSQ.
 
     python3 bench/plot_scaling.py        # writes bench/figures/out/scaling.png
 """
@@ -9,6 +10,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "bench" / "results" / "scaling.json"
+SRC_DEGREES = ROOT / "bench" / "results" / "scaling_degrees.json"
 OUT = ROOT / "bench" / "figures" / "out" / "scaling.png"
 STYLE = {"parameterize": ("tab:purple", "s"), "auto": ("tab:blue", "o"), "lsf": ("tab:green", "^"),
          "irf x1": ("tab:orange", "v"), "irf": ("tab:brown", "<"), "reconstruct": ("tab:gray", "x"),
@@ -36,6 +38,12 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     d = json.loads(SRC.read_text())
+    if SRC_DEGREES.exists():  # the degree series from its own run
+        e = json.loads(SRC_DEGREES.read_text())
+        d.update(degrees=e["degrees"], degree_mesh=e["degree_mesh"])
+        d["sizes"].update(e["sizes"])
+        d["load"] = [[min(a[0], b[0])] + a[1:] for a, b in zip(d["load"], e["load"])][:1] + \
+                    [[max(a[0], b[0])] + a[1:] for a, b in zip(d["load"], e["load"])][1:]
     names = list(d["vertices"])
     nv = [d["sizes"].get(n) for n in names]
     keep = [i for i, n in enumerate(nv) if n]
@@ -57,7 +65,8 @@ def main():
             a.set_ylabel(ylabel)
             a.grid(True, which="both", alpha=0.3)
     ax[0, 0].axhspan(300, 2100, color="tab:red", alpha=0.08)
-    ax[0, 0].text(3000, 400, "paper: 5-35 min (Matlab, IRF, L=85, 35K-140K)", fontsize=8, color="tab:red")
+    ax[0, 0].text(0.02, 0.93, "paper: 5-35 min (Matlab 7.2, IRF, L=85, 35K-140K vertices)", fontsize=8,
+                  color="tab:red", transform=ax[0, 0].transAxes)
     ax[0, 0].legend(fontsize=8)
     load = d["load"]
     fig.suptitle(f"spharm-tools stage cost on {d['machine'].split(',')[0]}, 2 cores; load average "

@@ -242,7 +242,7 @@ def pairs():
     ib, ic = np.array(lm["bull_6k"]), np.array(lm["cow_2904"])
     out.append(("cow_2904 to bull_6k (our maps)", (Vb, Fb, our_map("bull_6k", Vb, Fb)),
                 (core.align_landmarks(Vc, Vc[ic], Vb[ib])[0], Fc, our_map("cow_2904", Vc, Fc)),
-                (ib, ic), VIEWS["cow_bull"], 30, "cow"))  # 2904 vertices: degree 40 is rank-deficient on the warped map
+                (ib, ic), VIEWS["cow_bull"], 20, "cow"))  # 2904 vertices: from degree 25 the fit overshoots between samples
     return out
 
 
@@ -273,7 +273,7 @@ def fig11():
     I, IF = (np.asarray(a) for a in core.icosphere(5))
     ts = (0.0, 0.25, 0.5, 0.75, 1.0)
     fg = Figure("fig11", 4, len(ts), "Fig. 11: morphing template -> individual, original (odd rows) vs registered (even rows) maps",
-                cell_px=260)
+                cell_px=210)
     for k, pair in enumerate(pairs()):
         label, (Vt, Ft, St), (Vi, Fi, Si), _, view, L, _ = pair
         Ct = core.expand(Vt, St, L)
