@@ -50,7 +50,11 @@ def measure(V, F, S, degrees):
     for L in degrees:
         if (L + 1) ** 2 > len(V):
             continue
-        C = sp.expand(V, Su, L)
+        try:
+            C = sp.expand(V, Su, L)
+        except ValueError:  # the sampling cannot determine degree L (too sparse somewhere)
+            ea[L] = "rank"
+            continue
         ea[L] = float(sp.reconstruction_error(V, sp.reconstruct(C, Su))[1])
     return {k: q[k] for k in ("flipped", "adc_avg", "adc_worst", "ldc_avg", "ldc_worst", "bijective")} | {"ea": ea}
 
@@ -75,6 +79,8 @@ def run_one(name, degrees, options):
 def fmt(x, spec):
     if x is None:
         return "-"
+    if isinstance(x, str):
+        return x
     if isinstance(x, float) and x == float("inf"):
         return "inf"
     return format(x, spec)
