@@ -68,6 +68,10 @@ def parameterize(V, F, method="equal_area", progress=None, *, initial=None, **op
       vertex_iterations   descent steps per vertex visit. Default 3.
       tolerance           stop the final rounds when the energy falls by less than this
                           fraction in a round. Default 1e-4.
+    Speed: the defaults favour quality on hard shapes (long limbs, e.g. horse_48k); on
+    rounder shapes level_growth=1.5, level_sweeps=1, final_sweeps=2 gives the same quality
+    in about 60% of the time (measured: igea_134k 27 s, chinese_lion_50k 13 s on the shared
+    2-core machine), but horse_48k then keeps ADC 2.03 / 71.6 instead of 1.26 / 11.3.
     Returns S (N, 3) float64 unit vectors, certified bijective.
     Raises SpharmError / MeshError for unusable input (not genus 0, open, non-manifold,
     bad shapes, unknown method or option, a non-bijective initial sphere), Cancelled when
