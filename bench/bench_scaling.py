@@ -146,7 +146,8 @@ def child(spec):
         dt = time.perf_counter() - t
         out["Ea"] = float(np.sqrt(chi2 / len(V)) / np.ptp(V, axis=0).max())
     elif stage == "reconstruct":
-        C = sp.expand(V, S, L)
+        # any coefficients cost the same to evaluate: the paper's cheap single IRF sweep
+        C = sp.expand(V, S, L, method="irf", irf_passes=1)
         t = time.perf_counter()
         R = sp.reconstruct(C, S)
         dt = time.perf_counter() - t
@@ -299,6 +300,8 @@ def main():
         for stage in [s for s in SERIES_STAGES[series] if s in args.stages]:
             done = row.get(stage, {})
             if "seconds" in done or done.get("error", "").startswith(("stopped", "refused", "not run: ")):
+                if done.get("error", "").startswith("stopped") and stage in MONOTONE:
+                    stopped[series, stage] = key if series == "vertices" else f"L={key}"
                 continue  # --resume: measured before
             if (series, stage) in stopped:  # the series grows: a larger run would time out too
                 row[stage] = dict(error=f"not run (stopped at {stopped[series, stage]})")
@@ -340,7 +343,7 @@ def report(args, vseries, degrees, dmesh, vdeg, sizes, results, load0, t0):
              "Each cell: wall time of the stage / peak resident memory of its process (the mesh "
              "loaded, the stage run). auto = `sp.expand` default; lsf = exact normal equations; "
              "irf x1 = the paper's IRF (one sweep); irf = IRF swept to convergence (default); "
-             "reconstruct = `sp.reconstruct` at the N points; pyshtools = `SHExpandLSQ` x 3 "
+             "reconstruct = `sp.reconstruct` at the N points (of an IRF x1 fit); pyshtools = `SHExpandLSQ` x 3 "
              "coordinates on the same points. E_a exact is auto's error, E_a pyshtools the peer's "
              "(the same least-squares problem: they must agree).", "",
              PAPER_ANCHOR, ""]

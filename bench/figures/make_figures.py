@@ -45,7 +45,7 @@ WORK = Path(tempfile.gettempdir()) / "spharm-figures"
 # View frames (rows: screen right, screen up, towards the viewer) per model, in its own axes.
 FRONT = np.eye(3)
 VIEWS = {
-    "bunny_closed_37k": FRONT, "horse_48k": FRONT, "armadillo_43k": FRONT, "igea_134k": FRONT,
+    "bunny_closed_37k": FRONT, "horse_48k": np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], float), "armadillo_43k": FRONT, "igea_134k": FRONT,
     "cortex_lh": np.array([[0, -1, 0], [0, 0, 1], [-1, 0, 0]], float),  # lateral view, RAS
     "cow_bull": FRONT,
 }
@@ -194,7 +194,7 @@ def fig7():
             ("armadillo_43k", "armadillo_43k_sphere_praunhoppe", "Praun-Hoppe"),
             ("igea_134k", None, "ours")]
     fg = Figure("fig7", len(rows), 4, "Fig. 7: models and their reconstructions at degrees 10, 20, 85 (exact fit)",
-                cell_px=280)
+                cell_px=240)
     for r, (name, sph, lab) in enumerate(rows):
         V, F = mesh(name)
         S = sphere(sph) if sph else our_map(name, V, F)
