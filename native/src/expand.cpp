@@ -309,13 +309,14 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
       break;
     case ExpandMethod::Auto: {
       // The direct solve costs about N K^2 flops at GEMM speed, a CG pass about 15 N K at
-      // a few times lower speed: so one direct solve is worth about K / 25 passes. Small
+      // a few times lower speed: measured, one direct solve is worth about K / 50 passes
+      // (L = 85, 37.7K points: 56 CPU-s against 0.44 CPU-s a pass). Small
       // problems go straight to it; otherwise CG runs while its observed rate projects
       // fewer passes than that (well-spread samplings: 5-30 passes at any degree), and
       // hands over to the direct solve where the sampling is too uneven.
       const double K = double(num_coeffs(L));
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
-      const double budget = lsf_fits ? std::max(6.0, K / 25) : 0;
+      const double budget = lsf_fits ? std::max(6.0, K / 50) : 0;
       if (lsf_fits && K <= 400) {
         run_lsf();
         break;
