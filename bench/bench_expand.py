@@ -4,8 +4,9 @@
 
 Per case (surface + sphere map, degree, method) one fresh subprocess, so that its peak
 resident memory is its own. Cases: the shared reference-sphere pairs (FreeSurfer fsaverage5,
-Conte69, SPHARM-PDM, Praun-Hoppe maps) and 134K scattered sphere points (uniform random,
-a band-limited surface of degree 85). Writes bench/results/expand.md.
+Conte69, SPHARM-PDM, Praun-Hoppe maps), 100K quasi-uniform (Fibonacci) sphere points and
+134K scattered (uniform random) sphere points, the last two carrying a band-limited surface of
+degree 85. Writes bench/results/expand.md.
 """
 import argparse
 import json
@@ -25,7 +26,7 @@ PAIRS = [
     ("bunny_closed_37k", "bunny_closed_37k_sphere_praunhoppe"),
     ("horse_48k", "horse_48k_sphere_praunhoppe"),
 ]
-SCATTERED = "scattered_134k"
+SCATTERED = ["fibonacci_100k", "scattered_134k"]
 
 CHILD = r"""
 import json, resource, sys, time
@@ -33,9 +34,13 @@ import numpy as np
 sys.path.insert(0, sys.argv[1])
 import spharm_tools.core as sp
 case, L, method = sys.argv[2], int(sys.argv[3]), sys.argv[4]
-if case == "scattered_134k":
+if case in ("scattered_134k", "fibonacci_100k"):
     rng = np.random.default_rng(0)
-    S = rng.normal(size=(134000, 3)); S /= np.linalg.norm(S, axis=1, keepdims=True)
+    if case == "scattered_134k":
+        S = rng.normal(size=(134000, 3)); S /= np.linalg.norm(S, axis=1, keepdims=True)
+    else:
+        i = np.arange(100000) + 0.5; z = 1 - 2 * i / 100000; ph = np.pi * (1 + 5 ** 0.5) * i
+        S = np.stack([np.sqrt(1 - z * z) * np.cos(ph), np.sqrt(1 - z * z) * np.sin(ph), z], 1)
     a = rng.normal(size=(86 ** 2, 3)) / (1 + np.arange(86 ** 2)[:, None]) ** 0.5
     from spharm_tools import _native
     V = sp.reconstruct(_native.real_to_complex(a), S)
@@ -63,15 +68,30 @@ def run(case, L, method, pkg):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def shown_args():
+    """The command line as a reader would type it: without --pkg/--out, which only say where
+    this run found the package and put its table."""
+    args, skip = [], False
+    for a in sys.argv[1:]:
+        if skip:
+            skip = False
+        elif a in ("--pkg", "--out"):
+            skip = True
+        else:
+            args.append(a)
+    return args
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--degrees", type=int, nargs="+", default=[10, 40, 85])
     ap.add_argument("--methods", nargs="+", default=["auto", "lsf", "irf"])
-    ap.add_argument("--cases", nargs="+", default=None, help="surface names or scattered_134k")
+    ap.add_argument("--cases", nargs="+", default=None,
+                    help="surface names, fibonacci_100k or scattered_134k")
     ap.add_argument("--pkg", default=str(ROOT / "addon"), help="folder holding spharm_tools")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "expand.md"))
     args = ap.parse_args()
-    cases = [f"{s}|{p}" for s, p in PAIRS] + [SCATTERED]
+    cases = [f"{s}|{p}" for s, p in PAIRS] + SCATTERED
     if args.cases:
         cases = [c for c in cases if c.split("|")[0] in args.cases]
     rows = []
@@ -88,7 +108,7 @@ def main():
                             f"E_a {r['Ea']:.4e} ({r['used']}, {r['iterations']} it)")
                 print(line, flush=True)
     lines = ["# Expansion benchmark", "",
-             f"Command: `python3 bench/bench_expand.py {' '.join(sys.argv[1:])}`".rstrip(),
+             f"Command: `python3 bench/bench_expand.py {' '.join(shown_args())}`".replace(" `", "`"),
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
              f"{time.strftime('%Y-%m-%d')}; load average at the end {os.getloadavg()[0]:.1f} "
              "(other work on the 2 cores slows every timing by about that factor over 2); peak = "
