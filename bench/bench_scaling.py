@@ -60,8 +60,9 @@ DEGREES = [10, 20, 40, 60, 85, 120, 160, 200]
 STAGES = ["parameterize", "auto", "lsf", "irf x1", "irf", "reconstruct", "pyshtools"]
 # IRF swept to convergence takes many sweeps at high degree (minutes at L=85 on 37K points):
 # measured against degree only, where it is stopped at the first timeout.
-# Stages whose work does not depend on the sampling: once one runs out of time in a series,
-# the larger sizes or degrees of that series are not tried (auto and irf depend on the map).
+# Stages whose work does not depend on the sampling: once one runs out of time in the vertex
+# series, the larger sizes are not tried (auto and irf depend on the map). In the degree series
+# (one mesh and map) every stage stops at its first timeout.
 MONOTONE = {"parameterize", "lsf", "irf x1", "reconstruct", "pyshtools"}
 SERIES_STAGES = {"vertices": [s for s in STAGES if s != "irf"],
                  "degrees": [s for s in STAGES if s != "parameterize"]}
@@ -220,7 +221,12 @@ def fmt_cell(r):
     if r is None:
         return "-"
     if "error" in r:
-        return r["error"]
+        e = r["error"]
+        if "coefficients per coordinate but only" in e:
+            return "refused: N < (L+1)^2"
+        if "for its Gram matrices" in e:
+            return "refused: Gram " + e.split("needs ")[1].split(" for")[0] + " > 4 GB"
+        return e
     return f"{r['seconds']:.2f} s / {r['peak_mb']:.0f} MB"
 
 
@@ -261,6 +267,7 @@ def main():
                     help=f"degree of the vertex-count series (default {VERTEX_DEGREE})")
     ap.add_argument("--quick", action="store_true", help="small sizes and degrees only (a smoke run)")
     ap.add_argument("--degree-mesh", default=DEGREE_MESH, choices=list(MESHES))
+    ap.add_argument("--degrees", type=int, nargs="+", default=DEGREES, help="the degree series")
     ap.add_argument("--resume", action="store_true",
                     help="keep the runs already in the --out JSON, measure only the missing ones")
     ap.add_argument("--out", default=str(RESULTS / "scaling.md"))
@@ -272,7 +279,7 @@ def main():
         print(f"skipped: {DATA} is absent (the shared meshes live beside the repository)")
         return 0
     vseries = args.vertex_meshes or (VERTEX_SERIES[:2] if args.quick else VERTEX_SERIES)
-    degrees = DEGREES[:3] if args.quick else DEGREES
+    degrees = DEGREES[:3] if args.quick else args.degrees
     dmesh = "fsaverage5_white_lh" if args.quick else args.degree_mesh
     vdeg = 20 if args.quick else args.vertex_degree
     load0 = os.getloadavg()
@@ -300,7 +307,7 @@ def main():
         for stage in [s for s in SERIES_STAGES[series] if s in args.stages]:
             done = row.get(stage, {})
             if "seconds" in done or done.get("error", "").startswith(("stopped", "refused", "not run: ")):
-                if done.get("error", "").startswith("stopped") and stage in MONOTONE:
+                if done.get("error", "").startswith("stopped") and (stage in MONOTONE or series == "degrees"):
                     stopped[series, stage] = key if series == "vertices" else f"L={key}"
                 continue  # --resume: measured before
             if (series, stage) in stopped:  # the series grows: a larger run would time out too
@@ -320,7 +327,7 @@ def main():
             print(f"{series}: {mesh} L={L} {stage} ...", end=" ", flush=True)
             r = measure(mesh, stage, L, args.timeout)
             row[stage] = r
-            if r.get("error", "").startswith("stopped") and stage in MONOTONE:
+            if r.get("error", "").startswith("stopped") and (stage in MONOTONE or series == "degrees"):
                 stopped[series, stage] = key if series == "vertices" else f"L={key}"
             print(fmt_cell(r) + (f", E_a {r['Ea']:.3e}" if "Ea" in r else ""), flush=True)
         report(args, vseries, degrees, dmesh, vdeg, sizes, results, load0, t0)

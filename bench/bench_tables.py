@@ -53,7 +53,7 @@ PAPER_T1 = {
     "bunny_closed_37k": ("Bunny", 34817, (1.42e-2, 1.77e-3, 6.61e-4), "same model"),
     "horse_48k": ("Horse", 48476, (1.26e-2, 2.39e-3, 1.11e-3), "same model"),
     "armadillo_43k": ("Armadillo", 106289, (2.14e-2, 4.68e-3, 3.66e-3), "paper's has 106K vertices"),
-    "igea_134k": ("Venus", 50002, (7.77e-3, 1.62e-3, 5.33e-4), "paper's is a 50K decimation"),
+    "igea_134k": ("Venus", 50002, (7.77e-3, 1.62e-3, 5.33e-4), "paper's Venus has 50K vertices; Cheng et al.'s has this mesh's 134345"),
 }
 PAPER_T2 = {
     # Ours (IRF, degree 85) and Cheng et al. 2004 (subdivision fitting) as printed.

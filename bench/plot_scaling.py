@@ -42,8 +42,7 @@ def main():
         e = json.loads(SRC_DEGREES.read_text())
         d.update(degrees=e["degrees"], degree_mesh=e["degree_mesh"])
         d["sizes"].update(e["sizes"])
-        d["load"] = [[min(a[0], b[0])] + a[1:] for a, b in zip(d["load"], e["load"])][:1] + \
-                    [[max(a[0], b[0])] + a[1:] for a, b in zip(d["load"], e["load"])][1:]
+        d["sizes"].update(e["sizes"])
     names = list(d["vertices"])
     nv = [d["sizes"].get(n) for n in names]
     keep = [i for i, n in enumerate(nv) if n]
@@ -68,9 +67,11 @@ def main():
     ax[0, 0].text(0.02, 0.93, "paper: 5-35 min (Matlab 7.2, IRF, L=85, 35K-140K vertices)", fontsize=8,
                   color="tab:red", transform=ax[0, 0].transAxes)
     ax[0, 0].legend(fontsize=8)
-    load = d["load"]
-    fig.suptitle(f"spharm-tools stage cost on {d['machine'].split(',')[0]}, 2 cores; load average "
-                 f"{load[0][0]:.1f} -> {load[1][0]:.1f} (shared machine)", fontsize=9)
+    ax[0, 1].legend(fontsize=8)
+    loads = [r["load"] for part in ("vertices", "degrees") for row in d[part].values()
+             for r in row.values() if "load" in r]
+    fig.suptitle(f"spharm-tools stage cost on {d['machine'].split(',')[0]}, 2 cores, shared: 1-minute "
+                 f"load average {min(loads):.1f} to {max(loads):.1f} while the runs finished", fontsize=9)
     fig.tight_layout()
     OUT.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(OUT, dpi=90)
