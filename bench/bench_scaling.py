@@ -341,11 +341,12 @@ def report(args, vseries, degrees, dmesh, vdeg, sizes, results, load0, t0):
     labels = {m: f"{m} ({sizes.get(m, '?')} vertices, {map_label(m)})" for m in vseries}
     cmd = " ".join(["python3 bench/bench_scaling.py"] + sys.argv[1:])
     lines = ["# Speed and scale (stage time and peak memory)", "",
-             f"Command: `{cmd}` ({time.time() - t0:.0f} s in all). Machine: {machine()}. "
+             f"Command: `{cmd}`" + ("" if args.resume else f" ({time.time() - t0:.0f} s in all)") + f". Machine: {machine()}. "
              f"OpenMP threads: {os.environ.get('OMP_NUM_THREADS', 'default (2)')}.", "",
-             f"Load average (1, 5, 15 min) at the start {load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f}, at the end "
-             f"{load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}; the `load` column is the 1-minute load when each "
-             "run finished. The machine was shared with other work: a load above 2 means the runs got only "
+             (f"Load average (1, 5, 15 min) at the start {load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f}, at the end "
+              f"{load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}" if not args.resume else
+              "Resumed run (`--resume`: finished runs kept from earlier passes, their loads in the `load` column)")
+             + "; the `load` column is the 1-minute load when each run finished. The machine was shared with other work: a load above 2 means the runs got only "
              "part of the 2 cores, so the times are upper bounds.", "",
              "Each cell: wall time of the stage / peak resident memory of its process (the mesh "
              "loaded, the stage run). auto = `sp.expand` default; lsf = exact normal equations; "
@@ -364,6 +365,7 @@ def report(args, vseries, degrees, dmesh, vdeg, sizes, results, load0, t0):
     Path(args.out).write_text("\n".join(lines) + "\n")
     Path(args.out).with_suffix(".json").write_text(json.dumps(dict(
         vertex_degree=vdeg, degree_mesh=dmesh, sizes=sizes, machine=machine(), load=[load0, load1],
+
         vertices=results["vertices"], degrees={str(k): v for k, v in results["degrees"].items()}), indent=1))
     print(f"  (wrote {args.out} and its .json)", flush=True)
 
