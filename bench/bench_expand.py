@@ -108,7 +108,7 @@ def main():
                             f"E_a {r['Ea']:.4e} ({r['used']}, {r['iterations']} it)")
                 print(line, flush=True)
     lines = ["# Expansion benchmark", "",
-             f"Command: `python3 bench/bench_expand.py {' '.join(shown_args())}`".replace(" `", "`"),
+             "Command: `" + " ".join(["python3 bench/bench_expand.py"] + shown_args()) + "`",
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
              f"{time.strftime('%Y-%m-%d')}; load average at the end {os.getloadavg()[0]:.1f} "
              "(other work on the 2 cores slows every timing by about that factor over 2); peak = "
