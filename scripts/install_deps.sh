@@ -5,7 +5,9 @@
 # Idempotent: installs only what is missing.
 set -euo pipefail
 
-apt_pkgs=(build-essential cmake ninja-build libeigen3-dev libsuitesparse-dev libgtest-dev
+# libopenblas0-pthread: CHOLMOD's dense kernels on an optimised BLAS instead of the reference one
+# (the spherical map of igea_134k: 38.8 s -> 27.0 s on 2 cores).
+apt_pkgs=(build-essential cmake ninja-build libeigen3-dev libsuitesparse-dev libgtest-dev libopenblas0-pthread
           pybind11-dev python3-dev python3-numpy python3-scipy python3-pytest python3-meshio
           blender xvfb xauth)
 missing=()
