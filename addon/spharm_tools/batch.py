@@ -41,8 +41,7 @@ def parse_args(argv):
     p.add_argument("--landmark-prefix", default=api.DEFAULT_PREFIX, help="default %(default)s")
     p.add_argument("--param-method", default=None, help="core parameterization method (default: core's)")
     p.add_argument("--reparameterize", action="store_true",
-                   help="parameterize even objects that already carry a sphere map (kept if this "
-                        "build has no parameterize)")
+                   help="parameterize even objects that already carry a sphere map")
     p.add_argument("--degree", type=int, default=15, help="expansion degree (default %(default)s)")
     p.add_argument("--expand-method", default="auto", choices=expansion.METHODS)
     p.add_argument("--register", default="r-hstps", choices=api.REGISTRATION_METHODS + ("none",),
@@ -75,17 +74,6 @@ def say(step, text):
     print(f"{step}: {text}", flush=True)
 
 
-def read_mesh(path):
-    """(V, F) of a mesh file: the core's reader, or meshio while that is not in this build."""
-    try:
-        return sp.load_mesh(path)
-    except NotImplementedError:
-        import meshio
-
-        m = meshio.read(path)
-        return np.asarray(m.points, dtype=np.float64)[:, :3], m.get_cells_type("triangle")
-
-
 def read_landmarks(path, prefix):
     """{name: vertex index} from a landmark JSON file."""
     data = json.loads(Path(path).read_text())
@@ -101,10 +89,10 @@ def load_object(spec, sphere_file, landmark_file, prefix, from_blend):
         if obj is None or obj.type != 'MESH':
             raise Failed(f"no mesh object {spec!r} in {bpy.data.filepath}")
     else:
-        V, F = read_mesh(spec)
+        V, F = sp.load_mesh(spec)
         obj = mesh_io.new_mesh_object(Path(spec).stem, V, F)
     if sphere_file:
-        S, _ = read_mesh(sphere_file)
+        S, _ = sp.load_mesh(sphere_file)
         api.set_sphere(obj, S)
     if landmark_file:
         for name, v in read_landmarks(landmark_file, prefix).items():
@@ -132,26 +120,16 @@ def prepare(obj, args):
     """check, parameterize (unless the object has a map and not --reparameterize), expand:
     one line each."""
     V = len(obj.data.vertices)
-    try:
-        api.check(obj)
-        say("check", f"{obj.name}: closed genus-0 mesh ({V} vertices)")
-    except api.NotAvailable as e:
-        say("check", f"{obj.name}: skipped ({e})")
-    stored, note = storage.load_sphere(obj.data) is not None, ""
-    if args.reparameterize or not stored:
-        try:
-            S, q = api.parameterize(obj, args.param_method,
-                                    progress=progress_printer("parameterize", args.progress))
-            say("parameterize", f"{obj.name}: flipped {q.get('flipped')}, ADC avg {q.get('adc_avg', 0):.4g}")
-            stored = False
-        except api.NotAvailable as e:
-            if not stored:
-                raise
-            note = f"; {e}"
-    if stored:
+    api.check(obj)
+    say("check", f"{obj.name}: closed genus-0 mesh ({V} vertices)")
+    if args.reparameterize or storage.load_sphere(obj.data) is None:
+        S, q = api.parameterize(obj, args.param_method,
+                                progress=progress_printer("parameterize", args.progress))
+        say("parameterize", f"{obj.name}: flipped {q.get('flipped')}, ADC avg {q.get('adc_avg', 0):.4g}")
+    else:
         q = storage.load_dict(obj.data, storage.QUALITY)
         say("parameterize", f"{obj.name}: stored sphere map (flipped {q.get('flipped')}, "
-                            f"ADC avg {q.get('adc_avg', float('nan')):.4g}{note})")
+                            f"ADC avg {q.get('adc_avg', float('nan')):.4g})")
     C = api.expand(obj, args.degree, args.expand_method,
                    progress=progress_printer("expand", args.progress))
     R = sp.reconstruct(C, storage.load_sphere(obj.data))
@@ -163,12 +141,8 @@ def register_step(ind, tpl, args):
     if args.register == "none":
         say("register", "skipped (--register none): morph on the unregistered maps")
         return
-    try:
-        info = api.register(ind, tpl, args.register, args.landmark_prefix, degree=args.degree,
-                            progress=progress_printer("register", args.progress))
-    except api.NotAvailable as e:
-        say("register", f"skipped ({e}): morph on the unregistered maps")
-        return
+    info = api.register(ind, tpl, args.register, args.landmark_prefix, degree=args.degree,
+                        progress=progress_printer("register", args.progress))
     text = (f"{ind.name} -> {tpl.name} by {args.register}: {info['landmarks']} landmarks, "
             f"object-space RMS {info['object_landmark_rms']:.3g}")
     if "cost_adc_avg" in info:
@@ -304,7 +278,7 @@ def main(argv=None):
     args = parse_args(argv)
     try:
         run(args)
-    except (Failed, sp.SpharmError, api.NotAvailable, OSError) as e:
+    except (Failed, sp.SpharmError, OSError) as e:
         print(f"error: {e}", file=sys.stderr, flush=True)
         return 1
     return 0

@@ -14,6 +14,7 @@ import numpy as np
 from . import _native, _validate
 from .distortion import distortion_costs
 from .errors import SpharmError
+from .mesh_check import check_mesh
 
 METHODS = ("equal_area", "low_stretch")
 
@@ -32,12 +33,8 @@ OPTIONS = {
 
 
 def _check(V, F):
-    """The shared mesh check when it exists; the native core refuses bad input either way."""
-    try:
-        from .mesh_check import check_mesh
-        check_mesh(V, F)
-    except NotImplementedError:  # mesh check not written yet
-        pass
+    """The shared mesh check: a MeshError naming the defect before any work is done."""
+    check_mesh(V, F)
 
 
 def parameterize(V, F, method="equal_area", progress=None, *, initial=None, **options):

@@ -120,11 +120,6 @@ void for_each_legendre_block(const SpherePoints& pts, const LegendreTable& t, Fn
       fn, progress, 0, 1);
 }
 
-Packed reduce(std::vector<Packed>& parts) {
-  for (size_t i = 1; i < parts.size(); ++i) parts[0] += parts[i];
-  return parts[0];
-}
-
 }  // namespace
 
 MatrixX3d synthesize(const SpherePoints& pts, const LegendreTable& t, const Packed& c,

@@ -46,15 +46,6 @@ void validate(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const Matri
   }
 }
 
-// Sums per-thread accumulators into the first, freeing the others (Gram matrices are large).
-template <class M>
-M& reduce(std::vector<M>& parts) {
-  for (size_t t = 1; t < parts.size(); ++t) {
-    parts[0] += parts[t];
-    parts[t] = M();
-  }
-  return parts[0];
-}
 
 double gram_bytes(int L) {
   const double K = double(num_coeffs(L));

@@ -3,7 +3,6 @@ import os
 import sys
 
 import numpy as np
-import pytest
 
 import bpy
 import spharm_tools.core as sp
@@ -36,9 +35,9 @@ def activate(obj):
 
 
 def read_mesh(path):
-    from spharm_tools.batch import read_mesh as _read
+    import spharm_tools.core as sp
 
-    return _read(str(path))
+    return sp.load_mesh(str(path))
 
 
 def mesh_object(path, name=None):
@@ -48,17 +47,6 @@ def mesh_object(path, name=None):
 
 def coords(obj):
     return mesh_io.mesh_arrays(obj)[0]
-
-
-def run(op, **kwargs):
-    """Run an operator as the panel would; skip the test when it says its core function is not
-    in this build yet (the test then passes as soon as that function lands)."""
-    try:
-        return op(**kwargs)
-    except RuntimeError as e:
-        if "not available yet" in str(e):
-            pytest.skip(str(e).strip())
-        raise
 
 
 def blender_env():

@@ -8,7 +8,7 @@ import bpy
 import spharm_tools.core as sp
 from spharm_tools.blender import mesh_io, storage
 
-from helpers import activate, blob_vertices, coords, mesh_object, run
+from helpers import activate, blob_vertices, coords, mesh_object
 
 INVALID = [  # file, a word the message must contain, whether vertices get selected
     ("neg_bunny_open_35947", "boundary", True),
@@ -24,7 +24,7 @@ def test_check_refuses_invalid_mesh(ctx, data, name, words, selects):
     obj = activate(mesh_object(data / "invalid" / f"{name}.ply"))
     before = coords(obj)
     with pytest.raises(RuntimeError, match=f"(?i){words}"):
-        run(bpy.ops.spharm.check_mesh)
+        bpy.ops.spharm.check_mesh()
     assert words in obj.data[storage.CHECK].lower()
     if obj.mode == 'EDIT':
         bpy.ops.object.mode_set(mode='OBJECT')
@@ -35,14 +35,14 @@ def test_check_refuses_invalid_mesh(ctx, data, name, words, selects):
         assert selected.any() and not selected.all()
     # the later steps refuse it too, and add nothing to it
     with pytest.raises(RuntimeError):
-        run(bpy.ops.spharm.parameterize)
+        bpy.ops.spharm.parameterize()
     assert storage.SPHERE not in obj.data.attributes
     assert np.array_equal(coords(obj), before)
 
 
 def test_check_accepts_a_closed_genus0_mesh(ctx, data):
     obj = activate(mesh_object(data / "meshes" / "knight_502.ply"))
-    assert run(bpy.ops.spharm.check_mesh) == {'FINISHED'}
+    assert bpy.ops.spharm.check_mesh() == {'FINISHED'}
     assert obj.data[storage.CHECK] == "ok"
 
 
@@ -50,7 +50,7 @@ def test_check_selects_the_hole_of_an_opened_blob(ctx):
     S, F = sp.icosphere(2)
     obj = activate(mesh_io.new_mesh_object("open", blob_vertices(S), F[1:]))  # one face missing
     with pytest.raises(RuntimeError, match="(?i)boundary"):
-        run(bpy.ops.spharm.check_mesh)
+        bpy.ops.spharm.check_mesh()
     assert obj.mode == 'EDIT'
     bpy.ops.object.mode_set(mode='OBJECT')
     assert {v.index for v in obj.data.vertices if v.select} == set(F[0].tolist())
@@ -61,9 +61,9 @@ def test_parameterize_a_shared_mesh(ctx, data):
     before = coords(obj)
     ctx.scene.spharm.param_options = "nonsense"
     with pytest.raises(RuntimeError, match="name=value"):
-        run(bpy.ops.spharm.parameterize)
+        bpy.ops.spharm.parameterize()
     ctx.scene.spharm.param_options = "final_sweeps=2"
-    assert run(bpy.ops.spharm.parameterize) == {'FINISHED'}
+    assert bpy.ops.spharm.parameterize() == {'FINISHED'}
     S = storage.load_sphere(obj.data)
     assert S is not None and S.shape == before.shape
     q = storage.load_dict(obj.data, storage.QUALITY)

@@ -8,14 +8,14 @@ import spharm_tools.core as sp
 from spharm_tools.blender import api, mesh_io, storage
 from spharm_tools.blender.operators import classes as operator_classes
 
-from helpers import activate, blob, coords, mesh_object, run
+from helpers import activate, blob, coords, mesh_object
 
 
 def expand(obj, degree, method="auto"):
     activate(obj)
     s = bpy.context.scene.spharm
     s.degree, s.expand_method = degree, method
-    return run(bpy.ops.spharm.expand)
+    return bpy.ops.spharm.expand()
 
 
 def test_every_operator_is_undoable():

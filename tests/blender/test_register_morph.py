@@ -7,7 +7,7 @@ import bpy
 import spharm_tools.core as sp
 from spharm_tools.blender import api, morph, storage
 
-from helpers import activate, blob, coords, run
+from helpers import activate, blob, coords
 
 
 def expanded_pair(ctx, degree=8, landmarks=6, **ind):
@@ -105,7 +105,7 @@ def test_register_then_morph(ctx, method):
     tpl, ind = expanded_pair(ctx, degree=6, landmarks=12, rotate=R)
     S_before = storage.load_sphere(ind.data)
     ctx.scene.spharm.reg_method = method
-    assert run(bpy.ops.spharm.register) == {'FINISHED'}
+    assert bpy.ops.spharm.register() == {'FINISHED'}
     info = storage.load_dict(ind.data, storage.REGISTRATION)
     assert info["template"] == "tpl" and info["landmarks"] == 12
     S_reg = storage.load_sphere(ind.data, storage.SPHERE_REGISTERED)
@@ -139,5 +139,5 @@ def test_reconstruction_keeps_landmarks_and_registers_again(ctx):
         v = next(v.index for v in ind.data.vertices if any(g.group == orig for g in v.groups))
         assert S_rec[ix[0]] @ S_ind[v] > np.cos(np.radians(10))  # the nearest of 642 points
     ctx.scene.spharm.reg_method = "bstps"
-    assert run(bpy.ops.spharm.register) == {'FINISHED'}
+    assert bpy.ops.spharm.register() == {'FINISHED'}
     assert storage.load_dict(rec.data, storage.REGISTRATION)["landmarks"] == 12

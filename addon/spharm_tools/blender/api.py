@@ -10,8 +10,7 @@
 
 Every function leaves the geometry of the objects it is given unchanged: it adds point
 attributes and custom properties (see `storage`) or creates new objects. Errors a user can
-fix raise `spharm_tools.errors.SpharmError` (MeshError for unusable meshes); a step whose
-core function is not in this build raises `NotAvailable`.
+fix raise `spharm_tools.errors.SpharmError` (MeshError for unusable meshes).
 
 The long steps (parameterize, expand, register) are also `Job` classes: the constructor reads
 Blender data, `run(progress)` only computes (safe in a worker thread), `finish(result)` writes
@@ -25,10 +24,6 @@ from . import mesh_io, morph as _morph, storage
 
 REGISTRATION_METHODS = ("object", "bstps", "hstps", "r-bstps", "r-hstps")
 DEFAULT_PREFIX = "LM_"
-
-
-class NotAvailable(RuntimeError):
-    """The core function behind a step has not landed in this build yet."""
 
 
 def int_list(text, what="degrees"):
@@ -54,13 +49,6 @@ def options_from_text(text):
         except (ValueError, SyntaxError):
             raise SpharmError(f"options must read name=value, name=value: cannot read {item!r}") from None
     return out
-
-
-def _core(name, *args, **kwargs):
-    try:
-        return getattr(sp, name)(*args, **kwargs)
-    except NotImplementedError:
-        raise NotAvailable(f"{name} is not available yet in this build of spharm-tools") from None
 
 
 def _mesh(obj):
@@ -98,7 +86,7 @@ def check(obj):
     in obj.data["spharm_check"]."""
     V, F, _ = _mesh(obj)
     try:
-        _core("check_mesh", V, F)
+        sp.check_mesh(V, F)
     except sp.MeshError as e:
         obj.data[storage.CHECK] = str(e)
         raise
@@ -115,12 +103,8 @@ def defect_elements(obj, err):
 # --- step 2: parameterization -----------------------------------------------------------
 
 def map_quality(V, F, S):
-    """Quality figures of a sphere map: the core's parameterization_quality (the paper's ADC/LDC,
-    flips, bijectivity), or the bare distortion costs in a build without it."""
-    try:
-        return dict(sp.parameterization_quality(V, F, S))
-    except NotImplementedError:
-        return dict(sp.distortion_costs(F, V, S))
+    """Quality figures of a sphere map (the paper's ADC/LDC, flips, bijectivity) as a dict."""
+    return dict(sp.parameterization_quality(V, F, S))
 
 
 class ParameterizeJob:
@@ -132,7 +116,7 @@ class ParameterizeJob:
         kwargs = dict(self.options)
         if self.method:
             kwargs["method"] = self.method
-        S = np.asarray(_core("parameterize", self.V, self.F, progress=progress, **kwargs))  # checks the mesh
+        S = np.asarray(sp.parameterize(self.V, self.F, progress=progress, **kwargs))  # checks the mesh
         return S, map_quality(self.V, self.F, S)
 
     def finish(self, result):
@@ -342,14 +326,14 @@ class RegisterJob:
         self.degree = int(degree)
 
     def run(self, progress=None):
-        V_al, T = _core("align_landmarks", self.V, self.lm_ind_xyz, self.lm_tpl_xyz, scale=True)
+        V_al, T = sp.align_landmarks(self.V, self.lm_ind_xyz, self.lm_tpl_xyz, scale=True)
         rms = np.sqrt(np.mean(np.sum((_apply(T, self.lm_ind_xyz) - self.lm_tpl_xyz) ** 2, axis=1)))
         info = {"template": self.tpl.name, "method": self.method, "landmarks": len(self.names),
                 "object_landmark_rms": float(rms), "matrix": np.asarray(T).ravel()}
         if self.method == "object":
             return self.S, sp.expand(V_al, self.S, self.degree, self.expand_method,
                                      progress=progress), info
-        reg = _core("register_landmarks", self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
+        reg = sp.register_landmarks(self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
                     method=self.method, V=V_al, L=self.degree,
                     expand_options={"method": self.expand_method}, progress=progress)
         info.update({f"cost_{k}": v for k, v in reg.costs.items() if np.isscalar(v)})

@@ -12,7 +12,7 @@ import bpy
 from ..errors import Cancelled, MeshError, SpharmError
 from . import api, storage
 
-USER_ERRORS = (SpharmError, api.NotAvailable)
+USER_ERRORS = (SpharmError,)
 
 
 def _active_mesh(context):

@@ -34,6 +34,11 @@ void for_each_basis_block(const SpherePoints& pts, const LegendreTable& table, i
                           int l_end, Fn&& fn, const Progress& progress = {}, double p0 = 0,
                           double p1 = 1, Eigen::Index block_rows = 0);
 
+// Sums per-thread accumulators (one per thread of a pass) into the first and frees the others
+// (Gram matrices are large); returns the sum.
+template <class M>
+M& reduce(std::vector<M>& parts);
+
 // Coefficients in the m-major layout of the fast kernels below: row packed_offset(L, m) +
 // (l - m) holds [x y z] of the cos part (real index l*l+l+m) then [x y z] of the sin part
 // (index l*l+l-m); rows of m = 0 have a zero sin part. A permutation (plus zeros) of the real

@@ -56,6 +56,15 @@ void for_each_block(Eigen::Index n, Eigen::Index cols, Gen&& gen, Fn&& fn,
 
 }  // namespace detail
 
+template <class M>
+M& reduce(std::vector<M>& parts) {
+  for (size_t t = 1; t < parts.size(); ++t) {
+    parts[0] += parts[t];
+    parts[t] = M();
+  }
+  return parts[0];
+}
+
 template <class Fn>
 void for_each_basis_block(const SpherePoints& pts, const LegendreTable& table, int l_begin,
                           int l_end, Fn&& fn, const Progress& progress, double p0, double p1,
