@@ -53,8 +53,9 @@ def expand(V, S, L, method="auto", *, irf_initial_degree=10, irf_band=5, irf_pas
              the direct solve for small degrees; otherwise preconditioned conjugate
              gradients while their observed rate beats the direct solve's cost, handing
              over to the direct solve on very uneven samplings.
-      "lsf": exact least squares by the normal equations (memory (L+1)^4 * 8 bytes per
-             thread, refused above max_gram_gb).
+      "lsf": exact least squares by the normal equations, the Gram matrix built from the
+             points' moments to degree 2L (time O(N L^2 + L^6), the same for any
+             sampling); memory (L+1)^4 * 12 bytes, refused above max_gram_gb.
       "irf": the paper's iterative residual fitting: degrees 0..irf_initial_degree fitted
              first, then bands of irf_band degrees fitted to the residual; sweeps repeat
              (at most irf_passes) until a sweep lowers the residual by less than irf_tol
@@ -63,7 +64,8 @@ def expand(V, S, L, method="auto", *, irf_initial_degree=10, irf_band=5, irf_pas
              (at most max_iter passes).
     progress: optional callable(fraction) returning False to cancel (raises Cancelled).
     Returns C ((L+1)^2, 3) complex128, or (C, info) with return_info=True, info holding the
-    method used, iterations (CG passes or IRF sweeps) and the final relative residual.
+    method used, iterations (CG passes, IRF sweeps or lsf refinement steps) and the final
+    relative residual (0 after a plain direct solve).
     """
     V = _validate.points(V, "V")
     S = _validate.unit_vectors(S, "S")

@@ -134,11 +134,38 @@ MatrixX3d synthesize(const SpherePoints& pts, const LegendreTable& t, const Pack
   return R;
 }
 
-Packed analyse(const SpherePoints& pts, const LegendreTable& t, const Eigen::Ref<const MatrixX3d>& X) {
+Packed analyse(const SpherePoints& pts, const LegendreTable& t, const Eigen::Ref<const MatrixX3d>& X,
+               const Progress& progress) {
   std::vector<Packed> acc(num_threads(), Packed::Zero(num_packed(t.L), 6));
-  for_each_legendre_block(pts, t, [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& P) {
-    block_analyse(t, pts, r0, P, X.middleRows(r0, P.rows()), acc[tid]);
-  });
+  for_each_legendre_block(
+      pts, t,
+      [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& P) {
+        block_analyse(t, pts, r0, P, X.middleRows(r0, P.rows()), acc[tid]);
+      },
+      progress);
+  return reduce(acc);
+}
+
+Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const LegendreTable& t,
+                                                 const Progress& progress) {
+  using Moments = Eigen::Matrix<double, Eigen::Dynamic, 2>;
+  std::vector<Moments> acc(num_threads(), Moments::Zero(num_packed(t.L), 2));
+  for_each_legendre_block(
+      pts, t,
+      [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& P) {
+        Eigen::Matrix<double, Eigen::Dynamic, 2> cs(P.rows(), 2);
+        for_each_order(t, pts, r0, P, [&](int m, const auto& Pm, const auto& c, const auto& s) {
+          auto rows = acc[tid].middleRows(packed_offset(t.L, m), Pm.cols());
+          if (m == 0) {
+            rows.col(0).noalias() += Pm.transpose() * Eigen::VectorXd::Ones(P.rows());
+          } else {
+            cs.col(0) = c.matrix();
+            cs.col(1) = s.matrix();
+            rows.noalias() += Pm.transpose() * cs;
+          }
+        });
+      },
+      progress);
   return reduce(acc);
 }
 

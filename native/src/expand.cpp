@@ -1,12 +1,12 @@
 #include "spharm/expand.hpp"
 
-#include <chrono>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
 
 #include "spharm/basis_pass.hpp"
+#include "spharm/gram.hpp"
 #include "spharm/sphere_grid.hpp"
 
 namespace spharm {
@@ -47,47 +47,90 @@ void validate(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const Matri
 }
 
 
+// lsf memory: the Gram matrix in double plus its single-precision factor.
 double gram_bytes(int L) {
   const double K = double(num_coeffs(L));
-  return K * K * 8.0 * num_threads();  // one Gram per thread, reduced and factored in place
+  return K * K * 12.0;
 }
+
+const char* kRankDeficient =
+    "the sphere points do not determine the expansion (rank-deficient sampling: points "
+    "coincide or cluster); lower the degree or fix the spherical map";
 
 // Solves G x = b by Cholesky, factoring G in place (no second copy of a large Gram matrix).
 template <class Rhs>
 MatrixX3d solve_spd(Eigen::MatrixXd& G, const Rhs& b) {
   Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(G);
-  if (llt.info() != Eigen::Success)
-    throw std::invalid_argument(
-        "the sphere points do not determine the expansion (rank-deficient sampling: points "
-        "coincide or cluster); lower the degree or fix the spherical map");
+  if (llt.info() != Eigen::Success) throw std::invalid_argument(kRankDeficient);
   return llt.solve(b);
 }
 
-// Exact least squares over all degrees <= L: normal equations accumulated block by block,
-// Cholesky solve.
-MatrixX3d expand_lsf(const SpherePoints& pts, const LegendreTable& table, int L,
-                     const Eigen::Ref<const MatrixX3d>& V, const ExpandOptions& opt,
-                     const Progress& progress) {
+// Solves the normal equations G x = b (G symmetric, full) to relative residual `tol` per
+// column: a single-precision Cholesky factor (half the time of a double one) as the
+// preconditioner of conjugate gradients in double, which converge in a few steps unless
+// G is too ill-conditioned for single precision; then a double factorization of G in place.
+MatrixX3d solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol, ExpandResult& out) {
+  out.iterations = 0;
+  out.relative_residual = 0;  // a direct solve
+  {
+    Eigen::MatrixXf Gf = G.cast<float>();
+    Eigen::LLT<Eigen::Ref<Eigen::MatrixXf>, Eigen::Lower> llt(Gf);
+    if (llt.info() == Eigen::Success) {
+      auto precondition = [&](const MatrixX3d& r) -> MatrixX3d {
+        return llt.solve(r.cast<float>()).cast<double>();
+      };
+      const Eigen::Array<double, 1, 3> bnorm = b.colwise().norm().array().max(1e-300);
+      MatrixX3d x = MatrixX3d::Zero(b.rows(), 3), r = b, z = precondition(r), p = z;
+      Eigen::Array<double, 1, 3> rz = (r.cwiseProduct(z)).colwise().sum().array();
+      for (int it = 1; it <= 30; ++it) {
+        const MatrixX3d q = G * p;
+        const Eigen::Array<double, 1, 3> alpha = rz / (p.cwiseProduct(q)).colwise().sum().array();
+        x += p * alpha.matrix().asDiagonal();
+        r -= q * alpha.matrix().asDiagonal();
+        const double rel = (r.colwise().norm().array() / bnorm).maxCoeff();
+        if (rel <= tol) {
+          out.iterations = it;
+          out.relative_residual = rel;
+          return x;
+        }
+        z = precondition(r);
+        const Eigen::Array<double, 1, 3> rz_new = (r.cwiseProduct(z)).colwise().sum().array();
+        p = z + p * (rz_new / rz).matrix().asDiagonal();
+        rz = rz_new;
+      }
+    }
+  }
+  return solve_spd(G, b);
+}
+
+// Cost of the direct solve (moments, Gram matrix, Cholesky) in units of one CG pass over the
+// N points, from single-thread CPU times measured at L = 85 (bench/results/expand.md):
+// pass 0.96e-9 N K s, moments 1.0e-9 N num_packed(2L) s, Gram 8.0e-11 (2L+1) K^2 s,
+// Cholesky (single precision) and refinement 6.9e-12 K^3 s. Only the ratios matter.
+double lsf_cost_in_passes(Eigen::Index N, int L) {
+  const double n = double(N), K = double(num_coeffs(L));
+  const double pass = 0.96e-9 * n * K;
+  const double lsf = 1.0e-9 * n * double(num_packed(2 * L)) + 8.0e-11 * (2 * L + 1) * K * K +
+                     6.9e-12 * K * K * K;
+  return lsf / pass;
+}
+
+// Exact least squares over all degrees <= L: the normal equations G a = b (b = B^T V) with
+// the Gram matrix from the points' moments (gram.hpp), solved to cg_tol.
+void expand_lsf(const SpherePoints& pts, int L, const Packed& b, const ExpandOptions& opt,
+                const Progress& progress, ExpandResult& out) {
   if (gram_bytes(L) > opt.max_gram_bytes) {
     std::ostringstream os;
     os << "method 'lsf' at degree " << L << " needs " << gram_bytes(L) / 1e9
-       << " GB for its Gram matrices (limit " << opt.max_gram_bytes / 1e9
+       << " GB for its Gram matrix (limit " << opt.max_gram_bytes / 1e9
        << " GB); use method 'auto', 'cg' or 'irf', which stream the basis";
     throw std::invalid_argument(os.str());
   }
-  const Eigen::Index k = num_coeffs(L);
-  const int nt = num_threads();
-  std::vector<Eigen::MatrixXd> G(nt, Eigen::MatrixXd::Zero(k, k));
-  std::vector<MatrixX3d> b(nt, MatrixX3d::Zero(k, 3));
-  for_each_basis_block(
-      pts, table, 0, L,
-      [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& B) {
-        G[tid].selfadjointView<Eigen::Lower>().rankUpdate(B.transpose());
-        b[tid].noalias() += B.transpose() * V.middleRows(r0, B.rows());
-      },
-      progress, 0, 0.95, kGramRows);
-  const MatrixX3d rhs = reduce(b);
-  return solve_spd(reduce(G), rhs);
+  Eigen::MatrixXd G = gram_matrix(pts, L, sub_progress(progress, 0, 0.6));
+  report(progress, 0.65);
+  const MatrixX3d x = solve_normal(G, to_gram_order(b, L), opt.cg_tol, out);
+  out.coeffs = unpack(from_gram_order(x, L), L);
+  out.method_used = ExpandMethod::Lsf;
 }
 
 
@@ -102,7 +145,10 @@ class DensityPreconditioner {
       : grid_(L, 2 * L + smooth_degree) {
     const int Lg = std::min(L, smooth_degree);
     const LegendreTable tg(Lg);
-    Packed rho = analyse(pts, tg, MatrixX3d::Ones(pts.size(), 3));
+    Packed rho = Packed::Zero(num_packed(Lg), 6);
+    const auto mom = moments(pts, tg);
+    rho.col(0) = mom.col(0);
+    rho.col(3) = mom.col(1);
     // A smooth taper of the degrees keeps the filtered density free of ringing.
     for (int m = 0; m <= Lg; ++m)
       for (int l = m; l <= Lg; ++l) {
@@ -132,11 +178,10 @@ struct CgOutcome {
 // Preconditioned conjugate gradients on B^T B a = B^T V, each coordinate its own
 // recurrence, in the packed layout of the streaming kernels (one basis pass per iteration).
 // With pass_budget > 0 it gives up as soon as the observed convergence rate projects more
-// passes than that (auto then takes the direct solve).
-CgOutcome expand_cg(const SpherePoints& pts, const LegendreTable& table, int L,
-                    const Eigen::Ref<const MatrixX3d>& V, const ExpandOptions& opt,
-                    const Progress& progress, double pass_budget, ExpandResult& out) {
-  const Packed b = analyse(pts, table, V);
+// passes still to go than that (auto then takes the direct solve).
+CgOutcome expand_cg(const SpherePoints& pts, const LegendreTable& table, int L, const Packed& b,
+                    const ExpandOptions& opt, const Progress& progress, double pass_budget,
+                    ExpandResult& out) {
   const DensityPreconditioner M(pts, L, std::max(4, std::min(32, L / 3)));
   // Coordinate j lives in columns j (cos part) and j + 3 (sin part).
   auto cdot = [](const Packed& u, const Packed& v, int j) {
@@ -172,10 +217,10 @@ CgOutcome expand_cg(const SpherePoints& pts, const LegendreTable& table, int L,
       rz[j] = rz_new;
     }
     ++it;
-    if (pass_budget > 0 && it >= 6 && rel() > opt.cg_tol) {
+    if (pass_budget > 0 && it >= 2 && rel() > opt.cg_tol) {
       const double rate = std::pow(rel(), 1.0 / it);  // rel started at 1
-      const double projected = rate < 1 ? it + std::log(opt.cg_tol / rel()) / std::log(rate) : 1e300;
-      if (projected > pass_budget) {
+      const double to_go = rate < 1 ? std::log(opt.cg_tol / rel()) / std::log(rate) : 1e300;
+      if (to_go > pass_budget) {
         outcome.abandoned = true;
         break;
       }
@@ -281,39 +326,30 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
   const SpherePoints pts(S);
   const LegendreTable table(L);
   ExpandResult out;
-  auto run_lsf = [&]() {
-    out.coeffs = expand_lsf(pts, table, L, V, opt, progress);
-    out.method_used = ExpandMethod::Lsf;
-    out.iterations = 0;
-    out.relative_residual = 0;
-  };
+  if (opt.method == ExpandMethod::Irf) {
+    out.coeffs = expand_irf(pts, table, L, V, opt, progress, out.iterations);
+    out.method_used = ExpandMethod::Irf;
+    return out;
+  }
+  const Packed b = analyse(pts, table, V);  // B^T V, shared by lsf and cg
   switch (opt.method) {
     case ExpandMethod::Lsf:
-      run_lsf();
-      break;
-    case ExpandMethod::Irf:
-      out.coeffs = expand_irf(pts, table, L, V, opt, progress, out.iterations);
-      out.method_used = ExpandMethod::Irf;
+      expand_lsf(pts, L, b, opt, progress, out);
       break;
     case ExpandMethod::Cg:
-      expand_cg(pts, table, L, V, opt, progress, 0, out);
+      expand_cg(pts, table, L, b, opt, progress, 0, out);
       break;
-    case ExpandMethod::Auto: {
-      // The direct solve costs about N K^2 flops at GEMM speed, a CG pass about 15 N K at
-      // a few times lower speed: measured, one direct solve is worth about K / 50 passes
-      // (L = 85, 37.7K points: 56 CPU-s against 0.44 CPU-s a pass). Small
-      // problems go straight to it; otherwise CG runs while its observed rate projects
-      // fewer passes than that (well-spread samplings: 5-30 passes at any degree), and
-      // hands over to the direct solve where the sampling is too uneven.
-      const double K = double(num_coeffs(L));
+    default: {
+      // CG runs while the passes its observed rate projects cost less than the direct solve
+      // still would (quasi-uniform maps: 4-10 passes); uneven samplings hand over to it.
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
-      const double budget = lsf_fits ? std::max(6.0, K / 50) : 0;
-      if (lsf_fits && K <= 400) {
-        run_lsf();
+      const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
+      if (lsf_fits && lsf < 3) {
+        expand_lsf(pts, L, b, opt, progress, out);
         break;
       }
-      const CgOutcome cg = expand_cg(pts, table, L, V, opt, progress, budget, out);
-      if (!cg.converged && lsf_fits) run_lsf();
+      const CgOutcome cg = expand_cg(pts, table, L, b, opt, progress, lsf, out);
+      if (!cg.converged && lsf_fits) expand_lsf(pts, L, b, opt, progress, out);
       break;
     }
   }

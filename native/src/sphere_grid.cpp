@@ -7,9 +7,9 @@ namespace spharm {
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;
+}  // namespace
 
-// Gauss-Legendre nodes and weights on [-1, 1] by Golub-Welsch (n is small here, <= a few
-// hundred, so the dense symmetric eigenproblem is instant).
+// Golub-Welsch: n is small here (<= a few hundred), so the dense eigenproblem is instant.
 void gauss_legendre(int n, Eigen::VectorXd& x, Eigen::VectorXd& w) {
   Eigen::MatrixXd J = Eigen::MatrixXd::Zero(n, n);
   for (int k = 1; k < n; ++k) J(k, k - 1) = J(k - 1, k) = k / std::sqrt(4.0 * k * k - 1);
@@ -17,7 +17,6 @@ void gauss_legendre(int n, Eigen::VectorXd& x, Eigen::VectorXd& w) {
   x = es.eigenvalues();
   w = 2 * es.eigenvectors().row(0).transpose().array().square();
 }
-}  // namespace
 
 SphereGrid::SphereGrid(int L, int exact_degree) : L_(L) {
   n_lat_ = exact_degree / 2 + 1;

@@ -4,7 +4,9 @@
 
 #include <random>
 
+#include "spharm/basis_pass.hpp"
 #include "spharm/expand.hpp"
+#include "spharm/gram.hpp"
 #include "spharm/reconstruct.hpp"
 #include "spharm/sampling.hpp"
 
@@ -71,4 +73,31 @@ TEST(Sampling, CountsAndErrorMeasures) {
   EXPECT_DOUBLE_EQ(e.max, 0.5);
   EXPECT_DOUBLE_EQ(e.rms, std::sqrt(0.125));
   EXPECT_DOUBLE_EQ(spharm::compression_ratio(100002, 85), 100002.0 * 3 / (7396.0 * 6));
+}
+
+TEST(Gram, MomentGramEqualsTheSumOverPoints) {
+  // Oracle: B^T B accumulated point by point from the real basis, permuted to gram order.
+  for (int L : {0, 1, 7}) {
+    const spharm::MatrixX3d S = random_sphere(300, 11 + L);
+    const Eigen::Index K = spharm::num_coeffs(L);
+    const spharm::LegendreTable t(L);
+    const spharm::SpherePoints pts(S);
+    Eigen::MatrixXd B(S.rows(), K);
+    spharm::real_basis_block(t, pts.z.data(), pts.sint.data(), pts.cphi.data(), pts.sphi.data(),
+                             S.rows(), B.data(), S.rows());
+    Eigen::VectorXi to_gram(K);  // real index -> gram index
+    for (Eigen::Index k = 0; k < K; ++k) {
+      spharm::MatrixX3d e = spharm::MatrixX3d::Zero(K, 3);
+      e(k, 0) = 1;
+      Eigen::Index g;
+      spharm::to_gram_order(spharm::pack(e, L), L).col(0).maxCoeff(&g);
+      to_gram(k) = int(g);
+    }
+    const Eigen::MatrixXd direct = B.transpose() * B;
+    const Eigen::MatrixXd G = spharm::gram_matrix(pts, L);
+    double err = 0;
+    for (Eigen::Index i = 0; i < K; ++i)
+      for (Eigen::Index j = 0; j < K; ++j) err = std::max(err, std::abs(G(to_gram(i), to_gram(j)) - direct(i, j)));
+    EXPECT_LT(err, 1e-11 * direct.diagonal().maxCoeff()) << "L = " << L;
+  }
 }

@@ -57,6 +57,23 @@ def test_matches_dense_least_squares_on_noisy_data():
     assert np.abs(irf - ref).max() < 1e-6
 
 
+def test_lsf_is_exact_on_very_uneven_samplings():
+    # 70% of the points in a cap of 5% of the sphere (density ratio ~45, as on adaptive
+    # meshes): lsf's Gram matrix comes from moments, auto hands over to it; both must still
+    # be numpy's dense least squares.
+    L = 14
+    rng = np.random.default_rng(21)
+    cap = random_sphere(20000, 22)
+    cap = cap[cap[:, 2] > 0.9][:1400]
+    S = np.vstack([random_sphere(600, 23), cap])
+    V = S * (1 + 0.2 * np.cos(4 * S[:, 2:]) * S[:, :1]) + 0.01 * rng.normal(size=S.shape)
+    Y = sp.sph_harm(L, *sp.sphere_angles(S))
+    ref = np.linalg.lstsq(Y, V.astype(complex), rcond=None)[0]
+    for method in ("lsf", "auto", "cg"):
+        got, info = sp.expand(V, S, L, method, return_info=True)
+        assert np.abs(got - ref).max() < 1e-9, (method, info)
+
+
 def test_single_irf_sweep_is_the_papers_residual_fit():
     # One sweep = fit degrees 0..L0, then each band to the residual of all before.
     L, L0, band = 9, 3, 3

@@ -52,8 +52,12 @@ MatrixX3d unpack(const Packed& p, int L);
 MatrixX3d synthesize(const SpherePoints& pts, const LegendreTable& table, const Packed& c,
                      const Progress& progress = {});                          // B c
 Packed analyse(const SpherePoints& pts, const LegendreTable& table,
-               const Eigen::Ref<const MatrixX3d>& X);                       // B^T X
+               const Eigen::Ref<const MatrixX3d>& X, const Progress& progress = {});  // B^T X
 Packed normal_apply(const SpherePoints& pts, const LegendreTable& table, const Packed& p);  // B^T B p
+// B^T 1, the moments of the points (sums of every basis function), in the packed layout:
+// column 0 the cos parts, column 1 the sin parts.
+Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const LegendreTable& table,
+                                                 const Progress& progress = {});
 
 }  // namespace spharm
 

@@ -1,18 +1,18 @@
 // SPHARM expansion (paper section 3): least-squares coefficients of a surface v(theta, phi)
 // sampled at vertices V with sphere positions S.
 //
-//   lsf  exact least squares through the normal equations (B^T B) a = B^T V, Gram matrix
-//        accumulated block by block (never the N x K design matrix), Cholesky solve.
-//        O(N K^2) time, O(K^2) memory: the reference, slow at high degree.
+//   lsf  exact least squares through the normal equations (B^T B) a = B^T V, the Gram matrix
+//        from the points' moments (gram.hpp: O(N L^2 + L^5), any sampling), a
+//        single-precision Cholesky factor preconditioning CG in double. O(K^2) memory.
 //   irf  the paper's iterative residual fitting: an exact fit of degrees 0..initial_degree,
 //        then bands of `band` degrees each fitted to the residual of all before; sweeps
 //        repeat (block Gauss-Seidel over degree bands, converging to lsf) until the residual
 //        settles. One sweep is the paper's method as published.
 //   cg   conjugate gradients on the normal equations, matrix-free: each iteration is one
 //        streaming pass of the basis (B^T B p in one go). Converges to the lsf answer.
-//   auto the fastest of these that reaches the lsf answer: lsf for small degrees, else cg
-//        while its observed convergence rate beats the cost of the direct solve, handing
-//        over to lsf when the sampling is too uneven (and the Gram matrix fits in memory).
+//   auto the fastest of these that reaches the lsf answer: lsf where it costs less than 3
+//        cg passes, else cg while the passes its observed rate projects cost less than lsf,
+//        handing over to lsf when the sampling is uneven (and the Gram matrix fits in memory).
 //
 // Coefficients come out in the real orthonormal basis of sh_basis.hpp; real_to_complex()
 // gives the complex ones of the public API.
@@ -37,14 +37,14 @@ struct ExpandOptions {
   // cg: stop when ||B^T(V - B a)|| <= tol ||B^T V|| per coordinate, or after max_iter.
   double cg_tol = 1e-11;
   int cg_max_iter = 300;
-  // lsf refuses to build a Gram matrix larger than this (bytes).
+  // lsf refuses when its Gram matrix and factor (12 (L+1)^4 bytes) exceed this.
   double max_gram_bytes = 4e9;
 };
 
 struct ExpandResult {
   MatrixX3d coeffs;             // real basis, ((L+1)^2, 3)
   ExpandMethod method_used = ExpandMethod::Lsf;
-  int iterations = 0;           // cg iterations or irf sweeps
+  int iterations = 0;           // cg iterations, irf sweeps, or lsf refinement steps
   double relative_residual = 0; // max over x, y, z of ||B^T r|| / ||B^T V||
 };
 

@@ -22,4 +22,10 @@ inline void report(const Progress& progress, double fraction) {
   if (progress && !progress(fraction < 0 ? 0 : (fraction > 1 ? 1 : fraction))) throw Cancelled();
 }
 
+// The sub-range [p0, p1] of `progress` as a callback of its own (empty stays empty).
+inline Progress sub_progress(const Progress& progress, double p0, double p1) {
+  if (!progress) return {};
+  return [progress, p0, p1](double f) { return progress(p0 + (p1 - p0) * f); };
+}
+
 }  // namespace spharm

@@ -14,6 +14,10 @@
 
 namespace spharm {
 
+// Gauss-Legendre nodes x (increasing) and weights w on [-1, 1]: exact for polynomials of
+// degree <= 2n - 1.
+void gauss_legendre(int n, Eigen::VectorXd& x, Eigen::VectorXd& w);
+
 class SphereGrid {
  public:
   // A grid exact for products up to total degree `exact_degree`, for coefficients of degree L.

@@ -1,0 +1,31 @@
+// The Gram matrix G = B^T B of least-squares SPHARM fitting (paper section 3, eq. 4's normal
+// equations), exact, from the sample's moments instead of a sum over the points.
+//
+// Entry (u, v) of G is the sum over points of u(s_i) v(s_i), i.e. the integral of u v
+// against the point measure. u v has degree <= 2L, so the point measure may be replaced by
+// its projection rho onto degrees <= 2L (its moments: one analysis pass at degree 2L), and
+// u v rho (degree <= 4L) is integrated exactly on 2L + 1 Gauss-Legendre rings, the azimuth
+// analytically from rho's Fourier modes. Every block of G (orders m, m') is then a small
+// GEMM over rings: O(N L^2) for the moments plus O(L^5) for G, instead of O(N L^4) for the
+// accumulation of B^T B (L = 85, 134K points: seconds instead of minutes), and the same
+// matrix for any sampling, however uneven.
+//
+// Layout ("gram order"): the real basis of sh_basis.hpp ordered by order m, cos parts first:
+//   (l, m, cos) -> packed_offset(L, m) + (l - m)                   m = 0..L
+//   (l, m, sin) -> num_packed(L) - (L + 1) + packed_offset(L, m) + (l - m)   m = 1..L
+#pragma once
+#include <Eigen/Dense>
+
+#include "spharm/basis_pass.hpp"
+#include "spharm/progress.hpp"
+
+namespace spharm {
+
+// Full symmetric ((L+1)^2)^2 matrix in gram order. Progress covers the moment pass.
+Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& progress = {});
+
+// Packed coefficients (basis_pass.hpp) to gram order ((L+1)^2 x 3) and back.
+MatrixX3d to_gram_order(const Packed& p, int L);
+Packed from_gram_order(const Eigen::Ref<const MatrixX3d>& x, int L);
+
+}  // namespace spharm
