@@ -24,6 +24,10 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse)
 find_library(CHOLMOD_LIBRARY cholmod)
 
+# LAPACK is optional too: its Cholesky factors the dense Gram matrix of the direct expansion
+# (gram.cpp); OpenBLAS's is multithreaded and faster than Eigen's. Without it, Eigen's LLT.
+find_package(LAPACK)
+
 file(GLOB SPHARM_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/native/src/*.cpp)
 add_library(spharm_core STATIC ${SPHARM_CORE_SOURCES})
 target_include_directories(spharm_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/native/include)
@@ -40,6 +44,14 @@ if(CHOLMOD_INCLUDE_DIR AND CHOLMOD_LIBRARY)
   target_compile_definitions(spharm_core PUBLIC SPHARM_HAVE_CHOLMOD=1)
 else()
   message(STATUS "spharm: CHOLMOD not found, using Eigen's simplicial LDLT")
+endif()
+
+if(LAPACK_FOUND)
+  message(STATUS "spharm: LAPACK found: ${LAPACK_LIBRARIES}")
+  target_link_libraries(spharm_core PUBLIC ${LAPACK_LIBRARIES})
+  target_compile_definitions(spharm_core PUBLIC SPHARM_HAVE_LAPACK=1)
+else()
+  message(STATUS "spharm: LAPACK not found, using Eigen's dense Cholesky")
 endif()
 
 if(SPHARM_BUILD_PYTHON)

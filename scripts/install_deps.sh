@@ -5,9 +5,10 @@
 # Idempotent: installs only what is missing.
 set -euo pipefail
 
-# libopenblas0-pthread: CHOLMOD's dense kernels on an optimised BLAS instead of the reference one
-# (the spherical map of igea_134k: 38.8 s -> 27.0 s on 2 cores).
-apt_pkgs=(build-essential cmake ninja-build libeigen3-dev libsuitesparse-dev libgtest-dev libopenblas0-pthread
+# libopenblas0-pthread: CHOLMOD's dense kernels and the expansion's dense Cholesky (liblapack-dev)
+# on an optimised, multithreaded BLAS/LAPACK instead of the reference one (the spherical map of
+# igea_134k: 38.8 s -> 27.0 s on 2 cores; the float Cholesky of degree 85: 1.7 s -> 1.05 s a core).
+apt_pkgs=(build-essential cmake ninja-build libeigen3-dev libsuitesparse-dev liblapack-dev libgtest-dev libopenblas0-pthread
           pybind11-dev python3-dev python3-numpy python3-scipy python3-pytest python3-meshio
           blender xvfb xauth)
 missing=()

@@ -4,6 +4,10 @@
 
 namespace spharm {
 
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+}
+
 SpherePoints::SpherePoints(const Eigen::Ref<const MatrixX3d>& S) {
   const Eigen::Index n = S.rows();
   z.resize(n);
@@ -148,24 +152,88 @@ Packed analyse(const SpherePoints& pts, const LegendreTable& t, const Eigen::Ref
 
 Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const LegendreTable& t,
                                                  const Progress& progress) {
+  // A pass of its own (it runs at degree 2L for the Gram matrix, where generic passes are
+  // dominated by storing basis values): for a chunk of points, order by order and degree by
+  // degree, the recurrence runs over the chunk's points in vectors and the sums stay in
+  // registers, so no basis value is ever stored.
   using Moments = Eigen::Matrix<double, Eigen::Dynamic, 2>;
-  std::vector<Moments> acc(num_threads(), Moments::Zero(num_packed(t.L), 2));
-  for_each_legendre_block(
-      pts, t,
-      [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& P) {
-        Eigen::Matrix<double, Eigen::Dynamic, 2> cs(P.rows(), 2);
-        for_each_order(t, pts, r0, P, [&](int m, const auto& Pm, const auto& c, const auto& s) {
-          auto rows = acc[tid].middleRows(packed_offset(t.L, m), Pm.cols());
-          if (m == 0) {
-            rows.col(0).noalias() += Pm.transpose() * Eigen::VectorXd::Ones(P.rows());
-          } else {
-            cs.col(0) = c.matrix();
-            cs.col(1) = s.matrix();
-            rows.noalias() += Pm.transpose() * cs;
+  constexpr Eigen::Index kChunk = 256;
+  const int L = t.L;
+  std::vector<Moments> acc(num_threads(), Moments::Zero(num_packed(L), 2));
+  detail::for_each_block(
+      pts.size(), 1, [](Eigen::Index, Eigen::Index, Eigen::MatrixXd&) {},
+      [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& chunk) {
+        const Eigen::Index n = chunk.rows();
+        alignas(64) double z[kChunk], st[kChunk], pmm[kChunk], c[kChunk], s[kChunk];
+        alignas(64) double wc[kChunk], ws[kChunk], p0[kChunk], p1[kChunk];
+        for (Eigen::Index v = 0; v < n; ++v) {
+          z[v] = pts.z[r0 + v];
+          st[v] = pts.sint[r0 + v];
+          pmm[v] = 1.0 / std::sqrt(4 * kPi);
+          c[v] = 1;  // cos(m phi), sin(m phi) by rotation
+          s[v] = 0;
+        }
+        Moments& out = acc[tid];
+        for (int m = 0; m <= L; ++m) {
+          const double f = m == 0 ? 1.0 : std::sqrt(2.0);
+          for (Eigen::Index v = 0; v < n; ++v) {
+            if (m > 0) {
+              pmm[v] *= -t.diag[m] * st[v];
+              const double cn = c[v] * pts.cphi[r0 + v] - s[v] * pts.sphi[r0 + v];
+              s[v] = s[v] * pts.cphi[r0 + v] + c[v] * pts.sphi[r0 + v];
+              c[v] = cn;
+            }
+            wc[v] = f * c[v];
+            ws[v] = f * s[v];
+            p0[v] = 0;
+            p1[v] = pmm[v];
           }
-        });
+          const Eigen::Index o = packed_offset(L, m);
+          double sc = 0, ss = 0;
+#pragma omp simd reduction(+ : sc, ss)
+          for (Eigen::Index v = 0; v < n; ++v) {
+            sc += p1[v] * wc[v];
+            ss += p1[v] * ws[v];
+          }
+          out(o, 0) += sc;
+          out(o, 1) += ss;
+          // Two degrees per sweep over the chunk: half the loads and stores per value.
+          int l = m + 1;
+          for (; l + 1 <= L; l += 2) {
+            const double a1 = t.a[t.idx(l, m)], ab1 = a1 * t.b[t.idx(l, m)];
+            const double a2 = t.a[t.idx(l + 1, m)], ab2 = a2 * t.b[t.idx(l + 1, m)];
+            double sc1 = 0, ss1 = 0, sc2 = 0, ss2 = 0;
+#pragma omp simd reduction(+ : sc1, ss1, sc2, ss2)
+            for (Eigen::Index v = 0; v < n; ++v) {
+              const double q1 = a1 * z[v] * p1[v] - ab1 * p0[v];
+              const double q2 = a2 * z[v] * q1 - ab2 * p1[v];
+              p0[v] = q1;
+              p1[v] = q2;
+              sc1 += q1 * wc[v];
+              ss1 += q1 * ws[v];
+              sc2 += q2 * wc[v];
+              ss2 += q2 * ws[v];
+            }
+            out(o + (l - m), 0) += sc1;
+            out(o + (l - m), 1) += ss1;
+            out(o + (l + 1 - m), 0) += sc2;
+            out(o + (l + 1 - m), 1) += ss2;
+          }
+          if (l == L) {
+            const double a = t.a[t.idx(l, m)], ab = a * t.b[t.idx(l, m)];
+            double sc1 = 0, ss1 = 0;
+#pragma omp simd reduction(+ : sc1, ss1)
+            for (Eigen::Index v = 0; v < n; ++v) {
+              const double q = a * z[v] * p1[v] - ab * p0[v];
+              sc1 += q * wc[v];
+              ss1 += q * ws[v];
+            }
+            out(o + (l - m), 0) += sc1;
+            out(o + (l - m), 1) += ss1;
+          }
+        }
       },
-      progress);
+      progress, 0, 1, kChunk);
   return reduce(acc);
 }
 

@@ -53,65 +53,15 @@ double gram_bytes(int L) {
   return K * K * 12.0;
 }
 
-const char* kRankDeficient =
-    "the sphere points do not determine the expansion (rank-deficient sampling: points "
-    "coincide or cluster); lower the degree or fix the spherical map";
-
-// Solves G x = b by Cholesky, factoring G in place (no second copy of a large Gram matrix).
-template <class Rhs>
-MatrixX3d solve_spd(Eigen::MatrixXd& G, const Rhs& b) {
-  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(G);
-  if (llt.info() != Eigen::Success) throw std::invalid_argument(kRankDeficient);
-  return llt.solve(b);
-}
-
-// Solves the normal equations G x = b (G symmetric, full) to relative residual `tol` per
-// column: a single-precision Cholesky factor (half the time of a double one) as the
-// preconditioner of conjugate gradients in double, which converge in a few steps unless
-// G is too ill-conditioned for single precision; then a double factorization of G in place.
-MatrixX3d solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol, ExpandResult& out) {
-  out.iterations = 0;
-  out.relative_residual = 0;  // a direct solve
-  {
-    Eigen::MatrixXf Gf = G.cast<float>();
-    Eigen::LLT<Eigen::Ref<Eigen::MatrixXf>, Eigen::Lower> llt(Gf);
-    if (llt.info() == Eigen::Success) {
-      auto precondition = [&](const MatrixX3d& r) -> MatrixX3d {
-        return llt.solve(r.cast<float>()).cast<double>();
-      };
-      const Eigen::Array<double, 1, 3> bnorm = b.colwise().norm().array().max(1e-300);
-      MatrixX3d x = MatrixX3d::Zero(b.rows(), 3), r = b, z = precondition(r), p = z;
-      Eigen::Array<double, 1, 3> rz = (r.cwiseProduct(z)).colwise().sum().array();
-      for (int it = 1; it <= 30; ++it) {
-        const MatrixX3d q = G * p;
-        const Eigen::Array<double, 1, 3> alpha = rz / (p.cwiseProduct(q)).colwise().sum().array();
-        x += p * alpha.matrix().asDiagonal();
-        r -= q * alpha.matrix().asDiagonal();
-        const double rel = (r.colwise().norm().array() / bnorm).maxCoeff();
-        if (rel <= tol) {
-          out.iterations = it;
-          out.relative_residual = rel;
-          return x;
-        }
-        z = precondition(r);
-        const Eigen::Array<double, 1, 3> rz_new = (r.cwiseProduct(z)).colwise().sum().array();
-        p = z + p * (rz_new / rz).matrix().asDiagonal();
-        rz = rz_new;
-      }
-    }
-  }
-  return solve_spd(G, b);
-}
-
 // Cost of the direct solve (moments, Gram matrix, Cholesky) in units of one CG pass over the
-// N points, from single-thread CPU times measured at L = 85 (bench/results/expand.md):
-// pass 0.96e-9 N K s, moments 1.0e-9 N num_packed(2L) s, Gram 8.0e-11 (2L+1) K^2 s,
-// Cholesky (single precision) and refinement 6.9e-12 K^3 s. Only the ratios matter.
+// N points, from single-thread CPU times at L = 85 on 134K points (OpenBLAS's Cholesky):
+// pass 8.7e-10 N K s, moments 2.8e-10 N num_packed(2L) s, Gram 6.4e-11 (2L+1) K^2 s,
+// factor and refinement 4.1e-12 K^3 s. Only the ratios matter.
 double lsf_cost_in_passes(Eigen::Index N, int L) {
   const double n = double(N), K = double(num_coeffs(L));
-  const double pass = 0.96e-9 * n * K;
-  const double lsf = 1.0e-9 * n * double(num_packed(2 * L)) + 8.0e-11 * (2 * L + 1) * K * K +
-                     6.9e-12 * K * K * K;
+  const double pass = 8.7e-10 * n * K;
+  const double lsf = 2.8e-10 * n * double(num_packed(2 * L)) + 6.4e-11 * (2 * L + 1) * K * K +
+                     4.1e-12 * K * K * K;
   return lsf / pass;
 }
 
@@ -128,8 +78,10 @@ void expand_lsf(const SpherePoints& pts, int L, const Packed& b, const ExpandOpt
   }
   Eigen::MatrixXd G = gram_matrix(pts, L, sub_progress(progress, 0, 0.6));
   report(progress, 0.65);
-  const MatrixX3d x = solve_normal(G, to_gram_order(b, L), opt.cg_tol, out);
-  out.coeffs = unpack(from_gram_order(x, L), L);
+  const NormalSolution x = solve_normal(G, to_gram_order(b, L), opt.cg_tol);
+  out.coeffs = unpack(from_gram_order(x.x, L), L);
+  out.iterations = x.iterations;
+  out.relative_residual = x.relative_residual;
   out.method_used = ExpandMethod::Lsf;
 }
 
@@ -341,10 +293,11 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
       break;
     default: {
       // CG runs while the passes its observed rate projects cost less than the direct solve
-      // still would (quasi-uniform maps: 4-10 passes); uneven samplings hand over to it.
+      // (quasi-uniform maps: 4-10 passes); uneven samplings hand over to it. Where the direct
+      // solve costs less than 5 passes (low degrees, many points) CG is not worth a try.
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
       const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
-      if (lsf_fits && lsf < 3) {
+      if (lsf_fits && lsf < 5) {
         expand_lsf(pts, L, b, opt, progress, out);
         break;
       }

@@ -1,6 +1,7 @@
 #include "spharm/gram.hpp"
 
 #include <cmath>
+#include <stdexcept>
 
 #include "spharm/sphere_grid.hpp"
 
@@ -8,6 +9,41 @@ namespace spharm {
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;
+
+#ifdef SPHARM_HAVE_LAPACK
+// LAPACK's Cholesky (OpenBLAS's is multithreaded and ~1.6x faster than Eigen's on one core).
+extern "C" void spotrf_(const char* uplo, const int* n, float* a, const int* lda, int* info);
+extern "C" void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info);
+inline int potrf(int n, float* a) {
+  int info = 0;
+  spotrf_("L", &n, a, &n, &info);
+  return info;
+}
+inline int potrf(int n, double* a) {
+  int info = 0;
+  dpotrf_("L", &n, a, &n, &info);
+  return info;
+}
+#endif
+
+// Lower Cholesky factor of A in place; false if A is not (numerically) positive definite.
+template <class Scalar>
+bool cholesky_in_place(Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& A) {
+#ifdef SPHARM_HAVE_LAPACK
+  return potrf(int(A.rows()), A.data()) == 0;
+#else
+  Eigen::LLT<Eigen::Ref<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>>, Eigen::Lower> llt(A);
+  return llt.info() == Eigen::Success;
+#endif
+}
+
+// x = (F F^T)^{-1} b with F the lower factor in A.
+template <class Scalar, class Rhs>
+Rhs cholesky_solve(const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& A, Rhs x) {
+  A.template triangularView<Eigen::Lower>().solveInPlace(x);
+  A.template triangularView<Eigen::Lower>().transpose().solveInPlace(x);
+  return x;
+}
 
 // Row of (l, m, sin) in gram order, m >= 1.
 inline Eigen::Index sin_row(int L, int m, int l) {
@@ -80,6 +116,49 @@ Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& prog
     }
   }
   return G;
+}
+
+MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b) {
+  if (!cholesky_in_place(G))
+    throw std::invalid_argument(
+        "the sphere points do not determine the expansion (rank-deficient sampling: points "
+        "coincide or cluster); lower the degree or fix the spherical map");
+  return cholesky_solve(G, MatrixX3d(b));
+}
+
+NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) {
+  NormalSolution out;
+  {
+    Eigen::MatrixXf F = G.cast<float>();
+    if (cholesky_in_place(F)) {
+      auto precondition = [&](const MatrixX3d& r) -> MatrixX3d {
+        return cholesky_solve(F, Eigen::Matrix<float, Eigen::Dynamic, 3>(r.cast<float>())).template cast<double>();
+      };
+      using Row3 = Eigen::Array<double, 1, 3>;
+      const Row3 bnorm = b.colwise().norm().array().max(1e-300);
+      MatrixX3d x = MatrixX3d::Zero(b.rows(), 3), r = b, z = precondition(r), p = z;
+      Row3 rz = r.cwiseProduct(z).colwise().sum().array();
+      for (int it = 1; it <= 30; ++it) {
+        const MatrixX3d q = G * p;
+        const Row3 alpha = rz / p.cwiseProduct(q).colwise().sum().array();
+        x += p * alpha.matrix().asDiagonal();
+        r -= q * alpha.matrix().asDiagonal();
+        const double rel = (r.colwise().norm().array() / bnorm).maxCoeff();
+        if (rel <= tol) {
+          out.x = x;
+          out.iterations = it;
+          out.relative_residual = rel;
+          return out;
+        }
+        z = precondition(r);
+        const Row3 rz_new = r.cwiseProduct(z).colwise().sum().array();
+        p = z + p * (rz_new / rz).matrix().asDiagonal();
+        rz = rz_new;
+      }
+    }
+  }
+  out.x = solve_spd(G, b);
+  return out;
 }
 
 MatrixX3d to_gram_order(const Packed& p, int L) {

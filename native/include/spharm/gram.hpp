@@ -1,5 +1,6 @@
 // The Gram matrix G = B^T B of least-squares SPHARM fitting (paper section 3, eq. 4's normal
-// equations), exact, from the sample's moments instead of a sum over the points.
+// equations), exact, from the sample's moments instead of a sum over the points, and the
+// solve of the normal equations.
 //
 // Entry (u, v) of G is the sum over points of u(s_i) v(s_i), i.e. the integral of u v
 // against the point measure. u v has degree <= 2L, so the point measure may be replaced by
@@ -23,6 +24,22 @@ namespace spharm {
 
 // Full symmetric ((L+1)^2)^2 matrix in gram order. Progress covers the moment pass.
 Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& progress = {});
+
+// Solves G x = b for a symmetric positive definite G (overwritten) by Cholesky in place;
+// throws std::invalid_argument (rank-deficient sampling) if G is not.
+MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b);
+
+// Solves the normal equations G x = b (G full symmetric; overwritten) to relative residual
+// `tol` per column: a single-precision Cholesky factor (half the work of a double one) as
+// the preconditioner of conjugate gradients in double, which converge in a few steps; if G
+// is too ill-conditioned for single precision, solve_spd. iterations = 0 and
+// relative_residual = 0 for the direct fallback.
+struct NormalSolution {
+  MatrixX3d x;
+  int iterations = 0;
+  double relative_residual = 0;
+};
+NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol);
 
 // Packed coefficients (basis_pass.hpp) to gram order ((L+1)^2 x 3) and back.
 MatrixX3d to_gram_order(const Packed& p, int L);
