@@ -1,5 +1,6 @@
 #include "spharm/gram.hpp"
 
+#include <array>
 #include <cmath>
 #include <stdexcept>
 
@@ -14,6 +15,18 @@ constexpr double kPi = 3.14159265358979323846;
 // LAPACK's Cholesky (OpenBLAS's is multithreaded and ~1.6x faster than Eigen's on one core).
 extern "C" void spotrf_(const char* uplo, const int* n, float* a, const int* lda, int* info);
 extern "C" void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info);
+extern "C" void spotrs_(const char* uplo, const int* n, const int* nrhs, const float* a, const int* lda,
+                        float* b, const int* ldb, int* info);
+extern "C" void dpotrs_(const char* uplo, const int* n, const int* nrhs, const double* a, const int* lda,
+                        double* b, const int* ldb, int* info);
+inline void potrs(int n, int nrhs, const float* a, float* b) {
+  int info = 0;
+  spotrs_("L", &n, &nrhs, a, &n, b, &n, &info);
+}
+inline void potrs(int n, int nrhs, const double* a, double* b) {
+  int info = 0;
+  dpotrs_("L", &n, &nrhs, a, &n, b, &n, &info);
+}
 inline int potrf(int n, float* a) {
   int info = 0;
   spotrf_("L", &n, a, &n, &info);
@@ -40,14 +53,24 @@ bool cholesky_in_place(Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& A)
 // x = (F F^T)^{-1} b with F the lower factor in A.
 template <class Scalar, class Rhs>
 Rhs cholesky_solve(const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& A, Rhs x) {
+#ifdef SPHARM_HAVE_LAPACK
+  potrs(int(A.rows()), int(x.cols()), A.data(), x.data());
+#else
   A.template triangularView<Eigen::Lower>().solveInPlace(x);
   A.template triangularView<Eigen::Lower>().transpose().solveInPlace(x);
+#endif
   return x;
 }
 
-// Row of (l, m, sin) in gram order, m >= 1.
-inline Eigen::Index sin_row(int L, int m, int l) {
-  return num_packed(L) - (L + 1) + packed_offset(L, m) + (l - m);
+// Gram order: the (m, cos) block at packed_offset(L, m), the (m, sin) block after all cos
+// blocks; inside a block the degrees with l - m even first, then the odd ones (the two
+// parities of P_lm under z -> -z, which halve the rings needed below).
+inline Eigen::Index cos_base(int L, int m) { return packed_offset(L, m); }
+inline Eigen::Index sin_base(int L, int m) { return num_packed(L) - (L + 1) + packed_offset(L, m); }
+inline Eigen::Index n_even(int L, int m) { return (L - m) / 2 + 1; }
+inline Eigen::Index local(int L, int m, int l) {
+  const int d = l - m;
+  return d % 2 == 0 ? d / 2 : n_even(L, m) + d / 2;
 }
 }  // namespace
 
@@ -59,60 +82,93 @@ Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& prog
   const Eigen::Matrix<double, Eigen::Dynamic, 2> mom = moments(pts, tD, progress);
 
   // 2L + 1 Gauss rings integrate u v rho exactly: in z it is (1 - z^2)^(even power) times a
-  // polynomial, of total degree <= 4L.
-  const int n = D + 1;
-  Eigen::VectorXd z, w;
-  gauss_legendre(n, z, w);
-  const Eigen::VectorXd st = (1 - z.array().square()).sqrt();  // Gauss nodes avoid the poles
-  Eigen::MatrixXd PD(n, num_packed(D)), P(n, num_packed(L));
-  legendre_block(tD, z.data(), st.data(), n, PD.data(), n);
-  legendre_block(tL, z.data(), st.data(), n, P.data(), n);
-
-  // Azimuthal integrals of rho on each ring, times the ring weight:
-  // C(r, k) = w_r int rho cos(k phi) dphi, S(r, k) = w_r int rho sin(k phi) dphi, k = 0..2L.
-  Eigen::MatrixXd C(n, D + 1), S(n, D + 1);
-  for (int k = 0; k <= D; ++k) {
-    const Eigen::Index o = packed_offset(D, k), nl = D - k + 1;
-    const auto Pk = PD.middleCols(o, nl);
-    const double f = k == 0 ? 2 * kPi : kPi * std::sqrt(2.0);  // u_k0 = Pbar; u_km = sqrt2 Pbar cos
-    C.col(k) = f * w.cwiseProduct(Pk * mom.col(0).segment(o, nl));
-    S.col(k) = f * w.cwiseProduct(Pk * mom.col(1).segment(o, nl));
+  // polynomial, of total degree <= 4L. The rings are symmetric about the equator and
+  // Pbar_lm(-z) = (-1)^(l-m) Pbar_lm(z), so each product is summed over the h = L + 1 rings
+  // with z >= 0 against rho(z) + rho(-z) (equal parities) or rho(z) - rho(-z) (unequal);
+  // the equator ring, its own mirror, counts half.
+  const int n = D + 1, h = L + 1;
+  Eigen::VectorXd zn, wn;
+  gauss_legendre(n, zn, wn);
+  Eigen::VectorXd z(h), w(h);
+  for (int j = 0; j < h; ++j) {  // exact mirror pairs: the parities are then exact too
+    z[j] = j == 0 ? 0.0 : 0.5 * (zn[L + j] - zn[L - j]);
+    w[j] = (j == 0 ? 0.5 : 1.0) * 0.5 * (wn[L + j] + wn[L - j]);
   }
-  S.col(0).setZero();
+  const Eigen::VectorXd st = (1 - z.array().square()).sqrt();  // Gauss nodes avoid the poles
+  Eigen::MatrixXd PD(h, num_packed(D)), P(h, num_packed(L));
+  legendre_block(tD, z.data(), st.data(), h, PD.data(), h);
+  legendre_block(tL, z.data(), st.data(), h, P.data(), h);
+
+  // Azimuthal integrals of rho on each ring, times the ring weight, folded over the mirror:
+  // C[s](r, k) = w_r int (rho(z_r) + s rho(-z_r)) cos(k phi) dphi, S[s] likewise with sin,
+  // s = + (index 0) or - (index 1), k = 0..2L.
+  Eigen::MatrixXd C[2], S[2];
+  for (int s = 0; s < 2; ++s) C[s] = S[s] = Eigen::MatrixXd::Zero(h, D + 1);
+  for (int k = 0; k <= D; ++k) {
+    const double f = 2 * (k == 0 ? 2 * kPi : kPi * std::sqrt(2.0));  // u_k0 = Pbar; u_km = sqrt2 Pbar cos
+    for (int l = k; l <= D; ++l) {
+      const Eigen::Index c = packed_offset(D, k) + (l - k);
+      const int s = (l - k) % 2;
+      C[s].col(k) += mom(c, 0) * PD.col(c);
+      S[s].col(k) += mom(c, 1) * PD.col(c);
+    }
+    for (int s = 0; s < 2; ++s) {
+      C[s].col(k) = f * w.cwiseProduct(C[s].col(k));
+      S[s].col(k) = f * w.cwiseProduct(S[s].col(k));
+    }
+  }
+  for (int s = 0; s < 2; ++s) S[s].col(0).setZero();
+
+  // Legendre columns of each order split by parity: Q[m][0] l - m even, Q[m][1] odd.
+  std::vector<std::array<Eigen::MatrixXd, 2>> Q(L + 1);
+  for (int m = 0; m <= L; ++m) {
+    const Eigen::Index ne = n_even(L, m), nm = L - m + 1;
+    Q[m][0].resize(h, ne);
+    Q[m][1].resize(h, nm - ne);
+    for (int l = m; l <= L; ++l) Q[m][(l - m) % 2].col(local(L, m, l) - ((l - m) % 2 ? ne : 0)) = P.col(packed_offset(L, m) + (l - m));
+  }
 
   // Block (m, m'), m >= m': with a = m - m', b = m + m' the azimuthal products are
   //   cos m cos m' = (cos a + cos b) / 2,  sin m sin m' = (cos a - cos b) / 2,
   //   sin m cos m' = (sin b + sin a) / 2,  cos m sin m' = (sin b - sin a) / 2,
-  // so each block is Pm^T [C_a Pm', C_b Pm', S_a Pm', S_b Pm'] (one GEMM over the rings).
+  // so each parity sub-block is Qm^T [C_a Qm', C_b Qm', S_a Qm', S_b Qm'] (one GEMM).
   const Eigen::Index K = num_coeffs(L);
   Eigen::MatrixXd G(K, K);
   const double s2 = std::sqrt(2.0);
 #pragma omp parallel for schedule(dynamic, 1) num_threads(num_threads())
   for (int m = 0; m <= L; ++m) {
-    const Eigen::Index om = packed_offset(L, m), nm = L - m + 1;
-    const auto Pm = P.middleCols(om, nm);
     const double fm = m == 0 ? 1.0 : s2;
     Eigen::MatrixXd R, X;
     for (int q = 0; q <= m; ++q) {
-      const Eigen::Index oq = packed_offset(L, q), nq = L - q + 1;
-      const auto Pq = P.middleCols(oq, nq);
       const double fq = q == 0 ? 1.0 : s2;
-      R.resize(n, 4 * nq);
-      R.middleCols(0, nq) = C.col(m - q).asDiagonal() * Pq;
-      R.middleCols(nq, nq) = C.col(m + q).asDiagonal() * Pq;
-      R.middleCols(2 * nq, nq) = S.col(m - q).asDiagonal() * Pq;
-      R.middleCols(3 * nq, nq) = S.col(m + q).asDiagonal() * Pq;
-      X.noalias() = Pm.transpose() * R;
-      const auto Ca = X.middleCols(0, nq), Cb = X.middleCols(nq, nq);
-      const auto Sa = X.middleCols(2 * nq, nq), Sb = X.middleCols(3 * nq, nq);
-      auto put = [&](Eigen::Index r0, Eigen::Index c0, const Eigen::MatrixXd& B) {
-        G.block(r0, c0, B.rows(), B.cols()) = B;
-        G.block(c0, r0, B.cols(), B.rows()) = B.transpose();
-      };
-      put(om, oq, 0.5 * fm * fq * (Ca + Cb));
-      if (m > 0) put(sin_row(L, m, m), oq, 0.5 * s2 * fq * (Sb + Sa));
-      if (q > 0) put(om, sin_row(L, q, q), 0.5 * fm * s2 * (Sb - Sa));
-      if (m > 0 && q > 0) put(sin_row(L, m, m), sin_row(L, q, q), Ca - Cb);
+      for (int pr = 0; pr < 2; ++pr)
+        for (int pc = 0; pc < 2; ++pc) {
+          const Eigen::MatrixXd &Qm = Q[m][pr], &Qq = Q[q][pc];
+          const Eigen::Index nr = Qm.cols(), nc = Qq.cols();
+          if (nr == 0 || nc == 0) continue;
+          const int s = pr == pc ? 0 : 1;
+          R.resize(h, 4 * nc);
+          R.middleCols(0, nc) = C[s].col(m - q).asDiagonal() * Qq;
+          R.middleCols(nc, nc) = C[s].col(m + q).asDiagonal() * Qq;
+          R.middleCols(2 * nc, nc) = S[s].col(m - q).asDiagonal() * Qq;
+          R.middleCols(3 * nc, nc) = S[s].col(m + q).asDiagonal() * Qq;
+          X.noalias() = Qm.transpose() * R;
+          const auto Ca = X.middleCols(0, nc), Cb = X.middleCols(nc, nc);
+          const auto Sa = X.middleCols(2 * nc, nc), Sb = X.middleCols(3 * nc, nc);
+          const Eigen::Index ro = pr ? n_even(L, m) : 0, co = pc ? n_even(L, q) : 0;
+          // Only the lower triangle is stored: blocks above the diagonal go in transposed.
+          // Diagonal blocks (m = m', same trig part) are symmetric, written whole.
+          auto put = [&](Eigen::Index r0, Eigen::Index c0, const Eigen::MatrixXd& B) {
+            if (r0 >= c0)
+              G.block(r0 + ro, c0 + co, nr, nc) = B;
+            else
+              G.block(c0 + co, r0 + ro, nc, nr) = B.transpose();
+          };
+          put(cos_base(L, m), cos_base(L, q), 0.5 * fm * fq * (Ca + Cb));
+          if (m > 0) put(sin_base(L, m), cos_base(L, q), 0.5 * s2 * fq * (Sb + Sa));
+          if (q > 0) put(cos_base(L, m), sin_base(L, q), 0.5 * fm * s2 * (Sb - Sa));
+          if (m > 0 && q > 0) put(sin_base(L, m), sin_base(L, q), Ca - Cb);
+        }
     }
   }
   return G;
@@ -129,7 +185,8 @@ MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b) {
 NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) {
   NormalSolution out;
   {
-    Eigen::MatrixXf F = G.cast<float>();
+    Eigen::MatrixXf F(G.rows(), G.cols());
+    F.triangularView<Eigen::Lower>() = G.cast<float>();
     if (cholesky_in_place(F)) {
       auto precondition = [&](const MatrixX3d& r) -> MatrixX3d {
         return cholesky_solve(F, Eigen::Matrix<float, Eigen::Dynamic, 3>(r.cast<float>())).template cast<double>();
@@ -139,7 +196,7 @@ NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) 
       MatrixX3d x = MatrixX3d::Zero(b.rows(), 3), r = b, z = precondition(r), p = z;
       Row3 rz = r.cwiseProduct(z).colwise().sum().array();
       for (int it = 1; it <= 30; ++it) {
-        const MatrixX3d q = G * p;
+        const MatrixX3d q = G.selfadjointView<Eigen::Lower>() * p;  // reads half of G
         const Row3 alpha = rz / p.cwiseProduct(q).colwise().sum().array();
         x += p * alpha.matrix().asDiagonal();
         r -= q * alpha.matrix().asDiagonal();
@@ -163,17 +220,23 @@ NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) 
 
 MatrixX3d to_gram_order(const Packed& p, int L) {
   MatrixX3d x(num_coeffs(L), 3);
-  const Eigen::Index np = num_packed(L);
-  x.topRows(np) = p.leftCols<3>();
-  x.bottomRows(np - (L + 1)) = p.bottomRightCorner(np - (L + 1), 3);  // m = 0 rows have no sin
+  for (int m = 0; m <= L; ++m)
+    for (int l = m; l <= L; ++l) {
+      const Eigen::Index r = packed_offset(L, m) + (l - m), j = local(L, m, l);
+      x.row(cos_base(L, m) + j) = p.block<1, 3>(r, 0);
+      if (m > 0) x.row(sin_base(L, m) + j) = p.block<1, 3>(r, 3);
+    }
   return x;
 }
 
 Packed from_gram_order(const Eigen::Ref<const MatrixX3d>& x, int L) {
-  const Eigen::Index np = num_packed(L);
-  Packed p = Packed::Zero(np, 6);
-  p.leftCols<3>() = x.topRows(np);
-  p.bottomRightCorner(np - (L + 1), 3) = x.bottomRows(np - (L + 1));
+  Packed p = Packed::Zero(num_packed(L), 6);
+  for (int m = 0; m <= L; ++m)
+    for (int l = m; l <= L; ++l) {
+      const Eigen::Index r = packed_offset(L, m) + (l - m), j = local(L, m, l);
+      p.block<1, 3>(r, 0) = x.row(cos_base(L, m) + j);
+      if (m > 0) p.block<1, 3>(r, 3) = x.row(sin_base(L, m) + j);
+    }
   return p;
 }
 

@@ -97,7 +97,10 @@ TEST(Gram, MomentGramEqualsTheSumOverPoints) {
     const Eigen::MatrixXd G = spharm::gram_matrix(pts, L);
     double err = 0;
     for (Eigen::Index i = 0; i < K; ++i)
-      for (Eigen::Index j = 0; j < K; ++j) err = std::max(err, std::abs(G(to_gram(i), to_gram(j)) - direct(i, j)));
+      for (Eigen::Index j = 0; j < K; ++j) {
+        const Eigen::Index gi = std::max(to_gram(i), to_gram(j)), gj = std::min(to_gram(i), to_gram(j));
+        err = std::max(err, std::abs(G(gi, gj) - direct(i, j)));  // lower triangle
+      }
     EXPECT_LT(err, 1e-11 * direct.diagonal().maxCoeff()) << "L = " << L;
   }
 }

@@ -11,9 +11,10 @@
 // accumulation of B^T B (L = 85, 134K points: seconds instead of minutes), and the same
 // matrix for any sampling, however uneven.
 //
-// Layout ("gram order"): the real basis of sh_basis.hpp ordered by order m, cos parts first:
-//   (l, m, cos) -> packed_offset(L, m) + (l - m)                   m = 0..L
-//   (l, m, sin) -> num_packed(L) - (L + 1) + packed_offset(L, m) + (l - m)   m = 1..L
+// Layout ("gram order"): the real basis of sh_basis.hpp in blocks by order m, every cos
+// block (m = 0..L, at packed_offset(L, m)) before every sin block (m = 1..L); inside a block
+// the degrees with l - m even first, then the odd ones (their parities under z -> -z let
+// the integrals use only the rings with z >= 0).
 #pragma once
 #include <Eigen/Dense>
 
@@ -22,14 +23,16 @@
 
 namespace spharm {
 
-// Full symmetric ((L+1)^2)^2 matrix in gram order. Progress covers the moment pass.
+// The ((L+1)^2)^2 symmetric matrix in gram order, its lower triangle only (the upper is left
+// unset: every use reads the lower). Progress covers the moment pass.
 Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& progress = {});
 
+// Both solves read only the lower triangle of G.
 // Solves G x = b for a symmetric positive definite G (overwritten) by Cholesky in place;
 // throws std::invalid_argument (rank-deficient sampling) if G is not.
 MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b);
 
-// Solves the normal equations G x = b (G full symmetric; overwritten) to relative residual
+// Solves the normal equations G x = b (G overwritten if the fallback runs) to relative residual
 // `tol` per column: a single-precision Cholesky factor (half the work of a double one) as
 // the preconditioner of conjugate gradients in double, which converge in a few steps; if G
 // is too ill-conditioned for single precision, solve_spd. iterations = 0 and
