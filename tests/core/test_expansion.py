@@ -74,6 +74,21 @@ def test_lsf_is_exact_on_very_uneven_samplings():
         assert np.abs(got - ref).max() < 1e-9, (method, info)
 
 
+def test_auto_hands_over_from_cg_to_lsf_on_uneven_samplings():
+    # Degree 40 on 4000 points: the direct solve costs several CG passes, so auto starts CG;
+    # 1500 of the points crowd a 5% cap, CG's rate is poor, and auto must hand over to lsf
+    # and still return numpy's least squares.
+    L = 40
+    cap = random_sphere(40000, 24)
+    S = np.vstack([random_sphere(2500, 25), cap[cap[:, 2] > 0.9][:1500]])
+    V = S * (1 + 0.2 * np.cos(3 * S[:, 2:]) * S[:, 1:2])
+    Y = sp.sph_harm(L, *sp.sphere_angles(S))
+    ref = np.linalg.lstsq(Y, V.astype(complex), rcond=None)[0]
+    got, info = sp.expand(V, S, L, "auto", return_info=True)
+    assert info["method"] == "lsf", info
+    assert np.abs(got - ref).max() < 1e-8
+
+
 def test_single_irf_sweep_is_the_papers_residual_fit():
     # One sweep = fit degrees 0..L0, then each band to the residual of all before.
     L, L0, band = 9, 3, 3
