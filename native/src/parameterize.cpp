@@ -28,6 +28,8 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // meshes can be nearly degenerate on the surface, and their sphere area must not follow
 // them to zero (the splits inside them need room); at full resolution only true slivers.
 constexpr double kCoarseFloor = 0.05, kFineFloor = 1e-4;
+// Face loops shorter than this run on one thread (OpenMP's start-up costs more).
+constexpr Eigen::Index kParallelFaces = 4000;
 using Vec3 = Eigen::Vector3d;
 using Tri = std::array<int, 3>;
 
@@ -184,72 +186,83 @@ std::vector<Collapse> simplify(ProgressiveMesh& pm, const Eigen::Ref<const Point
 }
 
 // ---------------------------------------------------------------------------------------
-// Energy of one face with its moving vertex first: (P, Q, R) on the sphere, (X0, X1, X2) on
-// the surface. inv_a, inv_b normalise surface and sphere areas to total 1; a_min is the
-// floor of the surface area fraction (degenerate faces). Gradient with respect to P.
+// Energy of one face (P0, P1, P2) on the sphere, and its gradient with respect to each of
+// its three vertices. inv_a, inv_b normalise surface and sphere areas to total 1; a_min is
+// the floor of the surface area fraction (degenerate faces).
 
 struct EnergyParams {
   double inv_a = 1, inv_b = 1, a_min = 0, lambda = 0, power = 1;
 };
 
-// A surface triangle in its own frame: (0, 0), (s2, 0), (s3, t3); area2 = twice its area.
+// What the energy needs of a surface triangle: twice its area and the cotangents of its
+// angles (in the face's vertex order), which give the Dirichlet energy of any linear map of
+// it: area * |J|^2 = (1/2) sum_k cot_k |e_k|^2, e_k the image of the edge opposite vertex k.
 struct Rest {
-  double area2 = 0, s2 = 0, s3 = 0, t3 = 0;
+  double area2 = 0;
+  std::array<double, 3> cot{};
 };
 
-Rest rest_frame(const Vec3& X0, const Vec3& X1, const Vec3& X2) {
-  const Vec3 e1 = X1 - X0, e2 = X2 - X0, nr = e1.cross(e2);
+Rest rest_of(const Vec3& X0, const Vec3& X1, const Vec3& X2) {
+  const Vec3 X[3] = {X0, X1, X2};
   Rest q;
-  q.area2 = nr.norm();
-  const double l1 = e1.norm();
-  if (q.area2 > 0 && l1 > 0) {
-    const Vec3 u1 = e1 / l1, u2 = (nr / q.area2).cross(u1);
-    q.s2 = l1;
-    q.s3 = e2.dot(u1);
-    q.t3 = e2.dot(u2);
-  }
+  q.area2 = (X1 - X0).cross(X2 - X0).norm();
+  if (q.area2 > 0)
+    for (int k = 0; k < 3; ++k) q.cot[k] = (X[(k + 1) % 3] - X[k]).dot(X[(k + 2) % 3] - X[k]) / q.area2;
   return q;
 }
 
-double face_energy(const Vec3& P, const Vec3& Q, const Vec3& R, const Rest& rest, const EnergyParams& ep,
+// With kGrad, `grad` receives three vectors (one per vertex, face order). A template so the
+// energy-only version (most calls: line searches) stays lean.
+template <bool kGrad>
+double face_energy(const Vec3& P0, const Vec3& P1, const Vec3& P2, const Rest& rest, const EnergyParams& ep,
                    Vec3* grad) {
   // Two sphere areas: the chord triangle's (what the distortion costs measure) for the
-  // expansion term, and det[P, Q, R] / 2 (the chord area times the distance of the face's
-  // plane to the centre) for the contraction term: equal for small faces, and the latter
-  // vanishes exactly when a face folds, so 1/r is a true barrier even for the huge faces of
-  // coarse meshes (whose chord area stays large as their plane passes the centre).
-  const Vec3 d1 = Q - P, d2 = R - P, n = d1.cross(d2);
-  const double det = P.dot(n);
+  // expansion term, and det[P0, P1, P2] / 2 (the chord area times the distance of the
+  // face's plane to the centre) for the contraction term: equal for small faces, and the
+  // latter vanishes exactly when a face folds, so 1/r is a true barrier even for the huge
+  // faces of coarse meshes (whose chord area stays large as their plane passes the centre).
+  const Vec3 n = (P1 - P0).cross(P2 - P0);
+  const double det = P0.dot(n);
   if (!(det > 0)) return kInf;
   const double a0 = 0.5 * rest.area2 * ep.inv_a;
-  const double a = std::max(a0, ep.a_min);
-  const double nn = n.norm();
-  const double bc = 0.5 * nn * ep.inv_b, bd = 0.5 * det * ep.inv_b;
-  const double r = bd / a;
-  const double rc = bc / a, p = ep.power;
-  const double rcp = p == 1 ? rc : std::pow(rc, p), rdp = p == 1 ? r : std::pow(r, p);
-  double e = a * (rcp + 1 / rdp) / p;
-  Vec3 db = Vec3::Zero();
-  if (grad) {
-    db = (0.5 * ep.inv_b) * Q.cross(R);
-    *grad = (rcp / rc * 0.5 * ep.inv_b / nn) * n.cross(R - Q) - db / (rdp * r);
-  }
-  if (ep.lambda > 0 && a0 > ep.a_min) {
-    // Lengths normalised like the areas.
-    const double k = std::sqrt(ep.inv_a), kb = std::sqrt(ep.inv_b);
-    const double s2 = rest.s2 * k, s3 = rest.s3 * k, t3 = rest.t3 * k;
-    const double two_a = s2 * t3;
-    const Vec3 Ss = (t3 * kb / two_a) * d1;
-    const Vec3 St = (kb / two_a) * ((s3 - s2) * P - s3 * Q + s2 * R);
-    const double D = Ss.squaredNorm() + St.squaredNorm();
-    const double ir2 = 1 / (r * r);
-    e += 0.5 * ep.lambda * a * D * (1 + ir2);
-    if (grad) {
-      const double aP = -t3 * kb / two_a, bP = (s3 - s2) * kb / two_a;
-      const Vec3 dD = 2 * (aP * Ss + bP * St);
-      *grad += 0.5 * ep.lambda * a * (dD * (1 + ir2) - (2 * D * ir2 / r) * db / a);
+  const double a = std::max(a0, ep.a_min), ia = 1 / a;  // few divisions: they dominate
+  const double nn = n.norm(), hb = 0.5 * ep.inv_b;
+  const double r = hb * det * ia, ir = 1 / r;
+  const double rc = hb * nn * ia, p = ep.power;
+  const bool linear = p == 1;
+  const double rcp = linear ? rc : std::pow(rc, p), irdp = linear ? ir : std::pow(r, -p);
+  double e = linear ? a * (rcp + irdp) : a * (rcp + irdp) / p;
+  const Vec3 P[3] = {P0, P1, P2};
+  // d(det)/dP_k = P_(k+1) x P_(k+2); d|n|/dP_k = n/|n| x (P_(k+2) - P_(k+1)).
+  Vec3 ddet[3], g[3];  // local until the end: no store-to-load round trips through `grad`
+  if constexpr (kGrad) {
+    const double gc = (linear ? 1.0 : rcp / rc) * hb / nn, gd = irdp * ir;
+    for (int k = 0; k < 3; ++k) {
+      const Vec3& Q = P[(k + 1) % 3];
+      const Vec3& R = P[(k + 2) % 3];
+      ddet[k] = hb * Q.cross(R);
+      g[k] = gc * n.cross(R - Q) - gd * ddet[k];
     }
   }
+  if (ep.lambda > 0 && a0 > ep.a_min) {
+    // Symmetric Dirichlet with lengths normalised like the areas: D = |J|^2 (a0 = a here).
+    const Vec3 E[3] = {P1 - P2, P2 - P0, P0 - P1};  // edge opposite vertex k
+    const double c = hb * ia;
+    const double D = c * (rest.cot[0] * E[0].squaredNorm() + rest.cot[1] * E[1].squaredNorm() +
+                          rest.cot[2] * E[2].squaredNorm());
+    const double ir2 = ir * ir, w = 0.5 * ep.lambda * a;
+    e += w * D * (1 + ir2);
+    if constexpr (kGrad) {
+      const double cd = 2 * c * (1 + ir2), cr = 2 * D * ir2 * ir * ia;
+      for (int k = 0; k < 3; ++k) {
+        const int k1 = (k + 1) % 3, k2 = (k + 2) % 3;
+        // Vertex k ends the edges opposite k1 (to k2) and opposite k2 (to k1).
+        g[k] += w * (cd * (rest.cot[k1] * (P[k] - P[k2]) + rest.cot[k2] * (P[k] - P[k1])) - cr * ddet[k]);
+      }
+    }
+  }
+  if constexpr (kGrad)
+    for (int k = 0; k < 3; ++k) grad[k] = g[k];
   return e;
 }
 
@@ -259,9 +272,16 @@ class Relaxer {
  public:
   Relaxer(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, double lambda, double power,
           int iterations)
-      : V_(V), pm_(pm), S_(S), step_(V.rows(), 0.0), iterations_(iterations) {
+      : V_(V), pm_(pm), S_(S), step_(V.rows(), 0.0), rest_(pm.face_count()), rest_ok_(pm.face_count(), 0),
+        iterations_(iterations) {
     ep_.lambda = lambda;
     ep_.power = power;
+  }
+
+  // A split changed these faces' vertices: their cached rest data is stale.
+  void faces_changed(const Collapse& rec) {
+    for (int f : rec.changed) rest_ok_[f] = 0;
+    rest_ok_[rec.fa] = rest_ok_[rec.fb] = 0;
   }
 
   // Surface and sphere totals over the alive faces (normalisation of the energy).
@@ -271,7 +291,7 @@ class Relaxer {
     for (int f = 0; f < pm_.face_count(); ++f) {
       if (!pm_.face_alive(f)) continue;
       const Tri& t = pm_.face(f);
-      sa += 0.5 * (V_.row(t[1]) - V_.row(t[0])).cross(V_.row(t[2]) - V_.row(t[0])).norm();
+      sa += 0.5 * rest(f).area2;
       sb += 0.5 * (S_.row(t[1]) - S_.row(t[0])).cross(S_.row(t[2]) - S_.row(t[0])).norm();
       ++m;
     }
@@ -283,7 +303,10 @@ class Relaxer {
   double total_energy() {
     double e = 0;
     for (int f = 0; f < pm_.face_count(); ++f)
-      if (pm_.face_alive(f)) e += eval_face(f, 0, nullptr, nullptr);
+      if (pm_.face_alive(f)) {
+        const Tri& t = pm_.face(f);
+        e += face_energy<false>(S_.row(t[0]), S_.row(t[1]), S_.row(t[2]), rest(f), ep_, nullptr);
+      }
     return e;
   }
 
@@ -291,13 +314,16 @@ class Relaxer {
   double star_energy(int i, const Vec3& p, Vec3* grad) {
     double e = 0;
     if (grad) grad->setZero();
-    Vec3 g;
+    Vec3 g[3];
     for (int f : pm_.star(i)) {
       const Tri& t = pm_.face(f);
       const int k = t[0] == i ? 0 : (t[1] == i ? 1 : 2);
-      e += eval_face(f, k, &p, grad ? &g : nullptr);
+      Vec3 X[3] = {S_.row(t[0]), S_.row(t[1]), S_.row(t[2])};
+      X[k] = p;
+      e += grad ? face_energy<true>(X[0], X[1], X[2], rest(f), ep_, g)
+                : face_energy<false>(X[0], X[1], X[2], rest(f), ep_, nullptr);
       if (!(e < kInf)) return kInf;
-      if (grad) *grad += g;
+      if (grad) *grad += g[k];
     }
     return e;
   }
@@ -310,10 +336,10 @@ class Relaxer {
   void relax(int i) { relax(i, iterations_); }
 
   // Area distortion max(r, 1/r) of an alive face, as the costs measure it.
-  double face_distortion(int f) const {
+  double face_distortion(int f) {
     const Tri& t = pm_.face(f);
     const Vec3 P = S_.row(t[0]), Q = S_.row(t[1]), R = S_.row(t[2]);
-    const double a = std::max(0.5 * (V_.row(t[1]) - V_.row(t[0])).cross(V_.row(t[2]) - V_.row(t[0])).norm() * ep_.inv_a, ep_.a_min);
+    const double a = std::max(0.5 * rest(f).area2 * ep_.inv_a, ep_.a_min);
     const double b = 0.5 * (Q - P).cross(R - P).norm() * ep_.inv_b;
     return std::max(b / a, a / b);
   }
@@ -381,17 +407,22 @@ class Relaxer {
   }
 
  private:
-  double eval_face(int f, int k, const Vec3* p, Vec3* grad) const {
-    const Tri& t = pm_.face(f);
-    const int i0 = t[k], i1 = t[(k + 1) % 3], i2 = t[(k + 2) % 3];
-    const Vec3 P = p ? *p : Vec3(S_.row(i0));
-    return face_energy(P, S_.row(i1), S_.row(i2), rest_frame(V_.row(i0), V_.row(i1), V_.row(i2)), ep_, grad);
+  // Rest data of an alive face, computed when first needed after it last changed.
+  const Rest& rest(int f) {
+    if (!rest_ok_[f]) {
+      const Tri& t = pm_.face(f);
+      rest_[f] = rest_of(V_.row(t[0]), V_.row(t[1]), V_.row(t[2]));
+      rest_ok_[f] = 1;
+    }
+    return rest_[f];
   }
 
   const Eigen::Ref<const Points>& V_;
   ProgressiveMesh& pm_;
   Points& S_;
   std::vector<double> step_;
+  std::vector<Rest> rest_;
+  std::vector<char> rest_ok_;
   EnergyParams ep_;
   int iterations_;
 };
@@ -429,40 +460,69 @@ class GlobalStepper {
     solver_.compute(K_);
     if (solver_.info() != Eigen::Success) throw std::runtime_error("parameterize: factorisation failed");
     fe_.resize(F.rows());
-    rest_.resize(3 * F.rows());
-    for (Eigen::Index f = 0; f < F.rows(); ++f)
-      for (int k = 0; k < 3; ++k)
-        rest_[3 * f + k] = rest_frame(V.row(F(f, k)), V.row(F(f, (k + 1) % 3)), V.row(F(f, (k + 2) % 3)));
+    fg_.resize(3 * F.rows());
+    rest_.resize(F.rows());
+    for (Eigen::Index f = 0; f < F.rows(); ++f) rest_[f] = rest_of(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
   }
 
   double energy(const Points& X, const EnergyParams& ep) {
     const Eigen::Index m = F_.rows();
-#pragma omp parallel for schedule(static) if (m > 40000)
-    for (Eigen::Index f = 0; f < m; ++f) {
-      const int i0 = F_(f, 0), i1 = F_(f, 1), i2 = F_(f, 2);
-      fe_[f] = face_energy(X.row(i0), X.row(i1), X.row(i2), rest_[3 * f], ep, nullptr);
-    }
+#pragma omp parallel for schedule(static) if (m > kParallelFaces)
+    for (Eigen::Index f = 0; f < m; ++f)
+      fe_[f] = face_energy<false>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, nullptr);
     double e = 0;  // summed in face order: the same answer for any thread count
     for (Eigen::Index f = 0; f < m; ++f) e += fe_[f];
     return e;
   }
 
-  // Tangent gradient of the whole energy at X (rows: vertices).
-  Eigen::MatrixXd gradient(const Points& X, const EnergyParams& ep) const {
+  // Tangent gradient of the whole energy at X (rows: vertices): each face once, its three
+  // vertex gradients gathered per vertex in a fixed order (the same for any thread count).
+  Eigen::MatrixXd gradient(const Points& X, const EnergyParams& ep) {
+    const Eigen::Index m = F_.rows();
+#pragma omp parallel for schedule(static) if (m > kParallelFaces)
+    for (Eigen::Index f = 0; f < m; ++f)
+      face_energy<true>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, &fg_[3 * f]);
     Eigen::MatrixXd G(n_, 3);
-#pragma omp parallel for schedule(dynamic, 256) if (n_ > 20000)
+#pragma omp parallel for schedule(static) if (m > kParallelFaces)
     for (int i = 0; i < n_; ++i) {
-      Vec3 g = Vec3::Zero(), gf;
-      for (int s = offset_[i]; s < offset_[i + 1]; ++s) {
-        const auto [f, k] = slots_[s];
-        const int i0 = F_(f, k), i1 = F_(f, (k + 1) % 3), i2 = F_(f, (k + 2) % 3);
-        face_energy(X.row(i0), X.row(i1), X.row(i2), rest_[3 * f + k], ep, &gf);
-        g += gf;
-      }
+      Vec3 g = Vec3::Zero();
+      for (int s = offset_[i]; s < offset_[i + 1]; ++s) g += fg_[3 * slots_[s].first + slots_[s].second];
       const Vec3 p = X.row(i);
       G.row(i) = (g - g.dot(p) * p).transpose();
     }
     return G;
+  }
+
+  // The smallest t in (0, t_max] where a face folded at t_max by energy() first folds along
+  // S + t D (its determinant det[P + t dP, Q + t dQ, R + t dR] is a cubic in t, positive at
+  // 0; the normalisation onto the sphere does not change its sign): sampled, then bisected.
+  double first_fold(const Points& S, const Eigen::MatrixXd& D, double t_max) const {
+    double t_first = t_max;
+    for (Eigen::Index f = 0; f < F_.rows(); ++f) {
+      if (fe_[f] < kInf) continue;
+      const Vec3 A = S.row(F_(f, 0)), B = S.row(F_(f, 1)), C = S.row(F_(f, 2));
+      const Vec3 a = D.row(F_(f, 0)), b = D.row(F_(f, 1)), c = D.row(F_(f, 2));
+      const double c0 = A.dot(B.cross(C)), c1 = a.dot(B.cross(C)) + A.dot(b.cross(C)) + A.dot(B.cross(c)),
+                   c2 = a.dot(b.cross(C)) + a.dot(B.cross(c)) + A.dot(b.cross(c)), c3 = a.dot(b.cross(c));
+      auto det = [&](double x) { return ((c3 * x + c2) * x + c1) * x + c0; };
+      constexpr int kSamples = 8;
+      double lo = 0, hi = t_max;
+      for (int k = 1; k <= kSamples; ++k) {
+        const double x = t_max * k / kSamples;
+        if (!(det(x) > 0)) {
+          hi = x;
+          break;
+        }
+        lo = x;
+      }
+      if (lo >= hi) continue;  // no sign change seen: leave it to the energy check
+      for (int it = 0; it < 40; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        (det(mid) > 0 ? lo : hi) = mid;
+      }
+      t_first = std::min(t_first, lo);
+    }
+    return t_first;
   }
 
   // `iterations` steps of L-BFGS (memory `memory`) with the Laplacian as the initial inverse
@@ -518,14 +578,17 @@ class GlobalStepper {
       double t = sv.empty() ? t_ : 1.0;
       bool accepted = false;
       double e1 = e0;
-      for (int tries = 0; tries < 30; ++tries, t *= 0.5) {
-#pragma omp parallel for schedule(static) if (n_ > 20000)
+      for (int tries = 0; tries < 30; ++tries) {
+#pragma omp parallel for schedule(static) if (n_ > kParallelFaces / 2)
         for (int i = 0; i < n_; ++i) X.row(i) = (S.row(i) + t * D.row(i)).normalized();
         e1 = energy(X, ep);
         if (e1 <= e0 + 1e-4 * t * slope) {
           accepted = true;
           break;
         }
+        // Most rejections at fine levels are folds: back off to half the first fold of the
+        // folded faces instead of halving until they clear (several energy evaluations).
+        t = e1 < kInf ? 0.5 * t : 0.5 * first_fold(S, D, t);
       }
       if (!accepted) return;
       if (sv.empty()) t_ = 2 * t;
@@ -557,11 +620,16 @@ class GlobalStepper {
   std::vector<int> offset_;
   std::vector<std::pair<int, int>> slots_;
   std::vector<double> fe_;
-  std::vector<Rest> rest_;  // per face and rotation (moving vertex first)
+  std::vector<Vec3> fg_;    // per face, the gradients of its three vertices
+  std::vector<Rest> rest_;  // per face
   Eigen::SparseMatrix<double> K_;
   double t_ = 1;
-#if defined(SPHARM_HAVE_CHOLMOD) && !defined(SPHARM_PARAM_SIMPLICIAL)
-  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> solver_;
+#if defined(SPHARM_HAVE_CHOLMOD) && !defined(SPHARM_PARAM_EIGEN_SOLVER)
+  // CHOLMOD's simplicial LDL^T: factorises these mesh Laplacians as fast as its supernodal
+  // LL^T and solves (three right-hand sides, every L-BFGS step) twice as fast, with no BLAS
+  // (whose threads would compete with OpenMP's). Measured at 48K vertices: factor 0.14 s,
+  // solve 4 ms, against 0.11-0.2 s and 7.5-9.6 ms supernodal, 12-15 ms Eigen's simplicial.
+  Eigen::CholmodSimplicialLDLT<Eigen::SparseMatrix<double>> solver_;
 #else
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver_;
 #endif
@@ -671,14 +739,52 @@ void level_global(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points
   for (std::size_t i = 0; i < verts.size(); ++i) S.row(verts[i]) = Sl.row(i);
 }
 
-void sweep(Relaxer& rx, ProgressiveMesh& pm, int n) {
+// Vertices of `verts` in colour classes: greedy, in the given order, so that no two
+// vertices of one class share a face (are neighbours). One class's vertices can then move
+// at once, each seeing the others' stars unchanged: the same result for any thread count.
+using Classes = std::vector<std::vector<int>>;
+Classes colour_classes(ProgressiveMesh& pm, const std::vector<int>& verts, int n) {
+  std::vector<int> colour(n, -1);
+  std::vector<char> taken;
+  Classes out;
+  for (int v : verts) {
+    taken.assign(out.size() + 1, 0);
+    for (int w : pm.neighbours(v))
+      if (colour[w] >= 0) taken[colour[w]] = 1;
+    const int c = int(std::find(taken.begin(), taken.end(), 0) - taken.begin());
+    if (c == int(out.size())) out.emplace_back();
+    colour[v] = c;
+    out[c].push_back(v);
+  }
+  return out;
+}
+
+Classes colour_alive(ProgressiveMesh& pm, int n) {
+  std::vector<int> verts;
   for (int v = 0; v < n; ++v)
-    if (pm.vertex_alive(v)) rx.relax(v);
+    if (pm.vertex_alive(v)) verts.push_back(v);
+  return colour_classes(pm, verts, n);
+}
+
+// One Gauss-Seidel pass, class by class (`iterations` descent steps per vertex; 0: the
+// relaxer's default). Relaxing a vertex touches only its own position, step and star.
+void sweep(Relaxer& rx, const Classes& classes, int iterations = 0) {
+  for (const std::vector<int>& c : classes) {
+    const int m = int(c.size());
+#pragma omp parallel for schedule(dynamic, 64) if (m > 512)
+    for (int j = 0; j < m; ++j) {
+      if (iterations > 0) {
+        rx.relax(c[j], iterations);
+      } else {
+        rx.relax(c[j]);
+      }
+    }
+  }
 }
 
 // Extra local iterations around the most distorted faces (distortion above `threshold`):
 // their vertices and those vertices' neighbours.
-void polish_worst(Relaxer& rx, ProgressiveMesh& pm, double threshold, int iterations) {
+void polish_worst(Relaxer& rx, ProgressiveMesh& pm, int n, double threshold, int iterations) {
   std::vector<int> verts;
   for (int f = 0; f < pm.face_count(); ++f)
     if (pm.face_alive(f) && rx.face_distortion(f) > threshold)
@@ -688,8 +794,8 @@ void polish_worst(Relaxer& rx, ProgressiveMesh& pm, double threshold, int iterat
       }
   std::sort(verts.begin(), verts.end());
   verts.erase(std::unique(verts.begin(), verts.end()), verts.end());
-  for (int round = 0; round < 3; ++round)
-    for (int v : verts) rx.relax(v, iterations);
+  const Classes classes = colour_classes(pm, verts, n);
+  for (int round = 0; round < 3; ++round) sweep(rx, classes, iterations);
 }
 
 }  // namespace
@@ -739,12 +845,13 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
       throw std::runtime_error("parameterize: the mesh could not be simplified to a tetrahedron");
     place_tetrahedron(pm, S, n);
     rx.renormalise(kCoarseFloor);
-    for (int s = 0; s < 4 * o.level_sweeps; ++s) sweep(rx, pm, n);
+    for (int s = 0; s < 4 * o.level_sweeps; ++s) sweep(rx, colour_alive(pm, n));
     double next_level = 4 * o.level_growth;
     const std::size_t K = hist.size();
     for (std::size_t k = K; k-- > 0;) {
       const Collapse& rec = hist[k];
       pm.split(rec);
+      rx.faces_changed(rec);
       if (!place_split(pm, S, rec))
         throw std::runtime_error("parameterize: could not place split vertex " + std::to_string(rec.v));
       rx.set_step(rec.v, 0);
@@ -757,7 +864,8 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
           level_global(V, pm, S, rx.params(), o.level_global_steps);
           rx.renormalise(kCoarseFloor);
         }
-        for (int s = 0; s < o.level_sweeps; ++s) sweep(rx, pm, n);
+        const Classes classes = colour_alive(pm, n);
+        for (int s = 0; s < o.level_sweeps; ++s) sweep(rx, classes);
         next_level = pm.alive_vertices() * o.level_growth;
         report(progress, 0.1 + 0.4 * double(K - k) / K);
       }
@@ -766,13 +874,14 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
   // Final passes at full resolution (a global step, then a local sweep) until the energy
   // stalls.
   GlobalStepper global(V, F);
+  const Classes classes = colour_alive(pm, n);
   rx.renormalise(kFineFloor);
   double e_prev = rx.total_energy();
   for (int s = 0; s < o.final_sweeps; ++s) {
     global.run(S, rx.params(), o.global_steps);
     rx.renormalise(kFineFloor);
-    sweep(rx, pm, n);
-    polish_worst(rx, pm, 3.0, 20);
+    sweep(rx, classes);
+    polish_worst(rx, pm, n, 3.0, 20);
     rx.renormalise(kFineFloor);
     const double e = rx.total_energy();
     report(progress, 0.5 + 0.5 * double(s + 1) / o.final_sweeps);

@@ -10,9 +10,12 @@
 //     a small enough offset; then it and its parent are relaxed locally.
 //  3. Whenever the vertex count has grown by `level_growth`, the whole level is relaxed:
 //     L-BFGS on all its vertices (a fixed graph Laplacian, factorised once per level with
-//     CHOLMOD or Eigen, as the initial inverse Hessian), then Gauss-Seidel sweeps of
-//     vertex-local descent. A step is taken only if it lowers the energy, and the energy is
-//     infinite for a folded triangle, so no step ever inverts a face.
+//     CHOLMOD's simplicial LDL^T or Eigen's, as the initial inverse Hessian; a line search
+//     that meets a fold backs off to half the first fold of the folded faces), then
+//     Gauss-Seidel sweeps of vertex-local descent, run colour class by colour class
+//     (vertices of one class share no face, so a class moves in parallel with the same
+//     result for any thread count). A step is taken only if it lowers the energy, and the
+//     energy is infinite for a folded triangle, so no step ever inverts a face.
 //  4. At full resolution: rounds of L-BFGS, a local sweep and extra local iterations around
 //     the most distorted faces, until the energy stalls. The result is certified (every
 //     face oriented like the surface, spherical areas summing to 4 pi) or an error.
@@ -23,7 +26,8 @@
 //     a_f (r^p + r_d^-p) / p                            area distortion (and fold barrier)
 //   + length_weight * a_f |J_f|^2 (1 + 1/r_d^2) / 2    symmetric Dirichlet (length distortion)
 // with J_f the Jacobian of the linear map of the surface triangle to the sphere chord
-// triangle, both normalised to total area 1. Surface areas are floored (5% of the mean face
+// triangle, both normalised to total area 1 (a_f |J_f|^2 evaluated by the cotangent formula,
+// each face once for the gradients of its three vertices). Surface areas are floored (5% of the mean face
 // on coarse levels, 1e-4 at full resolution) so degenerate faces keep room on the sphere.
 #pragma once
 #include <Eigen/Dense>
