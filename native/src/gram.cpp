@@ -195,6 +195,9 @@ NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) 
       const Row3 bnorm = b.colwise().norm().array().max(1e-300);
       MatrixX3d x = MatrixX3d::Zero(b.rows(), 3), r = b, z = precondition(r), p = z;
       Row3 rz = r.cwiseProduct(z).colwise().sum().array();
+      // A sound single-precision factor gains digits by the handful each step; slower than
+      // a factor 2 a step means G is too ill-conditioned for it: the double solve is cheaper.
+      double last = 1;
       for (int it = 1; it <= 30; ++it) {
         const MatrixX3d q = G.selfadjointView<Eigen::Lower>() * p;  // reads half of G
         const Row3 alpha = rz / p.cwiseProduct(q).colwise().sum().array();
@@ -207,6 +210,8 @@ NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) 
           out.relative_residual = rel;
           return out;
         }
+        if (it >= 3 && rel > 0.5 * last) break;
+        last = rel;
         z = precondition(r);
         const Row3 rz_new = r.cwiseProduct(z).colwise().sum().array();
         p = z + p * (rz_new / rz).matrix().asDiagonal();

@@ -104,3 +104,30 @@ TEST(Gram, MomentGramEqualsTheSumOverPoints) {
     EXPECT_LT(err, 1e-11 * direct.diagonal().maxCoeff()) << "L = " << L;
   }
 }
+
+TEST(Gram, SolveFallsBackToDoubleWhenSinglePrecisionCannot) {
+  // kappa = 1e10: beyond a single-precision factor (eps ~ 6e-8), well within a double one.
+  const int K = 200;
+  std::mt19937 g(5);
+  std::normal_distribution<double> d;
+  Eigen::MatrixXd A(K, K);
+  for (int i = 0; i < K; ++i)
+    for (int j = 0; j < K; ++j) A(i, j) = d(g);
+  const Eigen::MatrixXd Q = Eigen::HouseholderQR<Eigen::MatrixXd>(A).householderQ();
+  Eigen::VectorXd ev(K);
+  for (int i = 0; i < K; ++i) ev[i] = std::pow(10.0, -10.0 * i / (K - 1));
+  for (double top : {1.0, 1e-10}) {  // well- and ill-conditioned
+    Eigen::VectorXd e = ev.cwiseMax(top == 1.0 ? 0.1 : 0.0);
+    Eigen::MatrixXd G = Q * e.asDiagonal() * Q.transpose();
+    const spharm::MatrixX3d x = spharm::MatrixX3d::Random(K, 3);
+    const spharm::MatrixX3d b = G * x;
+    const auto sol = spharm::solve_normal(G, b, 1e-11);
+    if (top == 1.0) {
+      EXPECT_GT(sol.iterations, 0);  // the single-precision factor and CG
+      EXPECT_LT((sol.x - x).norm() / x.norm(), 1e-9);
+    } else {
+      EXPECT_EQ(sol.iterations, 0);  // the double factorization
+      EXPECT_LT((sol.x - x).norm() / x.norm(), 1e-4);
+    }
+  }
+}
