@@ -25,7 +25,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / ".." / "shared" / "data"
-sys.path.insert(0, str(ROOT / "addon"))
+sys.path.append(str(ROOT / "addon"))  # after PYTHONPATH: a private build can be measured
 
 # Reference maps shipped with the data: surface -> spheres with the same faces.
 REFERENCES = {

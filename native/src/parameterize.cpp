@@ -427,6 +427,22 @@ class Relaxer {
   int iterations_;
 };
 
+#if defined(SPHARM_HAVE_CHOLMOD) && !defined(SPHARM_PARAM_EIGEN_SOLVER)
+// CHOLMOD's supernodal factorisation (the fastest at these sizes: 0.5 s against 1.3 s
+// simplicial at 134K vertices), converted to a simplicial factor for the solves (three
+// right-hand sides every L-BFGS step: 5 ms against 10 ms supernodal at 48K, and no BLAS
+// threads competing with OpenMP's).
+class LaplacianSolver : public Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> {
+ public:
+  void compute(const Eigen::SparseMatrix<double>& K) {
+    CholmodSupernodalLLT::compute(K);
+    if (info() == Eigen::Success &&
+        !cholmod_change_factor(CHOLMOD_REAL, 1, 0, 1, 1, m_cholmodFactor, &cholmod()))
+      throw std::runtime_error("parameterize: factor conversion failed");
+  }
+};
+#endif
+
 // Global descent steps at full resolution: the gradient of the whole energy smoothed by a
 // fixed graph Laplacian (near the optimum the energy's Hessian is close to a combinatorial
 // Laplacian: each face contributes O(1) whatever its size), factorised once and reused.
@@ -625,11 +641,7 @@ class GlobalStepper {
   Eigen::SparseMatrix<double> K_;
   double t_ = 1;
 #if defined(SPHARM_HAVE_CHOLMOD) && !defined(SPHARM_PARAM_EIGEN_SOLVER)
-  // CHOLMOD's simplicial LDL^T: factorises these mesh Laplacians as fast as its supernodal
-  // LL^T and solves (three right-hand sides, every L-BFGS step) twice as fast, with no BLAS
-  // (whose threads would compete with OpenMP's). Measured at 48K vertices: factor 0.14 s,
-  // solve 4 ms, against 0.11-0.2 s and 7.5-9.6 ms supernodal, 12-15 ms Eigen's simplicial.
-  Eigen::CholmodSimplicialLDLT<Eigen::SparseMatrix<double>> solver_;
+  LaplacianSolver solver_;
 #else
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver_;
 #endif
