@@ -55,7 +55,8 @@ def expand(V, S, L, method="auto", *, irf_initial_degree=10, irf_band=5, irf_pas
              over to the direct solve on very uneven samplings.
       "lsf": exact least squares by the normal equations, the Gram matrix built from the
              points' moments to degree 2L (time O(N L^2 + L^6), the same for any
-             sampling); memory (L+1)^4 * 12 bytes, refused above max_gram_gb.
+             sampling), solved to relative normal-equation residual tol; memory
+             (L+1)^4 * 12 bytes, refused above max_gram_gb.
       "irf": the paper's iterative residual fitting: degrees 0..irf_initial_degree fitted
              first, then bands of irf_band degrees fitted to the residual; sweeps repeat
              (at most irf_passes) until a sweep lowers the residual by less than irf_tol

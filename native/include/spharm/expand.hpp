@@ -34,7 +34,8 @@ struct ExpandOptions {
   int irf_band = 5;
   int irf_passes = 200;  // at most; sweeps stop once the residual settles (irf_tol)
   double irf_tol = 1e-3;  // stop when a sweep lowers ||residual|| by less than this fraction
-  // cg: stop when ||B^T(V - B a)|| <= tol ||B^T V|| per coordinate, or after max_iter.
+  // cg, and lsf's refinement: stop when ||B^T(V - B a)|| <= tol ||B^T V|| per coordinate (cg: or
+  // after max_iter passes).
   double cg_tol = 1e-11;
   int cg_max_iter = 300;
   // lsf refuses when its Gram matrix and factor (12 (L+1)^4 bytes) exceed this.
