@@ -211,9 +211,10 @@ Rest rest_of(const Vec3& X0, const Vec3& X1, const Vec3& X2) {
   return q;
 }
 
-// With kGrad, `grad` receives three vectors (one per vertex, face order). A template so the
-// energy-only version (most calls: line searches) stays lean.
-template <bool kGrad>
+// `grad` receives the gradients of the first kGrads vertices (0, 1 or 3; face order). A
+// template so the energy-only version (most calls: line searches) and the one-vertex
+// version (local descent, with its vertex first) do only their share.
+template <int kGrads>
 double face_energy(const Vec3& P0, const Vec3& P1, const Vec3& P2, const Rest& rest, const EnergyParams& ep,
                    Vec3* grad) {
   // Two sphere areas: the chord triangle's (what the distortion costs measure) for the
@@ -235,9 +236,9 @@ double face_energy(const Vec3& P0, const Vec3& P1, const Vec3& P2, const Rest& r
   const Vec3 P[3] = {P0, P1, P2};
   // d(det)/dP_k = P_(k+1) x P_(k+2); d|n|/dP_k = n/|n| x (P_(k+2) - P_(k+1)).
   Vec3 ddet[3], g[3];  // local until the end: no store-to-load round trips through `grad`
-  if constexpr (kGrad) {
+  if constexpr (kGrads > 0) {
     const double gc = (linear ? 1.0 : rcp / rc) * hb / nn, gd = irdp * ir;
-    for (int k = 0; k < 3; ++k) {
+    for (int k = 0; k < kGrads; ++k) {
       const Vec3& Q = P[(k + 1) % 3];
       const Vec3& R = P[(k + 2) % 3];
       ddet[k] = hb * Q.cross(R);
@@ -252,17 +253,16 @@ double face_energy(const Vec3& P0, const Vec3& P1, const Vec3& P2, const Rest& r
                           rest.cot[2] * E[2].squaredNorm());
     const double ir2 = ir * ir, w = 0.5 * ep.lambda * a;
     e += w * D * (1 + ir2);
-    if constexpr (kGrad) {
+    if constexpr (kGrads > 0) {
       const double cd = 2 * c * (1 + ir2), cr = 2 * D * ir2 * ir * ia;
-      for (int k = 0; k < 3; ++k) {
+      for (int k = 0; k < kGrads; ++k) {
         const int k1 = (k + 1) % 3, k2 = (k + 2) % 3;
         // Vertex k ends the edges opposite k1 (to k2) and opposite k2 (to k1).
         g[k] += w * (cd * (rest.cot[k1] * (P[k] - P[k2]) + rest.cot[k2] * (P[k] - P[k1])) - cr * ddet[k]);
       }
     }
   }
-  if constexpr (kGrad)
-    for (int k = 0; k < 3; ++k) grad[k] = g[k];
+  for (int k = 0; k < kGrads; ++k) grad[k] = g[k];
   return e;
 }
 
@@ -305,7 +305,7 @@ class Relaxer {
     for (int f = 0; f < pm_.face_count(); ++f)
       if (pm_.face_alive(f)) {
         const Tri& t = pm_.face(f);
-        e += face_energy<false>(S_.row(t[0]), S_.row(t[1]), S_.row(t[2]), rest(f), ep_, nullptr);
+        e += face_energy<0>(S_.row(t[0]), S_.row(t[1]), S_.row(t[2]), rest(f), ep_, nullptr);
       }
     return e;
   }
@@ -314,16 +314,17 @@ class Relaxer {
   double star_energy(int i, const Vec3& p, Vec3* grad) {
     double e = 0;
     if (grad) grad->setZero();
-    Vec3 g[3];
+    Vec3 g;
     for (int f : pm_.star(i)) {
+      // The face with i first (a cyclic rotation: same orientation, same energy).
       const Tri& t = pm_.face(f);
-      const int k = t[0] == i ? 0 : (t[1] == i ? 1 : 2);
-      Vec3 X[3] = {S_.row(t[0]), S_.row(t[1]), S_.row(t[2])};
-      X[k] = p;
-      e += grad ? face_energy<true>(X[0], X[1], X[2], rest(f), ep_, g)
-                : face_energy<false>(X[0], X[1], X[2], rest(f), ep_, nullptr);
+      const int k = t[0] == i ? 0 : (t[1] == i ? 1 : 2), k1 = (k + 1) % 3, k2 = (k + 2) % 3;
+      const Rest& r0 = rest(f);
+      const Rest r{r0.area2, {r0.cot[k], r0.cot[k1], r0.cot[k2]}};
+      const Vec3 Q = S_.row(t[k1]), R = S_.row(t[k2]);
+      e += grad ? face_energy<1>(p, Q, R, r, ep_, &g) : face_energy<0>(p, Q, R, r, ep_, nullptr);
       if (!(e < kInf)) return kInf;
-      if (grad) *grad += g[k];
+      if (grad) *grad += g;
     }
     return e;
   }
@@ -485,7 +486,7 @@ class GlobalStepper {
     const Eigen::Index m = F_.rows();
 #pragma omp parallel for schedule(static) if (m > kParallelFaces)
     for (Eigen::Index f = 0; f < m; ++f)
-      fe_[f] = face_energy<false>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, nullptr);
+      fe_[f] = face_energy<0>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, nullptr);
     double e = 0;  // summed in face order: the same answer for any thread count
     for (Eigen::Index f = 0; f < m; ++f) e += fe_[f];
     return e;
@@ -497,7 +498,7 @@ class GlobalStepper {
     const Eigen::Index m = F_.rows();
 #pragma omp parallel for schedule(static) if (m > kParallelFaces)
     for (Eigen::Index f = 0; f < m; ++f)
-      face_energy<true>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, &fg_[3 * f]);
+      face_energy<3>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, &fg_[3 * f]);
     Eigen::MatrixXd G(n_, 3);
 #pragma omp parallel for schedule(static) if (m > kParallelFaces)
     for (int i = 0; i < n_; ++i) {

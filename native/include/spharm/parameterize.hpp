@@ -10,9 +10,9 @@
 //     a small enough offset; then it and its parent are relaxed locally.
 //  3. Whenever the vertex count has grown by `level_growth`, the whole level is relaxed:
 //     L-BFGS on all its vertices (a fixed graph Laplacian, factorised once per level with
-//     CHOLMOD's simplicial LDL^T or Eigen's, as the initial inverse Hessian; a line search
-//     that meets a fold backs off to half the first fold of the folded faces), then
-//     Gauss-Seidel sweeps of vertex-local descent, run colour class by colour class
+//     CHOLMOD (supernodal, converted to simplicial for the solves) or Eigen, as the initial
+//     inverse Hessian; a line search that meets a fold backs off to half the first fold of
+//     the folded faces), then Gauss-Seidel sweeps of vertex-local descent, run colour class by colour class
 //     (vertices of one class share no face, so a class moves in parallel with the same
 //     result for any thread count). A step is taken only if it lowers the energy, and the
 //     energy is infinite for a folded triangle, so no step ever inverts a face.
