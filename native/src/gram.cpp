@@ -3,6 +3,7 @@
 #include <array>
 #include <cmath>
 #include <stdexcept>
+#include <type_traits>
 
 #include "spharm/sphere_grid.hpp"
 
@@ -19,23 +20,18 @@ extern "C" void spotrs_(const char* uplo, const int* n, const int* nrhs, const f
                         float* b, const int* ldb, int* info);
 extern "C" void dpotrs_(const char* uplo, const int* n, const int* nrhs, const double* a, const int* lda,
                         double* b, const int* ldb, int* info);
-inline void potrs(int n, int nrhs, const float* a, float* b) {
+template <class Scalar>
+int potrf(int n, Scalar* a) {
   int info = 0;
-  spotrs_("L", &n, &nrhs, a, &n, b, &n, &info);
-}
-inline void potrs(int n, int nrhs, const double* a, double* b) {
-  int info = 0;
-  dpotrs_("L", &n, &nrhs, a, &n, b, &n, &info);
-}
-inline int potrf(int n, float* a) {
-  int info = 0;
-  spotrf_("L", &n, a, &n, &info);
+  if constexpr (std::is_same_v<Scalar, float>) spotrf_("L", &n, a, &n, &info);
+  else dpotrf_("L", &n, a, &n, &info);
   return info;
 }
-inline int potrf(int n, double* a) {
+template <class Scalar>
+void potrs(int n, int nrhs, const Scalar* a, Scalar* b) {
   int info = 0;
-  dpotrf_("L", &n, a, &n, &info);
-  return info;
+  if constexpr (std::is_same_v<Scalar, float>) spotrs_("L", &n, &nrhs, a, &n, b, &n, &info);
+  else dpotrs_("L", &n, &nrhs, a, &n, b, &n, &info);
 }
 #endif
 
