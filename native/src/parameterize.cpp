@@ -28,8 +28,11 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // meshes can be nearly degenerate on the surface, and their sphere area must not follow
 // them to zero (the splits inside them need room); at full resolution only true slivers.
 constexpr double kCoarseFloor = 0.05, kFineFloor = 1e-4;
-// Face loops shorter than this run on one thread (OpenMP's start-up costs more).
-constexpr Eigen::Index kParallelFaces = 4000;
+// Loops shorter than these run on one thread: OpenMP's start-up and, on a machine shared
+// with other work, waiting for a descheduled thread cost more. Chunks are handed out
+// dynamically for the same reason (results do not depend on the schedule).
+constexpr Eigen::Index kParallelFaces = 16000;
+constexpr int kParallelVertices = 2000;
 using Vec3 = Eigen::Vector3d;
 using Tri = std::array<int, 3>;
 
@@ -484,7 +487,7 @@ class GlobalStepper {
 
   double energy(const Points& X, const EnergyParams& ep) {
     const Eigen::Index m = F_.rows();
-#pragma omp parallel for schedule(static) if (m > kParallelFaces)
+#pragma omp parallel for schedule(dynamic, 2048) if (m > kParallelFaces)
     for (Eigen::Index f = 0; f < m; ++f)
       fe_[f] = face_energy<0>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, nullptr);
     double e = 0;  // summed in face order: the same answer for any thread count
@@ -496,11 +499,11 @@ class GlobalStepper {
   // vertex gradients gathered per vertex in a fixed order (the same for any thread count).
   Eigen::MatrixXd gradient(const Points& X, const EnergyParams& ep) {
     const Eigen::Index m = F_.rows();
-#pragma omp parallel for schedule(static) if (m > kParallelFaces)
+#pragma omp parallel for schedule(dynamic, 2048) if (m > kParallelFaces)
     for (Eigen::Index f = 0; f < m; ++f)
       face_energy<3>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, &fg_[3 * f]);
     Eigen::MatrixXd G(n_, 3);
-#pragma omp parallel for schedule(static) if (m > kParallelFaces)
+#pragma omp parallel for schedule(dynamic, 1024) if (m > kParallelFaces)
     for (int i = 0; i < n_; ++i) {
       Vec3 g = Vec3::Zero();
       for (int s = offset_[i]; s < offset_[i + 1]; ++s) g += fg_[3 * slots_[s].first + slots_[s].second];
@@ -596,7 +599,7 @@ class GlobalStepper {
       bool accepted = false;
       double e1 = e0;
       for (int tries = 0; tries < 30; ++tries) {
-#pragma omp parallel for schedule(static) if (n_ > kParallelFaces / 2)
+#pragma omp parallel for schedule(dynamic, 1024) if (n_ > kParallelFaces / 2)
         for (int i = 0; i < n_; ++i) X.row(i) = (S.row(i) + t * D.row(i)).normalized();
         e1 = energy(X, ep);
         if (e1 <= e0 + 1e-4 * t * slope) {
@@ -784,7 +787,7 @@ Classes colour_alive(ProgressiveMesh& pm, int n) {
 void sweep(Relaxer& rx, const Classes& classes, int iterations = 0) {
   for (const std::vector<int>& c : classes) {
     const int m = int(c.size());
-#pragma omp parallel for schedule(dynamic, 64) if (m > 512)
+#pragma omp parallel for schedule(dynamic, 64) if (m > kParallelVertices)
     for (int j = 0; j < m; ++j) {
       if (iterations > 0) {
         rx.relax(c[j], iterations);
