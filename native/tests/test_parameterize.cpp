@@ -2,6 +2,8 @@
 // the certificate itself, refusal of unusable meshes, cancellation, determinism.
 #include <gtest/gtest.h>
 
+#include <omp.h>
+
 #include <cmath>
 #include <stdexcept>
 
@@ -108,4 +110,19 @@ TEST(Parameterize, CancelsAndIsDeterministic) {
   EXPECT_THROW(spharm::parameterize(m.V, m.F, {}, [&](double) { return ++calls < 2; }), spharm::Cancelled);
   const spharm::Points a = spharm::parameterize(m.V, m.F), b = spharm::parameterize(m.V, m.F);
   EXPECT_EQ((a - b).cwiseAbs().maxCoeff(), 0.0);
+}
+
+TEST(Parameterize, ParallelPathsAreDeterministicAndCertified) {
+  // 20480 faces: above the threshold of the parallel face loops, so energy, gradient and
+  // the colour-class sweeps run on two threads; two runs must agree bit for bit.
+  const auto m = ellipsoid(5, 1, 2, 3);
+  ASSERT_GT(m.F.rows(), 16000);
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(2);
+  const spharm::Points a = spharm::parameterize(m.V, m.F), b = spharm::parameterize(m.V, m.F);
+  omp_set_num_threads(saved);
+  EXPECT_EQ((a - b).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_TRUE(spharm::certify_sphere_map(m.V, m.F, a).bijective);
+  const auto q = spharm::distortion_costs(m.F, m.V, a, true);
+  EXPECT_LT(q.adc_avg, 1.1);
 }
