@@ -108,7 +108,8 @@ def write_table(rows, all_degrees, args, final):
     load = os.getloadavg()
     text = (f"# Spherical parameterization benchmark\n\nCommand: `{cmd.strip()}`\n\n"
             f"Machine: {platform.machine()}, {os.cpu_count()} cores, load average at the end "
-            f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (other work shares the machine: wall "
+            f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}, OMP_NUM_THREADS="
+            f"{os.environ.get('OMP_NUM_THREADS', 'unset')} (other work shares the machine: wall "
             f"times are noisy, CPU time is the process's). Our map: method={args.method!r}, "
             f"default options. Costs by sp.parameterization_quality (chord-triangle areas, "
             f"eqs. 7-10), E_a by sp.expand + sp.reconstruct + sp.reconstruction_error.\n\n"
