@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <queue>
 #include <stdexcept>
 #include <tuple>
@@ -33,6 +34,10 @@ constexpr double kCoarseFloor = 0.05, kFineFloor = 1e-4;
 // dynamically for the same reason (results do not depend on the schedule).
 constexpr Eigen::Index kParallelFaces = 16000;
 constexpr int kParallelVertices = 2000;
+// L-BFGS stops when the mean relative energy decrease of its last kStallSteps steps is
+// under kStall (on horse_48k steps lower it by 4e-5 or more, on igea_134k by ~1e-6).
+constexpr int kStallSteps = 3;
+constexpr double kStall = 1e-6;
 using Vec3 = Eigen::Vector3d;
 using Tri = std::array<int, 3>;
 
@@ -552,6 +557,7 @@ class GlobalStepper {
     std::vector<Eigen::MatrixXd> sv, yv;
     std::vector<double> rho;
     double e0 = energy(S, ep);
+    double recent[kStallSteps] = {};
     Eigen::MatrixXd G = gradient(S, ep);
     Points X(n_, 3);
     for (int it = 0; it < iterations; ++it) {
@@ -630,6 +636,12 @@ class GlobalStepper {
       const double de = e0 - e1;
       e0 = e1;
       if (de <= 1e-9 * std::abs(e0)) return;
+      // Stalled: the last kStallSteps steps lowered the energy by less than kStall each on
+      // average (nearly uniform meshes reach this long before `iterations`).
+      recent[it % kStallSteps] = de / std::abs(e0);
+      if (it + 1 >= kStallSteps &&
+          std::accumulate(std::begin(recent), std::end(recent), 0.0) < kStallSteps * kStall)
+        return;
     }
   }
 
