@@ -16,7 +16,8 @@
 //     (vertices of one class share no face, so a class moves in parallel with the same
 //     result for any thread count). A step is taken only if it lowers the energy, and the
 //     energy is infinite for a folded triangle, so no step ever inverts a face. L-BFGS
-//     also stops early once three steps in a row lowered the energy by under 1e-6 each.
+//     also stops early once its last three steps lowered the energy by under 1e-6
+//     (relative) each on average.
 //  4. At full resolution: rounds of L-BFGS, a local sweep and extra local iterations around
 //     the most distorted faces, until the energy stalls. The result is certified (every
 //     face oriented like the surface, spherical areas summing to 4 pi) or an error.
