@@ -294,10 +294,10 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
     default: {
       // CG runs while the passes its observed rate projects cost less than the direct solve
       // (quasi-uniform maps: 4-10 passes); uneven samplings hand over to it. Where the direct
-      // solve costs less than 5 passes (low degrees, many points) CG is not worth a try.
+      // solve costs less than 4 passes (low degrees, many points) CG is not worth a try.
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
       const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
-      if (lsf_fits && lsf < 5) {
+      if (lsf_fits && lsf < 4) {
         expand_lsf(pts, L, b, opt, progress, out);
         break;
       }

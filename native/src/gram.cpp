@@ -16,6 +16,9 @@ constexpr double kPi = 3.14159265358979323846;
 // LAPACK's Cholesky (OpenBLAS's is multithreaded and ~1.6x faster than Eigen's on one core).
 extern "C" void spotrf_(const char* uplo, const int* n, float* a, const int* lda, int* info);
 extern "C" void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info);
+extern "C" void dsymm_(const char* side, const char* uplo, const int* m, const int* n, const double* alpha,
+                       const double* a, const int* lda, const double* b, const int* ldb,
+                       const double* beta, double* c, const int* ldc);
 extern "C" void spotrs_(const char* uplo, const int* n, const int* nrhs, const float* a, const int* lda,
                         float* b, const int* ldb, int* info);
 extern "C" void dpotrs_(const char* uplo, const int* n, const int* nrhs, const double* a, const int* lda,
@@ -34,6 +37,19 @@ void potrs(int n, int nrhs, const Scalar* a, Scalar* b) {
   else dpotrs_("L", &n, &nrhs, a, &n, b, &n, &info);
 }
 #endif
+
+// G x for the symmetric G stored in its lower triangle (BLAS's is multithreaded, Eigen's not).
+MatrixX3d symmetric_product(const Eigen::MatrixXd& G, const MatrixX3d& x) {
+#ifdef SPHARM_HAVE_LAPACK
+  MatrixX3d y(x.rows(), 3);
+  const int n = int(G.rows()), three = 3;
+  const double one = 1, zero = 0;
+  dsymm_("L", "L", &n, &three, &one, G.data(), &n, x.data(), &n, &zero, y.data(), &n);
+  return y;
+#else
+  return G.selfadjointView<Eigen::Lower>() * x;
+#endif
+}
 
 // Lower Cholesky factor of A in place; false if A is not (numerically) positive definite.
 template <class Scalar>
@@ -181,8 +197,10 @@ MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b) {
 NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) {
   NormalSolution out;
   {
-    Eigen::MatrixXf F(G.rows(), G.cols());
-    F.triangularView<Eigen::Lower>() = G.cast<float>();
+    const Eigen::Index K = G.rows();
+    Eigen::MatrixXf F(K, K);
+#pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads())
+    for (Eigen::Index j = 0; j < K; ++j) F.col(j).tail(K - j) = G.col(j).tail(K - j).cast<float>();
     if (cholesky_in_place(F)) {
       auto precondition = [&](const MatrixX3d& r) -> MatrixX3d {
         return cholesky_solve(F, Eigen::Matrix<float, Eigen::Dynamic, 3>(r.cast<float>())).template cast<double>();
@@ -195,7 +213,7 @@ NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) 
       // a factor 2 a step means G is too ill-conditioned for it: the double solve is cheaper.
       double last = 1;
       for (int it = 1; it <= 30; ++it) {
-        const MatrixX3d q = G.selfadjointView<Eigen::Lower>() * p;  // reads half of G
+        const MatrixX3d q = symmetric_product(G, p);
         const Row3 alpha = rz / p.cwiseProduct(q).colwise().sum().array();
         x += p * alpha.matrix().asDiagonal();
         r -= q * alpha.matrix().asDiagonal();
