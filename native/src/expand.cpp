@@ -55,13 +55,13 @@ double gram_bytes(int L) {
 
 // Cost of the direct solve (moments, Gram matrix, Cholesky) in units of one CG pass over the
 // N points, from single-thread CPU times at L = 85 on 134K points (OpenBLAS's Cholesky):
-// pass 8.7e-10 N K s, moments 2.8e-10 N num_packed(2L) s, Gram 6.4e-11 (2L+1) K^2 s,
-// factor and refinement 4.1e-12 K^3 s. Only the ratios matter.
+// pass 8.7e-10 N K s, moments 2.8e-10 N num_packed(2L) s, Gram 4.3e-11 (2L+1) K^2 s,
+// factor and refinement 3.2e-12 K^3 s. Only the ratios matter (both scale alike on 2 cores).
 double lsf_cost_in_passes(Eigen::Index N, int L) {
   const double n = double(N), K = double(num_coeffs(L));
   const double pass = 8.7e-10 * n * K;
-  const double lsf = 2.8e-10 * n * double(num_packed(2 * L)) + 6.4e-11 * (2 * L + 1) * K * K +
-                     4.1e-12 * K * K * K;
+  const double lsf = 2.8e-10 * n * double(num_packed(2 * L)) + 4.3e-11 * (2 * L + 1) * K * K +
+                     3.2e-12 * K * K * K;
   return lsf / pass;
 }
 
@@ -294,10 +294,11 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
     default: {
       // CG runs while the passes its observed rate projects cost less than the direct solve
       // (quasi-uniform maps: 4-10 passes); uneven samplings hand over to it. Where the direct
-      // solve costs less than 4 passes (low degrees, many points) CG is not worth a try.
+      // solve costs less than a typical CG run, 7 passes (low degrees, many points), CG is
+      // not worth a try.
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
       const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
-      if (lsf_fits && lsf < 4) {
+      if (lsf_fits && lsf < 7) {
         expand_lsf(pts, L, b, opt, progress, out);
         break;
       }

@@ -75,18 +75,19 @@ def test_lsf_is_exact_on_very_uneven_samplings():
 
 
 def test_auto_hands_over_from_cg_to_lsf_on_uneven_samplings():
-    # Degree 40 on 4000 points: the direct solve costs several CG passes, so auto starts CG;
-    # 1500 of the points crowd a 5% cap, CG's rate is poor, and auto must hand over to lsf
-    # and still return numpy's least squares.
-    L = 40
-    cap = random_sphere(40000, 24)
-    S = np.vstack([random_sphere(2500, 25), cap[cap[:, 2] > 0.9][:1500]])
+    # Degree 60 on 6500 points: the direct solve costs a dozen CG passes, so auto starts CG;
+    # 1500 of the points crowd a 5% cap, where CG converges too slowly (20 passes leave it
+    # far from the answer), and auto must hand over to lsf's answer (itself checked against
+    # numpy above).
+    L = 60
+    cap = random_sphere(60000, 24)
+    S = np.vstack([random_sphere(5000, 25), cap[cap[:, 2] > 0.9][:1500]])
     V = S * (1 + 0.2 * np.cos(3 * S[:, 2:]) * S[:, 1:2])
-    Y = sp.sph_harm(L, *sp.sphere_angles(S))
-    ref = np.linalg.lstsq(Y, V.astype(complex), rcond=None)[0]
+    _, cg = sp.expand(V, S, L, "cg", max_iter=20, return_info=True)
+    assert cg["relative_residual"] > 1e-8, cg
     got, info = sp.expand(V, S, L, "auto", return_info=True)
     assert info["method"] == "lsf", info
-    assert np.abs(got - ref).max() < 1e-8
+    assert np.abs(got - sp.expand(V, S, L, "lsf")).max() < 1e-9
 
 
 def test_single_irf_sweep_is_the_papers_residual_fit():

@@ -10,7 +10,7 @@
 //        settles. One sweep is the paper's method as published.
 //   cg   conjugate gradients on the normal equations, matrix-free: each iteration is one
 //        streaming pass of the basis (B^T B p in one go). Converges to the lsf answer.
-//   auto the fastest of these that reaches the lsf answer: lsf where it costs less than 4
+//   auto the fastest of these that reaches the lsf answer: lsf where it costs less than 7
 //        cg passes, else cg while the passes its observed rate projects cost less than lsf,
 //        handing over to lsf when the sampling is uneven (and the Gram matrix fits in memory).
 //
