@@ -78,7 +78,7 @@ void expand_lsf(const SpherePoints& pts, int L, const Packed& b, const ExpandOpt
   }
   Eigen::MatrixXd G = gram_matrix(pts, L, sub_progress(progress, 0, 0.6));
   report(progress, 0.65);
-  const NormalSolution x = solve_normal(G, to_gram_order(b, L), opt.cg_tol);
+  const PcgResult x = solve_normal(G, to_gram_order(b, L), opt.cg_tol);
   out.coeffs = unpack(from_gram_order(x.x, L), L);
   out.iterations = x.iterations;
   out.relative_residual = x.relative_residual;
@@ -122,68 +122,28 @@ class DensityPreconditioner {
 };
 
 
-struct CgOutcome {
-  bool converged = false;
-  bool abandoned = false;  // stopped early: the projected cost exceeded `pass_budget`
-};
-
-// Preconditioned conjugate gradients on B^T B a = B^T V, each coordinate its own
-// recurrence, in the packed layout of the streaming kernels (one basis pass per iteration).
-// With pass_budget > 0 it gives up as soon as the observed convergence rate projects more
-// passes still to go than that (auto then takes the direct solve).
-CgOutcome expand_cg(const SpherePoints& pts, const LegendreTable& table, int L, const Packed& b,
-                    const ExpandOptions& opt, const Progress& progress, double pass_budget,
-                    ExpandResult& out) {
+// Preconditioned conjugate gradients on B^T B a = B^T V, one basis pass per iteration. With
+// pass_budget > 0 it gives up as soon as the observed convergence rate projects more passes
+// still to go than that (auto then takes the direct solve). Returns whether it converged.
+bool expand_cg(const SpherePoints& pts, const LegendreTable& table, int L, const Packed& b,
+               const ExpandOptions& opt, const Progress& progress, double pass_budget,
+               ExpandResult& out) {
   const DensityPreconditioner M(pts, L, std::max(4, std::min(32, L / 3)));
-  // Coordinate j lives in columns j (cos part) and j + 3 (sin part).
-  auto cdot = [](const Packed& u, const Packed& v, int j) {
-    return u.col(j).dot(v.col(j)) + u.col(j + 3).dot(v.col(j + 3));
-  };
-  Packed x = Packed::Zero(b.rows(), 6), r = b, z = M.apply(r), p = z;
-  Eigen::Array3d rz, rr, bnorm;
-  for (int j = 0; j < 3; ++j) {
-    rz[j] = cdot(r, z, j);
-    rr[j] = cdot(r, r, j);
-    bnorm[j] = std::max(std::sqrt(rr[j]), 1e-300);
-  }
-  int it = 0;
-  auto rel = [&]() { return (rr.sqrt() / bnorm).maxCoeff(); };
-  CgOutcome outcome;
-  while (rel() > opt.cg_tol && it < opt.cg_max_iter) {
-    report(progress, std::log(std::max(rel(), 1e-300)) / std::log(opt.cg_tol));
-    const Packed q = normal_apply(pts, table, p);
-    for (int j = 0; j < 3; ++j) {
-      if (rr[j] == 0) continue;
-      const double alpha = rz[j] / cdot(p, q, j);
-      for (int h : {j, j + 3}) {
-        x.col(h) += alpha * p.col(h);
-        r.col(h) -= alpha * q.col(h);
-      }
-      rr[j] = cdot(r, r, j);
-    }
-    z = M.apply(r);
-    for (int j = 0; j < 3; ++j) {
-      if (rz[j] == 0) continue;
-      const double rz_new = cdot(r, z, j), beta = rz_new / rz[j];
-      for (int h : {j, j + 3}) p.col(h) = z.col(h) + beta * p.col(h);
-      rz[j] = rz_new;
-    }
-    ++it;
-    if (pass_budget > 0 && it >= 2 && rel() > opt.cg_tol) {
-      const double rate = std::pow(rel(), 1.0 / it);  // rel started at 1
-      const double to_go = rate < 1 ? std::log(opt.cg_tol / rel()) / std::log(rate) : 1e300;
-      if (to_go > pass_budget) {
-        outcome.abandoned = true;
-        break;
-      }
-    }
-  }
-  out.coeffs = unpack(x, L);
-  out.iterations = it;
-  out.relative_residual = rel();
+  report(progress, 0);
+  const PcgResult cg = pcg(
+      unpack(b, L), [&](const MatrixX3d& p) { return unpack(normal_apply(pts, table, pack(p, L)), L); },
+      [&](const MatrixX3d& r) { return unpack(M.apply(pack(r, L)), L); }, opt.cg_tol, opt.cg_max_iter,
+      [&](int it, double rel) {
+        report(progress, std::log(std::max(rel, 1e-300)) / std::log(opt.cg_tol));
+        if (pass_budget <= 0 || it < 2) return true;
+        const double rate = std::pow(rel, 1.0 / it);  // rel started at 1
+        return rate < 1 && std::log(opt.cg_tol / rel) / std::log(rate) <= pass_budget;
+      });
+  out.coeffs = cg.x;
+  out.iterations = cg.iterations;
+  out.relative_residual = cg.relative_residual;
   out.method_used = ExpandMethod::Cg;
-  outcome.converged = out.relative_residual <= opt.cg_tol;
-  return outcome;
+  return cg.converged;
 }
 
 // The paper's IRF: degrees [0, L0] first, then bands of `band` degrees fitted to the
@@ -302,8 +262,8 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
         expand_lsf(pts, L, b, opt, progress, out);
         break;
       }
-      const CgOutcome cg = expand_cg(pts, table, L, b, opt, progress, lsf, out);
-      if (!cg.converged && lsf_fits) expand_lsf(pts, L, b, opt, progress, out);
+      if (!expand_cg(pts, table, L, b, opt, progress, lsf, out) && lsf_fits)
+        expand_lsf(pts, L, b, opt, progress, out);
       break;
     }
   }

@@ -194,8 +194,7 @@ MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b) {
   return cholesky_solve(G, MatrixX3d(b));
 }
 
-NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) {
-  NormalSolution out;
+PcgResult solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) {
   {
     const Eigen::Index K = G.rows();
     Eigen::MatrixXf F(K, K);
@@ -205,36 +204,24 @@ NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) 
       auto precondition = [&](const MatrixX3d& r) -> MatrixX3d {
         return cholesky_solve(F, Eigen::Matrix<float, Eigen::Dynamic, 3>(r.cast<float>())).template cast<double>();
       };
-      using Row3 = Eigen::Array<double, 1, 3>;
-      const Row3 bnorm = b.colwise().norm().array().max(1e-300);
-      MatrixX3d x = MatrixX3d::Zero(b.rows(), 3), r = b, z = precondition(r), p = z;
-      Row3 rz = r.cwiseProduct(z).colwise().sum().array();
       // A sound single-precision factor gains digits by the handful each step; slower than
       // a factor 2 a step means G is too ill-conditioned for it: the double solve is cheaper.
       double last = 1;
-      for (int it = 1; it <= 30; ++it) {
-        const MatrixX3d q = symmetric_product(G, p);
-        const Row3 alpha = rz / p.cwiseProduct(q).colwise().sum().array();
-        x += p * alpha.matrix().asDiagonal();
-        r -= q * alpha.matrix().asDiagonal();
-        const double rel = (r.colwise().norm().array() / bnorm).maxCoeff();
-        if (rel <= tol) {
-          out.x = x;
-          out.iterations = it;
-          out.relative_residual = rel;
-          return out;
-        }
-        if (it >= 3 && rel > 0.5 * last) break;
-        last = rel;
-        z = precondition(r);
-        const Row3 rz_new = r.cwiseProduct(z).colwise().sum().array();
-        p = z + p * (rz_new / rz).matrix().asDiagonal();
-        rz = rz_new;
-      }
+      const PcgResult cg = pcg(
+          b, [&](const MatrixX3d& p) { return symmetric_product(G, p); }, precondition, tol, 30,
+          [&](int it, double rel) {
+            const bool gaining = it < 3 || rel <= 0.5 * last;
+            last = rel;
+            return gaining;
+          });
+      if (cg.converged) return cg;
     }
   }
-  out.x = solve_spd(G, b);
-  return out;
+  PcgResult direct;
+  direct.x = solve_spd(G, b);
+  direct.relative_residual = 0;
+  direct.converged = true;
+  return direct;
 }
 
 MatrixX3d to_gram_order(const Packed& p, int L) {

@@ -19,6 +19,7 @@
 #include <Eigen/Dense>
 
 #include "spharm/basis_pass.hpp"
+#include "spharm/pcg.hpp"
 #include "spharm/progress.hpp"
 
 namespace spharm {
@@ -37,12 +38,7 @@ MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b);
 // the preconditioner of conjugate gradients in double, which converge in a few steps; if G
 // is too ill-conditioned for single precision, solve_spd. iterations = 0 and
 // relative_residual = 0 for the direct fallback.
-struct NormalSolution {
-  MatrixX3d x;
-  int iterations = 0;
-  double relative_residual = 0;
-};
-NormalSolution solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol);
+PcgResult solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol);
 
 // Packed coefficients (basis_pass.hpp) to gram order ((L+1)^2 x 3) and back.
 MatrixX3d to_gram_order(const Packed& p, int L);
