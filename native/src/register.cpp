@@ -451,9 +451,18 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
     DistortionCosts costs;
     int moved = 0;
   };
-  auto realise = [&](const Candidate& c) {
-    Realised r{c, warp(c.G, P, Q, Sr, c.steps, o.scheme), {}, 0};
-    r.costs = distortion_costs(F, Sr, r.Y);
+  // The candidate's warp (costs known from the scoring when its steps were scored), untangled
+  // when few faces fold. A warp that fails (e.g. a landmark sent antipodal to its target)
+  // keeps the scorer's failed costs, as in the ranking.
+  auto realise = [&](const Candidate& c, bool scored) {
+    Realised r{c, {}, scored ? c.costs : DistortionCosts{}, 0};
+    try {
+      r.Y = warp(c.G, P, Q, Sr, c.steps, o.scheme);
+    } catch (const std::invalid_argument&) {
+      r.costs = failed_costs(F.rows());
+      return r;
+    }
+    if (!scored) r.costs = distortion_costs(F, Sr, r.Y);
     if (o.fold_free && r.costs.flipped > 0 && r.costs.flipped <= repair_limit) {
       Points Yr = r.Y;
       const int moved = untangle(F, Sr, Yr, fixed);
@@ -461,7 +470,8 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
     }
     return r;
   };
-  Realised chosen = realise(top.front());
+  Realised chosen = realise(top.front(), true);
+  if (chosen.Y.rows() == 0) warp(top.front().G, P, Q, Sr, top.front().steps, o.scheme);  // its error
   if (chosen.costs.flipped > 0 && o.fold_free) {
     Realised least = chosen;
     bool found = false;
@@ -469,7 +479,7 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
       for (int steps = k == 0 ? 2 : 1; steps <= o.max_steps && !found; steps *= 2) {
         Candidate c = top[k];
         c.steps = steps;
-        Realised r = realise(c);
+        Realised r = realise(c, steps == 1);
         found = r.costs.flipped == 0;
         if (found || selection_better(r.costs, least.costs)) least = std::move(r);
       }
