@@ -38,8 +38,4 @@ SPHARM_BIND(parameterize) {
         return d;
       },
       py::arg("V"), py::arg("F"), py::arg("S"), py::arg("tol") = 1e-8);
-  m.def(
-      "require_genus0",
-      [](const spharm::Points& V, const spharm::Faces& F) { spharm::require_genus0(V, F); },
-      py::arg("V"), py::arg("F"));
 }
