@@ -330,22 +330,24 @@ class RegisterJob:
         rms = np.sqrt(np.mean(np.sum((_apply(T, self.lm_ind_xyz) - self.lm_tpl_xyz) ** 2, axis=1)))
         info = {"template": self.tpl.name, "method": self.method, "landmarks": len(self.names),
                 "object_landmark_rms": float(rms), "matrix": np.asarray(T).ravel()}
-        if self.method == "object":
-            return self.S, sp.expand(V_al, self.S, self.degree, self.expand_method,
-                                     progress=progress), info
-        reg = sp.register_landmarks(self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
-                    method=self.method, V=V_al, L=self.degree,
-                    expand_options={"method": self.expand_method}, progress=progress)
-        info.update({f"cost_{k}": v for k, v in reg.costs.items() if np.isscalar(v)})
-        info.update(landmark_error_deg=float(np.degrees(reg.landmark_error)), steps=reg.steps,
-                    candidates=reg.candidates)
-        return np.asarray(reg.sphere, dtype=np.float64), reg.coeffs, info
+        S_reg = self.S
+        if self.method != "object":
+            reg = sp.register_landmarks(self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
+                                        method=self.method, progress=progress)
+            info.update({f"cost_{k}": v for k, v in reg.costs.items() if np.isscalar(v)})
+            info.update(landmark_error_deg=float(np.degrees(reg.landmark_error)), steps=reg.steps,
+                        candidates=reg.candidates)
+            S_reg = reg.sphere
+        # The aligned individual on the registered map, at the template's degree.
+        C, xinfo = sp.expand(V_al, S_reg, self.degree, self.expand_method, progress=progress,
+                             return_info=True)
+        return S_reg, C, info, xinfo["method"]
 
     def finish(self, result):
-        S_reg, C, info = result
+        S_reg, C, info, expand_method = result
         me = self.ind.data
         storage.save_sphere(me, S_reg, storage.SPHERE_REGISTERED)
-        storage.save_coefficients(me, C, storage.COEFFS_REGISTERED, method=self.expand_method,
+        storage.save_coefficients(me, C, storage.COEFFS_REGISTERED, method=expand_method,
                                   sphere=storage.SPHERE_REGISTERED, template=self.tpl.name)
         me[storage.REGISTRATION] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                                     for k, v in info.items()}

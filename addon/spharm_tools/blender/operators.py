@@ -154,11 +154,8 @@ class SPHARM_OT_parameterize(_JobOperator, bpy.types.Operator):
     bl_label = "Parameterize"
 
     def make_job(self, context):
-        from .. import parameterization
-
         s = _settings(context)
-        method = s.param_method if hasattr(parameterization, "METHODS") else None
-        return api.ParameterizeJob(_active_mesh(context), method, **api.options_from_text(s.param_options))
+        return api.ParameterizeJob(_active_mesh(context), s.param_method, **api.options_from_text(s.param_options))
 
     def message(self, result):
         return "sphere map: " + _figures(result[1])

@@ -115,7 +115,11 @@ class SPHARM_PT_register(_StepPanel, bpy.types.Panel):
         info = storage.load_dict(obj.data, storage.REGISTRATION)
         if info:
             box = layout.box().column(align=True)
-            _costs(box, info, f"To {info.get('template', '?')} ({info.get('method', '')})", "cost_")
+            title = f"To {info.get('template', '?')} ({info.get('method', '')})"
+            if "cost_flipped" in info:  # not for object-space alignment alone
+                _costs(box, info, title, "cost_")
+            else:
+                box.label(text=title, icon='CHECKMARK')
             box.label(text=f"Object-space RMS {info.get('object_landmark_rms', 0):.3g}")
             if "landmark_error_deg" in info:
                 box.label(text=f"Sphere error {info['landmark_error_deg']:.2g} deg")

@@ -5,16 +5,9 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-_param_items = []  # Blender needs the strings of dynamic enum items kept alive
+from ..parameterization import METHODS as PARAM_METHODS
 
-
-def _param_methods(self, context):
-    from .. import parameterization
-
-    methods = getattr(parameterization, "METHODS", None) or ("auto",)
-    if [i[0] for i in _param_items] != list(methods):
-        _param_items[:] = [(m, m, f"Method {m!r} of spharm_tools.core.parameterize") for m in methods]
-    return _param_items
+_param_items = [(m, m, f"Method {m!r} of spharm_tools.core.parameterize") for m in PARAM_METHODS]
 
 
 def _is_mesh(self, obj):
@@ -22,7 +15,7 @@ def _is_mesh(self, obj):
 
 
 class SPHARM_Settings(bpy.types.PropertyGroup):
-    param_method: EnumProperty(name="Method", items=_param_methods,
+    param_method: EnumProperty(name="Method", items=_param_items,
                                description="Spherical parameterization method of the core")
     param_options: StringProperty(name="Options", default="",
                                   description="Options of the core's parameterize as name=value, "
