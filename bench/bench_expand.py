@@ -1,6 +1,6 @@
 """Expansion benchmark (issue: time and peak memory of the SPHARM expansion).
 
-    python3 bench/bench_expand.py [--degrees 10 40 85] [--methods auto lsf irf] [--quick]
+    python3 bench/bench_expand.py [--degrees 10 40 85] [--methods auto lsf irf]
 
 Per case (surface + sphere map, degree, method) one fresh subprocess, so that its peak
 resident memory is its own. Cases: the shared reference-sphere pairs (FreeSurfer fsaverage5,

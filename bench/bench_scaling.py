@@ -224,7 +224,7 @@ def fmt_cell(r):
         e = r["error"]
         if "coefficients per coordinate but only" in e:
             return "refused: N < (L+1)^2"
-        if "for its Gram matrices" in e:
+        if "for its Gram matrix" in e:  # the library's own refusal, before any work
             return "refused: Gram " + e.split("needs ")[1].split(" for")[0] + " > 4 GB"
         return e
     return f"{r['seconds']:.2f} s / {r['peak_mb']:.0f} MB"
@@ -321,9 +321,6 @@ def main():
                 if why:
                     row[stage] = dict(error="not run: " + why)
                     continue
-            if stage == "lsf" and (L + 1) ** 4 * 8 > 4e9:
-                row[stage] = dict(error=f"refused: Gram matrix {(L + 1) ** 4 * 8 / 1e9:.0f} GB > max_gram_gb 4")
-                continue
             print(f"{series}: {mesh} L={L} {stage} ...", end=" ", flush=True)
             r = measure(mesh, stage, L, args.timeout)
             row[stage] = r

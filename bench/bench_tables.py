@@ -1,6 +1,6 @@
 """The paper's Tables 1 and 2 (section 5.1) on the shared meshes.
 
-    python3 bench/bench_tables.py [--degrees 10 40 85] [--cases bunny_closed_37k ...] [--quick]
+    python3 bench/bench_tables.py [--degrees 10 40 85] [--cases bunny_closed_37k ...] [--ours]
 
 Table 1: E_a (RMS vertex error, model scaled to the unit box) and the compression ratio
 CR = (N * 3) / ((L+1)^2 * 2 * 3) at degrees 10, 40 and 85. Table 2: E_m (max error) and E_a
@@ -175,7 +175,7 @@ def write(sp, args, degrees, rows, load0, load1):
               "| our surface | paper's object | its vertices | E_a L=10 | E_a L=40 | E_a L=85 | CR L=10 / 40 / 85 | note |",
               "|---|---|---|---|---|---|---|---|"]
         for s, (name, n, ea, note) in PAPER_T1.items():
-            cr = " / ".join(f"{n * 3 / ((d + 1) ** 2 * 6):.1f}:1" for d in degrees)
+            cr = " / ".join(f"{sp.compression_ratio(n, d):.1f}:1" for d in degrees)
             L.append(f"| {s} | {name} | {n} | {e(ea[0])} | {e(ea[1])} | {e(ea[2])} | {cr} | {note} |")
 
     L += ["", f"## Table 2: E_m and E_a at degree {top}", "",
