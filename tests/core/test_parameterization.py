@@ -1,8 +1,6 @@
 """Spherical parameterization: bijectivity certificate (checked here independently with
 numpy), quality against the shipped reference spheres, generated shapes, initial maps,
 cancellation, determinism and refusal of unusable input."""
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -10,12 +8,21 @@ import spharm_tools.core as sp
 from spharm_tools import _native
 from spharm_tools.errors import Cancelled, SpharmError
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="../shared/data (real meshes) is absent")
+def load(data, sub, name):
+    return sp.load_mesh(data / sub / f"{name}.ply")
 
 
-def load(sub, name):
-    return sp.load_mesh(DATA / sub / f"{name}.ply")
+@pytest.fixture(scope="module")
+def mapped(shared_data):
+    """get(name) -> (V, F, our map) of a shared mesh, parameterized once per module."""
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            V, F = load(shared_data, "meshes", name)
+            cache[name] = V, F, sp.parameterize(V, F)
+        return cache[name]
+    return get
 
 
 def signed_sphere_areas(S, F):
@@ -52,14 +59,12 @@ REFERENCES = {
 }
 
 
-@needs_data
 @pytest.mark.parametrize("name", sorted(REFERENCES))
-def test_beats_reference_spheres(name):
-    V, F = load("meshes", name)
-    S = sp.parameterize(V, F)
+def test_beats_reference_spheres(name, shared_data, mapped):
+    V, F, S = mapped(name)
     q = assert_bijective(V, F, S)
     for ref in REFERENCES[name]:
-        Sr, Fr = load("spheres", ref)
+        Sr, Fr = load(shared_data, "spheres", ref)
         assert np.array_equal(Fr, F)
         qr = sp.parameterization_quality(V, F, Sr)
         assert q["adc_avg"] < qr["adc_avg"], (ref, q, qr)
@@ -68,18 +73,16 @@ def test_beats_reference_spheres(name):
     assert q["ldc_avg"] < 2.0
 
 
-@needs_data
 @pytest.mark.parametrize("name", ["triceratops_2832", "cow_2904", "screwdriver_3k", "hand_1197"])
-def test_hard_meshes_are_bijective(name):
+def test_hard_meshes_are_bijective(name, shared_data):
     """Slivers under 0.001 degrees, coincident vertices, sharp CAD edges, thin fingers."""
-    V, F = load("meshes", name)
+    V, F = load(shared_data, "meshes", name)
     q = assert_bijective(V, F, sp.parameterize(V, F))
     assert q["adc_avg"] < 1.5
 
 
-@needs_data
-def test_inward_faces_give_a_map_oriented_like_the_surface():
-    V, F = load("meshes", "spot_2930")
+def test_inward_faces_give_a_map_oriented_like_the_surface(shared_data):
+    V, F = load(shared_data, "meshes", "spot_2930")
     Fi = F[:, ::-1].copy()  # the same surface, faces inward (like horse_48k)
     S = sp.parameterize(V, Fi)
     assert_bijective(V, Fi, S)
@@ -117,10 +120,9 @@ def test_low_stretch_trades_area_for_length():
     assert ql["ldc_avg"] < qa["ldc_avg"]
 
 
-@needs_data
-def test_initial_sphere_is_only_improved():
-    V, F = load("meshes", "fsaverage5_white_lh")
-    S0, _ = load("spheres", "fsaverage5_sphere_lh")  # FreeSurfer's, radius 100
+def test_initial_sphere_is_only_improved(shared_data):
+    V, F = load(shared_data, "meshes", "fsaverage5_white_lh")
+    S0, _ = load(shared_data, "spheres", "fsaverage5_sphere_lh")  # FreeSurfer's, radius 100
     q0 = sp.parameterization_quality(V, F, S0)
     assert q0["bijective"]
     S0_copy = S0.copy()
@@ -211,28 +213,27 @@ def test_native_core_refuses_bad_meshes_by_itself():
         "nan": (np.where(np.arange(len(V))[:, None] == 2, np.nan, V), F),
     }
     for what, (Vb, Fb) in bad.items():
-        with pytest.raises(ValueError):
+        try:
             call(Vb, Fb)
-        assert what
+        except ValueError:
+            continue
+        pytest.fail(f"{what}: accepted")
 
 
-@needs_data
 @pytest.mark.parametrize("name", ["neg_cow_pinch_2903", "neg_eight_genus2", "neg_blobby_shuffled",
                                   "neg_blobby_3cc"])
-def test_shared_invalid_meshes_are_refused(name):
-    V, F = load("invalid", name)
+def test_shared_invalid_meshes_are_refused(name, shared_data):
+    V, F = load(shared_data, "invalid", name)
     with pytest.raises(SpharmError):
         sp.parameterize(V, F)
 
 
-@needs_data
-def test_good_for_spharm_low_degree():
+def test_good_for_spharm_low_degree(shared_data, mapped):
     """E_a after expansion at degrees 10 and 20 on our map is close to (or better than) the
     Praun-Hoppe map's (the paper's source of maps) on the same surface."""
-    V, F = load("meshes", "spot_2930")
-    Sr, _ = load("spheres", "spot_2930_sphere_praunhoppe")
+    V, F, S = mapped("spot_2930")
+    Sr, _ = load(shared_data, "spheres", "spot_2930_sphere_praunhoppe")
     Sr = Sr / np.linalg.norm(Sr, axis=1, keepdims=True)
-    S = sp.parameterize(V, F)
     for L in (10, 20):
         ours = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, S, L), S))[1]
         ref = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, Sr, L), Sr))[1]
