@@ -436,7 +436,7 @@ class Relaxer {
   int iterations_;
 };
 
-#if defined(SPHARM_HAVE_CHOLMOD) && !defined(SPHARM_PARAM_EIGEN_SOLVER)
+#ifdef SPHARM_HAVE_CHOLMOD
 // CHOLMOD's supernodal factorisation (the fastest at these sizes: 0.5 s against 1.3 s
 // simplicial at 134K vertices), converted to a simplicial factor for the solves (three
 // right-hand sides every L-BFGS step: 5 ms against 10 ms supernodal at 48K, and no BLAS
@@ -656,7 +656,7 @@ class GlobalStepper {
   std::vector<Rest> rest_;  // per face
   Eigen::SparseMatrix<double> K_;
   double t_ = 1;
-#if defined(SPHARM_HAVE_CHOLMOD) && !defined(SPHARM_PARAM_EIGEN_SOLVER)
+#ifdef SPHARM_HAVE_CHOLMOD
   LaplacianSolver solver_;
 #else
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver_;

@@ -438,9 +438,9 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
   if (!own_mesh) full.score(top);
   sort_candidates(top);
   report(progress, 0.8);
-  // Vertices that carry a landmark never move in the untangling.
+  // Vertices that carry a landmark never move in the untangling (which only fold_free runs).
   std::vector<bool> fixed(size_t(S.rows()), false);
-  for (Eigen::Index i = 0; i < S.rows(); ++i)
+  for (Eigen::Index i = 0; o.fold_free && i < S.rows(); ++i)
     for (Eigen::Index j = 0; j < P0.rows(); ++j)
       if ((S.row(i) - P0.row(j)).squaredNorm() < 1e-24) fixed[size_t(i)] = true;
   const Eigen::Index repair_limit =
