@@ -1,0 +1,71 @@
+"""The `spharm-tools` console script.
+
+    spharm-tools cohort MANIFEST --out STUDY [--template ID|MESH] [--degree L] [--level K]
+                        [--workers N] [--scheduler ADDRESS] [--retry-failed] ...
+    spharm-tools report STUDY --out DIR        (the statistics report, when installed)
+
+Exit status: 0 when every subject of the study is done, 1 when any failed (or is pending),
+2 for bad input (the message names the manifest row and column).
+"""
+import argparse
+import sys
+
+from ..errors import SpharmError
+from . import pipeline
+
+
+def _parser():
+    d = pipeline.DEFAULTS
+    p = argparse.ArgumentParser(prog="spharm-tools", description="spharm-tools: SPHARM cohorts "
+                                "and their statistics")
+    sub = p.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("cohort", help="run a manifest's subjects into a study folder (resumable)")
+    c.add_argument("manifest", help="CSV with columns id,mesh[,sphere,landmarks,group,...]")
+    c.add_argument("--out", required=True, help="the study folder (created, or resumed)")
+    c.add_argument("--template", help="a subject id of the manifest or a mesh file (default: "
+                   "the candidate nearest the mean of the FOE-aligned shapes)")
+    c.add_argument("--degree", type=int, default=d["degree"], help="SPHARM degree L (default %(default)s)")
+    c.add_argument("--level", type=int, default=d["level"], help="sampling icosphere level (default %(default)s)")
+    c.add_argument("--workers", type=int, default=None, help="local worker processes (default: one "
+                   "per core; 0 runs in this process)")
+    c.add_argument("--scheduler", help="tcp://HOST:PORT of an existing dask scheduler")
+    c.add_argument("--retry-failed", action="store_true", help="run the failed subjects again")
+    c.add_argument("--register", default=d["register"], choices=pipeline.REGISTER,
+                   help="alignment to the template (default %(default)s)")
+    c.add_argument("--landmark-method", default=d["landmark_method"],
+                   help="registration with landmarks (default %(default)s)")
+    c.add_argument("--landmark-free", default=d["landmark_free"],
+                   help="landmark-free steps joined by + (default: all this build has, from foe+shrec)")
+    c.add_argument("--param-method", default=d["param_method"], help="parameterize method (default: its own)")
+    c.add_argument("--expand-method", default=d["expand_method"], help="expand method (default %(default)s)")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r = sub.add_parser("report", help="the statistics report of a study (needs the statistics layer)")
+    r.add_argument("study")
+    r.add_argument("--out", required=True, help="folder for the report")
+    return p
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "report":
+            try:
+                from .report import make_report
+            except ImportError:
+                print("spharm-tools report: the statistics layer (population/report.py) is not in "
+                      "this build", file=sys.stderr)
+                return 2
+            make_report(args.study, args.out)
+            return 0
+        from .engine import run_cohort
+        summ = run_cohort(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
+                          retry_failed=args.retry_failed,
+                          progress=False if args.no_progress else None,
+                          template=args.template, degree=args.degree, level=args.level,
+                          register=args.register, landmark_method=args.landmark_method,
+                          landmark_free=args.landmark_free, param_method=args.param_method,
+                          expand_method=args.expand_method)
+    except SpharmError as e:
+        print(f"spharm-tools {args.command}: {e}", file=sys.stderr)
+        return 2
+    return 1 if (summ["failed"] or summ["pending"]) else 0

@@ -1,0 +1,258 @@
+"""One subject through the pipeline, as a pure function of its inputs and the settings.
+
+    process_subject(subject, template, settings) -> result dict (never raises)
+
+Steps (issue 10): load and check the mesh; parameterize unless a sphere is given; expand to
+degree L; align to the template; store the registered coefficients; reconstruct them on the
+common sampling mesh (icosphere of level K): the correspondence points.
+
+Alignment (settings["register"]):
+  "auto"           R-HSTPS (object-space landmark fit, then the spherical warp) when the
+                   subject and the template both have landmarks, else landmark-free
+  "landmark-free"  always landmark-free: the steps in settings["landmark_free"], run in
+                   order: "foe" (first-order ellipsoid, object and map), then, when this
+                   build has them, "shrec" (rotation of the map in coefficient space) and
+                   "refine" (correspondence refinement of the map against the template)
+  "none"           no alignment at all: the subject's own map, centred (a baseline)
+
+The template's frame is its first-order-ellipsoid frame (centred, axes along x, y, z).
+Errors a user can cause (bad mesh, landmarks, fold) become a failed result whose reason
+names the manifest row and column; so does any other exception, with its type.
+"""
+import time
+import traceback
+
+import numpy as np
+
+from .. import core as sp
+from ..errors import SpharmError
+from .manifest import landmark_order, read_landmarks
+
+REGISTER = ("auto", "landmark-free", "none")
+
+# Each option's default lives here (the CLI and run_cohort read it).
+DEFAULTS = dict(
+    degree=15,            # SPHARM-MAT's and batch.py's default
+    level=4,              # sampling icosphere level: 2562 correspondence points
+    param_method=None,    # None: parameterize's own default
+    expand_method="auto",
+    register="auto",
+    landmark_method="r-hstps",
+    landmark_free=None,   # None: every landmark-free step this build has (landmark_free_steps)
+)
+
+
+def _shrec(C, Ct, state):
+    out = sp.align_shrec(C, Ct)
+    if isinstance(out, tuple):
+        R, C2 = out[0], out[1]
+    else:
+        R, C2 = getattr(out, "rotation"), getattr(out, "coefficients")
+    state["map_rotation"] = np.asarray(R) @ state.get("map_rotation", np.eye(3))
+    return C2
+
+
+def landmark_free_steps():
+    """The landmark-free steps this build has, in order (the default chain)."""
+    steps = ["foe"]
+    if hasattr(sp, "align_shrec"):
+        steps.append("shrec")
+    return tuple(steps)
+
+
+def resolve_settings(**settings):
+    """The full settings dict: DEFAULTS updated by settings, with the landmark-free chain
+    spelled out (so a study records exactly the steps it ran). Raises SpharmError for an
+    unknown name or value."""
+    unknown = set(settings) - set(DEFAULTS) - {"template"}
+    if unknown:
+        raise SpharmError(f"unknown cohort setting(s) {', '.join(sorted(unknown))}: "
+                          f"choose from {', '.join(sorted(DEFAULTS))}, template")
+    s = dict(DEFAULTS, template=None)
+    s.update({k: v for k, v in settings.items() if v is not None})
+    if s["register"] not in REGISTER:
+        raise SpharmError(f"unknown register {s['register']!r}: choose one of {', '.join(REGISTER)}")
+    for k in ("degree", "level"):
+        if isinstance(s[k], bool) or not isinstance(s[k], (int, np.integer)) or s[k] < (1 if k == "degree" else 0):
+            raise SpharmError(f"{k} must be a positive integer, got {s[k]!r}")
+        s[k] = int(s[k])
+    have = landmark_free_steps()
+    lf = s["landmark_free"] or have
+    lf = tuple(lf.split("+")) if isinstance(lf, str) else tuple(lf)
+    bad = [x for x in lf if x not in have]
+    if bad or not lf or lf[0] != "foe":
+        raise SpharmError(f"landmark_free must start with foe and use only {'+'.join(have)} "
+                          f"(this build), got {'+'.join(lf)}")
+    s["landmark_free"] = "+".join(lf)
+    return s
+
+
+def load_subject_mesh(path):
+    """(V, F) from any file load_mesh reads; SPHARM-MAT's .mat (`vertices`, 1-based `faces`)
+    through scipy.io while load_mesh does not read it (delete once formats/ has a reader)."""
+    try:
+        return sp.load_mesh(path)
+    except SpharmError:
+        if not str(path).lower().endswith(".mat"):
+            raise
+    try:
+        import scipy.io
+    except ImportError:
+        raise SpharmError(f"{path}: reading .mat meshes needs scipy (pip install scipy)") from None
+    d = scipy.io.loadmat(path)
+    if "vertices" not in d or "faces" not in d:
+        raise SpharmError(f"{path}: a .mat mesh needs the variables vertices and faces")
+    return (np.ascontiguousarray(d["vertices"], dtype=np.float64),
+            np.ascontiguousarray(np.asarray(d["faces"], dtype=np.int64) - 1, dtype=np.int32))
+
+
+def sampling_mesh(level):
+    """The common sampling mesh (Vs, Fs): the icosphere of the given level."""
+    return sp.icosphere(level)
+
+
+class _Fail(Exception):
+    def __init__(self, where, error):
+        super().__init__(f"{where}: {error}")
+
+
+def _step(where, fn, *args, **kw):
+    try:
+        return fn(*args, **kw)
+    except (SpharmError, MemoryError) as e:
+        raise _Fail(where, f"{type(e).__name__}: {e}") from e
+
+
+def _prepare(subject, settings, degree):
+    """Load, check, map and expand one mesh. Returns a state dict."""
+    t0 = time.perf_counter()
+    V, F = _step(subject.where("mesh"), load_subject_mesh, subject.mesh)
+    _step(subject.where("mesh"), sp.check_mesh, V, F)
+    if subject.sphere:
+        S, _ = _step(subject.where("sphere"), sp.load_mesh, subject.sphere)
+        if S.shape != V.shape:
+            raise _Fail(subject.where("sphere"), f"{len(S)} vertices but the mesh has {len(V)}")
+        S = S - S.mean(axis=0)
+        S = S / np.linalg.norm(S, axis=1, keepdims=True)
+    else:
+        kw = {"method": settings["param_method"]} if settings["param_method"] else {}
+        S = _step(subject.where("mesh") + " (parameterize)", sp.parameterize, V, F, **kw)
+    q = sp.parameterization_quality(V, F, S)
+    t1 = time.perf_counter()
+    C = _step(subject.where("mesh") + " (expand)", sp.expand, V, S, degree, settings["expand_method"])
+    figs = {"vertices": len(V), "map_flipped": q["flipped"], "map_adc_avg": q["adc_avg"],
+            "map_adc_worst": q["adc_worst"], "map_ldc_avg": q["ldc_avg"],
+            "map_ldc_worst": q["ldc_worst"], "map_bijective": float(q["bijective"]),
+            "seconds_map": t1 - t0, "seconds_expand": time.perf_counter() - t1}
+    lm = None
+    if subject.landmarks:
+        lm = _step(subject.where("landmarks"), read_landmarks, subject.landmarks)
+        bad = {k: v for k, v in lm.items() if not 0 <= v < len(V)}
+        if bad:
+            raise _Fail(subject.where("landmarks"), f"vertex indices {bad} outside 0..{len(V) - 1}")
+    return dict(V=V, F=F, S=S, C=C, landmarks=lm, figures=figs)
+
+
+def _foe(st, degree, settings):
+    C, info = sp.align_foe(st["V"], st["S"], degree, return_info=True, method=settings["expand_method"])
+    st.update(V=info["vertices"], S=info["sphere"], foe=info)
+    return C
+
+
+def prepare_template(subject, settings, Vs):
+    """The template: its mesh normalised by the first-order ellipsoid (its frame is the
+    study's), its coefficients, points on the sampling mesh Vs and landmarks (names, sphere
+    positions on its normalised map, positions in its frame). Raises SpharmError."""
+    try:
+        st = _prepare(subject, settings, settings["degree"])
+        C = _step(subject.where("mesh") + " (template FOE)", _foe, st, settings["degree"], settings)
+    except _Fail as e:
+        raise SpharmError(f"the template cannot be used: {e}") from None
+    foe = st["foe"]
+    out = dict(coefficients=C, points=sp.reconstruct(C, Vs), source=subject.id,
+               figures=st["figures"], landmark_names=None,
+               frame_rotation=np.asarray(foe["R"]).tolist(), frame_center=np.asarray(foe["center"]).tolist())
+    if st["landmarks"]:
+        names = landmark_order(st["landmarks"])
+        idx = np.array([st["landmarks"][n] for n in names])
+        out.update(landmark_names=names, landmarks_sphere=st["S"][idx], landmarks_xyz=st["V"][idx])
+    return out
+
+
+def _landmark_fit(st, subject, template, settings):
+    names = template["landmark_names"]
+    if sorted(st["landmarks"]) != names:
+        raise _Fail(subject.where("landmarks"),
+                    f"landmark names {landmark_order(st['landmarks'])} differ from the template's {names}")
+    idx = np.array([st["landmarks"][n] for n in names])
+    V1, T = _step(subject.where("landmarks") + " (object fit)", sp.align_landmarks,
+                  st["V"], st["V"][idx], template["landmarks_xyz"], scale=False)
+    reg = _step(subject.where("landmarks") + " (" + settings["landmark_method"] + ")",
+                sp.register_landmarks, st["S"], st["F"], idx, template["landmarks_sphere"],
+                method=settings["landmark_method"])
+    st.update(V=V1, S=reg.sphere)
+    st["figures"].update({f"reg_{k}": v for k, v in reg.costs.items()})
+    st["figures"]["reg_landmark_error"] = reg.landmark_error
+    return sp.expand(V1, reg.sphere, settings["degree"], settings["expand_method"])
+
+
+def _rms(C, Ct):
+    """Coefficient-space distance: RMS over the sphere of the surface difference (Parseval)."""
+    n = min(len(C), len(Ct))
+    return float(np.sqrt(np.sum(np.abs(C[1:n] - Ct[1:n]) ** 2) / (4 * np.pi)))
+
+
+def align(st, subject, template, settings):
+    """Registered coefficients of the prepared subject st in the template's frame; updates
+    st (V, S in that frame, method and cost figures)."""
+    L = settings["degree"]
+    how = settings["register"]
+    if how == "none":
+        st["figures"]["method"] = "none"
+        c = st["V"].mean(axis=0)
+        st["V"] = st["V"] - c
+        C = st["C"].copy()
+        C[0] -= c * np.sqrt(4 * np.pi)
+        return C
+    if how == "auto" and st["landmarks"] and template.get("landmark_names"):
+        st["figures"]["method"] = settings["landmark_method"]
+        return _landmark_fit(st, subject, template, settings)
+    steps = settings["landmark_free"].split("+")
+    st["figures"]["method"] = settings["landmark_free"]
+    C = _step(subject.where("mesh") + " (foe)", _foe, st, L, settings)
+    st["figures"]["rms_foe"] = _rms(C, template["coefficients"])
+    if "shrec" in steps:
+        C = _step(subject.where("mesh") + " (shrec)", _shrec, C, template["coefficients"], st)
+        st["figures"]["rms_shrec"] = _rms(C, template["coefficients"])
+    return C
+
+
+def process_subject(subject, template, settings, Vs):
+    """Run one subject (a manifest.Subject) against the prepared template (prepare_template)
+    with the resolved settings; Vs: the sampling mesh's vertices (P, 3).
+
+    Returns {"status": "done", "coefficients", "registered", "points", "figures"} or
+    {"status": "failed: <manifest row, column: reason>", "figures"}. Never raises.
+    """
+    t0 = time.perf_counter()
+    try:
+        st = _prepare(subject, settings, settings["degree"])
+        Creg = align(st, subject, template, settings)
+        points = sp.reconstruct(Creg, Vs)
+        if "map_rotation" in st:  # the map was rotated in coefficient space: follow it
+            st["S"] = st["S"] @ np.asarray(st["map_rotation"]).T
+        Em, Ea = sp.reconstruction_error(st["V"], sp.reconstruct(Creg, st["S"]))
+        st["figures"].update(E_m=Em, E_a=Ea, rms_template=_rms(Creg, template["coefficients"]),
+                             seconds=time.perf_counter() - t0)
+        return dict(status="done", coefficients=st["C"], registered=Creg, points=points,
+                    figures=st["figures"])
+    except _Fail as e:
+        reason = str(e)
+    except MemoryError:
+        reason = f"{subject.where('mesh')}: out of memory"
+    except Exception as e:  # a bug or an unforeseen input: this subject alone fails
+        tb = traceback.extract_tb(e.__traceback__)[-1]
+        reason = (f"manifest row {subject.row} (id {subject.id!r}): {type(e).__name__}: {e} "
+                  f"(at {tb.name}, line {tb.lineno})")
+    return dict(status="failed: " + reason.replace("\n", " "),
+                figures={"seconds": time.perf_counter() - t0})
