@@ -28,6 +28,8 @@ def _parser():
     c.add_argument("--level", type=int, default=d["level"], help="sampling icosphere level (default %(default)s)")
     c.add_argument("--workers", type=int, default=None, help="local worker processes (default: one "
                    "per core; 0 runs in this process)")
+    c.add_argument("--threads", type=int, default=None, help="native threads per local worker "
+                   "(default: cores // workers)")
     c.add_argument("--scheduler", help="tcp://HOST:PORT of an existing dask scheduler")
     c.add_argument("--retry-failed", action="store_true", help="run the failed subjects again")
     c.add_argument("--register", default=d["register"], choices=pipeline.REGISTER,
@@ -59,7 +61,7 @@ def main(argv=None):
             return 0
         from .engine import run_cohort
         summ = run_cohort(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
-                          retry_failed=args.retry_failed,
+                          retry_failed=args.retry_failed, threads=args.threads,
                           progress=False if args.no_progress else None,
                           template=args.template, degree=args.degree, level=args.level,
                           register=args.register, landmark_method=args.landmark_method,

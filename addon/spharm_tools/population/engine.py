@@ -95,17 +95,12 @@ def choose_template(subjects, settings, Vs, mapper):
     return ok[int(np.argmin(d))][0]
 
 
-def _worker_setup(threads):
-    """Runs in each worker process: the native core's thread count."""
-    os.environ["OMP_NUM_THREADS"] = str(threads)
-    from .. import _native
-    if hasattr(_native, "set_num_threads"):
-        _native.set_num_threads(int(threads))
-    return _native.num_threads() if hasattr(_native, "num_threads") else None
-
-
 class _Serial:
     """workers=0: the same interface as the Dask client, in this process."""
+
+    def __init__(self, log):
+        from .. import _native
+        log(f"cohort: in this process, {_native.num_threads()} native threads")
 
     def map_(self, fn, items, *args):
         return [fn(x, *args) for x in items]
@@ -119,7 +114,7 @@ class _Serial:
 
 
 class _Dask:
-    def __init__(self, workers, scheduler, log):
+    def __init__(self, workers, scheduler, threads, log):
         try:
             import dask
             from distributed import Client, LocalCluster
@@ -133,14 +128,12 @@ class _Dask:
             self.client = Client(scheduler)
             self.threads = None
         else:
-            cores = _cores()
-            self.threads = max(1, cores // workers)
+            self.threads = threads or max(1, _cores() // workers)
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                         host="127.0.0.1", dashboard_address=None,
                                         env={"OMP_NUM_THREADS": str(self.threads)},
                                         silence_logs=40)
             self.client = Client(self.cluster)
-            self.client.run(_worker_setup, self.threads)
         n = len(self.client.scheduler_info()["workers"])
         log(f"cohort: dask {self.client.scheduler.address}, {n} workers"
             + (f" x {self.threads} native threads" if self.threads else ""))
@@ -151,7 +144,9 @@ class _Dask:
 
     def run(self, fn, items, *args):
         from distributed import as_completed
-        big = [self.client.scatter(a, broadcast=True) if isinstance(a, dict) else a for a in args]
+        # the template and the sampling go to every worker once (a list: scatter maps dicts)
+        big = [self.client.scatter([a], broadcast=True)[0] if isinstance(a, (dict, np.ndarray)) else a
+               for a in args]
         futs = {self.client.submit(fn, x, *big, pure=False, key=f"subject-{k}-{x.id}"): x
                 for k, x in enumerate(items)}
         for fut in as_completed(futs):
@@ -168,7 +163,7 @@ class _Dask:
             self.cluster.close()
 
 
-def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=False,
+def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=False, threads=None,
                progress=None, log=None, **settings):
     """Run the study of the manifest CSV into the folder out (created or resumed).
 
@@ -177,6 +172,10 @@ def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=Fals
     file, None for the rule in this module's docstring).
     workers: local worker processes (default one per core; 0 = in this process);
     scheduler: address of an existing Dask scheduler (workers is then ignored);
+    threads: native OpenMP threads per local worker (default cores // workers; workers=0
+    uses this process's, set by OMP_NUM_THREADS before it starts). Results are bitwise
+    equal for equal thread counts only: parameterize rounds differently with other counts
+    (about 1e-5 relative in the map, 1e-3 in the coefficients after the whole pipeline);
     retry_failed: run the failed subjects again; progress: show a tqdm bar (default: when
     stderr is a terminal); log: callable(str) for the per-subject lines (default print).
     Returns a summary dict: done, failed ({id: reason}), computed (ids run now), skipped
@@ -200,7 +199,8 @@ def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=Fals
         log(f"cohort: nothing to run ({len(skipped)} done"
             + ("" if retry_failed else ", failed ones need --retry-failed") + ")")
         return _summary(writer, m, [], skipped, t0, log)
-    ex = _Serial() if (workers == 0 and not scheduler) else _Dask(min(workers, len(todo)) or 1, scheduler, log)
+    ex = (_Serial(log) if (workers == 0 and not scheduler)
+          else _Dask(min(workers, len(todo)) or 1, scheduler, threads, log))
     try:
         Vs, Fs = pipeline.sampling_mesh(s["level"])
         if not writer.has_template():
@@ -215,7 +215,7 @@ def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=Fals
         template = _read_template(Study(writer.path))
         computed = []
         bar = _bar(len(todo), progress)
-        for x, res in ex.run(pipeline.process_subject, todo, template, s, Vs):
+        for x, res in ex.run(pipeline.process_subject, todo, template, s, Vs, Fs):
             writer.write_subject(x.id, res)
             computed.append(x.id)
             f = res.get("figures", {})

@@ -62,9 +62,11 @@ class Manifest:
         return Path(self.path).read_text()
 
 
-def read_manifest(path):
+def read_manifest(path, base=None, check_files=True):
     """Read and check a manifest CSV (module docstring).
 
+    base: the folder relative paths are resolved against (default: the manifest's own);
+    check_files=False skips the existence check (a study reading its stored copy).
     Raises SpharmError naming the row and column for: a missing required column, an empty or
     duplicate id, an empty mesh cell, a file that does not exist. Files are only checked for
     existence here; meshes are read by the pipeline (a bad mesh fails that subject alone).
@@ -90,7 +92,7 @@ def read_manifest(path):
             rows.append({c.strip(): (v or "").strip() for c, v in raw.items()})
     if not rows:
         raise SpharmError(f"{p}: the manifest has no subject rows")
-    base = p.resolve().parent
+    base = Path(base) if base is not None else p.resolve().parent
     seen = {}
     subjects = []
     for k, r in enumerate(rows):
@@ -112,7 +114,7 @@ def read_manifest(path):
                 continue
             f = Path(cell)
             f = f if f.is_absolute() else base / f
-            if not f.is_file():
+            if check_files and not f.is_file():
                 raise SpharmError(f"{p}: manifest row {row}, column {col} (id {sid!r}): "
                                   f"no such file {cell!r} (paths are relative to the manifest's folder)")
             files[col] = str(f)

@@ -24,10 +24,20 @@ import traceback
 
 import numpy as np
 
-from .. import core as sp
 from ..errors import SpharmError
 from .manifest import landmark_order, read_landmarks
 
+
+
+class _Core:
+    """spharm_tools.core, imported on first use (core imports this package)."""
+
+    def __getattr__(self, name):
+        from .. import core
+        return getattr(core, name)
+
+
+sp = _Core()
 REGISTER = ("auto", "landmark-free", "none")
 
 # Each option's default lives here (the CLI and run_cohort read it).
@@ -42,14 +52,46 @@ DEFAULTS = dict(
 )
 
 
-def _shrec(C, Ct, state):
-    out = sp.align_shrec(C, Ct)
-    if isinstance(out, tuple):
-        R, C2 = out[0], out[1]
-    else:
-        R, C2 = getattr(out, "rotation"), getattr(out, "coefficients")
-    state["map_rotation"] = np.asarray(R) @ state.get("map_rotation", np.eye(3))
-    return C2
+def _shrec(C, template, st):
+    """SHREC (sp.align_shrec): parameter and object rotation in coefficient space."""
+    res = sp.align_shrec(C, template["coefficients"])
+    Rp, Ro = np.asarray(res.param_rotation), np.asarray(res.object_rotation)
+    st["S"] = st["S"] @ Rp.T                       # X_al(s) = scale Ro X(Rp^T s) + t
+    st["V"] = res.scale * st["V"] @ Ro.T + res.translation
+    st["figures"].update(shrec_distance=res.distance, shrec_initial=res.initial_distance,
+                         shrec_ambiguous=float(res.ambiguous))
+    return np.asarray(res.coeffs)
+
+
+def _dense_level(L):
+    """The icosphere level with at least 2 (L+1)^2 points (a well-posed re-expansion)."""
+    k = 0
+    while 10 * 4 ** k + 2 < 2 * (L + 1) ** 2:
+        k += 1
+    return k
+
+
+def _refine(C, template, st, Vs, Fs, L):
+    """sp.refine_correspondence: a smooth fold-free warp of the map so that the sampled
+    surface lands on the template's points. The registered coefficients are the subject on
+    the warped map, re-expanded at degree L from a sampling dense enough for L."""
+    res = sp.refine_correspondence(C, template["coefficients"], (Vs, Fs))
+    Ro, t = np.asarray(res.object_rotation), np.asarray(res.translation)
+    from ..correspondence import warp_basis
+    Sd, _ = sp.icosphere(_dense_level(L))
+    B, _ = warp_basis(_warp_degree(len(res.warp)), Sd)
+    Z = Sd + B @ res.warp
+    Wd = Z / np.linalg.norm(Z, axis=1, keepdims=True)
+    Creg = sp.expand(sp.reconstruct(C, Wd) @ Ro.T + t, Sd, L)
+    st["figures"].update(refine_rms_before=res.rms_before, refine_rms_after=res.rms_after,
+                         refine_iterations=res.iterations, refine_converged=float(res.converged))
+    st["refined"] = True
+    return Creg
+
+
+def _warp_degree(K):
+    """The warp degree d of a tangent-field coefficient vector of length K = 2 ((d+1)^2 - 1)."""
+    return int(round(np.sqrt(K / 2 + 1))) - 1
 
 
 def landmark_free_steps():
@@ -57,6 +99,8 @@ def landmark_free_steps():
     steps = ["foe"]
     if hasattr(sp, "align_shrec"):
         steps.append("shrec")
+    if hasattr(sp, "refine_correspondence"):
+        steps.append("refine")
     return tuple(steps)
 
 
@@ -202,9 +246,9 @@ def _rms(C, Ct):
     return float(np.sqrt(np.sum(np.abs(C[1:n] - Ct[1:n]) ** 2) / (4 * np.pi)))
 
 
-def align(st, subject, template, settings):
+def align(st, subject, template, settings, Vs, Fs):
     """Registered coefficients of the prepared subject st in the template's frame; updates
-    st (V, S in that frame, method and cost figures)."""
+    st (V, S in that frame, method and cost figures). Vs, Fs: the sampling mesh."""
     L = settings["degree"]
     how = settings["register"]
     if how == "none":
@@ -222,14 +266,17 @@ def align(st, subject, template, settings):
     C = _step(subject.where("mesh") + " (foe)", _foe, st, L, settings)
     st["figures"]["rms_foe"] = _rms(C, template["coefficients"])
     if "shrec" in steps:
-        C = _step(subject.where("mesh") + " (shrec)", _shrec, C, template["coefficients"], st)
+        C = _step(subject.where("mesh") + " (shrec)", _shrec, C, template, st)
         st["figures"]["rms_shrec"] = _rms(C, template["coefficients"])
+    if "refine" in steps:
+        st["C_aligned"] = C
+        C = _step(subject.where("mesh") + " (refine)", _refine, C, template, st, Vs, Fs, L)
     return C
 
 
-def process_subject(subject, template, settings, Vs):
+def process_subject(subject, template, settings, Vs, Fs):
     """Run one subject (a manifest.Subject) against the prepared template (prepare_template)
-    with the resolved settings; Vs: the sampling mesh's vertices (P, 3).
+    with the resolved settings; Vs, Fs: the sampling mesh.
 
     Returns {"status": "done", "coefficients", "registered", "points", "figures"} or
     {"status": "failed: <manifest row, column: reason>", "figures"}. Never raises.
@@ -237,11 +284,11 @@ def process_subject(subject, template, settings, Vs):
     t0 = time.perf_counter()
     try:
         st = _prepare(subject, settings, settings["degree"])
-        Creg = align(st, subject, template, settings)
+        Creg = align(st, subject, template, settings, Vs, Fs)
         points = sp.reconstruct(Creg, Vs)
-        if "map_rotation" in st:  # the map was rotated in coefficient space: follow it
-            st["S"] = st["S"] @ np.asarray(st["map_rotation"]).T
-        Em, Ea = sp.reconstruction_error(st["V"], sp.reconstruct(Creg, st["S"]))
+        # E_m, E_a: the expansion's fit to the mesh on its aligned map (before a refinement
+        # warp, whose inverse is not computed)
+        Em, Ea = sp.reconstruction_error(st["V"], sp.reconstruct(st.get("C_aligned", Creg), st["S"]))
         st["figures"].update(E_m=Em, E_a=Ea, rms_template=_rms(Creg, template["coefficients"]),
                              seconds=time.perf_counter() - t0)
         return dict(status="done", coefficients=st["C"], registered=Creg, points=points,

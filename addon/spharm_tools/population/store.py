@@ -2,7 +2,8 @@
 
 Layout of STUDY/ (every group is a zarr v3 group; arrays are small, one chunk each):
   zarr.json        root attributes: format, spharm_tools_version, settings, fingerprint
-  manifest.csv     a copy of the manifest of the latest run (subjects in its order)
+  manifest.csv     a copy of the manifest of the latest run (subjects in its order; its
+                   relative paths are relative to the root attribute manifest_folder)
   sampling/        vertices (P, 3) float64 and faces (Fs, 3) int32: the common sampling mesh
   template/        coefficients ((L+1)^2, 3) complex128 in the template's frame, points (P, 3),
                    attributes: source (subject id or mesh file), landmark names, figures,
@@ -119,9 +120,12 @@ class StudyWriter:
             shutil.rmtree(d, ignore_errors=True)
 
     def write_manifest(self, manifest):
+        """A copy of the manifest (atomic replace) and, in the root attributes, the folder
+        its relative paths are relative to."""
         tmp = self.path / f".manifest-{uuid.uuid4().hex}.csv"
         tmp.write_text(manifest.text())
         os.replace(tmp, self.path / "manifest.csv")
+        _group(self.path, "r+").attrs["manifest_folder"] = str(Path(manifest.path).resolve().parent)
 
     def has_template(self):
         return (self.path / "template" / "zarr.json").is_file()
@@ -204,7 +208,8 @@ class Study(StatisticsMixin):
         self.fingerprint = attrs["fingerprint"]
         self.version = attrs.get("spharm_tools_version")
         self.degree = int(self.settings["degree"])
-        self._manifest = read_manifest(p / "manifest.csv") if (p / "manifest.csv").is_file() else None
+        self._manifest = (read_manifest(p / "manifest.csv", base=attrs.get("manifest_folder"), check_files=False)
+                          if (p / "manifest.csv").is_file() else None)
         self.subjects = self._manifest.ids if self._manifest else []
         self._groups = {}
 

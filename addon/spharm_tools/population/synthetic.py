@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import core as sp
+from .pipeline import sp
 
 
 def random_rotation(rng):
