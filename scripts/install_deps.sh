@@ -10,7 +10,7 @@ set -euo pipefail
 # igea_134k: 38.8 s -> 27.0 s on 2 cores; the float Cholesky of degree 85: 1.7 s -> 1.05 s a core).
 apt_pkgs=(build-essential cmake ninja-build libeigen3-dev libsuitesparse-dev liblapack-dev libgtest-dev libopenblas0-pthread
           pybind11-dev python3-dev python3-numpy python3-scipy python3-pytest python3-meshio
-          blender xvfb xauth)
+          blender xvfb xauth python3-matplotlib python3-pip)
 missing=()
 for p in "${apt_pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
@@ -24,4 +24,11 @@ py=${PYTHON:-python3}
 req="$(dirname "$0")/requirements-dev.txt"
 if ! "$py" -c "import numpy, scipy, pytest, pybind11, meshio, bpy" >/dev/null 2>&1; then
   "$py" -m pip install -q -r "$req"
+fi
+
+# Debian's Blender runs Debian's /usr/bin/python3: the population layer needs zarr v3 (which
+# needs numpy >= 1.26; Debian 12 ships 1.24) and SciPy >= 1.11 (false_discovery_control) there.
+# numpy stays below 2 so Debian's compiled modules (matplotlib) keep working.
+if [ -x /usr/bin/python3 ] && ! /usr/bin/python3 -c "import zarr, scipy.stats; scipy.stats.false_discovery_control" >/dev/null 2>&1; then
+  /usr/bin/python3 -m pip install -q --break-system-packages "numpy>=1.26,<2" "scipy>=1.11,<1.14" "zarr>=3"
 fi
