@@ -17,12 +17,12 @@ from pathlib import Path
 
 if __package__:
     from . import core as sp, expansion
-    from .blender import api, mesh_io, storage
+    from .blender import api, mesh_io, population_batch, storage
 else:  # run as a script by blender --python
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     import spharm_tools.core as sp
     from spharm_tools import expansion
-    from spharm_tools.blender import api, mesh_io, storage
+    from spharm_tools.blender import api, mesh_io, population_batch, storage
 
 import bpy
 import numpy as np
@@ -275,6 +275,8 @@ def run(args):
 def main(argv=None):
     if argv is None:
         argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    if "--study" in argv:  # a population study: blender/population_batch.py
+        return population_batch.main(argv)
     args = parse_args(argv)
     try:
         run(args)

@@ -1,0 +1,397 @@
+"""A population study in Blender: the mean shape, its modes as driven shape keys, the
+subjects (as shape keys of the mean or as objects) and group statistics as colours.
+
+    import spharm_tools.blender.population as pop
+    mean = pop.load_study("study", k=3, subjects="keys")   # or a Study object
+    pop.set_mode(mean, 1, 2.0)                             # mode 1 at +2 sigma
+    pop.group_test(mean, "group", "a", "b", n_perm=1000)   # colour attributes + material
+    pop.show_statistic(mean, "p_fwe")                      # which one the material shows
+
+What the objects carry (saved in the .blend):
+- the mean `<study>_mean`: vertices pca.mean on the study's sampling mesh, its sphere in the
+  `spharm_sphere` attribute; shape key "Mode k" = mean + 3 sigma_k mode_k, slider -1..+1,
+  driven by the object's custom property "Mode k (sigma)" in -3..+3 (key value = sigma / 3,
+  so a negative value bends the other way); mode 1's property is keyframed as a sweep
+  0, +3, -3, 0; obj["spharm_study"]: path, subjects, variance, explained, sweep frames.
+- after a group test, on the mean's mesh: FLOAT point attributes `spharm_p_fwe`,
+  `spharm_p_fdr` (both -log10 p), `spharm_statistic` (T^2, or t along the normal),
+  `spharm_effect` (|mean difference|), each with a colour attribute `<name>_color`
+  (the same ramp), the FLOAT_VECTOR attribute `spharm_effect_vector`, and
+  obj["spharm_group_test"] with the test's settings, summary figures and each field's
+  range and ramp; the material "<object> statistics" maps the shown attribute through a
+  ColorRamp node (viewport Material Preview and Cycles), the active colour attribute shows
+  it in Solid mode (Attribute colour).
+- the population morph `<study>_population`: Basis = the mean, one key per done subject
+  (named by its id), keyframed one after another; subject objects `<id>` in the collection
+  `<study> subjects`, with the template `<study>_template` when the study has one.
+Point coordinates are the study's: correspondence points in the template's frame.
+"""
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SpharmError
+from ..population import view
+from . import mesh_io, morph, storage
+
+STUDY_KEY = "spharm_study"
+TEST_KEY = "spharm_group_test"
+MORPH_KEY = "spharm_population"
+SUBJECT_MODES = ("keys", "objects", "both", "none")
+ATTR = "spharm_"                    # prefix of the statistic attributes
+EFFECT_VECTOR = "spharm_effect_vector"
+SWEEP_FRAMES = (1, 97)
+FRAMES_PER_SUBJECT = 12
+
+_open = {}  # studies loaded in this session by folder, so a test reuses the reader
+
+
+def open_study(study):
+    """A study reader: `study` itself if it is one (anything with points(), sampling, table(),
+    pca(), group_test()), else spharm_tools.population Study(path); kept for later calls."""
+    if not isinstance(study, (str, Path)):
+        _open[_key(study.path)] = study
+        return study
+    key = _key(study)
+    if key not in _open:
+        if not (Path(study) / "zarr.json").is_file():
+            raise SpharmError(f"{study} is not a study folder (no zarr.json): run "
+                              "`spharm-tools cohort MANIFEST --out STUDY` first, or pick its folder")
+        from ..population.store import Study
+
+        _open[key] = Study(study)
+    return _open[key]
+
+
+def _key(path):
+    return str(Path(path).resolve())
+
+
+# ----------------------------------------------------------------------------- loading
+class LoadStudyJob:
+    """Read a study and its PCA in run() (no bpy: safe in a worker thread); build the
+    objects in finish(). k: modes wanted (at most n - 1); subjects: one of SUBJECT_MODES;
+    pca_options: passed on to study.pca (e.g. procrustes=)."""
+
+    def __init__(self, study, k=3, subjects="keys", frames_per_subject=FRAMES_PER_SUBJECT,
+                 sweep_frames=SWEEP_FRAMES, collection=None, **pca_options):
+        if subjects not in SUBJECT_MODES:
+            raise SpharmError(f"subjects must be one of {', '.join(SUBJECT_MODES)}, got {subjects!r}")
+        if int(k) < 1:
+            raise SpharmError(f"the number of modes must be at least 1, got {k}")
+        self.study, self.k, self.subjects = study, int(k), subjects
+        self.frames_per_subject, self.sweep_frames = int(frames_per_subject), tuple(sweep_frames)
+        view.sweep_keyframes(*self.sweep_frames)  # refuse a too-short sweep before the work
+        self.collection, self.pca_options = collection, pca_options
+
+    def run(self, progress=None):
+        study = open_study(self.study)
+        X = np.asarray(study.points(), dtype=np.float64)
+        if len(X) < 2:
+            raise SpharmError(f"the study {study.path} has {len(X)} done subjects: "
+                              "a population view needs at least 2")
+        ids = [str(i) for i in study.table()["id"]]
+        pca = study.pca(min(self.k, len(X) - 1), **self.pca_options)
+        Vs, Fs = study.sampling
+        template = study.template_points() if hasattr(study, "template_points") else None
+        return study, X, ids, pca, np.asarray(Vs), np.asarray(Fs), template
+
+    def finish(self, result):
+        import bpy
+
+        study, X, ids, pca, Vs, Fs, template = result
+        name = Path(study.path).name
+        col = self.collection or bpy.context.collection
+        mean = _mean_object(f"{name}_mean", pca, Vs, Fs, col, self.sweep_frames)
+        mean[STUDY_KEY] = {"path": _key(study.path), "subjects": len(X), "modes": len(pca.variance),
+                           "variance": [float(v) for v in pca.variance],
+                           "explained": [float(v) for v in pca.explained],
+                           "sweep_frames": list(self.sweep_frames)}
+        step = 1.3 * _extent(X)
+        end = self.sweep_frames[1]
+        if self.subjects in ("keys", "both"):
+            pm = population_morph(mean, X, ids, Fs, self.frames_per_subject, col)
+            pm.location.x = step
+            end = max(end, pm[MORPH_KEY]["frames"][-1])
+        if self.subjects in ("objects", "both"):
+            subject_objects(name, X, ids, Vs, Fs, template, step, col)
+        scene = bpy.context.scene
+        scene.frame_start, scene.frame_end = self.sweep_frames[0], end
+        return mean
+
+
+def load_study(study, k=3, subjects="keys", progress=None, **options):
+    """The mean shape object of `study` (a folder or a Study), with k mode keys and the
+    subjects as chosen (see LoadStudyJob). Returns the mean object."""
+    job = LoadStudyJob(study, k, subjects, **options)
+    return job.finish(job.run(progress))
+
+
+def _extent(X):
+    """Largest bounding-box diagonal of the shapes X (n, P, 3): the spacing of a layout."""
+    return float(np.linalg.norm(X.max(axis=1) - X.min(axis=1), axis=1).max())
+
+
+def _mean_object(name, pca, Vs, Fs, collection, sweep_frames):
+    obj = mesh_io.new_mesh_object(name, pca.mean, Fs, collection)
+    storage.save_sphere(obj.data, Vs)
+    obj.shape_key_add(name="Basis", from_mix=False)
+    for i in range(len(pca.variance)):
+        kb = obj.shape_key_add(name=view.mode_name(i + 1), from_mix=False)
+        kb.data.foreach_set("co", view.mode_shape(pca, i, view.SIGMA_KEY).astype(np.float32).ravel())
+        kb.slider_min, kb.slider_max = -1.0, 1.0
+        prop = view.mode_property(i + 1)
+        obj[prop] = 0.0
+        obj.id_properties_ui(prop).update(
+            min=-view.SIGMA_RANGE, max=view.SIGMA_RANGE, soft_min=-view.SIGMA_RANGE,
+            soft_max=view.SIGMA_RANGE, description=f"Mode {i + 1} of the population in standard "
+            f"deviations ({100 * pca.explained[i]:.1f}% of the variance)")
+        _drive(kb, obj, prop)
+    prop = view.mode_property(1)
+    for frame, value in view.sweep_keyframes(*sweep_frames):
+        obj[prop] = value
+        obj.keyframe_insert(f'["{prop}"]', frame=frame)
+    obj[prop] = 0.0
+    obj.data.update()
+    return obj
+
+
+def _drive(key_block, obj, prop):
+    """key_block.value = obj[prop] / SIGMA_KEY through a driver (a simple expression, which
+    Blender evaluates without running Python, so it works with scripts disabled)."""
+    fc = key_block.driver_add("value")
+    for m in list(fc.modifiers):  # 3.x adds an identity generator
+        fc.modifiers.remove(m)
+    d = fc.driver
+    d.type = 'SCRIPTED'
+    var = d.variables.new()
+    var.name, var.type = "sigma", 'SINGLE_PROP'
+    var.targets[0].id_type = 'OBJECT'
+    var.targets[0].id = obj
+    var.targets[0].data_path = f'["{prop}"]'
+    d.expression = f"sigma / {view.SIGMA_KEY:g}"
+
+
+def set_mode(obj, k, sigma):
+    """Set mode k (1-based) of a mean object to `sigma` standard deviations."""
+    prop = view.mode_property(k)
+    if prop not in obj:
+        raise SpharmError(f"{obj.name} has no {prop!r}: load a study with at least {k} modes")
+    obj[prop] = float(sigma)
+    obj.update_tag()
+
+
+def mode_fcurves(obj):
+    """The F-curves animating obj's mode properties (the sweep), Blender 3.x to 5.x."""
+    return [fc for fc in morph.fcurves(obj) if fc.data_path.startswith('["Mode ')]
+
+
+def population_morph(mean, X, ids, Fs, frames_per_subject=FRAMES_PER_SUBJECT, collection=None):
+    """A new object with the mean as its Basis and one shape key per subject (its
+    correspondence points X[i], named ids[i]), keyframed subject after subject."""
+    start = int(mean[STUDY_KEY]["sweep_frames"][0]) if STUDY_KEY in mean else 1
+    end = start + frames_per_subject * len(ids)
+    base = np.empty(3 * len(mean.data.vertices), dtype=np.float32)
+    mean.data.shape_keys.key_blocks[0].data.foreach_get("co", base)
+    name = mean.name[:-len("_mean")] if mean.name.endswith("_mean") else mean.name
+    obj = morph.build(f"{name}_population", base.reshape(-1, 3), Fs, list(zip(ids, X)), start,
+                      end, collection)
+    storage.save_sphere(obj.data, storage.load_sphere(mean.data))
+    obj[MORPH_KEY] = {"subjects": list(ids), "frames": morph.stage_frames(start, end, len(ids))}
+    return obj
+
+
+def subject_objects(name, X, ids, Vs, Fs, template=None, step=1.0, collection=None):
+    """One object per subject (and the template, first, when given) on the sampling mesh, in
+    a new collection `<name> subjects` linked under `collection`, laid out on a grid behind
+    the mean (y = step, 2 step, ...). Returns the objects."""
+    import bpy
+
+    col = bpy.data.collections.new(f"{name} subjects")
+    (collection or bpy.context.scene.collection).children.link(col)
+    shapes = ([(f"{name}_template", template)] if template is not None else []) + list(zip(ids, X))
+    cols = int(np.ceil(np.sqrt(len(shapes))))
+    out = []
+    for j, (sid, P) in enumerate(shapes):
+        obj = mesh_io.new_mesh_object(sid, P, Fs, col)
+        storage.save_sphere(obj.data, Vs)
+        obj.location = ((j % cols - (cols - 1) / 2) * step, (j // cols + 1) * step, 0.0)
+        out.append(obj)
+    return out
+
+
+# ----------------------------------------------------------------------------- statistics
+def _study_of(obj):
+    if obj is None or STUDY_KEY not in obj:
+        raise SpharmError(f"{getattr(obj, 'name', obj)!r} is not a study's mean shape: "
+                          "load a study first (Population > Load Study)")
+    return open_study(obj[STUDY_KEY]["path"])
+
+
+class GroupTestJob:
+    """The study's group test for the mean object `obj` (run() without bpy), written onto it
+    by finish(). Options as study.group_test: statistic, n_perm, covariates, seed, ...;
+    options left out take the study's defaults."""
+
+    def __init__(self, obj, column, a, b, alpha=view.ALPHA, show="p_fwe", **options):
+        self.study = _study_of(obj)
+        if not column or a in (None, "") or b in (None, ""):
+            raise SpharmError("a group test needs a Column and two of its values, Group A and Group B")
+        self.obj, self.column, self.a, self.b = obj, column, a, b
+        self.alpha, self.show, self.options = alpha, show, options
+
+    def run(self, progress=None):
+        return self.study.group_test(self.column, self.a, self.b, **self.options)
+
+    def finish(self, test):
+        add_statistics(self.obj, test, self.alpha, settings={
+            "column": self.column, "a": str(self.a), "b": str(self.b),
+            **{k: (list(v) if isinstance(v, (tuple, list)) else v) for k, v in self.options.items()}})
+        if self.show:
+            show_statistic(self.obj, self.show)
+        return test
+
+
+def group_test(obj, column, a, b, progress=None, **options):
+    """Run the study's group test of `column` a against b for the mean object obj and show
+    it (see GroupTestJob). Returns the test result."""
+    job = GroupTestJob(obj, column, a, b, **options)
+    return job.finish(job.run(progress))
+
+
+def add_statistics(obj, test, alpha=view.ALPHA, settings=None):
+    """Write a group test result (per point of obj's mesh) as attributes, colour attributes
+    and obj["spharm_group_test"] (see the module docstring). Returns the fields."""
+    me = obj.data
+    fields = view.statistic_fields(test, alpha)
+    for f in fields.values():
+        if len(f.values) != len(me.vertices):
+            raise SpharmError(f"the test has {len(f.values)} points, {obj.name} has "
+                              f"{len(me.vertices)} vertices: run it on the study's mean shape")
+        _float_attribute(me, ATTR + f.name, f.values)
+        _colour_attribute(me, ATTR + f.name + "_color", f.rgba())
+    mesh_io.set_point_attribute(me, EFFECT_VECTOR, test.effect)
+    fwe = np.asarray(test.p_fwe)
+    summary = {"alpha": alpha, "min_p_fwe": float(fwe.min()), "min_p_fdr": float(np.min(test.p_fdr)),
+               "significant_fwe": int(np.sum(fwe < alpha)),
+               "significant_fdr": int(np.sum(np.asarray(test.p_fdr) < alpha)),
+               "max_statistic": float(np.max(test.statistic)), "test": str(getattr(test, "test", "hotelling"))}
+    for k in ("n_a", "n_b", "n_perm", "exact"):
+        if hasattr(test, k):
+            summary[k] = int(getattr(test, k))
+    obj[TEST_KEY] = {**(settings or {}), **summary, "fields": {
+        f.name: {"label": f.label, "vmin": f.vmin, "vmax": f.vmax,
+                 "threshold": -1.0 if f.threshold is None else f.threshold,
+                 "stops": [x for pos, rgb in f.stops for x in (pos, *rgb)]} for f in fields.values()}}
+    me.update()
+    return fields
+
+
+def _float_attribute(me, name, values):
+    attr = me.attributes.get(name)
+    if attr is not None and (attr.domain != 'POINT' or attr.data_type != 'FLOAT'):
+        me.attributes.remove(attr)
+        attr = None
+    if attr is None:
+        attr = me.attributes.new(name, 'FLOAT', 'POINT')
+    attr.data.foreach_set("value", np.asarray(values, dtype=np.float32))
+
+
+def _colour_attribute(me, name, rgba):
+    attr = me.color_attributes.get(name)
+    if attr is not None and (attr.domain != 'POINT' or attr.data_type != 'FLOAT_COLOR'):
+        me.color_attributes.remove(attr)
+        attr = None
+    if attr is None:
+        attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'POINT')
+    attr.data.foreach_set("color", np.asarray(rgba, dtype=np.float32).ravel())
+
+
+def field(obj, name):
+    """The view.Field `name` stored on a mean object by add_statistics (values from its
+    attribute)."""
+    fields = obj.get(TEST_KEY, {}).get("fields", {})
+    if name not in fields:
+        raise SpharmError(f"{obj.name} has no statistic {name!r}: run a group test first"
+                          + (f" (it has {', '.join(fields.keys())})" if fields else ""))
+    meta = fields[name]
+    s = list(meta["stops"])
+    stops = tuple((s[i], tuple(s[i + 1:i + 4])) for i in range(0, len(s), 4))
+    me = obj.data
+    values = np.empty(len(me.vertices), dtype=np.float32)
+    me.attributes[ATTR + name].data.foreach_get("value", values)
+    threshold = None if meta["threshold"] < 0 else float(meta["threshold"])
+    return view.Field(name, meta["label"], values.astype(np.float64), float(meta["vmin"]),
+                      float(meta["vmax"]), stops, threshold)
+
+
+def show_statistic(obj, name):
+    """Show statistic `name` (p_fwe, p_fdr, statistic, effect) on the mean object: its
+    material (slot 0) maps the attribute through a ColorRamp of the field's ramp, and its
+    colour attribute becomes the active one (Solid mode, Attribute colour). name None or
+    "none" takes the statistics material off. Returns the material (or None)."""
+    import bpy
+
+    me = obj.data
+    mat_name = f"{obj.name} statistics"
+    if name in (None, "", "none", "NONE"):
+        if me.materials and me.materials[0] is not None and me.materials[0].name == mat_name:
+            me.materials[0] = None
+        return None
+    f = field(obj, name)
+    mat = bpy.data.materials.get(mat_name) or _statistics_material(mat_name)
+    nodes = mat.node_tree.nodes
+    nodes["SPHARM attribute"].attribute_name = ATTR + name
+    rng = nodes["SPHARM range"]
+    rng.inputs[1].default_value, rng.inputs[2].default_value = f.vmin, f.vmax
+    _set_ramp(nodes["SPHARM ramp"].color_ramp, f.stops)
+    mat.diffuse_color = (*view.ramp_rgba([0.5], f.stops)[0, :3], 1.0)
+    if me.materials:
+        me.materials[0] = mat
+    else:
+        me.materials.append(mat)
+    me.color_attributes.active_color = me.color_attributes[ATTR + name + "_color"]
+    obj[TEST_KEY]["shown"] = name
+    return mat
+
+
+def _statistics_material(name):
+    """Attribute (Fac) -> Map Range (vmin..vmax -> 0..1) -> ColorRamp -> Principled BSDF."""
+    import bpy
+
+    mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:  # Blender 5 materials always have nodes
+        mat.use_nodes = True
+    nt = mat.node_tree
+    bsdf = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeBsdfPrincipled")
+    attr = nt.nodes.new("ShaderNodeAttribute")
+    attr.name, attr.attribute_type, attr.location = "SPHARM attribute", 'GEOMETRY', (-900, 300)
+    rng = nt.nodes.new("ShaderNodeMapRange")
+    rng.name, rng.clamp, rng.location = "SPHARM range", True, (-650, 300)
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    ramp.name, ramp.location = "SPHARM ramp", (-420, 300)
+    nt.links.new(attr.outputs[2], rng.inputs[0])  # Fac ("Factor" in 4.x+)
+    nt.links.new(rng.outputs[0], ramp.inputs[0])
+    nt.links.new(ramp.outputs[0], bsdf.inputs["Base Color"])
+    return mat
+
+
+def _set_ramp(ramp, stops):
+    """Replace a ColorRamp's elements by the stops (sRGB, stored scene-linear)."""
+    els = ramp.elements
+    while len(els) > 1:
+        els.remove(els[-1])
+    linear = view.srgb_to_linear([rgb for _, rgb in stops])
+    els[0].position = stops[0][0]
+    els[0].color = (*linear[0], 1.0)
+    for (pos, _), c in zip(stops[1:], linear[1:]):
+        els.new(pos).color = (*c, 1.0)
+    ramp.interpolation = 'LINEAR'
+
+
+def write_legend(obj, name, path):
+    """The colour bar of statistic `name` of a mean object as a PNG at path."""
+    f = field(obj, name)
+    info = obj[TEST_KEY]
+    title = f"{f.label}: {info.get('column', '')} {info.get('a', '')} vs {info.get('b', '')}"
+    return view.write_legend(f, path, title)

@@ -1,0 +1,163 @@
+"""The Population panel of the SPHARM sidebar tab: its settings (Scene.spharm_population),
+operators (spharm.load_study, spharm.population_test) and the panel itself. The work is in
+`population`; loading and the test run in the background when invoked from the UI."""
+import bpy
+from bpy.props import EnumProperty, IntProperty, PointerProperty, StringProperty
+
+from ..population import view
+from . import operators, population
+
+try:  # the statistics layer's default, which lives there once
+    from ..population.statistics import N_PERM
+except ImportError:  # pragma: no cover - before the statistics layer is in this build
+    N_PERM = 10000
+
+SHOW_ITEMS = [("none", "None", "No statistic: the mesh's own material"),
+              ("p_fwe", "p (FWE)", "-log10 of the family-wise (max statistic) p-value"),
+              ("p_fdr", "p (FDR)", "-log10 of the Benjamini-Hochberg p-value"),
+              ("statistic", "Statistic", "Hotelling T\u00b2 (or t along the normal)"),
+              ("effect", "Effect", "Length of the mean difference a - b")]
+
+
+def _show_update(self, context):
+    obj = context.active_object
+    if obj is not None and population.TEST_KEY in obj:
+        population.show_statistic(obj, self.show)
+
+
+class SPHARM_PopulationSettings(bpy.types.PropertyGroup):
+    study_path: StringProperty(name="Study", subtype='DIR_PATH', default="",
+                               description="Folder of a study made by `spharm-tools cohort`")
+    modes: IntProperty(name="Modes", default=3, min=1, max=50,
+                       description="Principal modes kept as shape keys (at most subjects - 1)")
+    subjects: EnumProperty(name="Subjects", default="keys", items=[
+        ("keys", "As Shape Keys", "One object with a key per subject, keyframed one after another"),
+        ("objects", "As Objects", "One object per subject (and the template) in a collection"),
+        ("both", "Both", "Shape keys and objects"),
+        ("none", "None", "The mean shape and its modes only")])
+    column: StringProperty(name="Column", default="group",
+                           description="Manifest column that holds the groups")
+    group_a: StringProperty(name="A", default="", description="Value of the column for group A")
+    group_b: StringProperty(name="B", default="", description="Value of the column for group B")
+    statistic: EnumProperty(name="Statistic", default="hotelling", items=[
+        ("hotelling", "Hotelling T\u00b2", "Per point, on the 3-D displacement"),
+        ("normal_t", "Normal t", "Per point, on the displacement along the mean's normal")])
+    n_perm: IntProperty(name="Permutations", default=N_PERM, min=1, max=1000000)
+    covariates: StringProperty(name="Covariates", default="",
+                               description="Manifest columns regressed out first, comma-separated")
+    show: EnumProperty(name="Show", items=SHOW_ITEMS, default="p_fwe", update=_show_update,
+                       description="Statistic shown on the mean shape")
+
+
+def _settings(context):
+    return context.scene.spharm_population
+
+
+def _is_mean(context):
+    obj = context.active_object
+    return obj is not None and population.STUDY_KEY in obj
+
+
+class SPHARM_OT_load_study(operators._JobOperator, bpy.types.Operator):
+    """Load a study: its mean shape with a shape key per mode, and its subjects"""
+    bl_idname = "spharm.load_study"
+    bl_label = "Load Study"
+
+    @classmethod
+    def poll(cls, context):
+        return not context.window_manager.spharm_job.running
+
+    def make_job(self, context):
+        s = _settings(context)
+        population._open.pop(population._key(s.study_path), None)  # read it afresh
+        return population.LoadStudyJob(bpy.path.abspath(s.study_path), s.modes, s.subjects)
+
+    def done(self, obj):
+        operators._make_active(bpy.context, obj)
+        info = obj[population.STUDY_KEY]
+        return super().done(f"{obj.name}: {info['subjects']} subjects, {info['modes']} modes")
+
+    def message(self, text):
+        return text
+
+
+class SPHARM_OT_population_test(operators._JobOperator, bpy.types.Operator):
+    """Test group A against group B per point of the mean shape (permutations) and show it"""
+    bl_idname = "spharm.population_test"
+    bl_label = "Run Test"
+
+    @classmethod
+    def poll(cls, context):
+        return _is_mean(context) and not context.window_manager.spharm_job.running
+
+    def make_job(self, context):
+        s = _settings(context)
+        covariates = tuple(c.strip() for c in s.covariates.split(",") if c.strip())
+        return population.GroupTestJob(context.active_object, s.column, s.group_a, s.group_b,
+                                       show=s.show if s.show != "none" else None,
+                                       statistic=s.statistic, n_perm=s.n_perm, covariates=covariates)
+
+    def message(self, test):
+        info = bpy.context.active_object[population.TEST_KEY]
+        return (f"{info['significant_fwe']} points at p_fwe < {info['alpha']:g} "
+                f"(min p_fwe {info['min_p_fwe']:.3g})")
+
+
+class SPHARM_PT_population(bpy.types.Panel):
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "SPHARM"
+    bl_label = "Population"
+
+    def draw(self, context):
+        layout, s, obj = self.layout, _settings(context), context.active_object
+        layout.prop(s, "study_path")
+        row = layout.row(align=True)
+        row.prop(s, "modes")
+        row.prop(s, "subjects", text="")
+        layout.operator("spharm.load_study", icon='COMMUNITY')
+        if not _is_mean(context):
+            layout.label(text="Select a study's mean shape", icon='INFO')
+            return
+        info = obj[population.STUDY_KEY]
+        box = layout.box().column(align=True)
+        box.label(text=f"{obj.name}: {info['subjects']} subjects", icon='OUTLINER_OB_MESH')
+        for k, explained in enumerate(info["explained"], start=1):
+            prop = view.mode_property(k)
+            if prop in obj:
+                box.prop(obj, f'["{prop}"]', slider=True, text=f"Mode {k} ({100 * explained:.0f}%)")
+        col = layout.column(align=True)
+        col.prop(s, "column")
+        row = col.row(align=True)
+        row.prop(s, "group_a")
+        row.prop(s, "group_b")
+        row = col.row(align=True)
+        row.prop(s, "statistic", text="")
+        row.prop(s, "n_perm", text="Perm.")
+        col.prop(s, "covariates")
+        layout.operator("spharm.population_test", icon='SEQ_HISTOGRAM')
+        test = obj.get(population.TEST_KEY)
+        if test is not None:
+            box = layout.box().column(align=True)
+            box.label(text=f"{test.get('column', '')}: {test.get('a', '')} ({test.get('n_a', '?')}) vs "
+                           f"{test.get('b', '')} ({test.get('n_b', '?')})", icon='CHECKMARK')
+            box.label(text=f"p_fwe < {test['alpha']:g}: {test['significant_fwe']} points, "
+                           f"min {test['min_p_fwe']:.3g}")
+            box.label(text=f"p_fdr < {test['alpha']:g}: {test['significant_fdr']} points")
+            layout.prop(s, "show")
+
+
+classes = (SPHARM_PopulationSettings, SPHARM_OT_load_study, SPHARM_OT_population_test,
+           SPHARM_PT_population)
+
+
+def register():
+    for c in classes:
+        bpy.utils.register_class(c)
+    bpy.types.Scene.spharm_population = PointerProperty(type=SPHARM_PopulationSettings)
+
+
+def unregister():
+    del bpy.types.Scene.spharm_population
+    for c in reversed(classes):
+        bpy.utils.unregister_class(c)
