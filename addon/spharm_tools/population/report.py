@@ -1,0 +1,324 @@
+"""A study's statistics report: one HTML page with the scree plot, the score scatter of modes
+1 and 2 coloured by group, the group test's figures (the maximum statistic's permutation
+distribution, a significance map drawn by matplotlib) and the Blender renders of the mean,
+of modes 1-3 at -2, 0 and +2 sigma and of the significance map.
+
+The renders come from Debian's Blender, run headless on the add-on's batch.py:
+
+    blender -b --python-exit-code 1 --python <addon>/spharm_tools/batch.py -- \\
+        --study STUDY --stats COLUMN:A:B --renders DIR
+
+which writes mean.png, mode{k}_m2.png, mode{k}_0.png, mode{k}_p2.png (k = 1, 2, 3),
+significance.png and significance_legend.png into DIR. Without Blender (or a batch.py that
+lacks the option) the page says so and carries everything else.
+"""
+import html
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SpharmError
+from .statistics import N_PERM, SHAPE_PROCRUSTES, TEST_PROCRUSTES
+
+RENDER_MODES = 3
+SIGMAS = (("m2", -2), ("0", 0), ("p2", 2))
+BATCH = Path(__file__).resolve().parents[1] / "batch.py"
+
+
+def render_names(n_modes=RENDER_MODES):
+    """The file names batch.py --renders writes, in page order."""
+    names = ["mean.png"]
+    names += [f"mode{k}_{tag}.png" for k in range(1, n_modes + 1) for tag, _ in SIGMAS]
+    return names + ["significance.png", "significance_legend.png"]
+
+
+def blender_command(blender, study_path, column, a, b, render_dir):
+    """The headless Blender command line that renders a study's figures."""
+    return [blender, "-b", "--python-exit-code", "1", "--python", str(BATCH), "--",
+            "--study", str(study_path), "--stats", f"{column}:{a}:{b}",
+            "--renders", str(render_dir)]
+
+
+def _open_study(study):
+    if hasattr(study, "points") and hasattr(study, "table"):
+        return study, getattr(study, "path", None)
+    from .. import core
+
+    if not hasattr(core, "Study"):
+        raise SpharmError("make_report needs spharm_tools.core.Study (the cohort study "
+                          "reader), which this build lacks; pass a Study object instead")
+    return core.Study(str(study)), Path(study)
+
+
+def _groups(table, column, a, b):
+    if column not in table:
+        raise SpharmError(f"the study's table has no column {column!r}; its columns are "
+                          f"{', '.join(map(repr, table))}")
+    present = list(dict.fromkeys(np.asarray(table[column]).tolist()))
+    if a is None and b is None:
+        if len(present) != 2:
+            raise SpharmError(f"column {column!r} holds {len(present)} values "
+                              f"({', '.join(map(repr, present))}); name the two groups to "
+                              "compare with a= and b=")
+        a, b = sorted(present, key=str)
+    elif a is None or b is None:
+        raise SpharmError("give both groups a= and b=, or neither (a column of two values)")
+    return a, b, present
+
+
+def _scree(pca, path, plt):
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    k = np.arange(1, len(pca.explained) + 1)
+    ax.bar(k, 100 * pca.explained, color="#4477aa", label="mode")
+    ax.plot(k, 100 * np.cumsum(pca.explained), "o-", color="#cc6677", ms=3,
+            label="cumulative")
+    ax.set_xlabel("mode")
+    ax.set_ylabel("variance explained (%)")
+    ax.set_ylim(0, 100)
+    ax.legend(frameon=False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _scatter(pca, labels, present, path, plt):
+    fig, ax = plt.subplots(figsize=(4.6, 4))
+    if pca.scores.shape[1] < 2:
+        ax.text(0.5, 0.5, "fewer than two modes", ha="center", transform=ax.transAxes)
+    else:
+        colours = plt.get_cmap("tab10")
+        for j, value in enumerate(present):
+            sel = labels == value
+            ax.scatter(pca.scores[sel, 0] / pca.sigma[0], pca.scores[sel, 1] / pca.sigma[1],
+                       s=24, color=colours(j % 10), label=str(value))
+        ax.axhline(0, color="0.8", lw=0.8, zorder=0)
+        ax.axvline(0, color="0.8", lw=0.8, zorder=0)
+        ax.legend(frameon=False, title="group")
+    ax.set_xlabel(f"mode 1 score (sigma; {100 * pca.explained[0]:.1f}%)")
+    if len(pca.explained) > 1:
+        ax.set_ylabel(f"mode 2 score (sigma; {100 * pca.explained[1]:.1f}%)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _null(test, path, plt):
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    name = "T^2" if test.test == "hotelling" else "|t|"
+    ax.hist(test.max_null, bins=60, color="0.6")
+    threshold = np.quantile(test.max_null, 0.95)
+    observed = np.abs(test.statistic).max()
+    ax.axvline(threshold, color="#4477aa", label=f"FWE 5% threshold {threshold:.3g}")
+    ax.axvline(observed, color="#cc3311", label=f"observed max {observed:.3g}")
+    ax.set_xlabel(f"maximum of {name} over the surface, under relabeling")
+    ax.set_ylabel("relabelings")
+    ax.legend(frameon=False, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _significance_map(mean, faces, test, path, plt):
+    """Two views of the mean surface coloured by -log10 p_fwe (matplotlib, no Blender)."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    value = -np.log10(np.clip(test.p_fwe, 1e-300, 1))
+    top = max(2.0, -np.log10(1.0 / (test.n_perm + 1)))
+    cmap = plt.get_cmap("inferno")
+    face_value = value[faces].mean(axis=1)
+    fig = plt.figure(figsize=(8, 3.8))
+    lo, hi = mean.min(axis=0), mean.max(axis=0)
+    for j, (elev, azim) in enumerate(((20, -60), (20, 120))):
+        ax = fig.add_subplot(1, 2, j + 1, projection="3d")
+        poly = Poly3DCollection(mean[faces], facecolors=cmap(face_value / top),
+                                edgecolor="none")
+        ax.add_collection3d(poly)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(hi - lo)
+        ax.view_init(elev, azim)
+        ax.set_axis_off()
+    mappable = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, top))
+    fig.colorbar(mappable, ax=fig.axes, shrink=0.7, label="-log10 p_fwe")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _render(blender, study_path, column, a, b, render_dir, timeout):
+    """Runs Blender; returns (files found, note or None)."""
+    if study_path is None:
+        return [], "no renders: the study was given as an object, not a folder Blender can open"
+    exe = shutil.which(blender)
+    if exe is None:
+        return [], f"no renders: Blender ({blender!r}) is not on this machine"
+    render_dir.mkdir(parents=True, exist_ok=True)
+    cmd = blender_command(exe, study_path, column, a, b, render_dir)
+    try:
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return [], f"no renders: Blender took longer than {timeout} s"
+    found = [name for name in render_names() if (render_dir / name).is_file()]
+    if run.returncode != 0:
+        tail = "\n".join((run.stdout + run.stderr).strip().splitlines()[-6:])
+        return found, (f"Blender failed (exit {run.returncode}); if batch.py lacks --study / "
+                       f"--stats / --renders, this build has no population renders yet:\n"
+                       f"{tail}")
+    missing = [name for name in render_names() if name not in found]
+    return found, (f"Blender wrote no {', '.join(missing)}" if missing else None)
+
+
+def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RENDER_MODES,
+                procrustes=SHAPE_PROCRUSTES, statistic="hotelling", n_perm=N_PERM,
+                covariates=(), seed=0, alpha=0.05, test_procrustes=TEST_PROCRUSTES,
+                client=None, blender="blender", renders=True, timeout=3600):
+    """Writes the statistics report of a study into out_dir and returns its facts.
+
+    study_path: a study folder (opened with spharm_tools.core.Study), or an object with the
+    Study interface. column, a, b: the grouping column and the two groups compared (default:
+    the column's two values, sorted). modes: how many modes the page tabulates. procrustes:
+    alignment of mean and PCA; statistic, n_perm, covariates, seed, test_procrustes, client:
+    the group test's settings (see statistics.group_test); alpha: the significance level
+    shown. blender: the Blender executable for the renders (renders=False skips them).
+    Writes scree.png, scores.png, null_max.png, significance_map.png, renders/*.png (from
+    Blender), report.json and index.html. Returns a dict: html (path), figures, renders,
+    notes, and the summary numbers also written to report.json.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    study, path = _open_study(study_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = study.table()
+    a, b, present = _groups(table, column, a, b)
+    labels = np.asarray(table[column])
+
+    pca = study.pca(procrustes=procrustes)
+    test = study.group_test(column, a, b, statistic=statistic, n_perm=n_perm,
+                            covariates=covariates, seed=seed, client=client,
+                            procrustes=test_procrustes)
+    mean = study.mean(procrustes=test_procrustes)
+    faces = np.asarray(study.sampling[1])
+    figures = {"scree": "scree.png", "scores": "scores.png", "null": "null_max.png",
+               "map": "significance_map.png"}
+    _scree(pca, out / figures["scree"], plt)
+    _scatter(pca, labels, present, out / figures["scores"], plt)
+    _null(test, out / figures["null"], plt)
+    _significance_map(mean, faces, test, out / figures["map"], plt)
+
+    notes, found = [], []
+    if renders:
+        found, note = _render(blender, path, column, a, b, out / "renders", timeout)
+        if note:
+            notes.append(note)
+    else:
+        notes.append("renders skipped (renders=False)")
+
+    k = min(modes, len(pca.variance))
+    summary = {
+        "subjects": int(len(labels)), "groups": {str(a): test.n_a, str(b): test.n_b},
+        "column": column, "a": str(a), "b": str(b),
+        "procrustes": procrustes, "test_procrustes": test_procrustes,
+        "statistic": statistic, "n_perm": test.n_perm, "exact": test.exact,
+        "covariates": list(test.covariates), "seed": seed, "alpha": alpha, "dof": test.dof,
+        "modes": [{"mode": j + 1, "variance": float(pca.variance[j]),
+                   "sigma": float(pca.sigma[j]), "explained": float(pca.explained[j])}
+                  for j in range(k)],
+        "points": int(len(test.p)),
+        "significant_fwe": int(np.sum(test.p_fwe < alpha)),
+        "significant_fdr": int(np.sum(test.p_fdr < alpha)),
+        "significant_uncorrected": int(np.sum(test.p < alpha)),
+        "min_p_fwe": float(test.p_fwe.min()), "min_p_fdr": float(test.p_fdr.min()),
+        "max_statistic": float(np.abs(test.statistic).max()),
+        "max_effect": float(np.linalg.norm(test.effect, axis=1).max()),
+    }
+    (out / "report.json").write_text(json.dumps(summary, indent=1))
+    page = out / "index.html"
+    page.write_text(_html(summary, figures, found, notes, study_path))
+    return {"html": page, "figures": {key: out / name for key, name in figures.items()},
+            "renders": [out / "renders" / name for name in found], "notes": notes,
+            **summary}
+
+
+def _html(s, figures, found, notes, study_path):
+    esc = lambda x: html.escape(str(x))
+    img = lambda src, alt: f'<img src="{esc(src)}" alt="{esc(alt)}">'
+    rows = "".join(f"<tr><td>{m['mode']}</td><td>{m['variance']:.4g}</td>"
+                   f"<td>{m['sigma']:.4g}</td><td>{100 * m['explained']:.1f}%</td></tr>"
+                   for m in s["modes"])
+    name = "Hotelling T&sup2;" if s["statistic"] == "hotelling" else "t along the normal"
+    cov = ", ".join(s["covariates"]) or "none"
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        f"<title>spharm-tools report: {esc(study_path)}</title><style>",
+        "body{font-family:sans-serif;max-width:1100px;margin:1em auto;padding:0 1em}",
+        "img{max-width:100%;height:auto}table{border-collapse:collapse}",
+        "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}",
+        ".grid{display:grid;grid-template-columns:repeat(4,1fr);gap:6px;align-items:center}",
+        ".note{background:#fff3cd;padding:6px;white-space:pre-wrap}</style></head><body>",
+        f"<h1>Study {esc(study_path)}</h1>",
+        f"<p>{s['subjects']} subjects; groups {esc(s['a'])} ({s['groups'][s['a']]}) and "
+        f"{esc(s['b'])} ({s['groups'][s['b']]}) of column <code>{esc(s['column'])}</code>. "
+        f"Mean and modes after {esc(s['procrustes'])} Procrustes; the test after "
+        f"{esc(s['test_procrustes'])} Procrustes.</p>",
+    ]
+    parts += [f"<p class='note'>{esc(n)}</p>" for n in notes]
+    parts += [
+        "<h2>Modes of variation</h2>",
+        f"<table><tr><th>mode</th><th>variance</th><th>sigma</th><th>explained</th></tr>"
+        f"{rows}</table>",
+        "<div class='grid' style='grid-template-columns:1fr 1fr'>",
+        img(figures["scree"], "scree plot"), img(figures["scores"], "scores of modes 1, 2"),
+        "</div>",
+    ]
+    if found:
+        parts.append("<h3>Renders (Blender)</h3><div class='grid'>")
+        if "mean.png" in found:
+            parts.append(f"<div>mean</div>{img('renders/mean.png', 'mean shape')}<div></div>"
+                         "<div></div>")
+        for k in range(1, RENDER_MODES + 1):
+            cells = [f"<div>mode {k}<br>-2, 0, +2 sigma</div>"]
+            for tag, sigma in SIGMAS:
+                f = f"mode{k}_{tag}.png"
+                cells.append(img(f"renders/{f}", f"mode {k} at {sigma} sigma")
+                             if f in found else "<div>(missing)</div>")
+            parts.extend(cells)
+        parts.append("</div>")
+    parts += [
+        "<h2>Group difference</h2>",
+        f"<p>{name} per point, {s['n_perm']} {'(all) ' if s['exact'] else ''}relabelings "
+        f"(Freedman-Lane), seed {s['seed']}, covariates: {esc(cov)}; residual degrees of "
+        f"freedom {s['dof']}.</p>",
+        "<table>",
+        f"<tr><td>points</td><td>{s['points']}</td></tr>",
+        f"<tr><td>p_fwe &lt; {s['alpha']}</td><td>{s['significant_fwe']}</td></tr>",
+        f"<tr><td>p_fdr &lt; {s['alpha']}</td><td>{s['significant_fdr']}</td></tr>",
+        f"<tr><td>uncorrected p &lt; {s['alpha']}</td>"
+        f"<td>{s['significant_uncorrected']}</td></tr>",
+        f"<tr><td>min p_fwe</td><td>{s['min_p_fwe']:.4g}</td></tr>",
+        f"<tr><td>min p_fdr</td><td>{s['min_p_fdr']:.4g}</td></tr>",
+        f"<tr><td>max statistic</td><td>{s['max_statistic']:.4g}</td></tr>",
+        f"<tr><td>max |effect| ({esc(s['a'])} - {esc(s['b'])})</td>"
+        f"<td>{s['max_effect']:.4g}</td></tr></table>",
+    ]
+    if "significance.png" in found:
+        parts.append("<h3>Significance map (Blender)</h3><div class='grid' "
+                     "style='grid-template-columns:3fr 1fr'>"
+                     + img("renders/significance.png", "significance map")
+                     + (img("renders/significance_legend.png", "legend")
+                        if "significance_legend.png" in found else "<div></div>")
+                     + "</div>")
+    parts += [
+        "<h3>Test figures</h3><div class='grid' style='grid-template-columns:1fr 1.6fr'>",
+        img(figures["null"], "max-statistic null distribution"),
+        img(figures["map"], "significance map (matplotlib)"), "</div>",
+        "<p>Made by spharm_tools.population.report.make_report; numbers in report.json.</p>",
+        "</body></html>",
+    ]
+    return "\n".join(parts)

@@ -1,0 +1,658 @@
+"""Population statistics on corresponding points: generalised Procrustes alignment, the mean
+shape, principal component analysis (in point space and in SPHARM coefficient space) and
+per-point two-group tests with permutation inference.
+
+Inputs are stacks of corresponding points X (n, P, 3) float (subject i's point p corresponds
+to every other subject's point p, e.g. a study's reconstructions on one sampling mesh) or of
+coefficients C (n, (L+1)^2, 3) complex (row l*l + l + m, orthonormal complex harmonics, see
+spharm_tools.expansion). Nothing here imports bpy; `StatisticsMixin` gives a study object the
+same functions by name.
+
+Group test (``group_test``), per sampling point p, for subjects of group a against group b:
+  * model: y_ip = mu_p + g_i beta_p + z_i Gamma_p + e_ip, with g_i = 1 in group a and 0 in
+    group b, z_i the covariates (the MANCOVA case), e_ip i.i.d. with a d x d covariance;
+    y is the 3-D point (statistic="hotelling", d = 3) or its displacement along the mean
+    surface's outward normal (statistic="normal_t", d = 1);
+  * statistic: Hotelling's T^2 = beta^T Cov(beta)^-1 beta of the group coefficient (with no
+    covariates exactly the two-sample T^2 = n_a n_b / n (mean_a - mean_b)^T S_pooled^-1
+    (mean_a - mean_b)); for d = 1 the signed t = sqrt(T^2) sign(beta);
+  * permutations: Freedman & Lane (1983), the scheme Winkler et al. (2014) recommend: the
+    residuals of the model without the group term are permuted and the full model refitted.
+    Without covariates it is the plain relabeling of subjects (exact); with covariates it is
+    approximately exact and keeps the covariates' effect out of the null distribution. When
+    there are no covariates and n_perm is at least the number of distinct relabelings
+    C(n_a + n_b, n_a), every relabeling is enumerated once (an exact test) instead;
+  * p: per point, (1 + #{permuted statistic >= observed}) / (1 + n_perm) (exact enumeration:
+    #{...} / C(n, n_a), the identity included); two-sided for "normal_t" (on |t|);
+  * p_fwe: family-wise over the surface by the maximum statistic (Nichols & Holmes 2002);
+  * p_fdr: Benjamini-Hochberg, scipy.stats.false_discovery_control on p;
+  * effect: beta for the 3-D points, the (covariate-adjusted) mean difference a - b.
+
+Computation: the residuals of each point are whitened once (their 3 x 3 Gram matrix to the
+identity), after which a permutation's statistic at every point is a function of rows of one
+matrix product, (permuted design columns) x (whitened residuals), evaluated for a chunk of
+permutations at a time in float64 (chunk memory bounded by ``chunk_bytes``). Chunks are
+independent tasks with their own seeds (spawned from ``seed``), so a dask.distributed client
+runs them in parallel and returns the same numbers as the serial loop.
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import SpharmError
+
+PROCRUSTES_MODES = ("similarity", "rigid", "none")
+STATISTICS = ("hotelling", "normal_t")
+SPACES = ("points", "coefficients")
+# Mean and modes describe shape, so size is removed by default; a group test keeps size,
+# because size differences (atrophy, growth) are often the finding.
+SHAPE_PROCRUSTES = "similarity"
+TEST_PROCRUSTES = "rigid"
+N_PERM = 10000
+CHUNK_BYTES = 64 << 20
+# Statistics within this (on the scale [0, 1] of the whitened statistic) count as ties, so
+# that relabelings equal in exact arithmetic (a <-> b swaps) compare equal after rounding.
+_TIE = 1e-10
+_Y00 = 1.0 / math.sqrt(4.0 * math.pi)
+
+
+# ----------------------------------------------------------------------------- checks
+def _points(X, name="X"):
+    X = np.asarray(X)
+    if X.ndim != 3 or X.shape[2] != 3 or not np.issubdtype(X.dtype, np.number) \
+            or np.iscomplexobj(X):
+        raise SpharmError(f"{name} must be a real (n subjects, P points, 3) array, got shape "
+                          f"{X.shape} of {X.dtype}")
+    X = X.astype(np.float64, copy=False)
+    if X.shape[0] < 1 or X.shape[1] < 1:
+        raise SpharmError(f"{name} holds no subjects or no points (shape {X.shape})")
+    bad = ~np.isfinite(X).all(axis=(1, 2))
+    if bad.any():
+        raise SpharmError(f"{name} has non-finite coordinates in subject rows "
+                          f"{np.flatnonzero(bad)[:10].tolist()}")
+    return X
+
+
+def _choice(value, allowed, name):
+    if value not in allowed:
+        raise SpharmError(f"{name} must be one of {', '.join(map(repr, allowed))}, "
+                          f"got {value!r}")
+    return value
+
+
+def _weights(weights, P):
+    if weights is None:
+        return None
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (P,) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
+        raise SpharmError(f"weights must be {P} finite non-negative numbers (one per point), "
+                          f"not all zero; got shape {w.shape}")
+    return w
+
+
+# ----------------------------------------------------------------------------- Procrustes
+def _kabsch(Y, target, w):
+    """Per subject the proper rotation R (3, 3) minimising sum_r w_r |Y_r R - target_r|^2
+    (row vectors). Y (n, R, 3), target (R, 3), w (R,)."""
+    M = np.einsum("nri,r,rj->nij", Y, w, target)
+    U, _, Vt = np.linalg.svd(M)
+    d = np.sign(np.linalg.det(U @ Vt))
+    d[d == 0] = 1.0
+    U[:, :, 2] *= d[:, None]          # no reflections
+    return U @ Vt
+
+
+def _gpa(Y, mode, w, tau, tol, max_iter):
+    """Generalised Procrustes of row sets Y (n, R, 3) under the inner product weighted by w
+    (R,); a translation t moves row r by tau_r t. Returns aligned (n, R, 3) and transforms."""
+    n = Y.shape[0]
+    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+    if mode == "none":
+        return Y.copy(), {"rotation": eye.copy(), "scale": np.ones(n),
+                          "translation": np.zeros((n, 3))}
+    wt = w * tau
+    t = np.einsum("r,nri->ni", wt, Y) / (wt @ tau)          # least-squares translation
+    Yc = Y - tau[None, :, None] * t[:, None, :]
+    size = np.sqrt(np.einsum("r,nri,nri->n", w, Yc, Yc))
+    if mode == "similarity":
+        if (size <= 0).any():
+            raise SpharmError("similarity Procrustes needs shapes of non-zero size; subjects "
+                              f"{np.flatnonzero(size <= 0)[:10].tolist()} collapse to a point")
+        scale = 1.0 / size
+    else:
+        scale = np.ones(n)
+    Yc = Yc * scale[:, None, None]
+    mean = Yc[0]
+    for _ in range(max_iter):
+        R = _kabsch(Yc, mean, w)
+        new = np.einsum("nri,nij->rj", Yc, R) / n
+        change = np.sqrt(w @ ((new - mean) ** 2).sum(1))
+        mean = new
+        if change <= tol * max(np.sqrt(w @ (mean ** 2).sum(1)), np.finfo(float).tiny):
+            break
+    R = _kabsch(Yc, mean, w)
+    # Express the result in the input's frame: the aligned mean is placed rigidly onto the
+    # plain average of the inputs (so already aligned inputs stay put) and, for similarity,
+    # scaled to the mean size of the inputs.
+    raw = Y.mean(axis=0)
+    t_raw = (wt @ raw) / (wt @ tau)
+    aligned_mean = np.einsum("nri,nij->rj", Yc, R) / n
+    Q = _kabsch(aligned_mean[None], raw - tau[:, None] * t_raw, w)[0]
+    R = R @ Q
+    if mode == "similarity":
+        scale = scale * size.mean()
+        Yc = Yc * size.mean()
+    out = np.einsum("nri,nij->nrj", Yc, R) + tau[None, :, None] * t_raw
+    rotation = np.swapaxes(R, 1, 2)                           # column-vector convention
+    translation = t_raw[None, :] - scale[:, None] * np.einsum("nij,nj->ni", rotation, t)
+    return out, {"rotation": rotation, "scale": scale, "translation": translation}
+
+
+def procrustes(X, mode=SHAPE_PROCRUSTES, *, weights=None, tol=1e-12, max_iter=100,
+               return_transforms=False):
+    """Generalised Procrustes alignment of corresponding point sets.
+
+    X (n, P, 3); mode "similarity" (translation, rotation and scale: every shape is scaled to
+    the same centroid size), "rigid" (translation and rotation) or "none" (returned as is).
+    weights (P,) optional non-negative point weights (e.g. sphere areas); uniform by default.
+    Each shape is rotated (proper rotations only, no reflections) onto the iterated mean
+    until the mean changes by less than tol relative. The result is expressed in the input's
+    frame: the aligned mean lies rigidly on the plain average of the inputs, at their mean
+    centroid size for "similarity".
+    Returns the aligned points (n, P, 3); with return_transforms=True also a dict of
+    rotation (n, 3, 3), scale (n,) and translation (n, 3) with aligned_i = scale_i *
+    rotation_i @ x + translation_i for each point x of subject i.
+    """
+    Y, transforms = _align(_points(X), mode, weights, tol, max_iter)
+    return (Y, transforms) if return_transforms else Y
+
+
+def _align(X, mode, weights, tol=1e-12, max_iter=100):
+    """`procrustes` on checked points X: (aligned, transforms)."""
+    _choice(mode, PROCRUSTES_MODES, "procrustes")
+    P = X.shape[1]
+    w = _weights(weights, P)
+    return _gpa(X, mode, np.ones(P) if w is None else w, np.ones(P), tol, max_iter)
+
+
+def mean_shape(X, procrustes=SHAPE_PROCRUSTES, *, weights=None):
+    """The mean (P, 3) of the corresponding point sets X (n, P, 3) after generalised
+    Procrustes alignment of the given mode (see `procrustes`)."""
+    return _align(_points(X), procrustes, weights)[0].mean(axis=0)
+
+
+# ----------------------------------------------------------------------------- PCA
+@dataclass(frozen=True)
+class ShapePCA:
+    """Principal modes of variation of a population.
+
+    mean (P, 3) (or ((L+1)^2, 3) complex in coefficient space); modes (k, P, 3), unit norm in
+    the analysis' inner product (Euclidean over all coordinates, or weighted by `weights`;
+    in coefficient space the L2 norm of the surface function over the sphere); variance (k,)
+    the eigenvalues (sample variance, divisor n - 1, of the scores); explained (k,) the
+    fraction of the total variance; scores (n, k) the subjects' coordinates along the modes.
+    A mode's sign makes its largest-magnitude coordinate positive.
+    """
+    mean: np.ndarray
+    modes: np.ndarray
+    variance: np.ndarray
+    explained: np.ndarray
+    scores: np.ndarray
+    procrustes: str
+    space: str = "points"
+    weights: np.ndarray = None
+    coefficient_mean: np.ndarray = field(default=None, repr=False)
+    coefficient_modes: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def sigma(self):
+        """Standard deviation of the scores along each mode, sqrt(variance)."""
+        return np.sqrt(self.variance)
+
+    def shape(self, index, sigma):
+        """The shape mean + sigma * sqrt(variance[index]) * modes[index] (index 0 is mode 1)."""
+        return self.mean + sigma * self.sigma[index] * self.modes[index]
+
+
+def _pca(Y, k, w):
+    """PCA of aligned rows Y (n, R, 3) under the inner product weighted by w (R,), by the
+    SVD of the n x 3R centred (and sqrt(w)-scaled) data matrix."""
+    n, R, _ = Y.shape
+    if n < 2:
+        raise SpharmError(f"PCA needs at least 2 subjects, got {n}")
+    kmax = min(n - 1, 3 * R)
+    if k is None:
+        k = kmax
+    if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or not 1 <= k <= kmax:
+        raise SpharmError(f"k must be an integer from 1 to {kmax} (n - 1 for {n} subjects), "
+                          f"got {k!r}")
+    mean = Y.mean(axis=0)
+    sw = np.sqrt(w)
+    D = ((Y - mean) * sw[None, :, None]).reshape(n, 3 * R)
+    U, S, Vt = np.linalg.svd(D, full_matrices=False)
+    total = (S ** 2).sum()
+    U, S, Vt = U[:, :k], S[:k], Vt[:k]
+    flip = np.sign(Vt[np.arange(k), np.abs(Vt).argmax(axis=1)])
+    flip[flip == 0] = 1.0
+    U, Vt = U * flip, Vt * flip[:, None]
+    modes = Vt.reshape(k, R, 3)
+    inv = np.divide(1.0, sw, out=np.zeros_like(sw), where=sw > 0)
+    modes = modes * inv[None, :, None]
+    variance = S ** 2 / (n - 1)
+    explained = S ** 2 / total if total > 0 else np.zeros(k)
+    return mean, modes, variance, explained, U * S
+
+
+def pca(X, k=None, procrustes=SHAPE_PROCRUSTES, *, weights=None):
+    """Principal component analysis of corresponding point sets X (n, P, 3) after
+    generalised Procrustes alignment (mode as in `procrustes`), by the singular value
+    decomposition of the n x 3P centred data matrix (the 3P x 3P covariance is never formed).
+
+    k: the number of modes kept (default all, n - 1). weights (P,) optional: the inner product
+    sum_p w_p x_p . y_p (with sphere-area weights summing to 4 pi this is the L2 product of
+    surface functions, the one coefficient space has by Parseval). Returns a `ShapePCA`.
+    """
+    X = _points(X)
+    P = X.shape[1]
+    w = _weights(weights, P)
+    Y = _align(X, procrustes, w)[0]
+    mean, modes, variance, explained, scores = _pca(Y, k, np.ones(P) if w is None else w)
+    return ShapePCA(mean, modes, variance, explained, scores, procrustes, "points", w)
+
+
+def _coefficients(C, name="C"):
+    C = np.asarray(C)
+    K = C.shape[1] if C.ndim == 3 else 0
+    L = math.isqrt(K) - 1 if K else -1
+    if C.ndim != 3 or C.shape[2] != 3 or (L + 1) ** 2 != K or C.shape[0] < 1:
+        raise SpharmError(f"{name} must be (n subjects, (L+1)^2, 3) coefficients, got shape "
+                          f"{C.shape}")
+    C = C.astype(np.complex128, copy=False)
+    bad = ~np.isfinite(C).all(axis=(1, 2))
+    if bad.any():
+        raise SpharmError(f"{name} has non-finite coefficients in subject rows "
+                          f"{np.flatnonzero(bad)[:10].tolist()}")
+    return C
+
+
+def pca_coefficients(C, k=None, procrustes=SHAPE_PROCRUSTES):
+    """PCA of SPHARM coefficients C (n, (L+1)^2, 3) complex in the L2 inner product of surface
+    functions over the sphere, sum_lm Re(conj(c_lm) . d_lm) (Parseval for the orthonormal
+    basis): the same analysis as `pca` on points of an exact quadrature with its weights.
+    Procrustes acts on the coefficients directly: a rotation of the object multiplies the
+    three coordinate columns, a translation moves the l = 0 row only (by sqrt(4 pi) t).
+    Returns a `ShapePCA` whose mean ((L+1)^2, 3) and modes (k, (L+1)^2, 3) are complex.
+    """
+    C = _coefficients(C)
+    _choice(procrustes, PROCRUSTES_MODES, "procrustes")
+    n, K, _ = C.shape
+    Y = np.concatenate([C.real, C.imag], axis=1)   # isometric real form (n, 2K, 3)
+    tau = np.zeros(2 * K)
+    tau[0] = 1.0 / _Y00
+    Y, _ = _gpa(Y, procrustes, np.ones(2 * K), tau, 1e-12, 100)
+    mean, modes, variance, explained, scores = _pca(Y, k, np.ones(2 * K))
+    cmean = mean[:K] + 1j * mean[K:]
+    cmodes = modes[:, :K] + 1j * modes[:, K:]
+    return ShapePCA(cmean, cmodes, variance, explained, scores, procrustes, "coefficients",
+                    None, cmean, cmodes)
+
+
+def vertex_normals(V, F):
+    """Outward unit vertex normals (P, 3) of the triangle mesh (V, F): the area-weighted sum
+    of the incident faces' normals (faces counter-clockwise seen from outside)."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = np.zeros_like(V)
+    for j in range(3):
+        np.add.at(N, F[:, j], fn)
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
+
+
+# ----------------------------------------------------------------------------- group test
+@dataclass(frozen=True)
+class GroupTest:
+    """Result of `group_test`, per sampling point p (P points).
+
+    statistic (P,): Hotelling's T^2, or the signed t along the normal ("normal_t");
+    p, p_fwe, p_fdr (P,): permutation p-value, family-wise (max statistic) and
+    Benjamini-Hochberg adjusted; effect (P, 3): the (covariate-adjusted) mean difference
+    a - b; max_null (n_perm,): the permutation distribution of the maximum over the surface
+    of T^2 (or of |t|). Settings: test, a, b, n_a, n_b, n_perm (relabelings used), exact
+    (every relabeling enumerated), covariates (names), seed, procrustes, dof (residual
+    degrees of freedom), permutation (the scheme), normals (P, 3) for "normal_t".
+    """
+    statistic: np.ndarray
+    p: np.ndarray
+    p_fwe: np.ndarray
+    p_fdr: np.ndarray
+    effect: np.ndarray
+    max_null: np.ndarray = field(repr=False)
+    test: str
+    a: object
+    b: object
+    n_a: int
+    n_b: int
+    n_perm: int
+    exact: bool
+    covariates: tuple
+    seed: int
+    procrustes: str
+    dof: int
+    permutation: str = "freedman-lane"
+    normals: np.ndarray = field(default=None, repr=False)
+
+    def significant(self, alpha=0.05, correction="fwe"):
+        """Boolean mask (P,) of the points with p_fwe (correction="fwe"), p_fdr ("fdr") or
+        uncorrected p ("none") below alpha."""
+        key = {"fwe": "p_fwe", "fdr": "p_fdr", "none": "p"}
+        return getattr(self, key[_choice(correction, tuple(key), "correction")]) < alpha
+
+
+def _group_mask(labels, value, name, present):
+    mask = labels == value
+    if not np.any(mask):
+        mask = labels.astype(str) == str(value)
+    if not np.any(mask):
+        raise SpharmError(f"group {name}={value!r} has no subjects; the values present are "
+                          f"{', '.join(map(repr, present))}")
+    return mask
+
+
+def _design(covariates, n, names, keep):
+    """Covariate matrix (n, m) float and names, from None, an (n,) or (n, m) array; rows
+    outside `keep` (subjects not tested) may be missing."""
+    if covariates is None:
+        return np.zeros((n, 0)), ()
+    Z = np.asarray(covariates, dtype=np.float64)
+    Z = Z.reshape(n, -1) if Z.ndim == 1 and Z.size == n else Z
+    if Z.ndim != 2 or Z.shape[0] != n:
+        raise SpharmError(f"covariates must have one row per subject ({n}), got shape "
+                          f"{np.shape(covariates)}")
+    bad = ~np.isfinite(Z).all(axis=1) & keep
+    if bad.any():
+        raise SpharmError(f"covariates are missing or not finite in subject rows "
+                          f"{np.flatnonzero(bad)[:10].tolist()}")
+    names = tuple(names) if names is not None else tuple(f"covariate {j}"
+                                                         for j in range(Z.shape[1]))
+    return Z, names
+
+
+def _whiten(R, d):
+    """R (n, P, d) residuals -> R_p M_p^(-1/2) with M_p = R_p^T R_p; directions without
+    variance (relative 1e-12) map to zero."""
+    M = np.einsum("npi,npj->pij", R, R)
+    vals, vecs = np.linalg.eigh(M)
+    floor = 1e-12 * max(vals.max(), np.finfo(float).tiny)
+    inv = np.divide(1.0, np.sqrt(np.maximum(vals, floor)), out=np.zeros_like(vals),
+                    where=vals > floor)
+    W = np.einsum("pik,pk,pjk->pij", vecs, inv, vecs)
+    return np.einsum("npi,pij->npj", R, W)
+
+
+def _quadratic(u, w):
+    """s = u^T (I - sum_j w_j w_j^T)^-1 u per permutation and point. u (B, P, d),
+    w (B, m, P, d) the whitened nuisance-covariate components (m may be 0)."""
+    if w.shape[1] == 0:
+        return (u * u).sum(axis=-1)
+    if u.shape[-1] == 1:
+        S = 1.0 - (w[..., 0] ** 2).sum(axis=1)
+        return np.divide(u[..., 0] ** 2, S, out=np.zeros_like(S), where=S > 1e-12)
+    S = np.eye(3) - np.einsum("bmpi,bmpj->bpij", w, w)
+    a, b_, c = S[..., 0, 0], S[..., 0, 1], S[..., 0, 2]
+    d, e, f = S[..., 1, 1], S[..., 1, 2], S[..., 2, 2]
+    A, B, Cc = d * f - e * e, c * e - b_ * f, b_ * e - c * d   # adjugate of the symmetric S
+    D, E, F = a * f - c * c, b_ * c - a * e, a * d - b_ * b_
+    det = a * A + b_ * B + c * Cc
+    x, y, z = u[..., 0], u[..., 1], u[..., 2]
+    num = (A * x * x + D * y * y + F * z * z + 2 * (B * x * y + Cc * x * z + E * y * z))
+    return np.divide(num, det, out=np.zeros_like(det), where=det > 1e-12)
+
+
+def _permutation_chunk(Z, V, rows, s_obs):
+    """Exceedance counts (P,) and maxima (B,) of the whitened statistic for the relabelings
+    `rows` (B, n) (row i: which subject's residual subject i receives, i.e. V[rows[b]])."""
+    B, n = rows.shape
+    k = V.shape[1]
+    G = V[rows]                                    # (B, n, 1 + m)
+    Gt = np.ascontiguousarray(np.swapaxes(G, 1, 2)).reshape(B * k, n)
+    P, d = Z.shape[1], Z.shape[2]
+    U = (Gt @ Z.reshape(n, P * d)).reshape(B, k, P, d)
+    s = _quadratic(U[:, 0], U[:, 1:])
+    return (s >= s_obs[None, :] - _TIE).sum(axis=0), s.max(axis=1)
+
+
+def _random_rows(seed_seq, B, n):
+    rng = np.random.default_rng(seed_seq)
+    return rng.permuted(np.tile(np.arange(n), (B, 1)), axis=1)
+
+
+def _chunk_task(Z, V, spec, s_obs):
+    """One task: spec is ("random", SeedSequence, B) or ("rows", array)."""
+    rows = _random_rows(spec[1], spec[2], Z.shape[0]) if spec[0] == "random" else spec[1]
+    return _permutation_chunk(Z, V, rows, s_obs)
+
+
+def _exact_rows(n, n_a, order):
+    """Every relabeling of n subjects with n_a of them in group a, as rows for
+    `_permutation_chunk`: the subjects of the relabeling's group a read the design rows of
+    order[:n_a] (the observed group a), the others those of order[n_a:] (group b)."""
+    import itertools
+    combos = list(itertools.combinations(range(n), n_a))
+    rows = np.empty((len(combos), n), dtype=np.intp)
+    for r, S in enumerate(combos):
+        rows[r, np.concatenate([S, np.setdiff1d(np.arange(n), S)]).astype(np.intp)] = order
+    return rows
+
+
+def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates=None,
+               seed=0, normals=None, client=None, *, faces=None, covariate_names=None,
+               procrustes=TEST_PROCRUSTES, chunk_bytes=CHUNK_BYTES):
+    """Per-point two-group test with permutation inference (see the module docstring).
+
+    X (n, P, 3) corresponding points; labels (n,) group labels; a, b the two groups compared
+    (subjects with other labels are left out). statistic: "hotelling" (T^2 on the 3-D point)
+    or "normal_t" (t on the displacement along the mean surface's outward normal: give
+    normals (P, 3), or faces (F, 3) of the sampling mesh to use the vertex normals of the
+    aligned mean). n_perm: random relabelings (every relabeling, exactly, when there are no
+    covariates and no more than n_perm of them). covariates: None, (n,) or (n, m) numbers
+    regressed out with the intercept (names in covariate_names). seed: the permutations'
+    random seed (the same seed gives the same p-values with or without a client). client: a
+    dask.distributed Client to run the permutation chunks on. procrustes: the alignment of
+    the tested subjects first ("rigid" by default, "similarity", or "none").
+    Returns a `GroupTest`.
+    """
+    from scipy.stats import false_discovery_control
+
+    X = _points(X)
+    n_all, P, _ = X.shape
+    _choice(statistic, STATISTICS, "statistic")
+    _choice(procrustes, PROCRUSTES_MODES, "procrustes")
+    if not isinstance(n_perm, (int, np.integer)) or isinstance(n_perm, bool) or n_perm < 1:
+        raise SpharmError(f"n_perm must be a positive integer, got {n_perm!r}")
+    labels = np.asarray(labels)
+    if labels.shape != (n_all,):
+        raise SpharmError(f"labels must hold one group label per subject ({n_all}), got "
+                          f"shape {labels.shape}")
+    if a == b:
+        raise SpharmError(f"groups a and b must differ, both are {a!r}")
+    present = list(dict.fromkeys(labels.tolist()))
+    in_a = _group_mask(labels, a, "a", present)
+    in_b = _group_mask(labels, b, "b", present)
+    keep = in_a | in_b
+    Zc, names = _design(covariates, n_all, covariate_names, keep)
+    X, Zc, g = X[keep], Zc[keep], in_a[keep].astype(np.float64)
+    n, m = X.shape[0], Zc.shape[1]
+    n_a, n_b = int(g.sum()), int(n - g.sum())
+    d = 3 if statistic == "hotelling" else 1
+    dof = n - 2 - m
+    if dof < d:
+        raise SpharmError(f"{statistic} with {m} covariates needs at least {d + 2 + m} "
+                          f"subjects in groups {a!r} and {b!r}, got {n}")
+    X = _align(X, procrustes, None)[0]
+
+    # Nuisance space (intercept + covariates) and the group regressor orthogonal to it.
+    N = np.column_stack([np.ones(n), Zc])
+    Q, Rq = np.linalg.qr(N)
+    if m and np.abs(np.diag(Rq)).min() <= 1e-10 * np.abs(np.diag(Rq)).max():
+        raise SpharmError(f"covariates {names} are collinear (with each other or the "
+                          "intercept) within the tested subjects; drop one")
+    rg = g - Q @ (Q.T @ g)
+    c = rg @ rg
+    if c <= 1e-10 * n:
+        raise SpharmError(f"the covariates {names} explain the grouping {a!r}/{b!r} "
+                          "completely; the group effect cannot be separated from them")
+
+    def residuals(Y):
+        flat = Y.reshape(n, -1)
+        return (flat - Q @ (Q.T @ flat)).reshape(Y.shape)
+
+    R3 = residuals(X)
+    effect = np.einsum("n,npi->pi", rg, R3) / c
+    if statistic == "normal_t":
+        if normals is None:
+            if faces is None:
+                raise SpharmError("statistic 'normal_t' needs the mean surface's normals "
+                                  "(normals=(P, 3)) or the sampling mesh's faces (faces=)")
+            normals = vertex_normals(X.mean(axis=0), faces)
+        normals = np.asarray(normals, dtype=np.float64)
+        if normals.shape != (P, 3):
+            raise SpharmError(f"normals must be ({P}, 3), got shape {normals.shape}")
+        R = np.einsum("npi,pi->np", R3, normals)[..., None]
+    else:
+        R = R3
+    Z = _whiten(R, d)
+    V = np.column_stack([rg / math.sqrt(c), Q[:, 1:]])
+
+    # The observed statistic by the same arithmetic as the permuted ones.
+    U = np.einsum("nk,npi->kpi", V, Z)
+    s_obs = _quadratic(U[None, 0], U[None, 1:])[0]
+
+    order = np.concatenate([np.flatnonzero(g == 1), np.flatnonzero(g == 0)])
+    exact = m == 0 and math.comb(n, n_a) <= n_perm
+    # Bytes per permutation: the product's rows and the temporaries of the quadratic form.
+    per_perm = 8 * P * (V.shape[1] * d + (30 if m and d == 3 else 4))
+    per_chunk = max(1, int(chunk_bytes // per_perm))
+    if exact:
+        rows = _exact_rows(n, n_a, order)
+        specs = [("rows", rows[i:i + per_chunk]) for i in range(0, len(rows), per_chunk)]
+        total = len(rows)
+    else:
+        sizes = [min(per_chunk, n_perm - i) for i in range(0, n_perm, per_chunk)]
+        seqs = np.random.SeedSequence(seed).spawn(len(sizes))
+        specs = [("random", sq, B) for sq, B in zip(seqs, sizes)]
+        total = n_perm
+    if client is not None:
+        Zf, Vf, sf = client.scatter([Z, V, s_obs], broadcast=True)
+        futures = client.map(_chunk_task, [Zf] * len(specs), [Vf] * len(specs), specs,
+                             [sf] * len(specs), pure=False)
+        parts = client.gather(futures)
+    else:
+        parts = [_chunk_task(Z, V, spec, s_obs) for spec in specs]
+    counts = sum(part[0] for part in parts)
+    maxima = np.concatenate([part[1] for part in parts])
+    exceed_max = total - np.searchsorted(np.sort(maxima), s_obs - _TIE, side="left")
+    if exact:
+        p, p_fwe = counts / total, exceed_max / total
+    else:
+        p, p_fwe = (1 + counts) / (1 + total), (1 + exceed_max) / (1 + total)
+
+    def to_stat(s):
+        s = np.clip(s, 0.0, 1.0)
+        return np.divide(dof * s, 1.0 - s, out=np.full_like(s, np.inf), where=s < 1.0)
+
+    t2 = to_stat(s_obs)
+    if d == 1:
+        value = np.sign(U[0, :, 0]) * np.sqrt(t2)
+        max_null = np.sqrt(to_stat(maxima))
+    else:
+        value, max_null = t2, to_stat(maxima)
+    return GroupTest(value, p, p_fwe, false_discovery_control(p, method="bh"), effect,
+                     max_null, statistic, a, b, n_a, n_b, total, exact, names, seed,
+                     procrustes, dof, normals=normals if d == 1 else None)
+
+
+
+# ----------------------------------------------------------------------------- study mixin
+def _table_column(table, column, n):
+    if column not in table:
+        raise SpharmError(f"the study's table has no column {column!r}; its columns are "
+                          f"{', '.join(map(repr, table))}")
+    values = np.asarray(table[column])
+    if values.shape[:1] != (n,):
+        raise SpharmError(f"column {column!r} has {values.shape[:1]} rows, the study has {n} "
+                          "done subjects")
+    return values
+
+
+def _covariate_matrix(table, covariates, n):
+    """Covariates named by table columns -> (n, m) float and names; a column that is not
+    numeric is coded by indicators of its levels (the first level, sorted, is the base)."""
+    if isinstance(covariates, str):
+        covariates = (covariates,)
+    blocks, names = [], []
+    for name in covariates:
+        values = _table_column(table, name, n)
+        try:
+            blocks.append(values.astype(np.float64).reshape(n, 1))
+            names.append(name)
+        except (TypeError, ValueError):
+            levels = sorted(set(values.astype(str).tolist()))
+            for level in levels[1:]:
+                blocks.append((values.astype(str) == level).astype(np.float64).reshape(n, 1))
+                names.append(f"{name}={level}")
+    if not blocks:
+        return None, ()
+    return np.hstack(blocks), tuple(names)
+
+
+class StatisticsMixin:
+    """Statistics of a study, for a class providing ``points()`` (n, P, 3),
+    ``coefficients(registered=True)`` (n, (L+1)^2, 3), ``table()`` (dict of (n,) arrays,
+    rows in the order of points()) and ``sampling`` ((Vs, Fs): the unit-sphere sampling mesh
+    the points are reconstructed on)."""
+
+    def mean(self, procrustes=SHAPE_PROCRUSTES):
+        """The mean shape (P, 3) on the sampling mesh, after generalised Procrustes."""
+        return mean_shape(self.points(), procrustes)
+
+    def pca(self, k=None, procrustes=SHAPE_PROCRUSTES, space="points"):
+        """`ShapePCA` of the study. space="points": on the correspondence points;
+        "coefficients": on the registered coefficients (`pca_coefficients`), with mean and
+        modes then evaluated on the sampling mesh, modes scaled to unit norm there and
+        variance and scores rescaled to match (the complex coefficient mean and modes are
+        kept in coefficient_mean and coefficient_modes)."""
+        _choice(space, SPACES, "space")
+        if space == "points":
+            return pca(self.points(), k, procrustes)
+        from ..reconstruction import reconstruct
+
+        res = pca_coefficients(self.coefficients(registered=True), k, procrustes)
+        Vs = np.asarray(self.sampling[0], dtype=np.float64)
+        modes = np.stack([reconstruct(M, Vs) for M in res.coefficient_modes])
+        norm = np.sqrt((modes ** 2).sum(axis=(1, 2)))
+        k_ = len(norm)
+        flip = np.sign(modes.reshape(k_, -1)[np.arange(k_),
+                                             np.abs(modes.reshape(k_, -1)).argmax(axis=1)])
+        flip[flip == 0] = 1.0
+        scale = flip / norm
+        return ShapePCA(reconstruct(res.coefficient_mean, Vs), modes * scale[:, None, None],
+                        res.variance * norm ** 2, res.explained, res.scores / scale,
+                        procrustes, "coefficients", None, res.coefficient_mean,
+                        res.coefficient_modes * flip[:, None, None])
+
+    def group_test(self, column, a, b, statistic="hotelling", n_perm=N_PERM, covariates=(),
+                   seed=0, client=None, *, procrustes=TEST_PROCRUSTES):
+        """`group_test` of groups a and b of the table's `column`, per sampling point;
+        covariates name numeric table columns (others are coded by level indicators); for
+        statistic="normal_t" the normals are those of the aligned mean on the sampling mesh."""
+        X = self.points()
+        n = len(X)
+        table = self.table()
+        labels = _table_column(table, column, n)
+        Z, names = _covariate_matrix(table, covariates, n)
+        faces = self.sampling[1] if statistic == "normal_t" else None
+        return group_test(X, labels, a, b, statistic, n_perm, Z, seed, None, client,
+                          faces=faces, covariate_names=names, procrustes=procrustes)
