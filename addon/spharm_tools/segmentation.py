@@ -1,0 +1,324 @@
+"""Binary segmentations to closed genus-0 surfaces, ready for sp.parameterize.
+
+Digital topology: the object is taken 6-connected (voxels touching by a face) and the
+background 18-connected (by a face or an edge), the pair SPHARM-MAT and SPHARM-PDM use.
+segmentation_to_mesh:
+  1. keeps the largest 6-connected component of the mask;
+  2. fills its cavities (18-connected background pieces that do not reach the outside);
+  3. removes handles with the smallest voxel change that works: a handle is either cut
+     (a thin part that a morphological opening would remove is cleared) or closed (a thin
+     tunnel that a closing would fill is filled), one 26-connected cluster of changed voxels
+     at a time, trying the 6-neighbourhood cross, then the 3x3x3 cube; a cluster is kept only
+     if it lowers the genus and leaves one component without cavities. What cannot be fixed
+     that way is refused (MeshError, defect "genus") with the handle count and where they are;
+  4. builds the voxel-face surface: every face between an object voxel and a background
+     voxel becomes two triangles facing outward. Where two object voxels meet only along an
+     edge, each keeps its own copy of the edge (object 6-connectivity); where surface sheets
+     meet only at a corner, each sheet gets its own copy of the corner. The result is a closed
+     2-manifold whose genus is the object's; coincident vertex copies are possible there;
+  5. optionally smooths it (Taubin's lambda/mu filter moves vertices only, so the topology
+     cannot change).
+Voxel (i, j, k) spans [i - 1/2, i + 1/2] x ... in index space; `affine` (4x4, voxel index to
+world, as nibabel's) maps the corners to world coordinates.
+"""
+import numpy as np
+
+from .errors import MeshError, SpharmError
+
+# Default Taubin filter weights (lambda > 0 shrinks, mu < -lambda inflates back).
+_TAUBIN = (0.5, -0.53)
+
+
+def _ndimage():
+    from scipy import ndimage
+    return ndimage
+
+
+def _struct(conn):
+    """3x3x3 neighbourhood of 6, 18 or 26 connectivity."""
+    return _ndimage().generate_binary_structure(3, {6: 1, 18: 2, 26: 3}[conn])
+
+
+def largest_component(mask):
+    """The largest 6-connected component of a boolean 3-D array (ties: the first in scan order)."""
+    lab, n = _ndimage().label(mask, structure=_struct(6))
+    if n == 0:
+        return np.zeros_like(mask, dtype=bool)
+    sizes = np.bincount(lab.ravel())[1:]
+    return lab == 1 + int(np.argmax(sizes))
+
+
+def fill_cavities(mask):
+    """Fill the 18-connected background pieces of a (padded) mask that do not touch its border."""
+    lab, n = _ndimage().label(~mask, structure=_struct(18))
+    border = np.unique(np.concatenate([lab[0].ravel(), lab[-1].ravel(), lab[:, 0].ravel(),
+                                       lab[:, -1].ravel(), lab[:, :, 0].ravel(), lab[:, :, -1].ravel()]))
+    keep = np.zeros(n + 1, bool)
+    keep[border] = True
+    return mask | ~keep[lab]
+
+
+# The 6 face directions: axis, sign. For each, the 4 corner offsets (in corner-lattice units,
+# corner c is the low corner of voxel c) of the face of voxel p toward p + sign * e_axis, listed
+# counter-clockwise seen from outside (so triangles face outward).
+def _face_corners():
+    out = []
+    for ax in range(3):
+        u, v = (ax + 1) % 3, (ax + 2) % 3
+        for sign in (1, -1):
+            base = np.zeros(3, int)
+            base[ax] = 1 if sign > 0 else 0
+            eu, ev = np.eye(3, dtype=int)[u], np.eye(3, dtype=int)[v]
+            quad = [base, base + eu, base + eu + ev, base + ev]
+            if sign < 0:
+                quad = quad[::-1]
+            out.append((ax, sign, np.array(quad)))
+    return out
+
+
+_FACES = _face_corners()
+
+
+def _voxel_quads(M):
+    """Boundary faces of a padded boolean volume: (n, 4) corner indices (corner lattice of
+    shape M.shape + 1, C order) in outward order, and each face's object voxel (flat index)."""
+    shape_c = np.array(M.shape) + 1
+    quads, owners = [], []
+    for ax, sign, quad in _FACES:
+        nb = np.roll(M, -sign, axis=ax)
+        P = np.argwhere(M & ~nb)  # padding keeps the roll from wrapping into the object
+        if len(P) == 0:
+            continue
+        C = P[:, None, :] + quad[None]
+        quads.append(np.ravel_multi_index(C.reshape(-1, 3).T, shape_c).reshape(-1, 4))
+        owners.append(np.ravel_multi_index(P.T, M.shape))
+    if not quads:
+        return np.empty((0, 4), np.int64), np.empty(0, np.int64)
+    return np.concatenate(quads), np.concatenate(owners)
+
+
+def _split_corners(Q, owner):
+    """Vertex copies for the quads Q: one per cycle of faces around a corner, after pairing the
+    faces at every edge (at an edge shared by 4 faces, the two faces of the same voxel pair).
+    Returns (n, 4) vertex ids, each vertex id's corner index, and (n, 4) booleans marking the
+    quad sides that need a midpoint (see _triangles)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(Q)
+    q = np.repeat(np.arange(n), 4)
+    k = np.tile(np.arange(4), n)
+    u, v = Q[q, k], Q[q, (k + 1) % 4]
+    lo, hi = np.minimum(u, v), np.maximum(u, v)
+    # Sort half-edges by undirected edge, then by owner voxel, then by direction, so that at a
+    # 4-face edge the two half-edges of one voxel are adjacent and opposite.
+    order = np.lexsort((u > v, owner[q], hi, lo))
+    lo_s, hi_s = lo[order], hi[order]
+    start = np.flatnonzero(np.r_[True, (lo_s[1:] != lo_s[:-1]) | (hi_s[1:] != hi_s[:-1])])
+    count = np.diff(np.r_[start, len(order)])
+    if not np.all((count == 2) | (count == 4)):
+        raise AssertionError("voxel surface edge used by an odd number of faces")  # cannot happen
+    first = np.concatenate([order[start[count == 2]], order[start[count == 4]],
+                            order[start[count == 4] + 2]])
+    second = np.concatenate([order[start[count == 2] + 1], order[start[count == 4] + 1],
+                             order[start[count == 4] + 3]])
+    # Half-edge h runs corner k -> k+1 of quad q; its partner g runs the other way, so corner k
+    # of h meets corner k+1 of g, and corner k+1 of h meets corner k of g.
+    inc = lambda h, dk: q[h] * 4 + (k[h] + dk) % 4  # noqa: E731 - incidence id
+    a = np.concatenate([inc(first, 0), inc(first, 1)])
+    b = np.concatenate([inc(second, 1), inc(second, 0)])
+    G = coo_matrix((np.ones(len(a)), (a, b)), shape=(4 * n, 4 * n))
+    _, comp = connected_components(G, directed=False)
+    ids = comp.reshape(n, 4)
+    corner = np.empty(comp.max() + 1, np.int64)
+    corner[comp] = Q.ravel()
+    # At a 4-face edge whose two voxels' sheets join again at both ends, the two edge copies
+    # would link the same two vertices: mark those quad sides for a midpoint of their own.
+    f4, s4 = order[start[count == 4]], order[start[count == 4] + 2]
+    # (f4 and s4 are the two voxels' half-edges running the same way, low to high corner)
+    same = (ids[q[f4], k[f4]] == ids[q[s4], k[s4]]) & \
+        (ids[q[f4], (k[f4] + 1) % 4] == ids[q[s4], (k[s4] + 1) % 4])
+    # One midpoint per voxel's pair of faces: sides (f4, its partner) share one, (s4, ...) another.
+    split = np.full((n, 4), -1, np.int64)
+    ns = int(same.sum())
+    for j, h in enumerate((f4[same], order[start[count == 4] + 1][same], s4[same],
+                           order[start[count == 4] + 3][same])):
+        split[q[h], k[h]] = np.arange(ns) + (ns if j >= 2 else 0)
+    return ids, corner, split
+
+
+def _triangles(ids, split, V):
+    """Two outward triangles per quad; a quad with a side marked in `split` (a midpoint id) is
+    fanned from a new centre vertex through the midpoints of its marked sides."""
+    plain = (split < 0).all(axis=1)
+    F = [ids[plain][:, [0, 1, 2]], ids[plain][:, [0, 2, 3]]]
+    nv = len(V)
+    nmid = int(split.max()) + 1
+    mids = np.zeros((nmid, 3))
+    rows = np.flatnonzero(~plain)
+    centres = np.empty((len(rows), 3))
+    for r, qi in enumerate(rows):
+        ring = []
+        for j in range(4):
+            a, b = ids[qi, j], ids[qi, (j + 1) % 4]
+            ring.append(a)
+            if split[qi, j] >= 0:
+                mids[split[qi, j]] = (V[a] + V[b]) / 2
+                ring.append(nv + split[qi, j])
+        centres[r] = V[ids[qi]].mean(axis=0)
+        c = nv + nmid + r
+        F.append(np.array([[c, ring[i], ring[(i + 1) % len(ring)]] for i in range(len(ring))]))
+    if len(rows):
+        V = np.concatenate([V, mids, centres])
+    return V, np.concatenate(F)
+
+
+def voxel_surface(M):
+    """The voxel-face surface of a boolean volume padded with background, in corner-lattice
+    coordinates (corner c = low corner of voxel c). Returns (V float64 (N, 3), F int32 (M, 3))."""
+    Q, owner = _voxel_quads(M)
+    if len(Q) == 0:
+        return np.empty((0, 3)), np.empty((0, 3), np.int32)
+    ids, corner, split = _split_corners(Q, owner)
+    V = np.stack(np.unravel_index(corner, np.array(M.shape) + 1), axis=1).astype(np.float64)
+    V, F = _triangles(ids, split, V)
+    return V, F.astype(np.int32)
+
+
+def _euler(F, n_vertices):
+    E = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1),
+                  axis=0)
+    return n_vertices - len(E) + len(F)
+
+
+def genus(M):
+    """Genus of the boundary of a one-component, cavity-free padded volume (0 for a ball)."""
+    V, F = voxel_surface(M)
+    return (2 - _euler(F, len(V))) // 2
+
+
+def _clean(M):
+    return fill_cavities(largest_component(M))
+
+
+def _clusters(D):
+    lab, n = _ndimage().label(D, structure=_struct(26))
+    if n == 0:
+        return []
+    objs = _ndimage().find_objects(lab)
+    return [(lab == i + 1, objs[i]) for i in range(n)]
+
+
+def _fix_handles(M, g):
+    """Lower the genus by removing thin parts or filling thin tunnels, one cluster at a time,
+    smallest first. Returns (M, genus, changed voxel count)."""
+    nd = _ndimage()
+    changed = 0
+    for conn in (6, 26):
+        s = _struct(conn)
+        progress = True
+        while g > 0 and progress:
+            progress = False
+            cands = [(c, True) for c, _ in _clusters(M & ~nd.binary_opening(M, s))]
+            cands += [(c, False) for c, _ in _clusters(nd.binary_closing(M, s) & ~M)]
+            cands.sort(key=lambda t: int(t[0].sum()))
+            for c, cut in cands:
+                trial = _clean(M & ~c if cut else M | c)
+                tg = genus(trial)
+                if 0 <= tg < g:
+                    changed += int((trial != M).sum())
+                    M, g, progress = trial, tg, True
+                    break
+    return M, g, changed
+
+
+def _handle_sites(V, F):
+    """Points near each handle: the midpoints of the edges left over by a tree-cotree
+    decomposition (2 per handle), one per handle (the first of each pair is kept)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import minimum_spanning_tree
+
+    E_all = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    E, inv = np.unique(E_all, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    nV, nE, nF = len(V), len(E), len(F)
+    # Spanning tree of the vertex graph (edge weights 1 + edge id keep the tree unique).
+    T = minimum_spanning_tree(coo_matrix((1.0 + np.arange(nE), (E[:, 0], E[:, 1])),
+                                         shape=(nV, nV))).tocoo()
+    tree = np.zeros(nE, bool)
+    tree[(T.data - 1).astype(np.int64)] = True
+    # Spanning tree of the dual graph (faces) across the edges not in the primal tree.
+    fe = inv.reshape(3, nF).T.ravel()  # edge id of each face side
+    order = np.argsort(fe, kind="stable")
+    ef = np.repeat(np.arange(nF), 3)[order].reshape(nE, 2)  # the two faces of each edge
+    dual = ~tree
+    DT = minimum_spanning_tree(coo_matrix((1.0 + np.flatnonzero(dual), (ef[dual, 0], ef[dual, 1])),
+                                          shape=(nF, nF))).tocoo()
+    cotree = np.zeros(nE, bool)
+    cotree[(DT.data - 1).astype(np.int64)] = True
+    left = np.flatnonzero(~tree & ~cotree)
+    mid = V[E[left]].mean(axis=1)
+    return mid[::2]
+
+
+def segmentation_to_mesh(mask, affine=None, smooth=0):
+    """A closed genus-0 triangle surface of a binary segmentation (see the module docstring).
+
+    Inputs:
+      mask    3-D array; nonzero is inside (not modified)
+      affine  4x4 voxel-index-to-world matrix (nibabel's convention: voxel centres at integer
+              indices); None is the identity
+      smooth  number of Taubin smoothing passes (0: the voxel-face surface itself)
+    Returns (V, F): float64 (N, 3) world coordinates, int32 (M, 3) outward triangles; the
+      surface passes check_mesh.
+    Raises SpharmError for an empty mask or a bad argument, MeshError (defect "genus") for
+      handles that the voxel fix could not remove, naming how many and where (world
+      coordinates).
+    """
+    M = np.asarray(mask)
+    if M.ndim != 3:
+        raise SpharmError(f"mask must be a 3-D array, got shape {M.shape}")
+    A = np.eye(4) if affine is None else np.asarray(affine, dtype=np.float64)
+    if A.shape != (4, 4) or not np.isfinite(A).all():
+        raise SpharmError(f"affine must be a finite 4x4 matrix, got shape {A.shape}")
+    if isinstance(smooth, bool) or not isinstance(smooth, (int, np.integer)) or smooth < 0:
+        raise SpharmError(f"smooth must be a number of passes >= 0, got {smooth!r}")
+    P = np.pad(M != 0, 2)  # room for the closing and a background border all round
+    if not P.any():
+        raise SpharmError("the segmentation is empty: no voxel of the chosen label")
+    P = _clean(P)
+    g = genus(P)
+    if g > 0:
+        P, g, _ = _fix_handles(P, g)
+    V, F = voxel_surface(P)
+    # corner lattice -> voxel index space (corner c sits at c - 1/2, minus the padding of 2)
+    V = V - 2.5
+    if g > 0:
+        sites = _handle_sites(V, F) @ A[:3, :3].T + A[:3, 3]
+        where = "; ".join("(" + ", ".join(f"{x:.4g}" for x in s) + ")" for s in sites[:10])
+        raise MeshError(f"the segmentation keeps {g} handle(s) that a one-voxel opening or "
+                        f"closing cannot remove, near (world coordinates) {where}; edit the "
+                        f"segmentation there (cut or fill the tunnel) and try again",
+                        defect="genus", elements=[])
+    if smooth:
+        V = taubin_smooth(V, F, smooth)
+    V = V @ A[:3, :3].T + A[:3, 3]
+    if np.linalg.det(A[:3, :3]) < 0:  # a mirroring affine turns the faces inward
+        F = F[:, ::-1]
+    return np.ascontiguousarray(V), np.ascontiguousarray(F, dtype=np.int32)
+
+
+def taubin_smooth(V, F, passes, weights=_TAUBIN):
+    """Taubin's lambda/mu smoothing with uniform umbrella weights; connectivity unchanged."""
+    from scipy.sparse import coo_matrix, diags
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    E = np.unique(np.sort(E, axis=1), axis=0)
+    n = len(V)
+    W = coo_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                   shape=(n, n)).tocsr()
+    W = diags(1.0 / np.asarray(W.sum(axis=1)).ravel()) @ W
+    X = np.array(V, dtype=np.float64)
+    for _ in range(passes):
+        for w in weights:
+            X = X + w * (W @ X - X)
+    return X
