@@ -13,6 +13,8 @@ gathers them. Conventions are stated in spharm_tools.expansion.
 """
 from .errors import Cancelled, MeshError, SpharmError
 from .mesh_io import load_mesh, save_mesh
+from .formats import load_coefficients, load_segmentation, load_sphere, save_coefficients
+from .segmentation import segmentation_to_mesh
 from .mesh_check import check_mesh, mesh_facts
 from .expansion import expand, sph_harm, sphere_angles, vertex_sphere_areas
 from .reconstruction import compression_ratio, reconstruct, reconstruction_error
@@ -25,6 +27,8 @@ from .registration import (Registration, RegistrationFoldError, align_foe, align
 __all__ = [
     "Cancelled", "MeshError", "SpharmError",
     "load_mesh", "save_mesh", "check_mesh", "mesh_facts",
+    "load_sphere", "load_coefficients", "save_coefficients", "load_segmentation",
+    "segmentation_to_mesh",
     "expand", "sph_harm", "sphere_angles", "vertex_sphere_areas",
     "reconstruct", "reconstruction_error", "compression_ratio",
     "icosphere", "latlong_grid",

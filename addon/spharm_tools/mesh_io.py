@@ -117,11 +117,14 @@ def _read_meshio(path, ext):
     return V, [_fan(c.data) for c in m.cells if c.type in ("triangle", "quad", "polygon")]
 
 
-def load_mesh(path):
+def load_mesh(path, format=None):
     """Read a triangle mesh.
 
     Inputs:
-      path  str or PathLike to a .ply (ascii or binary), .obj, .off or .stl file
+      path    str or PathLike to a .ply (ascii or binary), .obj, .off or .stl file, or one of
+              spharm_tools.formats.MESH_FORMATS: .gii, FreeSurfer geometry (lh.white, ...),
+              .meta, .vtk/.vtu/.vtp, SPHARM-MAT .mat (vertices, faces)
+      format  a name from formats.MESH_FORMATS to override the extension (e.g. "freesurfer")
     Returns (V, F):
       V  (N, 3) float64 vertex positions, in file order (STL: welded, first-seen order)
       F  (M, 3) int32 triangles (polygons split into fans), in file order
@@ -129,6 +132,9 @@ def load_mesh(path):
     without faces. The mesh itself is not checked: call check_mesh(V, F).
     """
     p = Path(path)
+    from . import formats  # the interchange formats; imported here, they import this module
+    if formats.mesh_module(p, format, "read", builtin=READ_FORMATS) is not None:
+        return formats.read_mesh(p, format)
     ext = _format(p, READ_FORMATS, "read")
     if not p.is_file():
         raise SpharmError(f"no such mesh file: {str(p)!r}")
@@ -152,17 +158,22 @@ def _write_text(fh, ext, V, F):
         np.savetxt(fh, F + 1, fmt="f %d %d %d")
 
 
-def save_mesh(path, V, F):
+def save_mesh(path, V, F, format=None):
     """Write a triangle mesh as .ply (binary, via meshio), .obj or .off (ascii, 17 significant
-    digits: a round trip through load_mesh is exact), vertices in the given order.
+    digits: a round trip through load_mesh is exact), vertices in the given order, or in one
+    of formats.MESH_FORMATS (see docs/formats.md for their precision).
 
     Inputs:
-      path  str or PathLike; the extension picks the format
+      path    str or PathLike; the extension picks the format (FreeSurfer: a name such as
+              lh.white or format="freesurfer")
       V     (N, 3) finite vertex positions (written as float64)
       F     (M, 3) integer triangle indices into V
     Raises SpharmError for an unknown extension, a missing folder or invalid V, F.
     """
     p = Path(path)
+    from . import formats
+    if formats.mesh_module(p, format, "write", builtin=WRITE_FORMATS) is not None:
+        return formats.write_mesh(p, V, F, format)
     ext = _format(p, WRITE_FORMATS, "write")
     if not p.parent.is_dir():
         raise SpharmError(f"cannot write {str(p)!r}: folder {str(p.parent)!r} does not exist")

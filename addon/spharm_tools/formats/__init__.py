@@ -1,0 +1,254 @@
+"""File formats of the field: surfaces, spherical maps, coefficients and label images.
+
+One module per family of formats, each imported on first use (its library may be missing,
+in Blender in particular):
+  spharmmat     SPHARM-MAT .mat files (scipy.io): _obj/_prm/_des/_reg meshes, maps and fvec;
+                _bim/_fix binary images
+  spharmpdm     SPHARM-PDM .coef coefficient files (text)
+  metaio        MetaIO .meta meshes (SPHARM-PDM's _surf and _para files; text)
+  neuroimaging  GIfTI .gii and FreeSurfer geometry (nibabel); NIfTI and Analyze images
+  vtkio         VTK legacy .vtk and XML .vtu through meshio; XML PolyData .vtp through vtk
+  nrrdio        NRRD .nrrd/.nhdr images through pynrrd
+  gipl          GIPL .gipl images (a small reader of the 256-byte header format)
+
+The registry maps a path (or an explicit format name) to its module. Every reader raises
+SpharmError naming the file and what is wrong; nothing is written when a writer refuses.
+See docs/formats.md for each format's conventions.
+"""
+import importlib
+import re
+from pathlib import Path
+
+import numpy as np
+
+from .. import _validate
+from ..errors import SpharmError
+
+# name: (module, extensions). Meshes: read_mesh(path) / write_mesh(path, V, F).
+MESH_FORMATS = {
+    "gifti": ("neuroimaging", (".gii",)),
+    "freesurfer": ("neuroimaging", ()),
+    "meta": ("metaio", (".meta",)),
+    "vtk": ("vtkio", (".vtk", ".vtu", ".vtp")),
+    "spharm-mat": ("spharmmat", (".mat",)),
+}
+# Coefficients: read_coefficients(path) -> (C, info) / write_coefficients(path, C, **extra).
+COEFFICIENT_FORMATS = {
+    "spharm-mat": ("spharmmat", (".mat",)),
+    "spharm-pdm": ("spharmpdm", (".coef",)),
+}
+# Label images: read_image(path) -> (data, affine).
+IMAGE_FORMATS = {
+    "nifti": ("neuroimaging", (".nii", ".nii.gz", ".hdr", ".img")),
+    "nrrd": ("nrrdio", (".nrrd", ".nhdr")),
+    "gipl": ("gipl", (".gipl",)),
+    "spharm-mat": ("spharmmat", (".mat",)),
+}
+
+# FreeSurfer surfaces carry no extension: lh.white, rh.sphere.reg, ... (or its magic bytes).
+_FREESURFER_NAME = re.compile(r"^[lr]h\.[A-Za-z0-9_.-]+$")
+_FREESURFER_MAGIC = b"\xff\xff\xfe"
+
+
+def _suffix(path):
+    name = Path(path).name.lower()
+    return ".nii.gz" if name.endswith(".nii.gz") else Path(name).suffix
+
+
+def _module(name):
+    return importlib.import_module(f"{__name__}.{name}")
+
+
+def _lookup(table, kind, path, format, verb, builtin=()):
+    """The module handling `path` in `table`, or None when the extension is in `builtin`
+    (the formats spharm_tools.mesh_io reads itself) and no format is forced."""
+    if format is not None:
+        if format not in table:
+            raise SpharmError(f"unknown {kind} format {format!r}: expected one of "
+                              f"{', '.join(table)}")
+        return _module(table[format][0])
+    ext = _suffix(path)
+    if ext in builtin:
+        return None
+    for mod, exts in table.values():
+        if ext in exts:
+            return _module(mod)
+    p = Path(path)
+    if table is MESH_FORMATS and (_FREESURFER_NAME.match(p.name) or _sniff_freesurfer(p, verb)):
+        return _module("neuroimaging")
+    known = sorted({e for _, exts in table.values() for e in exts} | set(builtin))
+    extra = " or FreeSurfer names such as lh.white (format='freesurfer')" \
+        if table is MESH_FORMATS else ""
+    raise SpharmError(f"cannot {verb} {str(path)!r}: unknown {kind} format "
+                      f"{ext or '(no extension)'!r}, expected one of {', '.join(known)}{extra}")
+
+
+def _sniff_freesurfer(p, verb):
+    if verb != "read" or not p.is_file():
+        return False
+    with open(p, "rb") as fh:
+        return fh.read(3) == _FREESURFER_MAGIC
+
+
+def mesh_module(path, format=None, verb="read", builtin=()):
+    """Registry lookup for load_mesh/save_mesh (None: a format mesh_io handles itself)."""
+    mod = _lookup(MESH_FORMATS, "mesh", path, format, verb, builtin)
+    if mod is not None and verb == "read":
+        _need_file(path, "mesh")
+    return mod
+
+
+def _need_file(path, kind):
+    if not Path(path).is_file():
+        raise SpharmError(f"no such {kind} file: {str(path)!r}")
+
+
+def _need_folder(path):
+    p = Path(path)
+    if not p.parent.is_dir():
+        raise SpharmError(f"cannot write {str(p)!r}: folder {str(p.parent)!r} does not exist")
+
+
+def checked_mesh(path, V, F):
+    """(V, F) read from `path` as float64 (N, 3) and int32 (M, 3), with its faces checked."""
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    if V.ndim != 2 or V.shape[1] != 3 or len(V) == 0:
+        raise SpharmError(f"{path} holds no (N, 3) vertex array (got shape {V.shape})")
+    if not np.isfinite(V).all():
+        raise SpharmError(f"{path} has NaN or Inf vertex coordinates")
+    F = np.asarray(F)
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise SpharmError(f"{path} has no triangles: a surface mesh is needed "
+                          f"(faces of shape {F.shape})")
+    return V, _validate.faces(F, len(V), f"{path}: faces")
+
+
+def read_mesh(path, format=None):
+    """Read a mesh in one of MESH_FORMATS (see spharm_tools.mesh_io.load_mesh)."""
+    mod = mesh_module(path, format, "read")
+    V, F = mod.read_mesh(Path(path))
+    return checked_mesh(path, V, F)
+
+
+def write_mesh(path, V, F, format=None):
+    """Write a mesh in one of MESH_FORMATS (see spharm_tools.mesh_io.save_mesh)."""
+    mod = mesh_module(path, format, "write")
+    _need_folder(path)
+    Va = _validate.points(V, "V")
+    mod.write_mesh(Path(path), Va, _validate.faces(F, len(Va), "F"))
+
+
+def load_sphere(path, V=None, format=None):
+    """Read a spherical map stored in a file, as unit vectors.
+
+    Inputs:
+      path    a SPHARM-PDM _para.meta, a FreeSurfer ?h.sphere, a SPHARM-MAT .mat (its
+              sph_verts), or any mesh format load_mesh reads (its vertices)
+      V       optional (N, 3) vertices of the surface the map belongs to: the map must have
+              exactly N points, in the same order
+      format  forces a mesh format name (see MESH_FORMATS)
+    Returns S, (N, 3) float64 unit vectors (the file's points divided by their length).
+    Raises SpharmError when the file holds no map, a point sits at the centre, the points are
+      not on one sphere (radii spread over 1%), or the count differs from V's.
+    """
+    from ..mesh_io import READ_FORMATS, load_mesh
+    p = Path(path)
+    mod = mesh_module(p, format, "read", builtin=READ_FORMATS)
+    if mod is not None and hasattr(mod, "read_sphere"):
+        P = np.asarray(mod.read_sphere(p), dtype=np.float64)
+    else:
+        P = load_mesh(p, format=format)[0]
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
+        raise SpharmError(f"{p} holds no spherical map (points of shape {P.shape})")
+    r = np.linalg.norm(P, axis=1)
+    if not np.isfinite(r).all() or r.min() <= 0:
+        bad = int(np.flatnonzero(~(r > 0))[0])
+        raise SpharmError(f"{p}: map point {bad} is at the centre or not finite")
+    spread = (r.max() - r.min()) / r.mean()
+    if spread > 1e-2:
+        raise SpharmError(f"{p} is not a spherical map: point radii range from {r.min():.6g} to "
+                          f"{r.max():.6g} (spread {spread:.1%}); pass the sphere, not the surface")
+    if V is not None:
+        n = len(_validate.points(V, "V"))
+        if n != len(P):
+            raise SpharmError(f"{p} maps {len(P)} points but the surface V has {n} vertices: "
+                              f"pass the map that belongs to this surface")
+    return np.ascontiguousarray(P / r[:, None])
+
+
+def load_coefficients(path, format=None):
+    """Read SPHARM coefficients, converted to spharm-tools' convention.
+
+    Inputs:
+      path    a SPHARM-MAT .mat holding `fvec` (_des, _reg files) or a SPHARM-PDM .coef file
+      format  "spharm-mat" or "spharm-pdm" to override the extension
+    Returns (C, info):
+      C     ((L+1)^2, 3) complex128, row l*l + l + m, complex orthonormal harmonics with the
+            Condon-Shortley phase (as sp.expand), for unit vectors of the file's own map
+      info  dict: "format", "degree", "path", and format-specific facts (see docs/formats.md)
+    """
+    mod = _lookup(COEFFICIENT_FORMATS, "coefficient", path, format, "read")
+    _need_file(path, "coefficient")
+    return mod.read_coefficients(Path(path))
+
+
+def save_coefficients(path, C, format=None, **extra):
+    """Write coefficients (our convention, as load_coefficients returns) in the format of the
+    extension: .mat (SPHARM-MAT fvec; extra V=, F=, S= also store vertices, faces, sph_verts,
+    making a complete _des file) or .coef (SPHARM-PDM). Raises SpharmError for a shape that
+    is not ((L+1)^2, 3), coefficients of a surface that is not real (.coef), or a bad path."""
+    mod = _lookup(COEFFICIENT_FORMATS, "coefficient", path, format, "write")
+    _need_folder(path)
+    mod.write_coefficients(Path(path), coefficient_array(C, "C"), **extra)
+
+
+def coefficient_array(C, name):
+    """((L+1)^2, 3) complex128 copy of C; SpharmError naming `name` otherwise."""
+    try:
+        A = np.array(C, dtype=np.complex128)
+    except (TypeError, ValueError) as e:
+        raise SpharmError(f"{name} must be a ((L+1)^2, 3) array of numbers: {e}") from None
+    if A.ndim != 2 or A.shape[1] != 3 or A.shape[0] == 0:
+        raise SpharmError(f"{name} must have shape ((L+1)^2, 3), got {A.shape}")
+    L = int(round(np.sqrt(A.shape[0]))) - 1
+    if (L + 1) ** 2 != A.shape[0]:
+        raise SpharmError(f"{name} has {A.shape[0]} rows, not a square (L+1)^2")
+    if not np.isfinite(A).all():
+        raise SpharmError(f"{name} has NaN or Inf coefficients")
+    return A
+
+
+def load_segmentation(path, label=None, format=None):
+    """Read a label image as a boolean mask and its voxel-to-world affine.
+
+    Inputs:
+      path    NIfTI (.nii, .nii.gz), Analyze (.hdr/.img), NRRD (.nrrd, .nhdr), GIPL (.gipl)
+              or a SPHARM-MAT _bim/_fix .mat file
+      label   the label value to keep; None keeps every nonzero voxel
+      format  forces one of IMAGE_FORMATS
+    Returns (mask, affine): a boolean 3-D array indexed [i, j, k] and the 4x4 matrix taking
+      voxel indices (voxel centres at integers) to world coordinates (see docs/formats.md for
+      each format's world frame).
+    Raises SpharmError for an image that is not 3-D (a 4-D image needs a single volume), a
+      label that no voxel carries (the message lists the labels present), or an empty mask.
+    """
+    mod = _lookup(IMAGE_FORMATS, "image", path, format, "read")
+    _need_file(path, "image")
+    data, affine = mod.read_image(Path(path))
+    data = np.asarray(data)
+    while data.ndim > 3 and data.shape[-1] == 1:
+        data = data[..., 0]
+    if data.ndim != 3:
+        raise SpharmError(f"{path} is a {data.ndim}-D image of shape {data.shape}; a 3-D label "
+                          f"image is needed")
+    if label is None:
+        mask = data != 0
+    else:
+        mask = data == label
+        if not mask.any():
+            present = np.unique(data)
+            shown = ", ".join(f"{v:g}" for v in present[:20]) + (" ..." if len(present) > 20 else "")
+            raise SpharmError(f"{path} has no voxel with label {label!r}; labels present: {shown}")
+    if not mask.any():
+        raise SpharmError(f"{path} is empty: no nonzero voxel")
+    return mask, np.asarray(affine, dtype=np.float64)
