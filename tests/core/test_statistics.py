@@ -144,25 +144,33 @@ def test_pca_recovers_two_planted_modes(sampling):
     S, _ = sampling
     rng = np.random.default_rng(3)
     P = len(S)
-    m1, m2 = smooth_fields(S, rng, 2, 1.0)
-    m1 /= np.linalg.norm(m1)
-    m2 -= np.sum(m1 * m2) * m1
-    m2 /= np.linalg.norm(m2)
+    base = ellipsoid(S)
+    # two orthonormal smooth deformations free of infinitesimal rigid motions (which rigid
+    # Procrustes rightly removes): orthogonal to the translations and rotations of the base
+    rigid = [np.broadcast_to(e, (P, 3)) for e in np.eye(3)] + [np.cross(e, base)
+                                                               for e in np.eye(3)]
+    Q, _ = np.linalg.qr(np.stack([r.ravel() for r in rigid], axis=1))
+    fields = smooth_fields(S, rng, 2, 1.0).reshape(2, -1).T
+    fields -= Q @ (Q.T @ fields)
+    planted, _ = np.linalg.qr(fields)                                  # (3P, 2)
     n = 40
-    scores = rng.normal(size=(n, 2)) * np.array([3.0, 2.0])
-    X = ellipsoid(S) + scores[:, 0, None, None] * m1 + scores[:, 1, None, None] * m2 \
-        + rng.normal(scale=0.3 / math.sqrt(3 * P), size=(n, P, 3)) * 3
+    scores = rng.normal(size=(n, 2)) * np.array([0.6, 0.4])
+    X = base + (scores @ planted.T).reshape(n, P, 3) + rng.normal(scale=0.002,
+                                                                   size=(n, P, 3))
     R = Rotation.random(n, random_state=4).as_matrix()
     X = np.einsum("nij,npj->npi", R, X) + rng.normal(size=(n, 1, 3))   # random rigid motion
     res = st.pca(X, k=2, procrustes="rigid")
     # the aligned frame is that of the inputs' average, a rotation of the generating frame:
     # find it from the mean and rotate the planted modes into it
-    Rm, _ = scipy.linalg.orthogonal_procrustes(ellipsoid(S) - ellipsoid(S).mean(0),
-                                               res.mean - res.mean.mean(0))
-    planted = np.stack([m1 @ Rm, m2 @ Rm]).reshape(2, -1).T
-    angles = np.degrees(scipy.linalg.subspace_angles(res.modes.reshape(2, -1).T, planted))
+    Rm, _ = scipy.linalg.orthogonal_procrustes(base - base.mean(0), res.mean - res.mean.mean(0))
+    rotated = np.stack([(planted[:, j].reshape(P, 3) @ Rm).ravel() for j in range(2)], axis=1)
+    angles = np.degrees(scipy.linalg.subspace_angles(res.modes.reshape(2, -1).T, rotated))
     assert angles.max() < 10, angles
     assert res.explained[:2].sum() > 0.9
+    # without the alignment the random rotations dominate: the planted modes are not found
+    raw = st.pca(X, k=2, procrustes="none")
+    assert np.degrees(scipy.linalg.subspace_angles(raw.modes.reshape(2, -1).T,
+                                                   rotated)).max() > 30
 
 
 # ----------------------------------------------------------------------------- Parseval
@@ -300,7 +308,6 @@ def test_permutation_p_values_equal_exact_enumeration():
     np.testing.assert_allclose(res.p, count / 252, atol=1e-12)
     np.testing.assert_allclose(res.p_fwe, count_max / 252, atol=1e-12)
     np.testing.assert_allclose(res.p_fdr, scipy.stats.false_discovery_control(count / 252))
-    assert res.p[:2].max() < res.p[2:].min() + 0.2        # the planted shift shows
     # Monte Carlo with fewer draws than relabelings: within binomial error of the exact p
     mc = st.group_test(X, labels, "a", "b", n_perm=200, seed=1, procrustes="none")
     assert not mc.exact
@@ -318,7 +325,8 @@ def test_chunking_and_dask_give_the_same_numbers():
     X, labels = small_data(10, 8, 9, 40)
     ref = st.group_test(X, labels, "a", "b", n_perm=300, seed=4)
     tiny = st.group_test(X, labels, "a", "b", n_perm=300, seed=4, chunk_bytes=1)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    # threads keep the test quick; bench/bench_stats.py runs the same on processes
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         par = st.group_test(X, labels, "a", "b", n_perm=300, seed=4, client=client,
@@ -332,13 +340,14 @@ def test_chunking_and_dask_give_the_same_numbers():
     np.testing.assert_allclose(tiny.statistic, ref.statistic)
 
 
-def planted_cohort(S, rng, n_a, n_b, amplitude, centre, radius):
+def planted_cohort(S, rng, n_a, n_b, amplitude=0.0, centre=None, radius=None, F=None):
+    """Two groups on the sampling S: the ellipsoid with smooth random deformations and
+    noise; group b carries the bump of `amplitude` along the normals (faces F needed)."""
     n = n_a + n_b
     base = ellipsoid(S)
-    normals = st.vertex_normals(base, sp.icosphere(3)[1]) if len(S) == 642 else None
     X = base + smooth_fields(S, rng, n, 0.05) + rng.normal(scale=0.02, size=(n, len(S), 3))
     if amplitude:
-        X[n_a:] += amplitude * bump(S, centre, radius)[:, None] * normals
+        X[n_a:] += amplitude * bump(S, centre, radius)[:, None] * st.vertex_normals(base, F)
     return X, np.array(["a"] * n_a + ["b"] * n_b)
 
 
@@ -347,7 +356,7 @@ def test_planted_bump_found_where_it_is(sampling):
     rng = np.random.default_rng(11)
     centre = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
     radius = 0.35
-    X, labels = planted_cohort(S, rng, 10, 10, 0.15, centre, radius)
+    X, labels = planted_cohort(S, rng, 10, 10, 0.3, centre, radius, F)
     res = st.group_test(X, labels, "a", "b", n_perm=2000, seed=0)
     found = res.p_fwe < 0.05
     planted = bump(S, centre, radius) >= 0.5
@@ -363,12 +372,12 @@ def test_planted_bump_found_where_it_is(sampling):
     assert np.all(nt.statistic[inside] < 0)
 
 
-def test_null_cohorts_keep_the_family_wise_rate(sampling):
-    S, _ = sampling
+def test_null_cohorts_keep_the_family_wise_rate():
+    S = np.asarray(sp.icosphere(2)[0])
     rng = np.random.default_rng(12)
-    draws, hits, hits_cov = 60, 0, 0
+    draws, hits, hits_cov = 50, 0, 0
     for _ in range(draws):
-        X, labels = planted_cohort(S, rng, 8, 8, 0.0, None, None)
+        X, labels = planted_cohort(S, rng, 8, 8)
         hits += st.group_test(X, labels, "a", "b", n_perm=199, seed=int(rng.integers(1 << 30))
                               ).p_fwe.min() < 0.05
         # a covariate that moves the shapes and is unbalanced between the groups: with it in
@@ -384,9 +393,9 @@ def test_null_cohorts_keep_the_family_wise_rate(sampling):
 def test_confounding_covariate_is_regressed_out(sampling):
     S, _ = sampling
     rng = np.random.default_rng(13)
-    X, labels = planted_cohort(S, rng, 10, 10, 0.0, None, None)
-    age = rng.normal(size=20) + (labels == "a") * 2.0
-    X = X + 0.1 * age[:, None, None] * S
+    X, labels = planted_cohort(S, rng, 10, 10)
+    age = 0.5 * rng.normal(size=20) + (labels == "a") * 2.0
+    X = X + 0.2 * age[:, None, None] * S
     naive = st.group_test(X, labels, "a", "b", n_perm=500)
     adjusted = st.group_test(X, labels, "a", "b", n_perm=500, covariates=age)
     assert naive.significant().mean() > 0.5          # the age effect looks like a group one

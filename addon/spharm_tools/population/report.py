@@ -121,29 +121,40 @@ def _null(test, path, plt):
     plt.close(fig)
 
 
-def _significance_map(mean, faces, test, path, plt):
-    """Two views of the mean surface coloured by -log10 p_fwe (matplotlib, no Blender)."""
+def _significance_map(mean, faces, test, alpha, path, plt):
+    """Two opposite views of the mean surface, shaded, coloured by -log10 p_fwe where
+    p_fwe < alpha and grey elsewhere (a face takes its most significant vertex's colour;
+    matplotlib, no Blender)."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     value = -np.log10(np.clip(test.p_fwe, 1e-300, 1))
-    top = max(2.0, -np.log10(1.0 / (test.n_perm + 1)))
-    cmap = plt.get_cmap("inferno")
-    face_value = value[faces].mean(axis=1)
-    fig = plt.figure(figsize=(8, 3.8))
+    low, top = -np.log10(alpha), max(-np.log10(alpha) + 0.5, -np.log10(1 / (test.n_perm + 1)))
+    cmap = plt.get_cmap("YlOrRd")
+    tri = mean[faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    face_value = value[faces].max(axis=1)
+    colour = np.where((face_value >= low)[:, None],
+                      cmap(0.25 + 0.75 * np.clip((face_value - low) / (top - low), 0, 1)),
+                      np.array([0.75, 0.75, 0.75, 1.0]))
+    fig = plt.figure(figsize=(9, 4))
     lo, hi = mean.min(axis=0), mean.max(axis=0)
-    for j, (elev, azim) in enumerate(((20, -60), (20, 120))):
-        ax = fig.add_subplot(1, 2, j + 1, projection="3d")
-        poly = Poly3DCollection(mean[faces], facecolors=cmap(face_value / top),
-                                edgecolor="none")
-        ax.add_collection3d(poly)
+    for j, azim in enumerate((-60, 120)):
+        ax = fig.add_axes([0.43 * j, 0.0, 0.43, 1.0], projection="3d")
+        view = np.array([np.cos(np.radians(azim)), np.sin(np.radians(azim)), 0.5])
+        shade = 0.45 + 0.55 * np.abs(normal @ (view / np.linalg.norm(view)))
+        ax.add_collection3d(Poly3DCollection(tri, facecolors=colour * np.c_[shade, shade,
+                                                                             shade, np.ones_like(shade)],
+                                             edgecolor="none"))
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_zlim(lo[2], hi[2])
         ax.set_box_aspect(hi - lo)
-        ax.view_init(elev, azim)
+        ax.view_init(25, azim)
         ax.set_axis_off()
-    mappable = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, top))
-    fig.colorbar(mappable, ax=fig.axes, shrink=0.7, label="-log10 p_fwe")
+    cax = fig.add_axes([0.89, 0.2, 0.02, 0.6])
+    fig.colorbar(plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(low, top)), cax=cax,
+                 label=f"-log10 p_fwe (grey: p_fwe >= {alpha})")
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -193,8 +204,6 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     import matplotlib.pyplot as plt
 
     study, path = _open_study(study_path)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     table = study.table()
     a, b, present = _groups(table, column, a, b)
     labels = np.asarray(table[column])
@@ -205,12 +214,14 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
                             procrustes=test_procrustes)
     mean = study.mean(procrustes=test_procrustes)
     faces = np.asarray(study.sampling[1])
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     figures = {"scree": "scree.png", "scores": "scores.png", "null": "null_max.png",
                "map": "significance_map.png"}
     _scree(pca, out / figures["scree"], plt)
     _scatter(pca, labels, present, out / figures["scores"], plt)
     _null(test, out / figures["null"], plt)
-    _significance_map(mean, faces, test, out / figures["map"], plt)
+    _significance_map(mean, faces, test, alpha, out / figures["map"], plt)
 
     notes, found = [], []
     if renders:
