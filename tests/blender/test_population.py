@@ -15,7 +15,7 @@ import spharm_tools.core as sp
 from spharm_tools import batch
 from spharm_tools.blender import morph, population
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import view
+from spharm_tools.population import statistics, view
 
 
 @dataclass
@@ -44,7 +44,7 @@ class FakeStudy:
     carries a bump. pca() is the plain SVD of the points; group_test() returns fixed fields
     (a smooth p map with its lowest values at the bump) recording how it was called."""
 
-    def __init__(self, path, n=8, level=2, seed=1):
+    def __init__(self, path, n=8, level=2, seed=1, bump=0.3):
         rng = np.random.default_rng(seed)
         self.path = str(path)
         S, self.F = sp.icosphere(level)
@@ -54,9 +54,10 @@ class FakeStudy:
         w = rng.normal(size=(n, 2)) * [0.3, 0.1]
         self.ids = [f"s{i:02d}" for i in range(n)]
         self.groups = np.array(["a", "b"] * n)[:n]
-        bump = np.exp(-20 * np.sum((S - [1, 0, 0]) ** 2, axis=1))[:, None] * S * 0.3
+        bump = np.exp(-20 * np.sum((S - [1, 0, 0]) ** 2, axis=1))[:, None] * S * bump
         self.X = np.stack([base + w[i, 0] * fields[0] + w[i, 1] * fields[1]
                            + (self.groups[i] == "b") * bump for i in range(n)])
+        self.X += rng.normal(scale=0.02, size=self.X.shape)
         self.bump = bump
         self.calls = []
 
@@ -85,6 +86,10 @@ class FakeStudy:
         p_fwe = np.clip(0.5 - 5 * near, 0.002, 1.0)
         return GroupResult(statistic=40 * near, p=p_fwe / 2, p_fwe=p_fwe, p_fdr=p_fwe / 1.5,
                     effect=self.bump.copy())
+
+
+class StatsStudy(statistics.StatisticsMixin, FakeStudy):
+    """The same subjects with the real statistics layer's mean, pca and group_test."""
 
 
 @pytest.fixture
@@ -289,3 +294,21 @@ def test_batch_study_refuses_a_bad_stats_spec(ctx, study, tmp_path, capsys):
     assert batch.main(["--study", study.path, "--stats", "group:a", "--output", str(tmp_path / "x.blend")]) == 1
     assert "COLUMN:A:B" in capsys.readouterr().err
     assert not (tmp_path / "x.blend").exists()
+
+
+def test_with_the_statistics_layer(ctx, tmp_path):
+    population._open.clear()
+    st = StatsStudy(tmp_path / "real", n=12, bump=1.0)
+    mean = population.load_study(st, k=2, subjects="none")
+    pca = statistics.pca(st.points(), 2)
+    assert np.abs(coords(mean) - pca.mean).max() < 1e-5
+    population.set_mode(mean, 1, -2.0)
+    want = pca.shape(0, -2.0)
+    assert np.abs(evaluated(mean) - want).max() < 1e-4 * np.abs(want).max()
+    test = population.group_test(mean, "group", "a", "b", n_perm=200, seed=3)
+    fwe = np.array([d.value for d in mean.data.attributes["spharm_p_fwe"].data])
+    assert np.allclose(fwe, -np.log10(test.p_fwe), atol=1e-5)
+    bump = np.linalg.norm(st.bump, axis=1)
+    significant = test.p_fwe < 0.05
+    assert significant.any() and bump[significant].min() > 0.5  # at the planted bump only
+    assert mean[population.TEST_KEY]["n_a"] == 6 and mean[population.TEST_KEY]["n_perm"] == test.n_perm

@@ -5,12 +5,11 @@ import bpy
 from bpy.props import EnumProperty, IntProperty, PointerProperty, StringProperty
 
 from ..population import view
+from ..population.statistics import N_PERM, STATISTICS
 from . import operators, population
 
-try:  # the statistics layer's default, which lives there once
-    from ..population.statistics import N_PERM
-except ImportError:  # pragma: no cover - before the statistics layer is in this build
-    N_PERM = 10000
+_STATISTIC_TEXT = {"hotelling": ("Hotelling T\u00b2", "Per point, on the 3-D displacement"),
+                   "normal_t": ("Normal t", "Per point, on the displacement along the mean's normal")}
 
 SHOW_ITEMS = [("none", "None", "No statistic: the mesh's own material"),
               ("p_fwe", "p (FWE)", "-log10 of the family-wise (max statistic) p-value"),
@@ -39,9 +38,7 @@ class SPHARM_PopulationSettings(bpy.types.PropertyGroup):
                            description="Manifest column that holds the groups")
     group_a: StringProperty(name="A", default="", description="Value of the column for group A")
     group_b: StringProperty(name="B", default="", description="Value of the column for group B")
-    statistic: EnumProperty(name="Statistic", default="hotelling", items=[
-        ("hotelling", "Hotelling T\u00b2", "Per point, on the 3-D displacement"),
-        ("normal_t", "Normal t", "Per point, on the displacement along the mean's normal")])
+    statistic: EnumProperty(name="Statistic", items=[(k, *_STATISTIC_TEXT.get(k, (k, k))) for k in STATISTICS])
     n_perm: IntProperty(name="Permutations", default=N_PERM, min=1, max=1000000)
     covariates: StringProperty(name="Covariates", default="",
                                description="Manifest columns regressed out first, comma-separated")

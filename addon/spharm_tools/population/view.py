@@ -82,7 +82,7 @@ class Field:
     def unit(self, values=None):
         """Values mapped to [0, 1] by the field's range (clamped)."""
         v = self.values if values is None else np.asarray(values, dtype=np.float64)
-        return np.clip((v - self.vmin) / (self.vmax - self.vmin), 0.0, 1.0)
+        return np.nan_to_num(np.clip((v - self.vmin) / (self.vmax - self.vmin), 0.0, 1.0))
 
     def rgba(self, values=None, linear=True):
         """(P, 4) colours of the values (scene-linear unless linear=False), alpha 1."""
@@ -131,17 +131,24 @@ def statistic_fields(test, alpha=ALPHA):
     sig = significance_stops(top, alpha)
     stat = np.asarray(test.statistic, dtype=np.float64)
     if getattr(test, "test", "hotelling") == "normal_t":
-        m = max(float(np.abs(stat).max()), 1e-12)
+        m = _top(np.abs(stat))
         statistic = Field("statistic", "t along the normal", stat, -m, m, DIVERGING)
     else:
-        statistic = Field("statistic", "Hotelling T\u00b2", stat, 0.0, max(float(stat.max()), 1e-12), VIRIDIS)
+        statistic = Field("statistic", "Hotelling T\u00b2", stat, 0.0, _top(stat), VIRIDIS)
     mag = np.linalg.norm(np.asarray(test.effect, dtype=np.float64), axis=-1)
     return {
         "p_fwe": Field("p_fwe", "-log10 p (family-wise)", fwe, 0.0, top, sig, -math.log10(alpha)),
         "p_fdr": Field("p_fdr", "-log10 p (FDR)", fdr, 0.0, top, sig, -math.log10(alpha)),
         "statistic": statistic,
-        "effect": Field("effect", "|mean difference a - b|", mag, 0.0, max(float(mag.max()), 1e-12), VIRIDIS),
+        "effect": Field("effect", "|mean difference a - b|", mag, 0.0, _top(mag), VIRIDIS),
     }
+
+
+def _top(values):
+    """The top of a field's range: its largest finite value (a statistic is infinite where
+    the residuals are degenerate; it is then shown at the top of the ramp), at least 1e-12."""
+    finite = values[np.isfinite(values)]
+    return max(float(finite.max()) if finite.size else 0.0, 1e-12)
 
 
 def write_legend(field, path, title=None, size=(6.0, 1.3), dpi=100):
