@@ -6,6 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+import spharm_tools.core  # noqa: F401  (first: spharm_tools.population alone hits a circular import)
 from spharm_tools.errors import SpharmError
 from spharm_tools.population import view
 
