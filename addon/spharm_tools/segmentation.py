@@ -21,6 +21,8 @@ segmentation_to_mesh:
 Voxel (i, j, k) spans [i - 1/2, i + 1/2] x ... in index space; `affine` (4x4, voxel index to
 world, as nibabel's) maps the corners to world coordinates.
 """
+import functools
+
 import numpy as np
 
 from .errors import MeshError, SpharmError
@@ -185,16 +187,64 @@ def voxel_surface(M):
     return V, F.astype(np.int32)
 
 
-def _euler(F, n_vertices):
-    E = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1),
-                  axis=0)
-    return n_vertices - len(E) + len(F)
+_OFFSETS = [(dx, dy, dz) for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)]
+
+
+@functools.lru_cache(maxsize=1)
+def _copies_table():
+    """Vertex copies that voxel_surface makes at a corner, for each of the 256 occupancy
+    patterns of the 8 voxels around it (bit b: voxel offset _OFFSETS[b] from corner - 1).
+    Counted here on the corner's own faces, by the same rule (at each of the corner's 6
+    edges the faces pair up, by voxel where 4 meet; each cycle of paired faces is a copy), so
+    that the Euler characteristic of the surface is a sum over corners (see genus)."""
+    table = np.zeros(256, np.int64)
+    for cfg in range(256):
+        occ = {d: bool(cfg >> b & 1) for b, d in enumerate(_OFFSETS)}
+        faces = {}  # (voxel d, axis): owner voxel, for the boundary faces among the 12
+        for d in _OFFSETS:
+            for ax in range(3):
+                if d[ax] == 0:
+                    e = tuple(d[i] + (i == ax) for i in range(3))
+                    if occ[d] != occ[e]:
+                        faces[(d, ax)] = d if occ[d] else e
+        parent = {f: f for f in faces}
+
+        def root(f):
+            while parent[f] != f:
+                f = parent[f]
+            return f
+        for u in range(3):
+            for sgn in (0, 1):  # the corner's edge along axis u, toward voxels with d[u] = sgn
+                around = [f for f in faces if f[1] != u and f[0][u] == sgn]
+                if len(around) == 2:
+                    pairs = [around]
+                else:  # 4 faces: each voxel's two faces go together
+                    by = {}
+                    for f in around:
+                        by.setdefault(faces[f], []).append(f)
+                    pairs = list(by.values())
+                for f, g in pairs:
+                    parent[root(f)] = root(g)
+        table[cfg] = len({root(f) for f in faces})
+    return table
+
+
+def euler_characteristic(M):
+    """chi = V - E + F of the voxel-face surface of M: (vertex copies) - (quads), since each
+    quad is two triangles and each edge is shared by two of them (E = 3 F / 2 = 3 quads).
+    Local: changing voxels changes chi only at the corners and faces that touch them."""
+    P = np.pad(M, 1)
+    n = np.array(M.shape) + 1
+    cfg = np.zeros(tuple(n), np.uint8)
+    for b, (dx, dy, dz) in enumerate(_OFFSETS):
+        cfg |= P[dx:dx + n[0], dy:dy + n[1], dz:dz + n[2]].astype(np.uint8) << b
+    n_quads = sum(int((P != np.roll(P, 1, axis=ax)).sum()) for ax in range(3))
+    return int(_copies_table()[cfg].sum()) - n_quads
 
 
 def genus(M):
-    """Genus of the boundary of a one-component, cavity-free padded volume (0 for a ball)."""
-    V, F = voxel_surface(M)
-    return (2 - _euler(F, len(V))) // 2
+    """Genus of the surface of a one-component, cavity-free volume M (0 for a ball)."""
+    return (2 - euler_characteristic(M)) // 2
 
 
 def _clean(M):
@@ -202,32 +252,75 @@ def _clean(M):
 
 
 def _clusters(D):
+    """26-connected clusters of D as (mask of the cluster within its box, box slices)."""
     lab, n = _ndimage().label(D, structure=_struct(26))
-    if n == 0:
-        return []
-    objs = _ndimage().find_objects(lab)
-    return [(lab == i + 1, objs[i]) for i in range(n)]
+    return [(lab[sl] == i + 1, sl) for i, sl in enumerate(_ndimage().find_objects(lab))]
+
+
+def _grow(sl, shape, r):
+    return tuple(slice(max(s.start - r, 0), min(s.stop + r, n)) for s, n in zip(sl, shape))
+
+
+def _critical_voxels(M):
+    """Voxels of the 2x2 squares where two voxels meet only along an edge (two diagonal
+    object voxels, the other two background, or the reverse): where 6/18 tunnels pass."""
+    out = np.zeros_like(M)
+    for ax in range(3):
+        u, v = [i for i in range(3) if i != ax]
+        a = M
+        b = np.roll(M, -1, axis=u)
+        c = np.roll(M, -1, axis=v)
+        d = np.roll(b, -1, axis=v)
+        crit = (a == d) & (b == c) & (a != b)
+        for du in (0, 1):
+            for dv in (0, 1):
+                out |= np.roll(np.roll(crit, du, axis=u), dv, axis=v)
+    return out
+
+
+def _try(M, g, sl, change, fill):
+    """M with `change` (a mask over box sl) filled or cleared, cleaned, if that lowers the
+    genus; else None. The local chi count screens out changes that cannot help."""
+    box = _grow(sl, M.shape, 2)
+    inner = tuple(slice(a.start - b.start, a.stop - b.start) for a, b in zip(sl, box))
+    local = M[box].copy()
+    local[inner] = local[inner] | change if fill else local[inner] & ~change
+    if euler_characteristic(local) <= euler_characteristic(M[box]):
+        return None
+    trial = M.copy()
+    trial[sl] = trial[sl] | change if fill else trial[sl] & ~change
+    trial = _clean(trial)
+    tg = genus(trial)
+    return (trial, tg) if 0 <= tg < g else None
 
 
 def _fix_handles(M, g):
-    """Lower the genus by removing thin parts or filling thin tunnels, one cluster at a time,
+    """Lower the genus with the fewest voxel changes found: first single voxels at edge-only
+    contacts (filling or clearing one), then 26-connected clusters of the voxels a
+    morphological opening would clear or a closing would fill (6-cross, then 3x3x3 cube),
     smallest first. Returns (M, genus, changed voxel count)."""
     nd = _ndimage()
     changed = 0
-    for conn in (6, 26):
-        s = _struct(conn)
+    one = np.ones((1, 1, 1), bool)
+
+    def singles(M):
+        for p in np.argwhere(_critical_voxels(M)):
+            yield one, tuple(slice(i, i + 1) for i in p), not M[tuple(p)]
+
+    def clusters(M, s):
+        cands = [(c, sl, False) for c, sl in _clusters(M & ~nd.binary_opening(M, s))]
+        cands += [(c, sl, True) for c, sl in _clusters(nd.binary_closing(M, s) & ~M)]
+        return sorted(cands, key=lambda t: int(t[0].sum()))
+
+    for source in (singles, lambda M: clusters(M, _struct(6)), lambda M: clusters(M, _struct(26))):
         progress = True
         while g > 0 and progress:
             progress = False
-            cands = [(c, True) for c, _ in _clusters(M & ~nd.binary_opening(M, s))]
-            cands += [(c, False) for c, _ in _clusters(nd.binary_closing(M, s) & ~M)]
-            cands.sort(key=lambda t: int(t[0].sum()))
-            for c, cut in cands:
-                trial = _clean(M & ~c if cut else M | c)
-                tg = genus(trial)
-                if 0 <= tg < g:
-                    changed += int((trial != M).sum())
-                    M, g, progress = trial, tg, True
+            for change, sl, fill in source(M):
+                r = _try(M, g, sl, change, fill)
+                if r is not None:
+                    changed += int((r[0] != M).sum())
+                    (M, g), progress = r, True
                     break
     return M, g, changed
 
