@@ -53,7 +53,7 @@ def write_image(path, mask, affine):
     vx = np.diag(A[:3, :3])
     if np.any(A[:3, :3] != np.diag(vx)) or np.any(vx <= 0):
         raise SpharmError("GIPL stores voxel sizes and an origin only: the affine must be "
-                          "diagonal with positive voxel sizes")
+                          "axis-aligned (diagonal) with positive voxel sizes")
     M = np.asarray(mask, np.uint8)
     if M.ndim != 3 or max(M.shape) > 65535:
         raise SpharmError(f"GIPL images are 3-D with sides under 65536, got {M.shape}")

@@ -9,10 +9,10 @@ Variables, as SPHARM-MAT's stages write them:
 Coefficients: SPHARM-MAT uses the same basis as spharm-tools (complex orthonormal harmonics
 with the Condon-Shortley phase, theta = acos(z), phi = atan2(y, x), rows l = 0.., m = -l..l),
 so a full `fvec` converts to C unchanged. Files that SPHARM-MAT made by importing SPHARM-PDM
-results (e.g. _PDM_reg.mat) hold a half spectrum instead: rows m < 0 all zero and rows m > 0
-equal to a_cos - i a_sin (the real parts of the surface, without the 1/2), to be read through
-the real part; from_spharmmat recognises that form and completes it with
-c_lm = fvec_lm / 2, c_l,-m = (-1)^m conj(c_lm). to_spharmmat writes the full form.
+results (e.g. _PDM_reg.mat) hold a half spectrum instead: rows m < 0 all zero, row m = 0 the
+SPHARM-PDM a_l0 and rows m > 0 its pair as a_lm^cos + i a_lm^sin (see spharmpdm);
+from_spharmmat recognises that form and reads it as those SPHARM-PDM coefficients:
+c_lm = conj(fvec_lm) / 2, c_l,-m = (-1)^m conj(c_lm). to_spharmmat writes the full form.
 
 Images: voxel (i, j, k) (0-based) spans origin + vxsize * [i, i + 1] in SPHARM-MAT's frame (its
 surfaces put vertices on voxel corners origin + vxsize * k), so the affine takes voxel centres
@@ -87,7 +87,7 @@ def from_spharmmat(fvec):
     half = L > 0 and not A[m < 0].any() and A[m > 0].any()
     if half:
         pos = np.flatnonzero(m > 0)
-        A[pos] /= 2
+        A[pos] = np.conj(A[pos]) / 2
         A[pos - 2 * m[pos]] = ((-1.0) ** m[pos])[:, None] * np.conj(A[pos])
     return A, bool(half)
 

@@ -1,6 +1,8 @@
-"""VTK meshes: legacy .vtk (POLYDATA or UNSTRUCTURED_GRID, ascii or binary) and XML .vtu
-through meshio; XML PolyData .vtp through the `vtk` package when it is installed (meshio has
-no .vtp reader, and vtk is a large optional install: pip install vtk).
+"""VTK meshes: legacy .vtk and XML .vtu through meshio, except legacy POLYDATA (what VTK,
+SPHARM-PDM and SlicerSALT write), which meshio 5 refuses and which is read here (ASCII or
+BINARY; POINTS and POLYGONS, classic counts-first cells or the 5.1 OFFSETS/CONNECTIVITY
+layout; other sections are skipped); XML PolyData .vtp through the `vtk` package when it is
+installed (meshio has no .vtp reader, and vtk is a large optional install: pip install vtk).
 
 Polygons are split into triangle fans in file order; vertices are kept in file order.
 Writing: .vtk and .vtu through meshio (float64 points, exact round trip), .vtp through vtk.
@@ -30,9 +32,102 @@ def _vtk(path):
     return vtk, numpy_support
 
 
+_VTK_TYPES = {"float": ">f4", "double": ">f8", "int": ">i4", "unsigned_int": ">u4",
+              "long": ">i8", "vtktypeint64": ">i8", "vtktypeint32": ">i4", "short": ">i2",
+              "unsigned_short": ">u2", "unsigned_char": ">u1", "char": ">i1"}
+
+
+class _Legacy:
+    """Cursor over a legacy VTK file's bytes: header lines and ASCII or BINARY arrays."""
+
+    def __init__(self, raw, binary):
+        self.raw, self.pos, self.binary = raw, 0, binary
+
+    def line(self):
+        while self.pos < len(self.raw):
+            end = self.raw.find(b"\n", self.pos)
+            end = len(self.raw) if end < 0 else end
+            ln, self.pos = self.raw[self.pos:end].strip(), end + 1
+            if ln:
+                return ln.decode("latin-1")
+        return None
+
+    def array(self, n, vtype):
+        if vtype not in _VTK_TYPES:
+            raise SpharmError(f"data type {vtype!r} is not supported")
+        dt = np.dtype(_VTK_TYPES[vtype])
+        if self.binary:
+            if self.pos + n * dt.itemsize > len(self.raw):
+                raise SpharmError(f"truncated: {n} values of {vtype} announced")
+            A = np.frombuffer(self.raw, dt, n, self.pos)
+            self.pos += n * dt.itemsize
+            return A.astype(dt.newbyteorder("="))
+        vals = []
+        while len(vals) < n:
+            ln = self.line()
+            if ln is None:
+                raise SpharmError(f"truncated: {n} values announced, {len(vals)} found")
+            vals.extend(ln.split())
+        if len(vals) != n:
+            raise SpharmError(f"{len(vals)} values where {n} were announced")
+        return np.array(vals, dtype=np.float64 if dt.kind == "f" else np.int64)
+
+
+def _read_polydata(path, raw):
+    head = raw.split(b"\n", 3)
+    if len(head) < 4:
+        raise SpharmError("truncated header")
+    cur = _Legacy(raw, head[2].strip().upper() == b"BINARY")
+    cur.line(), cur.line(), cur.line()
+    V, polys = None, []
+    while (ln := cur.line()) is not None:
+        t = ln.split()
+        key = t[0].upper()
+        if key == "DATASET":
+            continue
+        if key == "POINTS":
+            V = cur.array(3 * int(t[1]), t[2].lower()).reshape(-1, 3).astype(np.float64)
+        elif key in ("POLYGONS", "TRIANGLE_STRIPS", "VERTICES", "LINES"):
+            n, size = int(t[1]), int(t[2])
+            nxt = cur.pos
+            probe = cur.line()
+            if probe is not None and probe.split()[0].upper() == "OFFSETS":  # VTK 5.1 layout
+                off = cur.array(n, probe.split()[1].lower()).astype(np.int64)
+                ct = cur.line().split()
+                conn = cur.array(size, ct[1].lower()).astype(np.int64)
+                cells = [conn[a:b] for a, b in zip(off[:-1], off[1:])]
+            else:
+                cur.pos = nxt
+                flat = cur.array(size, "int").astype(np.int64)
+                cells, i = [], 0
+                while i < len(flat):
+                    cells.append(flat[i + 1:i + 1 + flat[i]])
+                    i += 1 + flat[i]
+            if key == "POLYGONS":
+                polys += cells
+            elif key == "TRIANGLE_STRIPS" and cells:
+                raise SpharmError("triangle strips are not supported; save triangles instead")
+        elif key in ("POINT_DATA", "CELL_DATA", "FIELD", "METADATA"):
+            break  # attributes follow: the geometry is complete
+        else:
+            raise SpharmError(f"unexpected section {t[0]!r}")
+    if V is None:
+        raise SpharmError("no POINTS section")
+    from ..mesh_io import _fans
+    blocks = _fans([list(c) for c in polys])
+    return V, np.concatenate(blocks) if blocks else np.empty((0, 3), np.int64)
+
+
 def read_mesh(path):
     if path.suffix.lower() == ".vtp":
         return _read_vtp(path)
+    if path.suffix.lower() == ".vtk":
+        raw = path.read_bytes()
+        if b"POLYDATA" in raw[:1024].upper():
+            try:
+                return _read_polydata(path, raw)
+            except (SpharmError, ValueError, IndexError, AttributeError) as e:
+                raise SpharmError(f"cannot read VTK POLYDATA file {path}: {e}") from None
     meshio = _meshio()
     reader = meshio.vtk if path.suffix.lower() == ".vtk" else meshio.vtu
     try:
