@@ -252,3 +252,31 @@ def load_segmentation(path, label=None, format=None):
     if not mask.any():
         raise SpharmError(f"{path} is empty: no nonzero voxel")
     return mask, np.asarray(affine, dtype=np.float64)
+
+
+# Surface names whose map sits beside them under another name (FreeSurfer and GIfTI sets).
+_FS_SURFACES = ("white", "pial", "inflated", "midthickness", "smoothwm", "orig", "graymid")
+
+
+def companion_map(path):
+    """The file holding the spherical map of the surface in `path`, or None: the file itself
+    for a SPHARM-MAT .mat with sph_verts; X_para.meta / X_para.vtk beside X_surf.meta /
+    X_surf.vtk (SPHARM-PDM); ?h.sphere beside a FreeSurfer ?h.white, ?h.pial, ...; for GIfTI
+    the same name with the surface word (white, pial, ...) replaced by 'sphere'."""
+    p = Path(path)
+    name = p.name
+    if p.suffix.lower() == ".mat":
+        from . import spharmmat
+        S = spharmmat.load(p).get("sph_verts")
+        return p if S is not None and np.asarray(S).size else None
+    candidates = []
+    for ext in (".meta", ".vtk"):
+        if name.endswith("_surf" + ext):
+            candidates.append(p.with_name(name[:-len("_surf" + ext)] + "_para" + ext))
+    if _FREESURFER_NAME.match(name) and not name[3:].startswith("sphere"):
+        candidates.append(p.with_name(name[:3] + "sphere"))
+    if name.lower().endswith(".gii"):
+        for word in _FS_SURFACES:
+            if word in name:
+                candidates.append(p.with_name(name.replace(word, "sphere")))
+    return next((c for c in candidates if c.is_file() and c != p), None)
