@@ -1,7 +1,7 @@
 """Everything of spharm-tools that imports bpy: the add-on's UI and the scripting API (api)."""
 import bpy
 
-from . import operators, panels, population_ui, properties
+from . import io_formats, operators, panels, population_ui, properties
 
 
 def register():
@@ -9,9 +9,11 @@ def register():
     for c in operators.classes + panels.classes:
         bpy.utils.register_class(c)
     population_ui.register()
+    io_formats.register()
 
 
 def unregister():
+    io_formats.unregister()
     population_ui.unregister()
     for c in reversed(operators.classes + panels.classes):
         bpy.utils.unregister_class(c)
