@@ -27,8 +27,7 @@ def _base_mesh():
     a smooth generated blob (an icosphere pushed out by a few harmonics)."""
     des = ROOT / ".." / "shared" / "data" / "cohorts" / "spharmmat_hippo" / "des" / "a01_l_hippo_CALD_LSF_des.mat"
     if des.is_file():
-        from spharm_tools.population.pipeline import load_subject_mesh
-        return load_subject_mesh(str(des))
+        return sp.load_mesh(des)
     V, F = sp.icosphere(4)
     r = 1 + 0.3 * V[:, 2] ** 2 + 0.15 * V[:, 0] * V[:, 1]
     return V * r[:, None] * np.array([2.0, 1.0, 0.7]), F

@@ -131,25 +131,6 @@ def resolve_settings(**settings):
     return s
 
 
-def load_subject_mesh(path):
-    """(V, F) from any file load_mesh reads; SPHARM-MAT's .mat (`vertices`, 1-based `faces`)
-    through scipy.io while load_mesh does not read it (delete once formats/ has a reader)."""
-    try:
-        return sp.load_mesh(path)
-    except SpharmError:
-        if not str(path).lower().endswith(".mat"):
-            raise
-    try:
-        import scipy.io
-    except ImportError:
-        raise SpharmError(f"{path}: reading .mat meshes needs scipy (pip install scipy)") from None
-    d = scipy.io.loadmat(path)
-    if "vertices" not in d or "faces" not in d:
-        raise SpharmError(f"{path}: a .mat mesh needs the variables vertices and faces")
-    return (np.ascontiguousarray(d["vertices"], dtype=np.float64),
-            np.ascontiguousarray(np.asarray(d["faces"], dtype=np.int64) - 1, dtype=np.int32))
-
-
 def sampling_mesh(level):
     """The common sampling mesh (Vs, Fs): the icosphere of the given level."""
     return sp.icosphere(level)
@@ -170,7 +151,7 @@ def _step(where, fn, *args, **kw):
 def _prepare(subject, settings, degree):
     """Load, check, map and expand one mesh. Returns a state dict."""
     t0 = time.perf_counter()
-    V, F = _step(subject.where("mesh"), load_subject_mesh, subject.mesh)
+    V, F = _step(subject.where("mesh"), sp.load_mesh, subject.mesh)
     _step(subject.where("mesh"), sp.check_mesh, V, F)
     if subject.sphere:
         S, _ = _step(subject.where("sphere"), sp.load_mesh, subject.sphere)
