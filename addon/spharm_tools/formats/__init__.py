@@ -80,7 +80,7 @@ def _lookup(table, kind, path, format, verb, builtin=()):
     extra = " or FreeSurfer names such as lh.white (format='freesurfer')" \
         if table is MESH_FORMATS else ""
     raise SpharmError(f"cannot {verb} {str(path)!r}: unknown {kind} format "
-                      f"{ext or '(no extension)'!r}, expected one of {', '.join(known)}{extra}")
+                      f"{ext or '(none)'!r}, expected one of {', '.join(known)}{extra}")
 
 
 def _sniff_freesurfer(p, verb):
