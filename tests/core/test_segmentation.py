@@ -184,3 +184,28 @@ def test_surface_matches_spharmmat_vertices(cohort):
         Vd, _ = sp.load_mesh(cohort / "des" / f.name.replace("_fix", "_CALD_LSF_des"))
         assert len(V) == len(Vd), f.name
         assert {tuple(v) for v in np.round(V, 9)} == {tuple(v) for v in Vd}, f.name
+
+
+def test_cohort_from_segmentation_to_coefficients_and_back_out(cohort, tmp_path):
+    """The issue's path for one subject: SPHARM-MAT bim -> surface -> map -> degree-15
+    coefficients -> SPHARM-MAT _des.mat, SPHARM-PDM .coef and _surf/_para.meta, each read back
+    to the same arrays (the .coef and .meta at their 17 printed digits: exactly)."""
+    mask, A = sp.load_segmentation(cohort / "bim" / "a01_l_hippo_bim.mat")
+    V, F = sp.segmentation_to_mesh(mask, A)
+    S = sp.parameterize(V, F)
+    C = sp.expand(V, S, 15)
+    sp.save_coefficients(tmp_path / "a01_des.mat", C, V=V, F=F, S=S)
+    sp.save_coefficients(tmp_path / "a01.coef", C)
+    sp.save_mesh(tmp_path / "a01_surf.meta", V, F)
+    sp.save_mesh(tmp_path / "a01_para.meta", S, F)
+    for p in ("a01_des.mat", "a01.coef"):
+        C2, _ = sp.load_coefficients(tmp_path / p)
+        # .coef keeps the real surface's part only: C is real-symmetric up to rounding
+        np.testing.assert_allclose(C2, C, rtol=0, atol=1e-12 * np.abs(C).max())
+    V2, F2 = sp.load_mesh(tmp_path / "a01_des.mat")
+    np.testing.assert_array_equal(V2, V)
+    np.testing.assert_array_equal(F2, F)
+    V3, F3 = sp.load_mesh(tmp_path / "a01_surf.meta")
+    np.testing.assert_array_equal(V3, V)
+    np.testing.assert_array_equal(sp.load_sphere(tmp_path / "a01_para.meta", V3), S)
+    np.testing.assert_array_equal(sp.load_sphere(tmp_path / "a01_des.mat", V2), S)

@@ -147,7 +147,8 @@ def load_sphere(path, V=None, format=None):
       V       optional (N, 3) vertices of the surface the map belongs to: the map must have
               exactly N points, in the same order
       format  forces a mesh format name (see MESH_FORMATS)
-    Returns S, (N, 3) float64 unit vectors (the file's points divided by their length).
+    Returns S, (N, 3) float64 unit vectors (the file's points divided by their length; points
+      unit to within 4 machine epsilons are returned as stored).
     Raises SpharmError when the file holds no map, a point sits at the centre, the points are
       not on one sphere (radii spread over 1%), or the count differs from V's.
     """
@@ -173,6 +174,8 @@ def load_sphere(path, V=None, format=None):
         if n != len(P):
             raise SpharmError(f"{p} maps {len(P)} points but the surface V has {n} vertices: "
                               f"pass the map that belongs to this surface")
+    # Points already unit to rounding are kept as stored, so that maps round-trip exactly.
+    r = np.where(np.abs(r - 1) <= 4 * np.finfo(float).eps, 1.0, r)
     return np.ascontiguousarray(P / r[:, None])
 
 
