@@ -80,3 +80,18 @@ def test_export_meta_writes_its_para(ctx, tmp_path):
 def test_import_shared_spharmpdm_surface(ctx, data):
     obj = _import(data / "cohorts/spharmmat_hippo/meta/a01_l_hippo_fix_surf.meta")
     assert len(obj.data.vertices) == 3856 and _map(obj) is not None
+
+
+def test_import_segmentation(ctx, data):
+    """A SPHARM-MAT bim through File > Import: the closed genus-0 surface that
+    sp.segmentation_to_mesh makes, in world coordinates; a missing label is refused."""
+    path = data / "cohorts/spharmmat_hippo/bim/a03_l_hippo_bim.mat"
+    assert bpy.ops.import_mesh.spharm_segmentation(filepath=str(path), smooth=2) == {'FINISHED'}
+    obj = bpy.context.active_object
+    V, F = sp.segmentation_to_mesh(*sp.load_segmentation(path), smooth=2)
+    np.testing.assert_allclose(coords(obj), V, atol=1e-4)
+    assert bpy.ops.spharm.check_mesh() == {'FINISHED'}
+    n = len(bpy.data.objects)
+    with pytest.raises(RuntimeError, match="no voxel with label 9"):
+        bpy.ops.import_mesh.spharm_segmentation(filepath=str(path), label=9)
+    assert len(bpy.data.objects) == n

@@ -5,7 +5,7 @@ Only moves data between Blender and the bpy-free core."""
 from pathlib import Path
 
 import bpy
-from bpy.props import BoolProperty, StringProperty
+from bpy.props import BoolProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from .. import core as sp
@@ -13,6 +13,7 @@ from .. import formats
 from . import api, mesh_io, storage
 
 _GLOB = "*.gii;*.meta;*.mat;*.vtk;*.vtu;*.vtp;lh.*;rh.*"
+_IMAGE_GLOB = "*.nii;*.nii.gz;*.hdr;*.img;*.nrrd;*.nhdr;*.gipl;*.mat"
 
 
 def import_surface(filepath, attach_map=True, collection=None):
@@ -29,6 +30,14 @@ def import_surface(filepath, attach_map=True, collection=None):
             storage.save_coefficients(obj.data, C, method="imported " + info["format"],
                                       sphere=storage.SPHERE)
     return obj, map_path
+
+
+def import_segmentation(filepath, label=None, smooth=0, collection=None):
+    """A label image (sp.load_segmentation) as a new object holding its closed genus-0 surface
+    (sp.segmentation_to_mesh) in world coordinates."""
+    mask, affine = sp.load_segmentation(filepath, label)
+    V, F = sp.segmentation_to_mesh(mask, affine, smooth)
+    return mesh_io.new_mesh_object(Path(filepath).name, V, F, collection)
 
 
 def export_surface(obj, filepath):
@@ -64,12 +73,33 @@ class SPHARM_OT_import_surface(bpy.types.Operator, ImportHelper):
         except sp.SpharmError as e:
             self.report({'ERROR'}, str(e))
             return {'CANCELLED'}
-        for o in context.selected_objects:
-            o.select_set(False)
-        obj.select_set(True)
-        context.view_layer.objects.active = obj
+        _make_active(context, obj)
         self.report({'INFO'}, f"{obj.name}: {len(obj.data.vertices)} vertices"
                     + (f", map from {Path(map_path).name}" if map_path else ", no map"))
+        return {'FINISHED'}
+
+
+class SPHARM_OT_import_segmentation(bpy.types.Operator, ImportHelper):
+    """Import a label image (NIfTI, Analyze, NRRD, GIPL, SPHARM-MAT bim) as a closed genus-0
+    surface: largest component, cavities filled, handles removed"""
+    bl_idname = "import_mesh.spharm_segmentation"
+    bl_label = "Import Segmentation as Surface"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    filter_glob: StringProperty(default=_IMAGE_GLOB, options={'HIDDEN'})
+    label: IntProperty(name="Label", default=0, min=0,
+                       description="The label value to keep (0: every nonzero voxel)")
+    smooth: IntProperty(name="Smoothing Passes", default=0, min=0, max=1000,
+                        description="Taubin smoothing passes (vertices only: the topology stays)")
+
+    def execute(self, context):
+        try:
+            obj = import_segmentation(self.filepath, self.label or None, self.smooth)
+        except sp.SpharmError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        _make_active(context, obj)
+        self.report({'INFO'}, f"{obj.name}: {len(obj.data.vertices)} vertices")
         return {'FINISHED'}
 
 
@@ -95,9 +125,18 @@ class SPHARM_OT_export_surface(bpy.types.Operator, ExportHelper):
         return {'FINISHED'}
 
 
+def _make_active(context, obj):
+    for o in context.selected_objects:
+        o.select_set(False)
+    obj.select_set(True)
+    context.view_layer.objects.active = obj
+
+
 def _menu_import(self, context):
     self.layout.operator(SPHARM_OT_import_surface.bl_idname,
                          text="SPHARM Surface (.gii, FreeSurfer, .meta, .mat, .vtk)")
+    self.layout.operator(SPHARM_OT_import_segmentation.bl_idname,
+                         text="SPHARM Segmentation (.nii, .nrrd, .gipl, .mat)")
 
 
 def _menu_export(self, context):
@@ -105,7 +144,7 @@ def _menu_export(self, context):
                          text="SPHARM Surface (.gii, FreeSurfer, .meta, .mat, .vtk)")
 
 
-classes = [SPHARM_OT_import_surface, SPHARM_OT_export_surface]
+classes = [SPHARM_OT_import_surface, SPHARM_OT_import_segmentation, SPHARM_OT_export_surface]
 
 
 def register():
