@@ -5,17 +5,20 @@ background 18-connected (by a face or an edge), the pair SPHARM-MAT and SPHARM-P
 segmentation_to_mesh:
   1. keeps the largest 6-connected component of the mask;
   2. fills its cavities (18-connected background pieces that do not reach the outside);
-  3. removes handles with the smallest voxel change that works: a handle is either cut
-     (a thin part that a morphological opening would remove is cleared) or closed (a thin
-     tunnel that a closing would fill is filled), one 26-connected cluster of changed voxels
-     at a time, trying the 6-neighbourhood cross, then the 3x3x3 cube; a cluster is kept only
-     if it lowers the genus and leaves one component without cavities. What cannot be fixed
-     that way is refused (MeshError, defect "genus") with the handle count and where they are;
+  3. removes handles with the fewest voxel changes it finds: first single voxels where two
+     voxels meet only along an edge (where 6/18 tunnels pass), filled or cleared; then
+     26-connected clusters of the voxels a morphological opening would clear or a closing
+     would fill (6-neighbourhood cross, then 3x3x3 cube), smallest first. A change is tried
+     only where it raises the Euler characteristic locally (euler_characteristic) and kept
+     only if the cleaned object has a lower genus. What cannot be fixed that way is refused
+     (MeshError, defect "genus") with the handle count and where they are;
   4. builds the voxel-face surface: every face between an object voxel and a background
      voxel becomes two triangles facing outward. Where two object voxels meet only along an
      edge, each keeps its own copy of the edge (object 6-connectivity); where surface sheets
-     meet only at a corner, each sheet gets its own copy of the corner. The result is a closed
-     2-manifold whose genus is the object's; coincident vertex copies are possible there;
+     meet only at a corner, each sheet gets its own copy of the corner; where two voxels'
+     sheets rejoin at both ends of such an edge, each side of it gets a midpoint of its own.
+     The result is a closed 2-manifold whose genus is the object's; coincident vertex copies
+     are possible at those places;
   5. optionally smooths it (Taubin's lambda/mu filter moves vertices only, so the topology
      cannot change).
 Voxel (i, j, k) spans [i - 1/2, i + 1/2] x ... in index space; `affine` (4x4, voxel index to
@@ -389,9 +392,10 @@ def segmentation_to_mesh(mask, affine=None, smooth=0):
     if g > 0:
         sites = _handle_sites(V, F) @ A[:3, :3].T + A[:3, 3]
         where = "; ".join("(" + ", ".join(f"{x:.4g}" for x in s) + ")" for s in sites[:10])
-        raise MeshError(f"the segmentation keeps {g} handle(s) that a one-voxel opening or "
-                        f"closing cannot remove, near (world coordinates) {where}; edit the "
-                        f"segmentation there (cut or fill the tunnel) and try again",
+        raise MeshError(f"the segmentation keeps {g} handle(s) that the voxel fix (single "
+                        f"voxels, one-voxel opening or closing) cannot remove, near (world "
+                        f"coordinates) {where}; edit the segmentation there (cut the handle or "
+                        f"fill the tunnel) and try again",
                         defect="genus", elements=[])
     if smooth:
         V = taubin_smooth(V, F, smooth)
