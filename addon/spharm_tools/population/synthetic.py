@@ -1,11 +1,14 @@
 """Generated cohorts with a known correspondence (tests and benchmarks).
 
 make_cohort(V, F, folder, n, ...) writes n deformed copies of the mesh (V, F): subject i is
-    X_i = R_i (x + a * d_i(x)) + t_i      for every vertex x of the base mesh,
-with d_i a smooth random vector field (a few low-frequency sinusoids of the position,
-scaled to the shape's RMS radius), R_i a random rotation, t_i a random shift, and its
-vertices (and faces) in a random order. The true correspondent of a base point x in subject
-i, in the base frame, is x + a * d_i(x) (deformation(i, x)).
+    X_i = R_i (x + a * f_i(x) n(x)) + t_i      for every vertex x of the base mesh,
+with f_i a smooth random scalar field (a few low-frequency sinusoids of the position, in
+units of the shape's RMS radius), n(x) a smooth unit normal field (the base mesh's vertex
+normals averaged over the nearest vertices, defined everywhere), R_i a random rotation,
+t_i a random shift, and its vertices (and faces) in a random order. The true correspondent
+of a base point x in subject i, in the base frame, is x + a f_i(x) n(x) (deformation(i, x)).
+The displacement is along the normal because a tangential one slides points along the
+surface without changing its shape: no shape-based correspondence can (or should) see it.
 """
 from pathlib import Path
 
@@ -26,17 +29,34 @@ def random_rotation(rng):
 class Cohort:
     """What make_cohort wrote: manifest path, ids, and the truth (fields, rotations)."""
 
-    def __init__(self, V, manifest, ids, params, rotations, shifts, amplitude):
+    def __init__(self, V, F, manifest, ids, params, rotations, shifts, amplitude):
+        from scipy.spatial import cKDTree
         self.V, self.manifest, self.ids = V, manifest, ids
+        e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
+        fn = np.cross(e1, e2)                     # area-weighted face normals
+        vn = np.zeros_like(V)
+        for k in range(3):
+            np.add.at(vn, F[:, k], fn)
+        self._normals = vn / np.linalg.norm(vn, axis=1, keepdims=True)
+        self._tree = cKDTree(V)
         self.params, self.rotations, self.shifts, self.amplitude = params, rotations, shifts, amplitude
         self.center = V.mean(axis=0)
         self.scale = float(np.sqrt(((V - self.center) ** 2).sum(axis=1).mean()))
 
+    def normal(self, X, k=8):
+        """The smooth unit normal field at base-frame points X (k, 3): inverse-distance
+        average of the nearest base vertices' normals."""
+        d, j = self._tree.query(np.asarray(X), k=k)
+        w = 1 / np.maximum(d, 1e-12 * self.scale)
+        n = np.einsum("pk,pkc->pc", w, self._normals[j])
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+
     def field(self, i, X):
-        """d_i(X) (k, 3): the unit-scale smooth field of subject i at base-frame points X."""
+        """f_i(X) n(X) (k, 3): the unit-amplitude displacement of subject i at base-frame
+        points X."""
         W, ph, A = self.params[i]
         Z = (np.asarray(X) - self.center) / self.scale
-        return np.sin(Z @ W.T + ph) @ A * self.scale
+        return (np.sin(Z @ W.T + ph) @ A * self.scale)[:, None] * self.normal(X)
 
     def deformation(self, i, X):
         """The true correspondents, in the base frame, of base-frame points X in subject i."""
@@ -54,11 +74,11 @@ def make_cohort(V, F, folder, n, *, amplitude=0.15, waves=3, frequency=1.5, seed
     F = np.asarray(F)
     ids, params, rots, shifts, amps = [], [], [], [], []
     lines = ["id,mesh,group,age"]
-    coh = Cohort(V, folder / "manifest.csv", ids, params, rots, shifts, amps)
+    coh = Cohort(V, F, folder / "manifest.csv", ids, params, rots, shifts, amps)
     for i in range(n):
         W = rng.normal(size=(waves, 3)) * frequency
         ph = rng.uniform(0, 2 * np.pi, waves)
-        A = rng.normal(size=(waves, 3)) / np.sqrt(waves)
+        A = rng.normal(size=waves) / np.sqrt(waves)
         params.append((W, ph, A))
         amps.append(float(amplitude))
         R = random_rotation(rng)
