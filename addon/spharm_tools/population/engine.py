@@ -130,7 +130,7 @@ class _Dask:
         else:
             self.threads = threads or max(1, _cores() // workers)
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                        host="127.0.0.1", dashboard_address=None,
+                                        host="127.0.0.1", dashboard_address=":0",
                                         env={"OMP_NUM_THREADS": str(self.threads)},
                                         silence_logs=40)
             self.client = Client(self.cluster)
