@@ -356,3 +356,41 @@ def test_vtk_legacy_polydata_written_by_vtk(tmp_path):
         V, F = sp.load_mesh(tmp_path / f"w{binary}.vtk")
         np.testing.assert_allclose(V, V1, rtol=1e-15 if binary else 1e-5)
         np.testing.assert_array_equal(F, F0)
+
+
+def test_mutated_files_raise_only_spharm_error(tmp_path):
+    """Random byte changes, cuts and insertions in a valid file of every format: each read
+    either returns or raises SpharmError, never another exception."""
+    rng = np.random.default_rng(11)
+    mask = rng.random((5, 5, 5)) < 0.5
+    made = []
+    for name in ("a.mat", "a.meta", "a.vtk", "a.vtu", "lh.white", "a.gii"):
+        sp.save_mesh(tmp_path / name, V1, F0)
+        made.append((name, sp.load_mesh))
+    sp.save_mesh(tmp_path / "p.meta", V0, F0)
+    made.append(("p.meta", sp.load_sphere))
+    sp.save_coefficients(tmp_path / "c.coef", _real_surface_coefficients(3, rng))
+    sp.save_coefficients(tmp_path / "c.mat", _real_surface_coefficients(3, rng))
+    made += [("c.coef", sp.load_coefficients), ("c.mat", sp.load_coefficients)]
+    for name, mod in (("s.gipl", gipl), ("s.nrrd", nrrdio), ("s.nii", neuroimaging),
+                      ("s_bim.mat", spharmmat)):
+        mod.write_image(tmp_path / name, mask, np.eye(4))
+        made.append((name, sp.load_segmentation))
+    for name, load in made:
+        raw = (tmp_path / name).read_bytes()
+        out = tmp_path / ("lh.mutant" if name.startswith("lh.") else "m_" + name)
+        for _ in range(12):
+            b = bytearray(raw)
+            i = int(rng.integers(len(b)))
+            kind = rng.integers(3)
+            if kind == 0:
+                b[i] = int(rng.integers(256))
+            elif kind == 1:
+                b = b[:i]
+            else:
+                b[i:i] = rng.integers(0, 256, int(rng.integers(1, 16))).astype(np.uint8).tobytes()
+            out.write_bytes(bytes(b))
+            try:
+                load(out)
+            except sp.SpharmError:
+                pass
