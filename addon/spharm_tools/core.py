@@ -21,6 +21,8 @@ from .distortion import distortion_costs
 from .parameterization import parameterization_quality, parameterize
 from .registration import (Registration, RegistrationFoldError, align_foe, align_landmarks,
                            register_landmarks, stps)
+from .sh_rotation import euler_zyz, rotate_coefficients, wigner_real
+from .shrec import ShrecAlignment, align_shrec
 
 __all__ = [
     "Cancelled", "MeshError", "SpharmError",
@@ -32,4 +34,5 @@ __all__ = [
     "parameterize", "parameterization_quality",
     "align_landmarks", "stps", "register_landmarks", "align_foe", "Registration",
     "RegistrationFoldError",
+    "rotate_coefficients", "euler_zyz", "wigner_real", "align_shrec", "ShrecAlignment",
 ]
