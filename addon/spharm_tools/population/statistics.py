@@ -95,7 +95,7 @@ def _weights(weights, P):
 def _kabsch(Y, target, w):
     """Per subject the proper rotation R (3, 3) minimising sum_r w_r |Y_r R - target_r|^2
     (row vectors). Y (n, R, 3), target (R, 3), w (R,)."""
-    M = np.einsum("nri,r,rj->nij", Y, w, target)
+    M = np.matmul(np.swapaxes(Y, 1, 2), w[:, None] * target)
     U, _, Vt = np.linalg.svd(M)
     d = np.sign(np.linalg.det(U @ Vt))
     d[d == 0] = 1.0
@@ -112,9 +112,9 @@ def _gpa(Y, mode, w, tau, tol, max_iter):
         return Y.copy(), {"rotation": eye.copy(), "scale": np.ones(n),
                           "translation": np.zeros((n, 3))}
     wt = w * tau
-    t = np.einsum("r,nri->ni", wt, Y) / (wt @ tau)          # least-squares translation
+    t = np.tensordot(Y, wt, axes=(1, 0)) / (wt @ tau)          # least-squares translation
     Yc = Y - tau[None, :, None] * t[:, None, :]
-    size = np.sqrt(np.einsum("r,nri,nri->n", w, Yc, Yc))
+    size = np.sqrt(np.einsum("nri,nri->nr", Yc, Yc) @ w)
     if mode == "similarity":
         if (size <= 0).any():
             raise SpharmError("similarity Procrustes needs shapes of non-zero size; subjects "
@@ -126,7 +126,7 @@ def _gpa(Y, mode, w, tau, tol, max_iter):
     mean = Yc[0]
     for _ in range(max_iter):
         R = _kabsch(Yc, mean, w)
-        new = np.einsum("nri,nij->rj", Yc, R) / n
+        new = np.matmul(Yc, R).mean(axis=0)
         change = np.sqrt(w @ ((new - mean) ** 2).sum(1))
         mean = new
         if change <= tol * max(np.sqrt(w @ (mean ** 2).sum(1)), np.finfo(float).tiny):
@@ -137,13 +137,14 @@ def _gpa(Y, mode, w, tau, tol, max_iter):
     # scaled to the mean size of the inputs.
     raw = Y.mean(axis=0)
     t_raw = (wt @ raw) / (wt @ tau)
-    aligned_mean = np.einsum("nri,nij->rj", Yc, R) / n
+    aligned_mean = np.matmul(Yc, R).mean(axis=0)
     Q = _kabsch(aligned_mean[None], raw - tau[:, None] * t_raw, w)[0]
     R = R @ Q
     if mode == "similarity":
         scale = scale * size.mean()
         Yc = Yc * size.mean()
-    out = np.einsum("nri,nij->nrj", Yc, R) + tau[None, :, None] * t_raw
+    out = np.matmul(Yc, R)
+    out += tau[None, :, None] * t_raw
     rotation = np.swapaxes(R, 1, 2)                           # column-vector convention
     translation = t_raw[None, :] - scale[:, None] * np.einsum("nij,nj->ni", rotation, t)
     return out, {"rotation": rotation, "scale": scale, "translation": translation}
@@ -229,8 +230,13 @@ def _pca(Y, k, w):
                           f"got {k!r}")
     mean = Y.mean(axis=0)
     sw = np.sqrt(w)
-    D = ((Y - mean) * sw[None, :, None]).reshape(n, 3 * R)
-    U, S, Vt = np.linalg.svd(D, full_matrices=False)
+    D = (Y - mean).reshape(n, 3 * R)
+    if not np.all(w == 1):
+        D *= np.repeat(sw, 3)[None, :]
+    # LAPACK on the tall transpose (its QR-first path), which is far quicker than on the
+    # wide matrix itself: D^T = W S U^T, so D = U S W^T.
+    W, S, Ut = np.linalg.svd(D.T, full_matrices=False)
+    U, Vt = Ut.T, W.T
     total = (S ** 2).sum()
     U, S, Vt = U[:, :k], S[:k], Vt[:k]
     flip = np.sign(Vt[np.arange(k), np.abs(Vt).argmax(axis=1)])
@@ -383,13 +389,14 @@ def _design(covariates, n, names, keep):
 def _whiten(R, d):
     """R (n, P, d) residuals -> R_p M_p^(-1/2) with M_p = R_p^T R_p; directions without
     variance (relative 1e-12) map to zero."""
-    M = np.einsum("npi,npj->pij", R, R)
+    Rt = np.ascontiguousarray(np.swapaxes(R, 0, 1))         # (P, n, d)
+    M = np.matmul(np.swapaxes(Rt, 1, 2), Rt)
     vals, vecs = np.linalg.eigh(M)
     floor = 1e-12 * max(vals.max(), np.finfo(float).tiny)
     inv = np.divide(1.0, np.sqrt(np.maximum(vals, floor)), out=np.zeros_like(vals),
                     where=vals > floor)
     W = np.einsum("pik,pk,pjk->pij", vecs, inv, vecs)
-    return np.einsum("npi,pij->npj", R, W)
+    return np.swapaxes(np.matmul(Rt, W), 0, 1)
 
 
 def _quadratic(u, w):
@@ -510,7 +517,7 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
         return (flat - Q @ (Q.T @ flat)).reshape(Y.shape)
 
     R3 = residuals(X)
-    effect = np.einsum("n,npi->pi", rg, R3) / c
+    effect = np.tensordot(rg, R3, axes=(0, 0)) / c
     if statistic == "normal_t":
         if normals is None:
             if faces is None:
@@ -523,11 +530,11 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
         R = np.einsum("npi,pi->np", R3, normals)[..., None]
     else:
         R = R3
-    Z = _whiten(R, d)
+    Z = np.ascontiguousarray(_whiten(R, d))
     V = np.column_stack([rg / math.sqrt(c), Q[:, 1:]])
 
     # The observed statistic by the same arithmetic as the permuted ones.
-    U = np.einsum("nk,npi->kpi", V, Z)
+    U = np.tensordot(V, Z, axes=(0, 0))
     s_obs = _quadratic(U[None, 0], U[None, 1:])[0]
 
     order = np.concatenate([np.flatnonzero(g == 1), np.flatnonzero(g == 0)])
