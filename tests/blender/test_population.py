@@ -44,7 +44,7 @@ class FakeStudy:
     carries a bump. pca() is the plain SVD of the points; group_test() returns fixed fields
     (a smooth p map with its lowest values at the bump) recording how it was called."""
 
-    def __init__(self, path, n=8, level=2, seed=1, bump=0.3):
+    def __init__(self, path, n=8, level=2, seed=1, bump=0.3, noise=0.02):
         rng = np.random.default_rng(seed)
         self.path = str(path)
         S, self.F = sp.icosphere(level)
@@ -57,7 +57,7 @@ class FakeStudy:
         bump = np.exp(-20 * np.sum((S - [1, 0, 0]) ** 2, axis=1))[:, None] * S * bump
         self.X = np.stack([base + w[i, 0] * fields[0] + w[i, 1] * fields[1]
                            + (self.groups[i] == "b") * bump for i in range(n)])
-        self.X += rng.normal(scale=0.02, size=self.X.shape)
+        self.X += rng.normal(scale=noise, size=self.X.shape)
         self.bump = bump
         self.calls = []
 

@@ -118,7 +118,7 @@ class SPHARM_PT_population(bpy.types.Panel):
             return
         info = obj[population.STUDY_KEY]
         box = layout.box().column(align=True)
-        box.label(text=f"{obj.name}: {info['subjects']} subjects", icon='OUTLINER_OB_MESH')
+        box.label(text=f"{info['subjects']} subjects, {info['modes']} modes", icon='OUTLINER_OB_MESH')
         for k, explained in enumerate(info["explained"], start=1):
             prop = view.mode_property(k)
             if prop in obj:
@@ -138,9 +138,9 @@ class SPHARM_PT_population(bpy.types.Panel):
             box = layout.box().column(align=True)
             box.label(text=f"{test.get('column', '')}: {test.get('a', '')} ({test.get('n_a', '?')}) vs "
                            f"{test.get('b', '')} ({test.get('n_b', '?')})", icon='CHECKMARK')
-            box.label(text=f"p_fwe < {test['alpha']:g}: {test['significant_fwe']} points, "
-                           f"min {test['min_p_fwe']:.3g}")
-            box.label(text=f"p_fdr < {test['alpha']:g}: {test['significant_fdr']} points")
+            box.label(text=f"FWE < {test['alpha']:g}: {test['significant_fwe']} points")
+            box.label(text=f"FDR < {test['alpha']:g}: {test['significant_fdr']} points")
+            box.label(text=f"min p (FWE) {test['min_p_fwe']:.2g}")
             layout.prop(s, "show")
 
 
