@@ -268,8 +268,8 @@ def add_statistics(obj, test, alpha=view.ALPHA, settings=None):
         if len(f.values) != len(me.vertices):
             raise SpharmError(f"the test has {len(f.values)} points, {obj.name} has "
                               f"{len(me.vertices)} vertices: run it on the study's mean shape")
-        _float_attribute(me, ATTR + f.name, f.values)
-        _colour_attribute(me, ATTR + f.name + "_color", f.rgba())
+        _point_attribute(me, ATTR + f.name, 'FLOAT', f.values)
+        _point_attribute(me, ATTR + f.name + "_color", 'FLOAT_COLOR', f.rgba())
     mesh_io.set_point_attribute(me, EFFECT_VECTOR, test.effect)
     fwe = np.asarray(test.p_fwe)
     summary = {"alpha": alpha, "min_p_fwe": float(fwe.min()), "min_p_fdr": float(np.min(test.p_fdr)),
@@ -287,24 +287,17 @@ def add_statistics(obj, test, alpha=view.ALPHA, settings=None):
     return fields
 
 
-def _float_attribute(me, name, values):
+def _point_attribute(me, name, data_type, values):
+    """Create or overwrite the point attribute `name` of type FLOAT (values (P,)) or
+    FLOAT_COLOR (values (P, 4), then also one of the mesh's colour attributes)."""
     attr = me.attributes.get(name)
-    if attr is not None and (attr.domain != 'POINT' or attr.data_type != 'FLOAT'):
+    if attr is not None and (attr.domain != 'POINT' or attr.data_type != data_type):
         me.attributes.remove(attr)
         attr = None
     if attr is None:
-        attr = me.attributes.new(name, 'FLOAT', 'POINT')
-    attr.data.foreach_set("value", np.asarray(values, dtype=np.float32))
-
-
-def _colour_attribute(me, name, rgba):
-    attr = me.color_attributes.get(name)
-    if attr is not None and (attr.domain != 'POINT' or attr.data_type != 'FLOAT_COLOR'):
-        me.color_attributes.remove(attr)
-        attr = None
-    if attr is None:
-        attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'POINT')
-    attr.data.foreach_set("color", np.asarray(rgba, dtype=np.float32).ravel())
+        attr = me.attributes.new(name, data_type, 'POINT')
+    key = "color" if data_type == 'FLOAT_COLOR' else "value"
+    attr.data.foreach_set(key, np.asarray(values, dtype=np.float32).ravel())
 
 
 def field(obj, name):
