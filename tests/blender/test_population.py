@@ -312,3 +312,25 @@ def test_with_the_statistics_layer(ctx, tmp_path):
     significant = test.p_fwe < 0.05
     assert significant.any() and bump[significant].min() > 0.5  # at the planted bump only
     assert mean[population.TEST_KEY]["n_a"] == 6 and mean[population.TEST_KEY]["n_perm"] == test.n_perm
+
+
+def test_a_written_render_gets_its_legend(ctx, study, tmp_path):
+    """The add-on's render_write handler puts the shown statistic's colour bar beside each
+    image Blender writes, and nothing beside a render that shows no statistic."""
+    mean = population.load_study(study, k=1, subjects="none")
+    population.group_test(mean, "group", "a", "b")
+    scene = ctx.scene
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    scene.collection.objects.link(cam)
+    scene.camera, cam.location, cam.rotation_euler = cam, (0, -8, 0), (math.pi / 2, 0, 0)
+    scene.render.engine, scene.cycles.samples, scene.cycles.use_denoising = 'CYCLES', 1, False
+    scene.render.resolution_x, scene.render.resolution_y = 16, 12
+    scene.frame_start = scene.frame_end = 2
+    scene.render.filepath = str(tmp_path / "frame_")
+    bpy.ops.render.render(animation=True)
+    assert (tmp_path / "frame_0002.png").is_file()
+    assert (tmp_path / "frame_0002_legend.png").stat().st_size > 1000
+    population.show_statistic(mean, None)
+    scene.render.filepath = str(tmp_path / "plain.png")
+    bpy.ops.render.render(write_still=True)
+    assert (tmp_path / "plain.png").is_file() and not (tmp_path / "plain_legend.png").exists()

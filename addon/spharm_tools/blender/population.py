@@ -388,3 +388,28 @@ def write_legend(obj, name, path):
     info = obj[TEST_KEY]
     title = f"{f.label}: {info.get('column', '')} {info.get('a', '')} vs {info.get('b', '')}"
     return view.write_legend(f, path, title)
+
+
+def shown_statistic(obj):
+    """The statistic a mean object shows through its material (slot 0), or None."""
+    me = getattr(obj, "data", None)
+    test = obj.get(TEST_KEY) if TEST_KEY in obj else None
+    if test is None or not getattr(me, "materials", None) or me.materials[0] is None:
+        return None
+    return test.get("shown") if me.materials[0].name == f"{obj.name} statistics" else None
+
+
+def render_legends(scene, image_path):
+    """Beside a rendered image, the legend of each object in the render that shows a
+    statistic: <stem>_legend.png (one such object) or <stem>_<object>_legend.png. Returns
+    the paths written."""
+    import bpy
+
+    shown = [(o, shown_statistic(o)) for o in scene.objects if not o.hide_render]
+    shown = [(o, name) for o, name in shown if name]
+    image_path = Path(image_path)
+    out = []
+    for o, name in shown:
+        tag = "" if len(shown) == 1 else "_" + bpy.path.clean_name(o.name)
+        out.append(write_legend(o, name, image_path.with_name(f"{image_path.stem}{tag}_legend.png")))
+    return out

@@ -141,8 +141,8 @@ def render_all(scene, mean, plain, folder, stats):
     if stats:
         materials[0] = shown
         render_still(scene, folder / "significance.png")
-        population.write_legend(mean, "p_fwe", folder / "significance_legend.png")
-        say("render", str(folder / "significance_legend.png"))
+        for legend in population.render_legends(scene, folder / "significance.png"):
+            say("render", str(legend))
     else:
         say("render", "no --stats: no significance map")
 

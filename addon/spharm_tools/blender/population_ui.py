@@ -1,9 +1,12 @@
 """The Population panel of the SPHARM sidebar tab: its settings (Scene.spharm_population),
 operators (spharm.load_study, spharm.population_test) and the panel itself. The work is in
 `population`; loading and the test run in the background when invoked from the UI."""
+import os
+
 import bpy
 from bpy.props import EnumProperty, IntProperty, PointerProperty, StringProperty
 
+from ..errors import SpharmError
 from ..population import view
 from ..population.statistics import N_PERM, STATISTICS
 from . import operators, population
@@ -148,13 +151,31 @@ classes = (SPHARM_PopulationSettings, SPHARM_OT_load_study, SPHARM_OT_population
            SPHARM_PT_population)
 
 
+@bpy.app.handlers.persistent
+def _legends_after_render(scene, *args):
+    """After Blender writes a render (F12 with write_still, an animation frame, -b -f), the
+    legend of the statistic shown beside it (see population.render_legends)."""
+    frame = bpy.path.abspath(scene.render.frame_path(frame=scene.frame_current))
+    still = bpy.path.abspath(scene.render.filepath)
+    written = [p for p in (frame, still) if os.path.isfile(p)]
+    if not written:
+        return
+    try:
+        population.render_legends(scene, max(written, key=os.path.getmtime))
+    except SpharmError as e:  # a render handler must not stop the render
+        print(f"spharm-tools: no legend: {e}")
+
+
 def register():
     for c in classes:
         bpy.utils.register_class(c)
     bpy.types.Scene.spharm_population = PointerProperty(type=SPHARM_PopulationSettings)
+    bpy.app.handlers.render_write.append(_legends_after_render)
 
 
 def unregister():
+    if _legends_after_render in bpy.app.handlers.render_write:
+        bpy.app.handlers.render_write.remove(_legends_after_render)
     del bpy.types.Scene.spharm_population
     for c in reversed(classes):
         bpy.utils.unregister_class(c)
