@@ -10,7 +10,11 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
-option(SPHARM_MARCH_NATIVE "Tune for the CPU that builds (users build from source)" ON)
+# Instruction set of the build. A release (wheel, extension zip) must run on any CPU a
+# Blender runs on: x86-64-v2 (SSE4.2, Blender 4.2's own minimum on x86-64). "native" tunes
+# for the building CPU (AVX-512 where it has it) and is for developers' own builds only: a
+# module built so dies with an illegal instruction on other CPUs. Empty: the compiler's default.
+set(SPHARM_ARCH "x86-64-v2" CACHE STRING "-march= value: x86-64-v2 (portable), native, x86-64-v3, or empty")
 option(SPHARM_BUILD_TESTS "Build the GoogleTest units when GTest is found" ON)
 option(SPHARM_BUILD_PYTHON "Build the pybind11 module" ON)
 set(SPHARM_MODULE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/addon/spharm_tools" CACHE PATH
@@ -34,9 +38,12 @@ target_include_directories(spharm_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/native
 target_link_libraries(spharm_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
 # Eigen trips GCC 12's maybe-uninitialized on AVX-512 intrinsics: noise, not ours.
 target_compile_options(spharm_core PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
-if(SPHARM_MARCH_NATIVE)
+if(SPHARM_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  target_compile_options(spharm_core PUBLIC -march=${SPHARM_ARCH})
+elseif(SPHARM_ARCH STREQUAL "native")
   target_compile_options(spharm_core PUBLIC -march=native)
 endif()
+message(STATUS "spharm: -march=${SPHARM_ARCH}")
 if(CHOLMOD_INCLUDE_DIR AND CHOLMOD_LIBRARY)
   message(STATUS "spharm: CHOLMOD found: ${CHOLMOD_LIBRARY}")
   target_include_directories(spharm_core PUBLIC ${CHOLMOD_INCLUDE_DIR})
@@ -65,7 +72,10 @@ if(SPHARM_BUILD_PYTHON)
   pybind11_add_module(_native ${SPHARM_BINDING_SOURCES})
   target_link_libraries(_native PRIVATE spharm_core)
   if(SKBUILD)
-    install(TARGETS _native LIBRARY DESTINATION spharm_tools)
+    # spharm_tools for the library's own wheel; spharm_native for the native-only wheel that
+    # the Blender extension bundles (packaging/native_wheel).
+    set(SPHARM_WHEEL_PACKAGE "spharm_tools" CACHE STRING "Package folder of _native in a wheel")
+    install(TARGETS _native LIBRARY DESTINATION ${SPHARM_WHEEL_PACKAGE})
   else()
     # In-tree build: the module lands beside the Python files of the add-on.
     set_target_properties(_native PROPERTIES

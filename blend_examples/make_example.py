@@ -4,9 +4,9 @@ Both are star-shaped "creatures": an ellipsoid with Gaussian bumps, r(u) = 1 + s
 exp(-(1 - u.d_k) / w_k), so the radial map u -> surface is a bijection and u is an exact
 sphere map, stored as the spharm_sphere attribute unless --no-maps (the demo parameterizes
 them again with the core, as it would any mesh). The individual uses another tessellation
-(a randomly rotated, coarser icosphere), bumps moved by about 12 degrees on the sphere and
-resized, and a rotated, scaled and shifted pose, so both object-space alignment and spherical
-registration have work to do. Landmarks: vertex groups LM_01..LM_08 on the bump tips and the
+(a randomly rotated, coarser icosphere) and differs plainly (see individual_params: head
+turned, limbs of other lengths, a hump grown), in a rotated, scaled and shifted pose, so both
+object-space alignment and spherical registration have work to do. Landmarks: vertex groups LM_01..LM_08 on the bump tips and the
 ends of the long axis.
 
     blender -b --factory-startup --python-exit-code 1 --python blend_examples/make_example.py \
@@ -39,27 +39,32 @@ def _rotation(axis, angle):
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
-def creature(U, bumps, axes):
-    """Surface points of the creature over sphere points U, and the landmark directions."""
+def creature(U, bumps, axes, extra=()):
+    """Surface points of the creature over sphere points U, and the landmark directions (the
+    tips of `bumps` and the ends of the long axis; `extra` bumps carry no landmark)."""
     dirs = _unit([b[0] for b in bumps])
     r = np.ones(len(U))
-    for d, (_, a, w) in zip(dirs, bumps):
+    for d, a, w in [(d, a, w) for d, (_, a, w) in zip(dirs, bumps)] + [(_unit(d), a, w) for d, a, w in extra]:
         r += a * np.exp(-(1 - U @ d) / w)
     V = U * r[:, None] * np.asarray(axes)
     ends = np.array([[1.0, 0, 0], [-1.0, 0, 0]])
     return V, np.vstack([dirs, _unit(ends @ _rotation((0, 1, 0), 0.35).T)])
 
 
-def individual_params(seed=7):
-    """Bumps moved ~12 degrees and resized, axes changed, and a pose (similarity)."""
-    rng = np.random.default_rng(seed)
-    bumps = []
-    for d, a, w in BUMPS:
-        R = _rotation(rng.normal(size=3), np.radians(12))
-        bumps.append((R @ _unit(d), a * rng.uniform(0.7, 1.4), w * rng.uniform(0.8, 1.3)))
-    axes = np.asarray(AXES) * (1.15, 0.9, 1.1)
+def individual_params():
+    """Plainly another creature: the head turned 40 degrees to the side and raised, the front
+    legs 70% longer, the hind legs shorter, the tail half as long, a hump grown on the back, a
+    longer and slimmer body; posed (rotated, scaled, shifted) for the registration to undo."""
+    head, fl, fr, hl, hr, tail = BUMPS
+    turn = _rotation((0, 0, 1), np.radians(40)) @ _rotation((0, 1, 0), np.radians(-15))
+    bumps = [(turn @ _unit(head[0]), head[1] * 1.15, head[2]),
+             (fl[0], fl[1] * 1.7, fl[2]), (fr[0], fr[1] * 1.7, fr[2]),
+             (hl[0], hl[1] * 0.6, hl[2]), (hr[0], hr[1] * 0.6, hr[2]),
+             (tail[0], tail[1] * 0.5, tail[2])]
+    hump = [((-0.25, 0.0, 1.0), 0.45, 0.06)]
+    axes = np.asarray(AXES) * (1.15, 0.85, 0.95)
     pose = 1.2 * _rotation((0.2, 0.1, 1.0), np.radians(25)), np.array([0.3, -0.2, 0.1])
-    return bumps, axes, pose
+    return bumps, hump, axes, pose
 
 
 def make_pair(collection=None, template_level=5, individual_level=4, seed=7, radial_maps=True):
@@ -75,8 +80,8 @@ def make_pair(collection=None, template_level=5, individual_level=4, seed=7, rad
     Vt, lm_t = creature(Ut, BUMPS, AXES)
     Ui, Fi = sp.icosphere(individual_level)
     Ui = Ui @ _rotation(rng.normal(size=3), rng.uniform(0, np.pi)).T  # another tessellation
-    bumps, axes, (M, t) = individual_params(seed)
-    Vi, lm_i = creature(Ui, bumps, axes)
+    bumps, hump, axes, (M, t) = individual_params()
+    Vi, lm_i = creature(Ui, bumps, axes, hump)
     Vi = Vi @ M.T + t
     out = []
     for name, V, F, U, lm in (("template", Vt, Ft, Ut, lm_t), ("individual", Vi, Fi, Ui, lm_i)):

@@ -21,7 +21,7 @@ run() {
 run example --python blend_examples/make_example.py -- --output "$out/example.blend"
 run batch --python addon/spharm_tools/batch.py -- \
   --blend "$out/example.blend" --template template --individual individual \
-  --reparameterize --degree "${DEGREE:-12}" --stages 3,6 --lod 3,6 --frames 1 60 \
+  --reparameterize --degree "${DEGREE:-20}" --stages 2,6,12 --lod 6,12 --frames 1 80 \
   --output "$out/morph.blend" --render "$out/morph.png" "$@"
 # Blender exits 0 even when rendering failed: the files are the verdict.
 for f in "$out/example.blend" "$out/morph.blend" "$out/morph.png"; do

@@ -3,6 +3,12 @@
 Outside Blender, use `spharm_tools.core` (no bpy needed). Inside Blender this package is the
 add-on; bpy is imported only when Blender registers it.
 """
+from . import _load_native
+
+# The native module of an in-tree build, of the installed spharm_native wheel, or of a wheel
+# bundled in a legacy add-on zip; ImportError naming the Python versions if none fits.
+_load_native.load(__name__, __path__[0])
+
 bl_info = {
     "name": "SPHARM Tools",
     "author": "spharm-tools developers",

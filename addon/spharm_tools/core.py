@@ -21,6 +21,7 @@ from .distortion import distortion_costs
 from .parameterization import parameterization_quality, parameterize
 from .registration import (Registration, RegistrationFoldError, align_foe, align_landmarks,
                            register_landmarks, stps)
+from .morph import Morph, landmark_points, morph
 
 __all__ = [
     "Cancelled", "MeshError", "SpharmError",
@@ -32,4 +33,5 @@ __all__ = [
     "parameterize", "parameterization_quality",
     "align_landmarks", "stps", "register_landmarks", "align_foe", "Registration",
     "RegistrationFoldError",
+    "morph", "Morph", "landmark_points",
 ]

@@ -59,10 +59,12 @@ def test_check_selects_the_hole_of_an_opened_blob(ctx):
 def test_parameterize_a_shared_mesh(ctx, data):
     obj = activate(mesh_object(data / "meshes" / "spot_2930.ply", "spot"))
     before = coords(obj)
-    ctx.scene.spharm.param_options = "nonsense"
-    with pytest.raises(RuntimeError, match="name=value"):
+    ctx.scene.spharm.param_level_growth = 1.0  # the typed options reach the core, which refuses this
+    with pytest.raises(RuntimeError, match="level_growth must be > 1"):
         bpy.ops.spharm.parameterize()
-    ctx.scene.spharm.param_options = "final_sweeps=2"
+    assert storage.load_sphere(obj.data) is None
+    ctx.scene.spharm.param_level_growth = 1.2
+    ctx.scene.spharm.param_final_sweeps = 2
     assert bpy.ops.spharm.parameterize() == {'FINISHED'}
     S = storage.load_sphere(obj.data)
     assert S is not None and S.shape == before.shape

@@ -1,16 +1,19 @@
 """Everything of spharm-tools that imports bpy: the add-on's UI and the scripting API (api)."""
 import bpy
 
-from . import operators, panels, properties
+from . import landmarks, operators, panels, properties
+
+CLASSES = operators.classes + landmarks.classes + panels.classes
 
 
 def register():
     properties.register()
-    for c in operators.classes + panels.classes:
+    for c in CLASSES:
         bpy.utils.register_class(c)
 
 
 def unregister():
-    for c in reversed(operators.classes + panels.classes):
+    landmarks.unregister_overlay()
+    for c in reversed(CLASSES):
         bpy.utils.unregister_class(c)
     properties.unregister()

@@ -34,23 +34,6 @@ def int_list(text, what="degrees"):
         raise SpharmError(f"{what} must be comma-separated integers, got {text!r}") from None
 
 
-def options_from_text(text):
-    """{name: value} of "name=value, ..." (values as Python literals: 1.5, 20, True, None), for
-    the options of the core's parameterize typed in the panel."""
-    import ast
-
-    out = {}
-    for item in filter(None, (t.strip() for t in str(text).split(","))):
-        name, sep, value = item.partition("=")
-        try:
-            if not sep or not name.strip().isidentifier():
-                raise ValueError
-            out[name.strip()] = ast.literal_eval(value.strip())
-        except (ValueError, SyntaxError):
-            raise SpharmError(f"options must read name=value, name=value: cannot read {item!r}") from None
-    return out
-
-
 def _mesh(obj):
     if obj is None or getattr(obj, "type", None) != 'MESH':
         raise SpharmError(f"{getattr(obj, 'name', obj)!r} is not a mesh object: select a mesh")
@@ -276,13 +259,9 @@ def landmarks(obj, prefix=DEFAULT_PREFIX):
 
 
 def _landmark_points(groups, X, unit):
-    P = np.array([np.average(X[ix], axis=0, weights=w) for _, ix, w in groups])
-    if unit:
-        n = np.linalg.norm(P, axis=1, keepdims=True)
-        if np.any(n < 1e-9):
-            raise SpharmError("a landmark group's vertices average to the sphere centre")
-        P = P / n
-    return P
+    """Positions of mesh_io.landmark_groups on X (the core averages each group)."""
+    return sp.landmark_points(X, [(ix, w) for _, ix, w in groups], on_sphere=unit,
+                              names=[n for n, _, _ in groups])
 
 
 def _apply(M, V):
@@ -378,30 +357,21 @@ def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_ph
     _check_template(tpl, ind)
     Ct, mt = coefficients(tpl)
     registered = storage.COEFFS_REGISTERED in ind.data
-    Ci, mi = coefficients(ind, registered)
-    Lmax = min(int(mt["degree"]), int(mi["degree"]))
-    L = Lmax if degree is None else int(degree)
-    if not 0 <= L <= Lmax:
-        raise SpharmError(f"morph degree {L} must be in 0..{Lmax} (the lower expansion degree)")
-    degrees = sorted({int(d) for d in intermediate_degrees if 0 <= int(d) < L}) + [L]
-    if frame_end - frame_start < len(degrees):
-        raise SpharmError(f"frames {frame_start}..{frame_end} are too few for {len(degrees)} keys")
+    Ci, _ = coefficients(ind, registered)
     S2, F2 = sampling_mesh(sampling, level, n_theta, n_phi)
-    K = (L + 1) ** 2
-    basis = sp.reconstruct(Ct[:K], S2)
-    keys = []
-    for d in degrees:
-        Cm = Ct[:K].copy()
-        Cm[: (d + 1) ** 2] = Ci[: (d + 1) ** 2]
-        keys.append((f"L{d}", sp.reconstruct(Cm, S2)))
-    out = _morph.build(name or f"morph_{tpl.name}_{ind.name}", basis, F2, keys, frame_start,
+    m = sp.morph(Ct, Ci, S2, degree, intermediate_degrees)
+    if frame_end - frame_start < len(m.degrees):
+        raise SpharmError(f"frames {frame_start}..{frame_end} are too few for {len(m.degrees)} keys")
+    K = (m.degrees[-1] + 1) ** 2
+    keys = [(f"L{d}", V) for d, V in zip(m.degrees, m.stages)]
+    out = _morph.build(name or f"morph_{tpl.name}_{ind.name}", m.basis, F2, keys, frame_start,
                        frame_end, collection)
     out.matrix_world = tpl.matrix_world.copy()
     _store_result(out, S2, Ct[:K], mt, source=tpl.name)
     _transfer_landmarks(tpl, _sphere(tpl), out, S2, prefix)
     out["spharm_morph"] = {"template": tpl.name, "individual": ind.name, "registered": registered,
-                           "degrees": degrees,
-                           "frames": _morph.stage_frames(frame_start, frame_end, len(degrees))}
+                           "degrees": m.degrees,
+                           "frames": _morph.stage_frames(frame_start, frame_end, len(m.degrees))}
     if set_scene_range:
         import bpy
 

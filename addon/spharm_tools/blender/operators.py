@@ -1,18 +1,24 @@
 """Operators of the SPHARM panel. Each reads its options from Scene.spharm, acts on the active
 object, leaves the user's objects' geometry unchanged, is undoable and reports errors.
 
-Long steps (parameterize, expand, register) run synchronously from execute() (scripts,
---background), and, when invoked from the UI, in a worker thread under a modal handler that
-shows progress in the panel and cancels on Esc.
+Long steps (parameterize, expand, register, the one-click morph) run synchronously from
+execute() (scripts, --background), and, when invoked from the UI, in a worker thread under a
+modal handler that shows progress in the panel and the status bar and cancels on Esc.
+Operators whose options a user tunes after the fact carry them as their own properties
+(Adjust Last Operation, F9), filled from the panel's settings when invoked.
 """
 import threading
 
 import bpy
 
+from .. import _native
 from ..errors import Cancelled, MeshError, SpharmError
-from . import api, storage
+from . import api, properties, storage
 
 USER_ERRORS = (SpharmError,)
+# The core refusing input through a plain ValueError (its std::invalid_argument) or giving up
+# (RuntimeError, e.g. a map it could not certify): reported, never a traceback.
+CORE_ERRORS = (ValueError, RuntimeError)
 
 
 def _active_mesh(context):
@@ -48,29 +54,59 @@ class _QuickStep(_Step):
         return {'FINISHED'}
 
 
+def _with_threads(run, n):
+    """run(progress), on n OpenMP threads of the calling (worker) thread when n > 0."""
+    def go(progress):
+        if n > 0 and hasattr(_native, "set_num_threads"):
+            _native.set_num_threads(n)
+        return run(progress)
+    return go
+
+
 class _JobOperator(_Step):
-    """make_job(context) -> api Job; message(result) -> what to report. Threaded when invoked."""
+    """stages(context) -> [(label, make_job)]: each make_job() returns an api Job, made only
+    once the stage before it has finished (it may read what that one stored); message(result)
+    -> what to report (the last stage's result). Threaded when invoked, one stage after the
+    other; synchronous from execute(). Undone as one step."""
+
+    def stages(self, context):
+        return [(self.bl_label, lambda: self.make_job(context))]
 
     def execute(self, context):
+        self.take_settings(context)
+        wm = context.window_manager
         try:
-            job = self.make_job(context)
-            wm = context.window_manager
+            stages = self.stages(context)
             wm.progress_begin(0.0, 1.0)
             try:
-                result = job.run(lambda f: wm.progress_update(f) or True)
+                for k, (_, make) in enumerate(stages):
+                    job = make()
+                    run = _with_threads(job.run, properties.threads(context))
+                    result = job.finish(run(lambda f, k=k: wm.progress_update((k + f) / len(stages)) or True))
             finally:
                 wm.progress_end()
-            return self.done(job.finish(result))
-        except (*USER_ERRORS, RuntimeError) as e:
+            return self.done(result)
+        except (*USER_ERRORS, *CORE_ERRORS) as e:
+            self.rollback()
             return self.failed(e)
+
+    def take_settings(self, context):
+        """Copy the panel's settings into the operator's own properties not set explicitly."""
+        for name in getattr(self, "from_settings", ()):
+            if not self.properties.is_property_set(name):
+                setattr(self, name, getattr(_settings(context), name))
+
+    def rollback(self):
+        """Undo what finished stages stored, after a later one failed (see storage.snapshot)."""
+        for mesh, snap in getattr(self, "_snapshots", ()):
+            storage.restore(mesh, snap)
 
     def done(self, result):
         self.report({'INFO'}, self.message(result))
         return {'FINISHED'}
 
     def failed(self, err):
-        """Report a job's failure: cancelled, a user error, or the core giving up (RuntimeError,
-        e.g. a map it could not certify)."""
+        """Report a job's failure: cancelled, a user error, or the core giving up."""
         if isinstance(err, Cancelled):
             self.report({'WARNING'}, f"{self.bl_label} cancelled")
             return {'CANCELLED'}
@@ -81,28 +117,56 @@ class _JobOperator(_Step):
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
+        self.take_settings(context)
         try:
-            self._job = self.make_job(context)
+            self._stages = list(self.stages(context))
         except USER_ERRORS as e:
             return self.fail(e)
-        self._fraction, self._cancel, self._out = 0.0, False, None
-        self._thread = threading.Thread(target=self._work, daemon=True)
+        self._stage, self._fraction, self._cancel = -1, 0.0, False
         state = context.window_manager.spharm_job
         state.running, state.progress = self.bl_label, 0.0
+        context.window_manager.progress_begin(0.0, 1.0)
+        if not self._next_stage(context):
+            return self._end(context, self._failure)
         self._timer = context.window_manager.event_timer_add(0.2, window=context.window)
         context.window_manager.modal_handler_add(self)
-        self._thread.start()
         return {'RUNNING_MODAL'}
 
-    def _work(self):  # worker thread: no bpy here, only the job's arrays
+    def _next_stage(self, context):
+        """Start the worker of the next stage; False (with self._failure) if it cannot start."""
+        self._stage += 1
+        label, make = self._stages[self._stage]
+        try:
+            self._job = make()
+        except (*USER_ERRORS, *CORE_ERRORS) as e:
+            self._failure = self.failed(e)
+            return False
+        context.window_manager.spharm_job.running = label
+        self._out = None
+        self._thread = threading.Thread(target=self._work, args=(properties.threads(context),), daemon=True)
+        self._thread.start()
+        return True
+
+    def _work(self, threads):  # worker thread: no bpy here, only the job's arrays
         def progress(f):
             self._fraction = f
             return not self._cancel
 
         try:
-            self._out = ("ok", self._job.run(progress))
+            self._out = ("ok", _with_threads(self._job.run, threads)(progress))
         except Exception as e:  # handed to the main thread
             self._out = ("error", e)
+
+    def _end(self, context, outcome):
+        wm = context.window_manager
+        if getattr(self, "_timer", None) is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        wm.spharm_job.running, wm.spharm_job.progress = "", 0.0
+        if outcome != {'FINISHED'}:
+            self.rollback()
+        return outcome
 
     def modal(self, context, event):
         if event.type == 'ESC':
@@ -110,21 +174,30 @@ class _JobOperator(_Step):
             return {'RUNNING_MODAL'}
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}
-        state = context.window_manager.spharm_job
-        state.progress = self._fraction
+        n = len(self._stages)
+        fraction = (self._stage + self._fraction) / n
+        context.window_manager.spharm_job.progress = fraction
+        context.window_manager.progress_update(fraction)
         for area in context.screen.areas if context.screen else ():
             if area.type == 'VIEW_3D':
                 area.tag_redraw()
         if self._thread.is_alive():
             return {'RUNNING_MODAL'}
-        context.window_manager.event_timer_remove(self._timer)
-        state.running, state.progress = "", 0.0
         kind, value = self._out
         if kind == "error":
-            if isinstance(value, (*USER_ERRORS, RuntimeError)):
-                return self.failed(value)
+            if isinstance(value, (*USER_ERRORS, *CORE_ERRORS)):
+                return self._end(context, self.failed(value))
+            self._end(context, {'CANCELLED'})
             raise value
-        return self.done(self._job.finish(value))
+        try:
+            result = self._job.finish(value)
+        except (*USER_ERRORS, *CORE_ERRORS) as e:
+            return self._end(context, self.failed(e))
+        if self._stage + 1 < n:
+            if not self._next_stage(context):
+                return self._end(context, self._failure)
+            return {'RUNNING_MODAL'}
+        return self._end(context, self.done(result))
 
 
 class SPHARM_OT_check_mesh(_Step, bpy.types.Operator):
@@ -148,14 +221,31 @@ class SPHARM_OT_check_mesh(_Step, bpy.types.Operator):
         return {'FINISHED'}
 
 
+def _prop_like(name, **overrides):
+    """An operator property like Scene.spharm's `name` (same type, label, tooltip, limits)."""
+    rna = properties.SPHARM_Settings.bl_rna.properties[name]
+    kw = dict(name=rna.name, description=rna.description)
+    if rna.type == 'INT':
+        kw.update(default=rna.default, min=rna.hard_min, max=rna.hard_max)
+        return bpy.props.IntProperty(**kw, **overrides)
+    if rna.type == 'ENUM':
+        items = [(i.identifier, i.name, i.description) for i in rna.enum_items]
+        return bpy.props.EnumProperty(items=items, default=rna.default, **kw, **overrides)
+    if rna.type == 'BOOLEAN':
+        return bpy.props.BoolProperty(default=rna.default, **kw, **overrides)
+    return bpy.props.StringProperty(default=rna.default, **kw, **overrides)
+
+
 class SPHARM_OT_parameterize(_JobOperator, bpy.types.Operator):
     """Map the active mesh onto the unit sphere (stored as the spharm_sphere attribute)"""
     bl_idname = "spharm.parameterize"
     bl_label = "Parameterize"
+    from_settings = ("param_method",)
+    param_method: _prop_like("param_method")
 
     def make_job(self, context):
-        s = _settings(context)
-        return api.ParameterizeJob(_active_mesh(context), s.param_method, **api.options_from_text(s.param_options))
+        return api.ParameterizeJob(_active_mesh(context), self.param_method,
+                                   **properties.param_options(_settings(context)))
 
     def message(self, result):
         return "sphere map: " + _figures(result[1])
@@ -184,25 +274,41 @@ class SPHARM_OT_expand(_JobOperator, bpy.types.Operator):
     """Fit SPHARM coefficients to the active mesh on its sphere map (Esc cancels)"""
     bl_idname = "spharm.expand"
     bl_label = "Expand"
+    from_settings = ("degree", "expand_method", "use_registered")
+    degree: _prop_like("degree")
+    expand_method: _prop_like("expand_method")
+    use_registered: _prop_like("use_registered")
 
     def make_job(self, context):
-        s = _settings(context)
-        return api.ExpandJob(_active_mesh(context), s.degree, s.expand_method, s.use_registered)
+        return api.ExpandJob(_active_mesh(context), self.degree, self.expand_method, self.use_registered,
+                             **properties.expand_options(_settings(context), self.expand_method))
 
     def message(self, C):
         return f"{len(C)} coefficients per coordinate (degree {int(len(C) ** 0.5) - 1})"
 
 
-class SPHARM_OT_reconstruct(_QuickStep, bpy.types.Operator):
+class _SettingsStep(_QuickStep):
+    def execute(self, context):
+        _JobOperator.take_settings(self, context)
+        return super().execute(context)
+
+
+class SPHARM_OT_reconstruct(_SettingsStep, bpy.types.Operator):
     """Rebuild the active mesh from its coefficients as a new object on a sampling mesh"""
     bl_idname = "spharm.reconstruct"
     bl_label = "Reconstruct"
+    from_settings = ("recon_degree", "sampling", "ico_level", "n_theta", "n_phi", "use_registered")
+    recon_degree: _prop_like("recon_degree")
+    sampling: _prop_like("sampling")
+    ico_level: _prop_like("ico_level")
+    n_theta: _prop_like("n_theta")
+    n_phi: _prop_like("n_phi")
+    use_registered: _prop_like("use_registered")
 
     def act(self, context):
-        s = _settings(context)
-        out = api.reconstruct(_active_mesh(context), None if s.recon_degree < 0 else s.recon_degree,
-                              s.sampling, s.ico_level, s.n_theta, s.n_phi, s.use_registered,
-                              prefix=s.landmark_prefix)
+        out = api.reconstruct(_active_mesh(context), None if self.recon_degree < 0 else self.recon_degree,
+                              self.sampling, self.ico_level, self.n_theta, self.n_phi, self.use_registered,
+                              prefix=_settings(context).landmark_prefix)
         _make_active(context, out)
         return f"added {out.name} ({len(out.data.vertices)} vertices)"
 
@@ -211,27 +317,112 @@ class SPHARM_OT_register(_JobOperator, bpy.types.Operator):
     """Register the active mesh (individual) to the template by their landmark vertex groups"""
     bl_idname = "spharm.register"
     bl_label = "Register"
+    from_settings = ("reg_method",)
+    reg_method: _prop_like("reg_method")
 
     def make_job(self, context):
         s = _settings(context)
-        return api.RegisterJob(_active_mesh(context), s.template, s.reg_method, s.landmark_prefix)
+        return api.RegisterJob(_active_mesh(context), s.template, self.reg_method, s.landmark_prefix)
 
     def message(self, info):
         return "registered: " + _figures(info)
 
 
-class SPHARM_OT_morph(_QuickStep, bpy.types.Operator):
+_MORPH_SETTINGS = ("sampling", "ico_level", "n_theta", "n_phi", "frame_start", "frame_end", "morph_degrees")
+
+
+def _morph_object(context, op, tpl, ind):
+    s = _settings(context)
+    out = api.morph(tpl, ind, None, op.sampling, op.ico_level, op.n_theta, op.n_phi, op.frame_start,
+                    op.frame_end, api.int_list(op.morph_degrees, "Stages"), prefix=s.landmark_prefix)
+    _make_active(context, out)
+    return out
+
+
+def _keys_text(out):
+    return f"added {out.name}: shape keys {', '.join(k.name for k in out.data.shape_keys.key_blocks[1:])}"
+
+
+class SPHARM_OT_morph(_SettingsStep, bpy.types.Operator):
     """New object morphing the template into the active mesh with animated shape keys"""
     bl_idname = "spharm.morph"
     bl_label = "Create Morph"
+    from_settings = _MORPH_SETTINGS
+    sampling: _prop_like("sampling")
+    ico_level: _prop_like("ico_level")
+    n_theta: _prop_like("n_theta")
+    n_phi: _prop_like("n_phi")
+    frame_start: _prop_like("frame_start")
+    frame_end: _prop_like("frame_end")
+    morph_degrees: _prop_like("morph_degrees")
 
     def act(self, context):
-        s = _settings(context)
-        out = api.morph(s.template, _active_mesh(context), None, s.sampling, s.ico_level, s.n_theta,
-                        s.n_phi, s.frame_start, s.frame_end, api.int_list(s.morph_degrees, "Stages"),
-                        prefix=s.landmark_prefix)
-        _make_active(context, out)
-        return f"added {out.name}: shape keys {', '.join(k.name for k in out.data.shape_keys.key_blocks[1:])}"
+        return _keys_text(_morph_object(context, self, _settings(context).template, _active_mesh(context)))
+
+
+class _MorphJob:
+    """The last stage of the one-click morph: the morph object (made on the main thread)."""
+
+    def __init__(self, op, context, tpl, ind):
+        self.op, self.context, self.tpl, self.ind = op, context, tpl, ind
+
+    def run(self, progress=None):
+        return None
+
+    def finish(self, _):
+        return _morph_object(self.context, self.op, self.tpl, self.ind)
+
+
+class SPHARM_OT_morph_selected(_JobOperator, bpy.types.Operator):
+    """Morph the active mesh (template) into the other selected mesh (individual) in one go:
+    check both, map them (unless they carry a map), expand both, register the individual,
+    create the morph, with the panel's settings. Esc cancels; undone as one step"""
+    bl_idname = "spharm.morph_selected"
+    bl_label = "Morph Selected"
+    from_settings = ("degree", "expand_method", "reg_method") + _MORPH_SETTINGS
+    degree: _prop_like("degree")
+    expand_method: _prop_like("expand_method")
+    reg_method: _prop_like("reg_method")
+    sampling: _prop_like("sampling")
+    ico_level: _prop_like("ico_level")
+    n_theta: _prop_like("n_theta")
+    n_phi: _prop_like("n_phi")
+    frame_start: _prop_like("frame_start")
+    frame_end: _prop_like("frame_end")
+    morph_degrees: _prop_like("morph_degrees")
+    remap: bpy.props.BoolProperty(name="Map Again", default=False,
+                                  description="Parameterize both meshes even if they carry a sphere map")
+
+    @classmethod
+    def poll(cls, context):
+        return super().poll(context) and len(_other_selected(context)) == 1
+
+    def stages(self, context):
+        s, tpl = _settings(context), _active_mesh(context)
+        ind = _other_selected(context)[0] if _other_selected(context) else None
+        if ind is None:
+            raise SpharmError("select the individual, then the template last (active)")
+        self._snapshots = [(o.data, storage.snapshot(o.data)) for o in (tpl, ind)]
+        out = []
+        for obj in (tpl, ind):
+            api.check(obj)  # quick: a mesh that cannot be used stops it before any work
+            if self.remap or storage.load_sphere(obj.data) is None:
+                out.append((f"Map {obj.name}", lambda obj=obj: api.ParameterizeJob(
+                    obj, s.param_method, **properties.param_options(s))))
+        out.append((f"Expand {tpl.name}", lambda: api.ExpandJob(
+            tpl, self.degree, self.expand_method, **properties.expand_options(s, self.expand_method))))
+        out.append((f"Register {ind.name}", lambda: api.RegisterJob(
+            ind, tpl, self.reg_method, s.landmark_prefix, self.degree, self.expand_method)))
+        out.append(("Morph", lambda: _MorphJob(self, context, tpl, ind)))
+        return out
+
+    def message(self, out):
+        return _keys_text(out)
+
+
+def _other_selected(context):
+    active = context.active_object
+    return [o for o in context.selected_objects if o != active and o.type == 'MESH']
 
 
 def _make_active(context, obj):
@@ -252,4 +443,4 @@ def _figures(d):
 
 classes = (SPHARM_OT_check_mesh, SPHARM_OT_parameterize, SPHARM_OT_sphere_from_object,
            SPHARM_OT_sphere_object, SPHARM_OT_expand, SPHARM_OT_reconstruct, SPHARM_OT_register,
-           SPHARM_OT_morph)
+           SPHARM_OT_morph, SPHARM_OT_morph_selected)

@@ -2,7 +2,7 @@
 what the active object already carries (see `storage`)."""
 import bpy
 
-from . import storage
+from . import properties, storage
 
 
 class _Panel:
@@ -49,22 +49,46 @@ class SPHARM_PT_main(_Panel, bpy.types.Panel):
         layout.operator("spharm.check_mesh", icon='VIEWZOOM')
 
 
+def _split(layout):
+    """A column with labels left of their fields (Blender's property split): every label
+    keeps its width at the default sidebar width."""
+    col = layout.column()
+    col.use_property_split = True
+    col.use_property_decorate = False
+    return col
+
+
 class SPHARM_PT_map(_StepPanel, bpy.types.Panel):
     bl_label = "1. Sphere Map"
 
     def draw(self, context):
         layout, s, me = self.layout, context.scene.spharm, context.active_object.data
-        row = layout.row(align=True)
-        row.prop(s, "param_method", text="")
-        row.operator("spharm.parameterize", icon='SPHERE')
-        layout.prop(s, "param_options")
-        row = layout.row(align=True)
-        row.prop(s, "sphere_source", text="")
-        row.operator("spharm.sphere_from_object", text="Use as Map")
+        col = _split(layout)
+        col.prop(s, "param_method")
+        layout.operator("spharm.parameterize", icon='SPHERE')
+        col = _split(layout)
+        col.prop(s, "sphere_source")
+        layout.operator("spharm.sphere_from_object", text="Use Object as Map")
         if storage.SPHERE in me.attributes:
             _costs(layout.box().column(align=True), storage.load_dict(me, storage.QUALITY),
                    "Map stored", "")
             layout.operator("spharm.sphere_object", icon='MESH_UVSPHERE')
+
+
+class SPHARM_PT_map_options(_Panel, bpy.types.Panel):
+    bl_label = "Map Options"
+    bl_parent_id = "SPHARM_PT_map"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        s = context.scene.spharm
+        col = _split(self.layout)
+        col.prop(s, "param_custom_length")
+        sub = col.column()
+        sub.active = s.param_custom_length
+        sub.prop(s, "param_length_weight")
+        for k in properties.PARAM_OPTION_HELP:
+            col.prop(s, "param_" + k)
 
 
 class SPHARM_PT_expand(_StepPanel, bpy.types.Panel):
@@ -72,10 +96,12 @@ class SPHARM_PT_expand(_StepPanel, bpy.types.Panel):
 
     def draw(self, context):
         layout, s, me = self.layout, context.scene.spharm, context.active_object.data
-        row = layout.row(align=True)
-        row.prop(s, "degree")
-        row.prop(s, "expand_method", text="")
-        layout.prop(s, "use_registered")
+        col = _split(layout)
+        col.prop(s, "degree")
+        col.prop(s, "expand_method")
+        for k in properties.EXPAND_OPTION_HELP.get(s.expand_method, {}):
+            col.prop(s, "expand_" + k)
+        col.prop(s, "use_registered")
         layout.operator("spharm.expand", icon='FORCE_HARMONIC')
         for key, label in ((storage.COEFFS, "Coefficients"), (storage.COEFFS_REGISTERED, "Registered")):
             g = me.get(key)
@@ -85,18 +111,18 @@ class SPHARM_PT_expand(_StepPanel, bpy.types.Panel):
 
 class SPHARM_PT_reconstruct(_StepPanel, bpy.types.Panel):
     bl_label = "3. Reconstruction"
+    bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
         layout, s = self.layout, context.scene.spharm
-        row = layout.row(align=True)
-        row.prop(s, "recon_degree", text="Degree (-1: all)")
-        row.prop(s, "sampling", text="")
+        col = _split(layout)
+        col.prop(s, "recon_degree")
+        col.prop(s, "sampling")
         if s.sampling == "icosphere":
-            layout.prop(s, "ico_level")
+            col.prop(s, "ico_level")
         else:
-            row = layout.row(align=True)
-            row.prop(s, "n_theta")
-            row.prop(s, "n_phi")
+            col.prop(s, "n_theta")
+            col.prop(s, "n_phi")
         layout.operator("spharm.reconstruct", icon='MOD_REMESH')
 
 
@@ -105,13 +131,26 @@ class SPHARM_PT_register(_StepPanel, bpy.types.Panel):
 
     def draw(self, context):
         layout, s, obj = self.layout, context.scene.spharm, context.active_object
-        layout.prop(s, "landmark_prefix")
-        names = [g.name for g in obj.vertex_groups if g.name.startswith(s.landmark_prefix)]
-        layout.label(text=f"{len(names)} landmarks", icon='GROUP_VERTEX')
-        layout.prop(s, "template")
+        col = _split(layout)
+        col.prop(s, "landmark_prefix")
+        col.prop(s, "template")
+        row = layout.row()
+        row.template_list("SPHARM_UL_landmarks", "", obj, "vertex_groups", obj.vertex_groups,
+                          "active_index", rows=4)
+        side = row.column(align=True)
+        side.operator("spharm.landmark_add", icon='ADD', text="")
+        side.operator("spharm.landmark_remove", icon='REMOVE', text="")
+        side.separator()
+        side.operator("spharm.landmark_jump", icon='VIEWZOOM', text="")
         row = layout.row(align=True)
-        row.prop(s, "reg_method", text="")
-        row.operator("spharm.register", icon='SNAP_ON')
+        row.operator("spharm.landmark_match", icon='LINKED')
+        row.prop(s, "show_landmarks", icon='HIDE_OFF' if s.show_landmarks else 'HIDE_ON', text="Show")
+        if s.landmark_mismatch:
+            for line in _wrap(s.landmark_mismatch, 38):
+                layout.label(text=line, icon='ERROR')
+        col = _split(layout)
+        col.prop(s, "reg_method")
+        layout.operator("spharm.register", icon='SNAP_ON')
         info = storage.load_dict(obj.data, storage.REGISTRATION)
         if info:
             box = layout.box().column(align=True)
@@ -130,11 +169,12 @@ class SPHARM_PT_morph(_StepPanel, bpy.types.Panel):
 
     def draw(self, context):
         layout, s = self.layout, context.scene.spharm
-        row = layout.row(align=True)
-        row.prop(s, "frame_start")
-        row.prop(s, "frame_end")
-        layout.prop(s, "morph_degrees")
+        col = _split(layout)
+        col.prop(s, "frame_start")
+        col.prop(s, "frame_end")
+        col.prop(s, "morph_degrees")
         layout.operator("spharm.morph", icon='SHAPEKEY_DATA')
+        layout.operator("spharm.morph_selected", icon='PLAY')
 
 
 def _costs(col, d, title, prefix):
@@ -157,5 +197,5 @@ def _wrap(text, width):
     return lines + ([line] if line else [])
 
 
-classes = (SPHARM_PT_main, SPHARM_PT_map, SPHARM_PT_expand, SPHARM_PT_reconstruct,
-           SPHARM_PT_register, SPHARM_PT_morph)
+classes = (SPHARM_PT_main, SPHARM_PT_map, SPHARM_PT_map_options, SPHARM_PT_expand,
+           SPHARM_PT_reconstruct, SPHARM_PT_register, SPHARM_PT_morph)

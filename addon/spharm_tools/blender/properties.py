@@ -1,70 +1,196 @@
-"""Settings of the SPHARM panel (Scene.spharm) and the state of a running job
-(WindowManager.spharm_job). The operators read their options from Scene.spharm, so a script
-sets the same properties a user sets in the panel and runs the operator."""
+"""Settings of the SPHARM panel (Scene.spharm), the state of a running job
+(WindowManager.spharm_job) and the add-on preferences. The operators read their options from
+Scene.spharm, so a script sets the same properties a user sets in the panel and runs the
+operator. The options of the core's parameterize and expand are typed properties whose
+defaults are read from the core (each default lives there once)."""
+import inspect
+
 import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from ..parameterization import METHODS as PARAM_METHODS
+from .. import expansion, parameterization
 
-_param_items = [(m, m, f"Method {m!r} of spharm_tools.core.parameterize") for m in PARAM_METHODS]
+ADDON = __package__.rpartition(".")[0]  # spharm_tools, or bl_ext.<repo>.spharm_tools
+DEFAULT_DEGREE = 15  # of a new scene, unless the add-on preferences say otherwise
+
+_param_items = [
+    ("equal_area", "Equal Area", "Area distortion first, a small length term keeps triangles from shearing"),
+    ("low_stretch", "Low Stretch", "Area and length distortion balanced"),
+]
+assert [m for m, _, _ in _param_items] == list(parameterization.METHODS)
+
+# Tooltips of the core's parameterize options (defaults: parameterization.OPTIONS).
+PARAM_OPTION_HELP = {
+    "area_power": ("Area Power", "Exponent of the area term: above 1 weighs the worst faces more"),
+    "level_growth": ("Level Growth", "Relax the whole map each time the vertex count grows by this factor"),
+    "level_sweeps": ("Level Sweeps", "Vertex-local sweeps at each refinement level"),
+    "level_global_steps": ("Level Steps", "Whole-mesh L-BFGS steps at each refinement level"),
+    "final_sweeps": ("Final Rounds", "Rounds at full resolution (L-BFGS steps and a local sweep each)"),
+    "global_steps": ("Round Steps", "L-BFGS steps in each final round"),
+    "vertex_iterations": ("Vertex Steps", "Descent steps per vertex visit"),
+    "tolerance": ("Tolerance", "Stop the final rounds when a round lowers the energy by less than this fraction"),
+}
+_expand_defaults = {k: p.default for k, p in inspect.signature(expansion.expand).parameters.items()}
+EXPAND_OPTION_HELP = {
+    "irf": {"irf_initial_degree": ("First Degree", "IRF: degrees 0..this fitted first"),
+            "irf_band": ("Band", "IRF: degrees fitted together in each later band"),
+            "irf_passes": ("Sweeps", "IRF: most sweeps over the bands (1: the paper's single sweep)"),
+            "irf_tol": ("Sweep Tolerance", "IRF: stop when a sweep lowers the residual by less than this")},
+    "cg": {"max_iter": ("Max Passes", "Most conjugate-gradient passes")},
+    "lsf": {"max_gram_gb": ("Memory Limit (GB)", "Refuse the direct solve above this Gram-matrix size")},
+}
+
+
+def _typed(name, default, label, tip):
+    if isinstance(default, bool):
+        return BoolProperty(name=label, default=default, description=tip)
+    if isinstance(default, int):
+        return IntProperty(name=label, default=default, min=0, description=tip)
+    return FloatProperty(name=label, default=float(default), min=0.0, precision=6 if default < 0.01 else 3,
+                         description=tip)
 
 
 def _is_mesh(self, obj):
     return obj.type == 'MESH'
 
 
+# bpy 4.2 (the module from PyPI) segfaults at process exit once a PropertyGroup with a
+# PointerProperty poll callback was registered, unregistered or not: after the interpreter
+# has finalized, a C++ static destructor (SpaceType::~SpaceType) frees registered classes
+# through bpy_class_free, whose PyGILState_Ensure then dereferences the dead interpreter
+# (gdb: PyThreadState_New (interp=0x0)). There the pickers go without the mesh filter; the
+# operators refuse a non-mesh Template or Sphere Object with a message all the same.
+_MESH_POLL = None if (not bpy.app.binary_path and bpy.app.version[:2] == (4, 2)) else _is_mesh
+
+
+def _overlay_update(self, context):
+    from . import landmarks
+
+    landmarks.set_overlay(context, self.show_landmarks)
+
+
+def param_options(s):
+    """{option: value} of the core's parameterize set in the panel."""
+    out = {k: getattr(s, "param_" + k) for k in PARAM_OPTION_HELP}
+    if s.param_custom_length:
+        out["length_weight"] = s.param_length_weight
+    return out
+
+
+def expand_options(s, method):
+    """{option: value} of the core's expand for `method` set in the panel (none for auto)."""
+    return {k: getattr(s, "expand_" + k) for k in EXPAND_OPTION_HELP.get(method, {})}
+
+
 class SPHARM_Settings(bpy.types.PropertyGroup):
     param_method: EnumProperty(name="Method", items=_param_items,
-                               description="Spherical parameterization method of the core")
-    param_options: StringProperty(name="Options", default="",
-                                  description="Options of the core's parameterize as name=value, "
-                                              "comma-separated (e.g. final_sweeps=5)")
-    sphere_source: PointerProperty(name="Sphere Object", type=bpy.types.Object, poll=_is_mesh,
+                               description="Spherical parameterization method")
+    param_custom_length: BoolProperty(name="Length Weight", default=False,
+                                      description="Set the weight of the length-distortion term "
+                                                  "(off: the method's own, 0.3 equal-area, 1 low-stretch)")
+    param_length_weight: FloatProperty(name="Weight", default=0.3, min=0.0,
+                                       description="Weight of the length-distortion term against the area term")
+    sphere_source: PointerProperty(name="Sphere Object", type=bpy.types.Object, poll=_MESH_POLL,
                                    description="A mesh with the same vertices on a sphere (e.g. an "
                                                "imported reference sphere) to use as the map")
-    degree: IntProperty(name="Degree", default=15, min=0, max=200,
+    degree: IntProperty(name="Degree", default=DEFAULT_DEGREE, min=0, max=200,
                         description="Expansion degree L: (L+1)^2 coefficients per coordinate")
-    expand_method: EnumProperty(name="Method", default="auto", items=[
+    expand_method: EnumProperty(name="Solver", default="auto", items=[
         (m, m.upper() if m != "auto" else "Auto", d) for m, d in (
             ("auto", "The fastest exact least-squares solver for this size"),
             ("lsf", "Normal equations, direct solve (exact; memory grows as L^4)"),
             ("irf", "The paper's iterative residual fitting, band by band"),
-            ("cg", "Matrix-free conjugate gradients"))])
+            ("cg", "Matrix-free conjugate gradients"))], description="Least-squares solver of the expansion")
     use_registered: BoolProperty(name="Registered Map", default=False,
                                  description="Expand / reconstruct on the registered sphere map")
     recon_degree: IntProperty(name="Degree", default=-1, min=-1, max=200,
                               description="Reconstruction degree; -1 uses the expansion degree")
     sampling: EnumProperty(name="Sampling", default="icosphere", items=[
         ("icosphere", "Icosphere", "Icosahedral subdivision: 10*4^level+2 vertices"),
-        ("latlong", "Lat-Long", "Latitude-longitude grid with one vertex per pole")])
-    ico_level: IntProperty(name="Level", default=4, min=0, max=8)
-    n_theta: IntProperty(name="Rows", default=64, min=3, max=2048)
-    n_phi: IntProperty(name="Columns", default=128, min=3, max=4096)
+        ("latlong", "Lat-Long", "Latitude-longitude grid with one vertex per pole")],
+        description="Sphere points the surface is rebuilt on")
+    ico_level: IntProperty(name="Level", default=4, min=0, max=8,
+                           description="Icosphere subdivisions: 10*4^level+2 vertices (4: 2562)")
+    n_theta: IntProperty(name="Rows", default=64, min=3, max=2048, description="Latitude rows of the grid")
+    n_phi: IntProperty(name="Columns", default=128, min=3, max=4096, description="Longitude columns of the grid")
     landmark_prefix: StringProperty(name="Prefix", default="LM_",
                                     description="Landmarks are vertex groups named with this prefix, "
                                                 "ordered by name (numbers compared numerically)")
-    template: PointerProperty(name="Template", type=bpy.types.Object, poll=_is_mesh,
+    show_landmarks: BoolProperty(name="Show Landmarks", default=False, update=_overlay_update,
+                                 description="Draw the landmarks of the active object and the template "
+                                             "as labelled points in the viewport")
+    landmark_mismatch: StringProperty(name="Mismatch", default="",
+                                      description="Names found on one side only at the last Match")
+    template: PointerProperty(name="Template", type=bpy.types.Object, poll=_MESH_POLL,
                               description="Template object with the same landmark names")
     reg_method: EnumProperty(name="Registration", default="r-hstps", items=[
         ("object", "Object Space", "Similarity alignment of the landmarks only"),
         ("bstps", "BSTPS", "Basic spherical thin-plate spline"),
         ("hstps", "HSTPS", "Hierarchical spherical thin-plate spline"),
         ("r-bstps", "R-BSTPS", "Rotation search, then BSTPS"),
-        ("r-hstps", "R-HSTPS", "Rotation search, then HSTPS")])
-    frame_start: IntProperty(name="Start", default=1, min=0)
-    frame_end: IntProperty(name="End", default=60, min=1)
+        ("r-hstps", "R-HSTPS", "Rotation search, then HSTPS")],
+        description="How the individual's sphere map is warped so its landmarks meet the template's")
+    frame_start: IntProperty(name="Start", default=1, min=0, description="First frame of the morph (the template)")
+    frame_end: IntProperty(name="End", default=60, min=1, description="Last frame of the morph (the individual)")
     morph_degrees: StringProperty(name="Stages", default="",
                                   description="Intermediate degrees, comma-separated (e.g. 2,5,10): "
                                               "the morph changes coarse shape first")
 
 
+# The core's options as typed properties, named param_<option> / expand_<option>.
+for _k, (_label, _tip) in PARAM_OPTION_HELP.items():
+    SPHARM_Settings.__annotations__["param_" + _k] = _typed(_k, parameterization.OPTIONS[_k], _label, _tip)
+for _group in EXPAND_OPTION_HELP.values():
+    for _k, (_label, _tip) in _group.items():
+        SPHARM_Settings.__annotations__["expand_" + _k] = _typed(_k, _expand_defaults[_k], _label, _tip)
+
+
 class SPHARM_Job(bpy.types.PropertyGroup):
-    running: StringProperty(name="Running", default="")
-    progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype='FACTOR')
+    running: StringProperty(name="Running", default="", description="The step running in the background")
+    progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype='FACTOR',
+                            description="Fraction done of the running step")
 
 
-classes = (SPHARM_Settings, SPHARM_Job)
+class SPHARM_Preferences(bpy.types.AddonPreferences):
+    bl_idname = ADDON
+
+    threads: IntProperty(name="Threads", default=0, min=0, max=256,
+                         description="Threads for the long steps (0: all cores)")
+    default_degree: IntProperty(name="Default Degree", default=DEFAULT_DEGREE, min=0, max=200,
+                                description="Expansion degree of a scene the add-on has not set yet")
+
+    def draw(self, context):
+        row = self.layout.row()
+        row.prop(self, "threads")
+        row.prop(self, "default_degree")
+
+
+def preferences(context=None):
+    """The add-on preferences, or None where the add-on was registered without being
+    enabled (tests, scripts)."""
+    addon = (context or bpy.context).preferences.addons.get(ADDON)
+    return addon.preferences if addon is not None else None
+
+
+def threads(context=None):
+    """Threads the preferences ask for (0: all)."""
+    prefs = preferences(context)
+    return prefs.threads if prefs is not None else 0
+
+
+@bpy.app.handlers.persistent
+def _apply_default_degree(*_):
+    """Scenes whose SPHARM settings were never stored start at the preferred degree."""
+    prefs = preferences()
+    if prefs is None:
+        return
+    for scene in bpy.data.scenes:
+        if scene.get("spharm") is None:
+            scene.spharm.degree = prefs.default_degree
+
+
+classes = (SPHARM_Settings, SPHARM_Job, SPHARM_Preferences)
 
 
 def register():
@@ -72,9 +198,12 @@ def register():
         bpy.utils.register_class(c)
     bpy.types.Scene.spharm = PointerProperty(type=SPHARM_Settings)
     bpy.types.WindowManager.spharm_job = PointerProperty(type=SPHARM_Job)
+    bpy.app.handlers.load_post.append(_apply_default_degree)
 
 
 def unregister():
+    if _apply_default_degree in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_apply_default_degree)
     del bpy.types.WindowManager.spharm_job
     del bpy.types.Scene.spharm
     for c in reversed(classes):

@@ -72,3 +72,29 @@ def save_dict(mesh, key, values):
 def load_dict(mesh, key):
     group = mesh.get(key)
     return {} if group is None else group.to_dict()
+
+
+_PROPS = (COEFFS, COEFFS_REGISTERED, QUALITY, REGISTRATION, CHECK)
+_ATTRS = (SPHERE, SPHERE_REGISTERED)
+
+
+def snapshot(mesh):
+    """What spharm-tools stored on `mesh` (maps, coefficients, reports), for `restore`."""
+    props = {k: (mesh[k].to_dict() if hasattr(mesh[k], "to_dict") else mesh[k]) for k in _PROPS if k in mesh}
+    attrs = {k: mesh_io.get_point_attribute(mesh, k) for k in _ATTRS if k in mesh.attributes}
+    return props, attrs
+
+
+def restore(mesh, snap):
+    """Put back a `snapshot`: a step chain that failed half-way leaves the mesh as it was."""
+    props, attrs = snap
+    for k in _PROPS:
+        if k in props:
+            mesh[k] = props[k]
+        elif k in mesh:
+            del mesh[k]
+    for k in _ATTRS:
+        if k in attrs:
+            mesh_io.set_point_attribute(mesh, k, attrs[k])
+        elif k in mesh.attributes:
+            mesh.attributes.remove(mesh.attributes[k])

@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Builds the installable add-on: dist/spharm_tools-<version>-linux_x64.zip, through Blender's
+# own extension builder (bl_pkg's blender_ext.py). The zip holds the Python package, its
+# manifest and, listed in the manifest's `wheels`, the native module as manylinux wheels for
+# each Python ABI current Blenders use (cp311: 4.2-5.0 and Debian's 3.4.1; cp313: 5.1+), made
+# portable (-march=x86-64-v2) and repaired by auditwheel so CHOLMOD, OpenBLAS, LAPACK and
+# libgomp travel inside them, plus meshio and its pure-Python dependencies (numpy is in
+# Blender). Its files sit in one spharm_tools/ folder, so Blender 3.x installs the same zip as
+# a legacy add-on (it then unpacks the wheel of its Python itself, see _load_native.py).
+#   PYTHONS="python3 ~/.pyenv/versions/3.13.0/bin/python3"  interpreters to build wheels for
+#   OUT=dist  WORK=build-extension
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$PWD
+out=${OUT:-dist}; work=${WORK:-build-extension}
+pythons=${PYTHONS:-"python3 $HOME/.pyenv/versions/3.13.0/bin/python3"}
+py=python3  # runs auditwheel and Blender's builder (the bpy module's copy of blender_ext.py)
+version=$("$py" -c 'import tomllib, sys; print(tomllib.load(open(sys.argv[1], "rb"))["version"])' addon/spharm_tools/blender_manifest.toml)
+"$py" -c "import auditwheel" 2>/dev/null || "$py" -m pip install -q auditwheel patchelf
+
+rm -rf "$work/raw" "$work/wheels" "$work/stage"
+mkdir -p "$work/raw" "$work/wheels" "$work/stage" "$out"
+
+# 1. The native module, once per Python ABI, portable and with its libraries vendored.
+for p in $pythons; do
+  tag=$("$p" -c 'import sys; print("cp%d%d" % sys.version_info[:2])')
+  echo "package: native wheel for $tag" >&2
+  # One CMake folder for all: the core compiles once, only the bindings again per Python.
+  (cd packaging/native_wheel && nice "$p" -m pip wheel -q --no-deps -C build-dir="$root/$work/cmake" \
+     -w "$root/$work/raw/$tag" .)
+  nice "$py" -m auditwheel repair -q -w "$work/wheels" "$work"/raw/"$tag"/spharm_native-*-"$tag"-*.whl
+done
+for w in "$work"/wheels/spharm_native-*.whl; do
+  show=$("$py" -m auditwheel show "$w")
+  echo "$show" | grep -q 'is consistent with the following platform tag' || { echo "$show" >&2; echo "package: $w is not manylinux-compliant" >&2; exit 1; }
+  echo "package: $(basename "$w"): $(echo "$show" | grep -o '"manylinux_[0-9_]*x86_64"' | head -1)" >&2
+done
+
+# 2. meshio and what it needs, as wheels (numpy ships with Blender).
+"$py" -m pip download -q --only-binary=:all: --python-version 3.11 -d "$work/deps" meshio
+cp "$work"/deps/*.whl "$work/wheels/"
+rm -f "$work"/wheels/numpy-*.whl
+
+# 3. The package, its manifest listing the wheels, built by Blender's builder.
+pkg="$work/stage/spharm_tools"
+mkdir -p "$pkg/wheels"
+(cd addon && find spharm_tools -name '*.py' -o -name '*.toml') | while read -r f; do
+  mkdir -p "$work/stage/$(dirname "$f")"; cp "addon/$f" "$work/stage/$f"; done
+cp "$work"/wheels/*.whl "$pkg/wheels/"
+"$py" - "$pkg" <<'PY'
+import sys
+from pathlib import Path
+pkg = Path(sys.argv[1])
+wheels = sorted(p.name for p in (pkg / "wheels").glob("*.whl"))
+manifest = pkg / "blender_manifest.toml"
+text = manifest.read_text()
+lines = "wheels = [\n" + "".join(f'  "./wheels/{w}",\n' for w in wheels) + "]\n\n"
+at = text.index("[permissions]")  # top-level keys go before the first table
+manifest.write_text(text[:at] + lines + text[at:])
+PY
+cli=$("$py" -c 'import bpy, pathlib; print(pathlib.Path(bpy.utils.resource_path("LOCAL")) / "scripts/addons_core/bl_pkg/cli/blender_ext.py")' 2>/dev/null | tail -1)
+"$py" "$cli" validate "$pkg" >&2
+rm -rf "$work/built"; mkdir -p "$work/built"
+"$py" "$cli" build --source-dir "$pkg" --output-dir "$work/built" --split-platforms >&2
+built=$(ls "$work"/built/spharm_tools-"$version"-linux_x64.zip)
+# One top folder, spharm_tools/: Blender 4.2+ finds the manifest there, 3.x installs it as is.
+"$py" - "$built" "$out/spharm_tools-$version-linux_x64.zip" <<'PY'
+import sys, zipfile
+src, dst = sys.argv[1:]
+with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+    for info in zin.infolist():
+        data = zin.read(info)
+        info.filename = "spharm_tools/" + info.filename
+        zout.writestr(info, data)
+PY
+echo "$out/spharm_tools-$version-linux_x64.zip"

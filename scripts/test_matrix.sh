@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# The add-on tests (tests/blender) in every Blender of the support matrix:
+#   debian      Debian's Blender binary (3.4.1 on Debian 12), legacy add-on, system Python
+#   4.2.23 4.5.17 5.0.1   the bpy module from PyPI (Python 3.11)
+#   5.3.1       the newest bpy on PyPI (Python 3.13, from pyenv)
+# Each bpy gets its own virtualenv under MATRIX_VENVS (default ~/.cache/spharm-venvs), made
+# and filled on first use (bpy, pytest, scipy, meshio; ~400 MB a version). The native module
+# is built for each Python that needs it (build-py313/ for 3.13). Prints a Markdown table of
+# the results and exits non-zero if any version failed.
+#   MATRIX="debian 4.2.23 5.3.1"  picks versions;  arguments go to pytest (e.g. -k morph).
+#   MATRIX_REPORT=file            also writes the table there.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+venvs=${MATRIX_VENVS:-$HOME/.cache/spharm-venvs}
+matrix=${MATRIX:-"debian 4.2.23 4.5.17 5.0.1 5.3.1"}
+py313=${PYTHON313:-$HOME/.pyenv/versions/3.13.0/bin/python3}
+
+python_for() {  # base interpreter of a bpy version: 5.1+ wheels are Python 3.13 only
+  case "$1" in
+    4.*|5.0.*) command -v python3.11 || command -v python3 ;;
+    *) echo "$py313" ;;
+  esac
+}
+
+venv_for() {  # makes the venv of bpy $1 (once) and prints its python
+  local v=$1 dir="$venvs/bpy-$1"
+  if ! "$dir/bin/python" -c "import bpy, pytest, scipy, meshio, pybind11" >/dev/null 2>&1; then
+    mkdir -p "$venvs"
+    [ -x "$dir/bin/python" ] || "$(python_for "$v")" -m venv "$dir" || return 1
+    "$dir/bin/python" -m pip install -q "bpy==$v" pytest scipy meshio pybind11 >&2 || return 1
+  fi
+  echo "$dir/bin/python"
+}
+
+native_for() {  # an in-tree native module for the Python $1 (built when missing)
+  local py=$1 suffix
+  suffix=$("$py" -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
+  [ -f "addon/spharm_tools/_native$suffix" ] && return 0
+  local tag; tag=$("$py" -c 'import sys; print("%d%d" % sys.version_info[:2])')
+  PYTHON="$py" BUILD_DIR="build-py$tag" SYSTEM_PYTHON=0 SPHARM_BUILD_TESTS=OFF nice bash scripts/build.sh >&2
+}
+
+summary() {  # pytest's closing counts of a log, e.g. "52 passed, 3 skipped"
+  grep -E '^[=]* ?[0-9]+ (passed|failed|error)' "$1" | tail -1 | sed -E 's/=//g; s/ in [0-9.]+s.*//; s/^ *//'
+}
+
+rows=() failed=0
+for v in $matrix; do
+  log=$(mktemp); rc=0
+  if [ "$v" = debian ]; then
+    label="Debian Blender $(blender -v 2>/dev/null | awk '/^Blender/{print $2; exit}') (legacy add-on)"
+    pyver=$(/usr/bin/python3 -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+    bash scripts/test_blender.sh "$@" >"$log" 2>&1 || rc=$?
+  else
+    label="bpy $v (extension)"
+    py=$(venv_for "$v") || { rows+=("| $label | - | venv/pip install failed |"); failed=1; continue; }
+    pyver=$("$py" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+    native_for "$py" || { rows+=("| $label | $pyver | native build failed |"); failed=1; continue; }
+    "$py" -m pytest -q -p no:cacheprovider tests/blender "$@" >"$log" 2>&1 || rc=$?
+  fi
+  result=$(summary "$log"); [ -n "$result" ] || result="no pytest summary"
+  if [ $rc -ne 0 ]; then
+    failed=1; result="FAILED (exit $rc): $result"
+    tail -30 "$log" >&2
+  fi
+  echo "matrix: $label: $result" >&2
+  rows+=("| $label | $pyver | $result |")
+  rm -f "$log"
+done
+table=$(printf '| Blender | Python | tests/blender |\n|---|---|---|\n'; printf '%s\n' "${rows[@]}")
+echo "$table"
+[ -n "${MATRIX_REPORT:-}" ] && echo "$table" >"$MATRIX_REPORT"
+exit $failed
