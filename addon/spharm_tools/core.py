@@ -23,6 +23,7 @@ from .distortion import distortion_costs
 from .parameterization import parameterization_quality, parameterize
 from .registration import (Registration, RegistrationFoldError, align_foe, align_landmarks,
                            register_landmarks, stps)
+from .morph import Morph, landmark_points, morph
 from .sh_rotation import euler_zyz, rotate_coefficients, wigner_real
 from .shrec import ShrecAlignment, align_shrec
 from .population import Study, run_cohort
@@ -41,4 +42,5 @@ __all__ = [
     "RegistrationFoldError",
     "run_cohort", "Study",
     "rotate_coefficients", "euler_zyz", "wigner_real", "align_shrec", "ShrecAlignment",
+    "morph", "Morph", "landmark_points",
 ]

@@ -1,12 +1,14 @@
 """Everything of spharm-tools that imports bpy: the add-on's UI and the scripting API (api)."""
 import bpy
 
-from . import io_formats, operators, panels, population_ui, properties
+from . import io_formats, landmarks, operators, panels, population_ui, properties
+
+CLASSES = operators.classes + landmarks.classes + panels.classes
 
 
 def register():
     properties.register()
-    for c in operators.classes + panels.classes:
+    for c in CLASSES:
         bpy.utils.register_class(c)
     population_ui.register()
     io_formats.register()
@@ -15,6 +17,7 @@ def register():
 def unregister():
     io_formats.unregister()
     population_ui.unregister()
-    for c in reversed(operators.classes + panels.classes):
+    landmarks.unregister_overlay()
+    for c in reversed(CLASSES):
         bpy.utils.unregister_class(c)
     properties.unregister()
