@@ -1,4 +1,8 @@
-"""Argument checks shared by the bpy-free API: numpy in, clear ValueError out."""
+"""Argument checks shared by the bpy-free API: numpy in, a SpharmError naming the argument out.
+
+These checks are about what crosses the boundary (shapes, dtypes, finiteness, what fits a
+C++ int); what a value means (ranges of options, degrees a sampling can carry) is checked once,
+by the native core, whose std::invalid_argument arrives as the same SpharmError."""
 import numpy as np
 
 from .errors import SpharmError
@@ -51,10 +55,22 @@ def faces(F, n_vertices, name="F"):
     return np.ascontiguousarray(A, dtype=np.int32)
 
 
+INT32 = np.iinfo(np.int32)
+
+
+def integer(v, name):
+    """A Python int from an int or numpy integer (never a bool or float) that fits a C++ int."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise SpharmError(f"{name} must be an integer, got {v!r}")
+    v = int(v)
+    if not INT32.min <= v <= INT32.max:
+        raise SpharmError(f"{name} = {v} is out of range: it must fit a 32-bit integer "
+                          f"({INT32.min}..{INT32.max})")
+    return v
+
+
 def degree(L, name="L", maximum=2000):
-    if isinstance(L, bool) or not isinstance(L, (int, np.integer)):
-        raise SpharmError(f"{name} must be an integer degree, got {L!r}")
-    L = int(L)
+    L = integer(L, name)
     if L < 0 or L > maximum:
         raise SpharmError(f"{name} must be in 0..{maximum}, got {L}")
     return L
@@ -71,3 +87,55 @@ def coefficients(C, name="C"):
     if not np.isfinite(A).all():
         raise SpharmError(f"{name} has NaN or Inf entries")
     return A, L
+
+
+def options(struct, call, given):
+    """The native option struct `struct` (defaults from C++) with the keywords `given` set on it.
+
+    A None value keeps the default. Unknown names and values of the wrong type (a float for an
+    integer option, an integer beyond 32 bits, an unknown method name) raise SpharmError naming
+    the option, so no option has a second default in Python."""
+    o = struct()
+    known = option_names(struct)
+    for k, v in given.items():
+        if k not in known:
+            raise SpharmError(f"{call}: unknown option {k!r}: known are {', '.join(known)}")
+        if v is None:
+            continue
+        current = getattr(o, k)
+        if isinstance(current, int) and not isinstance(current, bool):
+            v = integer(v, f"{call} option {k}")
+        elif isinstance(current, bool):
+            if not isinstance(v, (bool, np.bool_)):
+                raise SpharmError(f"{call} option {k} must be True or False, got {v!r}")
+            v = bool(v)
+        elif isinstance(current, float):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise SpharmError(f"{call} option {k} must be a number, got {v!r}")
+            v = float(v)
+        elif isinstance(current, str) and not isinstance(v, str):
+            raise SpharmError(f"{call} option {k} must be a string, got {v!r}")
+        try:
+            setattr(o, k, v)
+        except TypeError as e:  # pragma: no cover - the conversions above cover every field type
+            raise SpharmError(f"{call} option {k}={v!r}: {e}") from None
+    return o
+
+
+def option_names(struct):
+    """The option names of a native option struct, in declaration order."""
+    return [k for k, v in vars(struct).items() if isinstance(v, property)]
+
+
+def option_defaults(struct):
+    """{name: default} of a native option struct: the C++ defaults, for docstrings."""
+    o = struct()
+    return {k: getattr(o, k) for k in option_names(struct)}
+
+
+def document(fn, struct):
+    """Fills fn's docstring fields {options} and {<option>} with the native struct's defaults,
+    so the docstring shows the one copy of each default."""
+    d = option_defaults(struct)
+    fn.__doc__ = fn.__doc__.format(
+        options=", ".join(f"{k}={v!r}" for k, v in d.items() if k != "method"), **d)

@@ -7,8 +7,7 @@
 Template and individual are object names in --blend, or mesh files (PLY/OBJ/OFF/STL...) with
 optional --*-sphere files (same vertices on a sphere) and --*-landmarks JSON files
 ({"LM_01": vertex index, ...}, or {"landmark_vertices": [...]} named <prefix>01, 02, ...).
-Prints one line per step; exits 1 on the first failure. A step whose core function is not in
-this build yet is reported and skipped (registration then falls back to the unregistered maps).
+Prints one line per step; exits 1 on the first failure.
 """
 import argparse
 import json

@@ -1,12 +1,22 @@
 """Exceptions of the public API.
 
-Every error a user can cause is a ``ValueError`` subclass whose message says what to change;
-the native core raises ``ValueError`` (from C++ ``std::invalid_argument``) for the same cases.
+Every error a user can cause is a ``SpharmError`` (a ``ValueError``) whose message says what
+to change and names the argument, file or row at fault. The class is defined by the native
+module, whose single exception translator turns the core's ``std::invalid_argument`` into it,
+so a failure inside C++ and a refusal in Python are the same type.
 """
+try:
+    from ._native import Cancelled, SpharmError
+except ImportError:  # pragma: no cover - only while the module is not built
 
+    class SpharmError(ValueError):
+        """A user-fixable problem with the input of a spharm-tools call."""
 
-class SpharmError(ValueError):
-    """A user-fixable problem with the input of a spharm-tools call."""
+    class Cancelled(RuntimeError):
+        """A progress callback returned False."""
+
+SpharmError.__doc__ = "A user-fixable problem with the input of a spharm-tools call."
+SpharmError.__module__ = __name__
 
 
 class MeshError(SpharmError):
@@ -22,9 +32,12 @@ class MeshError(SpharmError):
         self.elements = elements if elements is not None else []
 
 
-try:  # the native module defines it (a RuntimeError subclass)
-    from ._native import Cancelled
-except ImportError:  # pragma: no cover - only while the module is not built
+class RegistrationFoldError(SpharmError):
+    """No certified (fold-free, degree-one) warp was found. ``result`` holds the best
+    uncertified Registration for inspection (None when the landmarks were refused before any
+    warp), ``pairs`` the landmark index pairs found at fault."""
 
-    class Cancelled(RuntimeError):
-        """A progress callback returned False."""
+    def __init__(self, message, result=None, pairs=()):
+        super().__init__(message)
+        self.result = result
+        self.pairs = list(pairs)

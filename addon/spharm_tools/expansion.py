@@ -9,7 +9,7 @@ import numpy as np
 from . import _native, _validate
 from .errors import SpharmError
 
-METHODS = ("auto", "lsf", "irf", "cg")
+METHODS = ("auto", "lsf", "irf", "cg")  # the names the native parser takes
 
 
 def sph_harm(L, theta, phi):
@@ -43,13 +43,11 @@ def vertex_sphere_areas(S, F):
     return w
 
 
-def expand(V, S, L, method="auto", *, irf_initial_degree=10, irf_band=5, irf_passes=200,
-           irf_tol=1e-3, tol=1e-11, max_iter=300, max_gram_gb=4.0, progress=None,
-           return_info=False):
+def expand(V, S, L, method=None, *, progress=None, return_info=False, **options):
     """Least-squares SPHARM coefficients of the surface V (N, 3) mapped to sphere points S.
 
-    method:
-      "auto" (default): the fastest method that reaches the exact least-squares answer:
+    method (default {method!r}):
+      "auto": the fastest method that reaches the exact least-squares answer:
              the direct solve for small degrees; otherwise preconditioned conjugate
              gradients while their observed rate beats the direct solve's cost, handing
              over to the direct solve on very uneven samplings.
@@ -63,20 +61,24 @@ def expand(V, S, L, method="auto", *, irf_initial_degree=10, irf_band=5, irf_pas
              (relative). irf_passes=1 is the paper's single sweep.
       "cg":  preconditioned conjugate gradients to relative normal-equation residual tol
              (at most max_iter passes).
-    progress: optional callable(fraction) returning False to cancel (raises Cancelled).
+    Options (keywords; defaults are the native ExpandOptions'): {options}.
+    progress: optional callable(fraction) returning True/False/None; False cancels (raises
+    Cancelled).
     Returns C ((L+1)^2, 3) complex128, or (C, info) with return_info=True, info holding the
     method used, iterations (CG passes, IRF sweeps or lsf refinement steps) and the final
     relative residual (0 after a plain direct solve).
+    Raises SpharmError naming the argument or option at fault (a degree the sampling cannot
+    determine, an unknown method, ...).
     """
     V = _validate.points(V, "V")
     S = _validate.unit_vectors(S, "S")
     L = _validate.degree(L)
-    if method not in METHODS:
-        raise SpharmError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
     if len(V) != len(S):
         raise SpharmError(f"V has {len(V)} rows but S has {len(S)}: they must correspond")
-    out = _native.expand(V, S, L, method, int(irf_initial_degree), int(irf_band), int(irf_passes),
-                         float(irf_tol), float(tol), int(max_iter), float(max_gram_gb) * 1e9,
-                         progress)
+    o = _validate.options(_native.ExpandOptions, "expand", dict(options, method=method))
+    out = _native.expand(V, S, L, o, progress)
     C = out.pop("coeffs")
     return (C, out) if return_info else C
+
+
+_validate.document(expand, _native.ExpandOptions)

@@ -60,7 +60,8 @@ def mesh_facts(V, F):
 
 def check_mesh(V, F):
     """Check that (V, F) is a closed, manifold, connected, consistently oriented genus-0
-    triangle mesh without loose vertices or zero-area faces.
+    triangle mesh without loose vertices or zero-area faces (the one validity rule: parameterize
+    refuses the same meshes).
 
     Inputs:
       V  (N, 3) vertex positions (any real dtype; not modified)
@@ -70,8 +71,9 @@ def check_mesh(V, F):
       oriented_outward (signed_volume > 0; an inward-facing mesh is valid, only reported),
       signed_volume, bbox_min, bbox_max (3 floats each), min_face_angle_deg.
     Raises MeshError (a ValueError) for the first defect in the order of mesh_check.hpp, with
-      .defect one of "empty", "bad_shape", "non_finite", "index_out_of_range",
-        "degenerate_faces", "duplicate_faces", "open_boundary", "non_manifold_edge",
+      .defect one of "empty", "bad_shape", "non_finite", "coordinate_overflow",
+        "index_out_of_range", "repeated_index_faces", "degenerate_faces" (zero area to
+        rounding, needles included), "duplicate_faces", "open_boundary", "non_manifold_edge",
         "non_manifold_vertex", "multiple_components", "inconsistent_orientation", "genus",
         "unreferenced_vertices";
       .elements an int array of VERTEX indices to select (always vertices, never faces; empty

@@ -36,6 +36,5 @@ def reconstruction_error(V, R):
 def compression_ratio(n_vertices, L):
     """Table 1's CR: (N * 3) / ((L+1)^2 * 2 * 3) (complex coefficients as two reals)."""
     L = _validate.degree(L)
-    if int(n_vertices) < 0:
-        raise SpharmError("n_vertices must be >= 0")
-    return _native.compression_ratio(int(n_vertices), L)
+    n = _validate.integer(n_vertices, "n_vertices")
+    return _native.compression_ratio(n, L)

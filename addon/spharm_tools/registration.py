@@ -38,17 +38,22 @@ Choices where the paper is silent:
     otherwise on an icosphere with about search_faces faces (the warp's distortion does not
     depend on the mesh it is measured on, up to sampling); the final top_k are re-scored on the
     full mesh.
-  * fold_free (default for "r-hstps" only; the paper's three methods return folded maps with
-    infinite worst costs, as in its Table 3): a result flipping only a few faces (at most
+  * fold_free (default True for every method): a result flipping only a few faces (at most
     max(64, M/200); slivers of the input map, which any warp that is not affine at their
     scale flips, or small overlaps near landmarks) is untangled locally: vertices of the
     flipped faces, never a landmark vertex, move to maximise the smallest orientation margin
     of their 1-ring (into its kernel), the movable set growing ring by ring until no face is
     flipped (res.repaired counts the vertices moved). Otherwise the displacement is
     split into 2, 4, ..., max_steps STPS steps along the landmarks' geodesics (a composition
-    of near-identity warps), each again untangled if needed; landmarks still land exactly. If
-    every candidate still folds, RegistrationFoldError is raised (it carries the least-folding
-    result).
+    of near-identity warps), each again untangled if needed; landmarks still land exactly.
+  * Every returned map is certified: no flipped face AND a signed spherical area of 4 pi (a
+    warp of landmarks in another order can flip nothing and still cover the sphere several
+    times). Otherwise RegistrationFoldError is raised; it carries the best uncertified result
+    and names the landmark pairs at fault (targets that coincide, or the pairs whose
+    arrangement differs most between the two spheres). The paper's methods as published
+    (fold_free=False, folded maps with infinite worst costs as in its Table 3) are reached
+    through that error's result. Why one default for every method: a default that depends on
+    the method is a second copy of it, and an uncertified map must never pass silently.
 """
 from dataclasses import dataclass, field
 from typing import Optional
@@ -57,20 +62,11 @@ import numpy as np
 
 from . import _native, _validate
 from .distortion import distortion_costs
-from .errors import SpharmError
+from .errors import RegistrationFoldError, SpharmError
 from .expansion import expand
 
 METHODS = ("bstps", "hstps", "r-bstps", "r-hstps")
 SCHEMES = ("tangent", "chord", "angles")
-
-
-class RegistrationFoldError(SpharmError):
-    """Every candidate folded the map even with max_steps STPS steps; ``result`` holds the
-    least-folding Registration for inspection."""
-
-    def __init__(self, message, result):
-        super().__init__(message)
-        self.result = result
 
 
 def _landmarks(X, name, tol=1e-2):
@@ -89,13 +85,6 @@ def _choice(value, allowed, name):
     return value
 
 
-def _native_call(fn, *args):
-    try:
-        return fn(*args)
-    except ValueError as e:  # C++ std::invalid_argument
-        raise SpharmError(str(e)) from None
-
-
 # ---------------------------------------------------------------- object space
 
 def align_landmarks(V_ind, lm_ind_xyz, lm_tpl_xyz, scale=True):
@@ -111,7 +100,7 @@ def align_landmarks(V_ind, lm_ind_xyz, lm_tpl_xyz, scale=True):
     B = _validate.points(lm_tpl_xyz, "lm_tpl_xyz")
     if A.shape != B.shape:
         raise SpharmError(f"lm_ind_xyz {A.shape} and lm_tpl_xyz {B.shape} must correspond row by row")
-    fit = _native_call(_native.align_landmarks, A, B, bool(scale))
+    fit = _native.align_landmarks(A, B, bool(scale))
     T = np.asarray(fit["T"])
     return V @ T[:3, :3].T + T[:3, 3], T
 
@@ -132,7 +121,7 @@ class STPS:
             raise SpharmError(f"P {P.shape} and Q {Q.shape} must correspond row by row")
         self.scheme = _choice(scheme, SCHEMES, "scheme")
         self.P, self.Q = P, Q
-        self._warp = _native_call(_native.Stps, P, Q, scheme)
+        self._warp = _native.Stps(P, Q, scheme)
 
     def __call__(self, X):
         return self._warp(_landmarks(X, "X", tol=1e-6))
@@ -154,7 +143,7 @@ def stps_kernel(z):
 def pole_point(L):
     """Section 4.3.3: the unit P minimising max_i |P . L_i| (landmarks L (n, 3)); the
     R-variants rotate P to the north pole. Either sign of P is a minimiser."""
-    return np.asarray(_native_call(_native.pole_point, _landmarks(L, "L")))
+    return np.asarray(_native.pole_point(_landmarks(L, "L")))
 
 
 def selection_order(costs):
@@ -177,7 +166,9 @@ class Registration:
     landmark inside a face follows its vertices); steps: STPS steps of the warp (1 unless fold avoidance split it); candidates:
     rotations scored; levels: HSTPS levels run; search_faces: faces of the scoring mesh;
     repaired: vertices moved by the local untangling of fold_free (0 when none was needed);
-    coeffs: SPHARM coefficients recomputed on the new map when V and L were given.
+    coeffs: SPHARM coefficients recomputed on the new map when V and L were given;
+    area_sum: the map's signed spherical area (4 pi: the sphere covered once); certified: no
+    flipped face and area_sum 4 pi (always True for a returned Registration).
     """
     sphere: np.ndarray
     costs: dict
@@ -192,78 +183,93 @@ class Registration:
     repaired: int = 0
     template_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     coeffs: Optional[np.ndarray] = None
+    area_sum: float = 4 * np.pi
+    certified: bool = True
 
     @property
     def folded(self):
-        return self.costs["flipped"] > 0
+        """True unless the map is certified (no flipped face and area_sum 4 pi)."""
+        return not self.certified
 
 
-def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method="r-hstps", *,
-                       scheme="tangent", top_k=5, max_level=4, search_faces=20480, fold_free=None,
-                       max_steps=64, repair_faces=None, spin="fit", V=None, L=None,
-                       expand_options=None, progress=None):
+def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method=None, *, V=None, L=None,
+                       expand_options=None, progress=None, **options):
     """Warp the individual's spherical map so that its landmarks land on the template's.
 
     S_ind (N, 3) unit vectors and F_ind (M, 3) faces: the individual's map. lm_ind_sphere:
     the individual's landmarks on S_ind, as (n, 3) points or as n vertex indices into S_ind;
-    lm_tpl_sphere (n, 3): their targets on the template's sphere. method: "bstps", "hstps",
-    "r-bstps", "r-hstps" (default). scheme: "tangent" (default), "chord", "angles" (the
-    paper's). spin: "fit" (default, closed-form spin about the pole) or "zero" (the paper's
-    gamma = 0). top_k (5): candidates kept per HSTPS level; max_level (4): finest icosphere
-    level of rotation axes; search_faces (20480): scoring-mesh size (module docstring);
-    fold_free (default True for r-hstps only) with max_steps (64) and repair_faces (default
-    max(64, M/200); 0 disables the local untangling): fold avoidance.
+    lm_tpl_sphere (n, 3): their targets on the template's sphere. method (default
+    {method!r}): "bstps", "hstps", "r-bstps", "r-hstps".
+    Options (keywords; defaults are the native RegisterOptions': {options}):
+      scheme: "tangent", "chord", "angles" (the paper's); spin: "fit" (closed-form spin
+      about the pole) or "zero" (the paper's gamma = 0); top_k: candidates kept per HSTPS
+      level; max_level: finest icosphere level of rotation axes; search_faces: scoring-mesh
+      size (module docstring); fold_free with max_steps and repair_faces (-1: max(64, M/200);
+      0 disables the local untangling): fold avoidance.
     V and L: the individual's surface and a degree, to recompute its SPHARM coefficients on
     the new map (res.coeffs, by expand(V, res.sphere, L, **expand_options)).
-    progress: callable(fraction) -> bool; False cancels (raises Cancelled).
-    Returns a Registration; raises RegistrationFoldError when fold_free cannot be met.
+    progress: callable(fraction) -> True/False/None; False cancels (raises Cancelled); long
+    fold-avoidance loops report at least every ~0.1 s.
+    Returns a certified Registration (no flipped face, the sphere covered once); raises
+    RegistrationFoldError when no certified warp exists or was found (it names the landmark
+    pairs at fault and carries the best uncertified result), SpharmError for bad input.
     """
     S = _validate.unit_vectors(S_ind, "S_ind")
     F = _validate.faces(F_ind, len(S), "F_ind")
-    method = _choice(method, METHODS, "method")
-    scheme = _choice(scheme, SCHEMES, "scheme")
     idx = np.asarray(lm_ind_sphere)
-    if idx.ndim == 1 and np.issubdtype(idx.dtype, np.integer):
-        if idx.size == 0 or idx.min() < 0 or idx.max() >= len(S):
-            raise SpharmError(f"landmark vertex indices must lie in 0..{len(S) - 1}")
+    if idx.ndim == 1 and idx.size and np.issubdtype(idx.dtype, np.integer):
+        bad = np.flatnonzero((idx < 0) | (idx >= len(S)))
+        if bad.size:
+            raise SpharmError(f"lm_ind_sphere[{int(bad[0])}] = {int(idx[bad[0]])}: landmark vertex "
+                              f"indices must lie in 0..{len(S) - 1}")
         P = S[idx]
     else:
         P = _landmarks(lm_ind_sphere, "lm_ind_sphere")
     Q = _landmarks(lm_tpl_sphere, "lm_tpl_sphere")
     if P.shape != Q.shape:
         raise SpharmError(f"{len(P)} individual landmarks but {len(Q)} template landmarks")
-    _choice(spin, ("fit", "zero"), "spin")
-    if fold_free is None:
-        fold_free = method == "r-hstps"
-    if repair_faces is None:
-        repair_faces = -1  # the native default
-    for name, v in (("top_k", top_k), ("max_level", max_level), ("search_faces", search_faces),
-                    ("max_steps", max_steps), ("repair_faces", repair_faces)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            raise SpharmError(f"{name} must be an integer, got {v!r}")
+    o = _validate.options(_native.RegisterOptions, "register_landmarks", dict(options, method=method))
     if (V is None) != (L is None):
         raise SpharmError("pass both V and L to recompute the coefficients, or neither")
     if V is not None:
         V = _validate.points(V, "V")
         if len(V) != len(S):
             raise SpharmError(f"V has {len(V)} vertices but S_ind has {len(S)}")
-    out = _native_call(_native.register_landmarks, F, S, P, Q, method, scheme, int(top_k),
-                       int(max_level), int(search_faces), bool(fold_free), int(max_steps),
-                       int(repair_faces), spin == "fit", progress)
+    out = _native.register_landmarks(S, F, P, Q, o, progress)
     res = Registration(sphere=out["sphere"], costs=distortion_costs(F, S, out["sphere"]),
                        rotation=out["rotation"], landmark_error=float(out["landmark_error"]),
-                       method=method, scheme=scheme, steps=out["steps"], candidates=out["candidates"],
-                       levels=out["levels"], search_faces=out["search_faces"],
-                       repaired=out["repaired"], template_rotation=out["template_rotation"])
-    if fold_free and res.folded:
-        raise RegistrationFoldError(
-            f"{method} could not find a fold-free warp: the best result still flips "
-            f"{res.costs['flipped']} faces with {res.steps} STPS steps. The landmarks may be "
-            "inconsistent (their order on the two spheres differs); check them, or raise "
-            "max_steps/top_k", res)
+                       method=o.method, scheme=o.scheme, steps=out["steps"],
+                       candidates=out["candidates"], levels=out["levels"],
+                       search_faces=out["search_faces"], repaired=out["repaired"],
+                       template_rotation=out["template_rotation"],
+                       area_sum=float(out["area_sum"]), certified=bool(out["certified"]))
+    if not res.certified:
+        raise RegistrationFoldError(_fold_message(o, res, out["fault"], out["fault_pairs"]), res,
+                                    out["fault_pairs"])
     if V is not None:
         res.coeffs = expand(V, res.sphere, L, **(expand_options or {}))
     return res
+
+
+def _fold_message(o, res, fault, pairs):
+    """What went wrong with an uncertified registration and what to change."""
+    named = ", ".join(f"({i}, {j})" for i, j in pairs)
+    if fault == "coincident_targets":
+        return (f"template landmarks {named} coincide while the individual's do not: no "
+                "bijective map takes two points to one; remove or correct one of each pair in "
+                "lm_tpl_sphere")
+    what = (f"flips {res.costs['flipped']} faces" if fault == "flipped_faces" else
+            f"flips no face but covers the sphere {res.area_sum / (4 * np.pi):.3g} times")
+    how = (f"the best {o.method} warp ({res.steps} STPS steps) {what}"
+           if o.fold_free else f"{o.method} without fold_free {what}")
+    blame = (f"landmark pairs {named} are arranged differently on the two spheres: check that "
+             "lm_ind_sphere[i] and lm_tpl_sphere[i] are the same landmark"
+             if pairs else "the landmarks' arrangement agrees on both spheres")
+    fix = ("; or raise max_steps/top_k" if o.fold_free else "; pass fold_free=True for a certified map")
+    return f"no certified (fold-free, single-covering) map: {how}; {blame}{fix}"
+
+
+_validate.document(register_landmarks, _native.RegisterOptions)
 
 
 # ---------------------------------------------------------------- landmark-free: FOE

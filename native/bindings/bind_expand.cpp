@@ -3,20 +3,27 @@
 
 SPHARM_BIND(expand) {
   namespace py = pybind11;
+  using O = spharm::ExpandOptions;
+  // The options with the defaults of the C++ struct; Python forwards keywords onto it and
+  // declares none of its own. Python names: tol, max_iter, max_gram_gb (the public API's).
+  py::class_<O>(m, "ExpandOptions", "Options of expand (native/include/spharm/expand.hpp)")
+      .def(py::init<>())
+      .def_property(
+          "method", [](const O& o) { return spharm::to_string(o.method); },
+          [](O& o, const std::string& s) { o.method = spharm::parse_expand_method(s); })
+      .def_readwrite("irf_initial_degree", &O::irf_initial_degree)
+      .def_readwrite("irf_band", &O::irf_band)
+      .def_readwrite("irf_passes", &O::irf_passes)
+      .def_readwrite("irf_tol", &O::irf_tol)
+      .def_readwrite("tol", &O::cg_tol)
+      .def_readwrite("max_iter", &O::cg_max_iter)
+      .def_property(
+          "max_gram_gb", [](const O& o) { return o.max_gram_bytes / 1e9; },
+          [](O& o, double gb) { o.max_gram_bytes = gb * 1e9; });
   m.def(
       "expand",
-      [](const spharm::MatrixX3d& V, const spharm::MatrixX3d& S, int L, const std::string& method,
-         int irf_initial_degree, int irf_band, int irf_passes, double irf_tol, double cg_tol, int cg_max_iter,
-         double max_gram_bytes, const py::object& progress) {
-        spharm::ExpandOptions o;
-        o.method = spharm::parse_expand_method(method);
-        o.irf_initial_degree = irf_initial_degree;
-        o.irf_band = irf_band;
-        o.irf_passes = irf_passes;
-        o.irf_tol = irf_tol;
-        o.cg_tol = cg_tol;
-        o.cg_max_iter = cg_max_iter;
-        o.max_gram_bytes = max_gram_bytes;
+      [](const spharm::MatrixX3d& V, const spharm::MatrixX3d& S, int L, const O& o,
+         const py::object& progress) {
         const spharm::Progress p = spharm::bind::progress_from(progress);
         spharm::ExpandResult r;
         {
@@ -30,7 +37,5 @@ SPHARM_BIND(expand) {
         out["relative_residual"] = r.relative_residual;
         return out;
       },
-      py::arg("V"), py::arg("S"), py::arg("L"), py::arg("method"), py::arg("irf_initial_degree"),
-      py::arg("irf_band"), py::arg("irf_passes"), py::arg("irf_tol"), py::arg("cg_tol"), py::arg("cg_max_iter"),
-      py::arg("max_gram_bytes"), py::arg("progress"));
+      py::arg("V"), py::arg("S"), py::arg("L"), py::arg("options"), py::arg("progress"));
 }

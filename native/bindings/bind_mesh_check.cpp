@@ -22,6 +22,7 @@ SPHARM_BIND(mesh_check) {
         facts["repeated_index_faces"] = f.repeated_index_faces;
         facts["duplicate_faces"] = f.duplicate_faces;
         facts["zero_area_faces"] = f.zero_area_faces;
+        facts["overflow_faces"] = f.overflow_faces;
         facts["boundary_edges"] = f.boundary_edges;
         facts["boundary_loops"] = f.boundary_loops;
         facts["non_manifold_edges"] = f.non_manifold_edges;

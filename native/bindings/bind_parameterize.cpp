@@ -3,30 +3,31 @@
 
 SPHARM_BIND(parameterize) {
   namespace py = pybind11;
+  using O = spharm::ParameterizeOptions;
+  // The options with the defaults of the C++ struct (Python declares none of its own).
+  py::class_<O>(m, "ParameterizeOptions", "Options of parameterize (native/include/spharm/parameterize.hpp)")
+      .def(py::init<>())
+      .def_property(
+          "method", [](const O& o) { return spharm::to_string(o.method); },
+          [](O& o, const std::string& s) { o.method = spharm::parse_parameterize_method(s); })
+      .def_readwrite("length_weight", &O::length_weight)
+      .def_readwrite("area_power", &O::area_power)
+      .def_readwrite("level_growth", &O::level_growth)
+      .def_readwrite("level_sweeps", &O::level_sweeps)
+      .def_readwrite("level_global_steps", &O::level_global_steps)
+      .def_readwrite("final_sweeps", &O::final_sweeps)
+      .def_readwrite("global_steps", &O::global_steps)
+      .def_readwrite("vertex_iterations", &O::vertex_iterations)
+      .def_readwrite("tolerance", &O::tolerance);
   m.def(
       "parameterize",
-      [](const spharm::Points& V, const spharm::Faces& F, const std::string& method,
-         double length_weight, double area_power, double level_growth, int level_sweeps, int level_global_steps, int final_sweeps,
-         int vertex_iterations, int global_steps, double tolerance, const spharm::Points& initial,
+      [](const spharm::Points& V, const spharm::Faces& F, const O& o, const spharm::Points& initial,
          const py::object& progress) {
-        spharm::ParameterizeOptions o;
-        o.method = spharm::parse_parameterize_method(method);
-        o.length_weight = length_weight;
-        o.area_power = area_power;
-        o.level_growth = level_growth;
-        o.level_sweeps = level_sweeps;
-        o.level_global_steps = level_global_steps;
-        o.final_sweeps = final_sweeps;
-        o.vertex_iterations = vertex_iterations;
-        o.tolerance = tolerance;
-        o.global_steps = global_steps;
         const spharm::Progress p = spharm::bind::progress_from(progress);
         py::gil_scoped_release release;
         return spharm::parameterize(V, F, o, p, initial);
       },
-      py::arg("V"), py::arg("F"), py::arg("method"), py::arg("length_weight"), py::arg("area_power"),
-      py::arg("level_growth"), py::arg("level_sweeps"), py::arg("level_global_steps"), py::arg("final_sweeps"),
-      py::arg("vertex_iterations"), py::arg("global_steps"), py::arg("tolerance"), py::arg("initial"), py::arg("progress"));
+      py::arg("V"), py::arg("F"), py::arg("options"), py::arg("initial"), py::arg("progress"));
   m.def(
       "certify_sphere_map",
       [](const spharm::Points& V, const spharm::Faces& F, const spharm::Points& S, double tol) {

@@ -44,26 +44,38 @@ SPHARM_BIND(register) {
         return order;
       },
       py::arg("costs"), "indices of cost dicts, best first, by the selection rule of section 4.2.3");
+  using O = spharm::RegisterOptions;
+  // The options with the defaults of the C++ struct (Python declares none of its own).
+  py::class_<O>(m, "RegisterOptions", "Options of register_landmarks (native/include/spharm/register.hpp)")
+      .def(py::init<>())
+      .def_property(
+          "method", [](const O& o) { return spharm::to_string(o.method); },
+          [](O& o, const std::string& s) { o.method = spharm::parse_register_method(s); })
+      .def_property(
+          "scheme", [](const O& o) { return spharm::to_string(o.scheme); },
+          [](O& o, const std::string& s) { o.scheme = spharm::parse_stps_scheme(s); })
+      .def_readwrite("top_k", &O::top_k)
+      .def_readwrite("max_level", &O::max_level)
+      .def_readwrite("search_faces", &O::search_faces)
+      .def_readwrite("fold_free", &O::fold_free)
+      .def_readwrite("max_steps", &O::max_steps)
+      .def_readwrite("repair_faces", &O::repair_faces)
+      .def_property(
+          "spin", [](const O& o) { return std::string(o.fit_spin ? "fit" : "zero"); },
+          [](O& o, const std::string& s) {
+            if (s != "fit" && s != "zero")
+              throw std::invalid_argument("unknown spin '" + s + "': choose fit or zero");
+            o.fit_spin = s == "fit";
+          });
   m.def(
       "register_landmarks",
-      [](const spharm::Faces& F, const spharm::Points& S, const spharm::Points& P, const spharm::Points& Q,
-         const std::string& method, const std::string& scheme, int top_k, int max_level, int search_faces,
-         bool fold_free, int max_steps, int repair_faces, bool fit_spin, const py::object& progress) {
-        spharm::RegisterOptions o;
-        o.method = spharm::parse_register_method(method);
-        o.scheme = spharm::parse_stps_scheme(scheme);
-        o.top_k = top_k;
-        o.max_level = max_level;
-        o.search_faces = search_faces;
-        o.fold_free = fold_free;
-        o.max_steps = max_steps;
-        o.repair_faces = repair_faces;
-        o.fit_spin = fit_spin;
+      [](const spharm::Points& S, const spharm::Faces& F, const spharm::Points& P, const spharm::Points& Q,
+         const O& o, const py::object& progress) {
         const spharm::Progress p = spharm::bind::progress_from(progress);
         spharm::RegisterResult r;
         {
           py::gil_scoped_release release;
-          r = spharm::register_landmarks(F, S, P, Q, o, p);
+          r = spharm::register_landmarks(S, F, P, Q, o, p);
         }
         py::dict d;
         d["sphere"] = r.sphere;
@@ -76,9 +88,11 @@ SPHARM_BIND(register) {
         d["search_faces"] = r.search_faces;
         d["folded"] = r.folded;
         d["repaired"] = r.repaired;
+        d["area_sum"] = r.area_sum;
+        d["certified"] = r.certified;
+        d["fault"] = r.fault;
+        d["fault_pairs"] = r.fault_pairs;
         return d;
       },
-      py::arg("F"), py::arg("S"), py::arg("P"), py::arg("Q"), py::arg("method"), py::arg("scheme"),
-      py::arg("top_k"), py::arg("max_level"), py::arg("search_faces"), py::arg("fold_free"),
-      py::arg("max_steps"), py::arg("repair_faces"), py::arg("fit_spin"), py::arg("progress"));
+      py::arg("S"), py::arg("F"), py::arg("P"), py::arg("Q"), py::arg("options"), py::arg("progress"));
 }

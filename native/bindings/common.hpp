@@ -9,6 +9,7 @@
 
 #include <map>
 #include <memory>
+#include <stdexcept>
 #include <string>
 
 #include "spharm/progress.hpp"
@@ -26,21 +27,28 @@ struct Register {
 };
 
 // An optional Python callable f(fraction) -> bool|None as a core Progress. The callable runs
-// with the GIL held; returning False cancels. Held through a shared_ptr so copies made while
-// the GIL is released never touch Python reference counts.
+// with the GIL held; returning False cancels. Any other return value (e.g. "yes") is refused
+// as std::invalid_argument naming `progress`, not cast on a guess. Held through a shared_ptr
+// so copies made while the GIL is released never touch Python reference counts.
 inline Progress progress_from(const py::object& cb) {
   if (cb.is_none()) return {};
+  if (!PyCallable_Check(cb.ptr()))
+    throw std::invalid_argument("progress must be a callable f(fraction) -> bool or None, got " +
+                                std::string(py::str(py::type::of(cb).attr("__name__"))));
   auto held = std::make_shared<py::object>(cb);
   return [held](double fraction) {
     py::gil_scoped_acquire gil;
     py::object r = (*held)(fraction);
-    return r.is_none() ? true : r.cast<bool>();
+    if (r.is_none()) return true;
+    if (PyBool_Check(r.ptr())) return r.cast<bool>();
+    // numpy booleans are booleans too; anything else is a mistake in the callback.
+    const py::object np_bool = py::module_::import("numpy").attr("bool_");
+    if (py::isinstance(r, np_bool)) return bool(py::bool_(r));
+    throw std::invalid_argument("progress callback must return True, False or None, got " +
+                                std::string(py::repr(r)) + " (a " +
+                                std::string(py::str(py::type::of(r).attr("__name__"))) + ")");
   };
 }
-
-// Row-major (N, 3) arrays as numpy hands them over.
-using RowPoints = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
-using RowFaces = Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor>;
 
 }  // namespace spharm::bind
 

@@ -4,20 +4,10 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <string>
+#include <utility>
 
 namespace spharm {
-
-double spherical_triangle_area(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                               const Eigen::Vector3d& c) {
-  return 2.0 * std::atan2(a.dot(b.cross(c)), 1.0 + a.dot(b) + b.dot(c) + c.dot(a));
-}
-
-double signed_volume(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& V) {
-  double vol = 0;
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    vol += V.row(F(f, 0)).dot(V.row(F(f, 1)).cross(V.row(F(f, 2))));
-  return vol / 6.0;
-}
 
 DistortionCosts distortion_costs(const Eigen::Ref<const Faces>& F,
                                  const Eigen::Ref<const Points>& X0,
@@ -39,8 +29,15 @@ DistortionCosts distortion_costs(const Eigen::Ref<const Faces>& F,
     a1[f] = 0.5 * (Q - P).cross(R - P).norm();
   }
   const double s0 = a0.sum(), s1 = a1.sum();
-  if (!(s0 > 0) || !(s1 > 0)) throw std::invalid_argument("a mesh has zero total area");
-  const double orient = after_is_sphere ? (signed_volume(F, X0) < 0 ? -1.0 : 1.0) : 1.0;
+  for (const auto& [s, name] : {std::pair<double, const char*>{s0, "before"}, {s1, "after"}}) {
+    if (!std::isfinite(s))
+      throw std::invalid_argument(std::string("the ") + name + " mesh's area overflows (coordinates near " +
+                                  "1e150 or beyond): scale it down");
+    if (!(s > 0))
+      throw std::invalid_argument(std::string("the ") + name + " mesh has zero total area: every " +
+                                  "triangle is degenerate");
+  }
+  const int orient = after_is_sphere ? surface_orientation(X0, F) : 1;
   // Lengths scale with the square root of the area normalisation.
   const double k0 = 1.0 / std::sqrt(s0), k1 = 1.0 / std::sqrt(s1);
 
@@ -51,7 +48,7 @@ DistortionCosts distortion_costs(const Eigen::Ref<const Faces>& F,
     const Eigen::Vector3d P = X1.row(F(f, 0)) * k1, Q = X1.row(F(f, 1)) * k1, R = X1.row(F(f, 2)) * k1;
     const double A0 = a0[f] / s0, A1 = a1[f] / s1;
     const Eigen::Vector3d N1 = (Q - P).cross(R - P);
-    const bool flipped = after_is_sphere ? orient * P.dot(Q.cross(R)) <= 0
+    const bool flipped = after_is_sphere ? orient * orientation(P, Q, R) <= 0
                                          : N1.dot(n0.row(f).transpose()) <= 0;
     if (flipped) ++c.flipped;
     if (!(A0 > 0)) {
@@ -71,7 +68,9 @@ DistortionCosts distortion_costs(const Eigen::Ref<const Faces>& F,
     const double a = Ss.dot(Ss), b = Ss.dot(St), cc = St.dot(St);
     const double root = std::sqrt((a - cc) * (a - cc) + 4 * b * b);
     const double G = std::sqrt(std::max(0.0, (a + cc + root) / 2));
-    const double g = std::sqrt(std::max(0.0, (a + cc - root) / 2));
+    // The smaller singular value as |Ss x St| / G (their product is the area ratio): the
+    // difference (a + cc - root) cancels to 0 on a needle and would make g = 0, LDC infinite.
+    const double g = G > 0 ? Ss.cross(St).norm() / G : 0.0;
     const double inv_g = g > 0 ? 1.0 / g : std::numeric_limits<double>::infinity();
     // max(C, 1/C) A1 written as max(A1^2/A0, A0): finite even where A1 = 0.
     adc_sum += std::max(A1 * A1 / A0, A0);

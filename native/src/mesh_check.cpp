@@ -3,20 +3,25 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numeric>
 #include <sstream>
 #include <utility>
 
-#include "spharm/distortion.hpp"
+#include "spharm/orientation.hpp"
 
 namespace spharm {
+
+using constants::kPi;
 
 const char* to_string(MeshDefect d) {
   switch (d) {
     case MeshDefect::none: return "none";
     case MeshDefect::empty: return "empty";
     case MeshDefect::non_finite: return "non_finite";
+    case MeshDefect::coordinate_overflow: return "coordinate_overflow";
     case MeshDefect::index_out_of_range: return "index_out_of_range";
+    case MeshDefect::repeated_index_faces: return "repeated_index_faces";
     case MeshDefect::degenerate_faces: return "degenerate_faces";
     case MeshDefect::duplicate_faces: return "duplicate_faces";
     case MeshDefect::open_boundary: return "open_boundary";
@@ -34,7 +39,6 @@ namespace {
 
 using Index = Eigen::Index;
 using Edge = std::pair<int, int>;  // (a, b) with a < b
-constexpr double kPi = 3.14159265358979323846;
 constexpr std::size_t kShown = 5;  // offending indices quoted in a message
 
 class UnionFind {
@@ -66,14 +70,14 @@ struct HalfEdge {
   }
 };
 
-// The steps of check_mesh in their order; two of them report MeshDefect::degenerate_faces.
+// The steps of check_mesh in their order, one defect each.
 enum class Check {
-  empty, non_finite, out_of_range, repeated_index, duplicate_faces, open_boundary,
+  empty, non_finite, overflow, out_of_range, repeated_index, duplicate_faces, open_boundary,
   non_manifold_edge, non_manifold_vertex, components, orientation, genus, unreferenced,
   zero_area,
 };
 constexpr Check kOrder[] = {
-    Check::empty, Check::non_finite, Check::out_of_range, Check::repeated_index,
+    Check::empty, Check::non_finite, Check::overflow, Check::out_of_range, Check::repeated_index,
     Check::duplicate_faces, Check::open_boundary, Check::non_manifold_edge,
     Check::non_manifold_vertex, Check::components, Check::orientation, Check::genus,
     Check::unreferenced, Check::zero_area};
@@ -82,8 +86,9 @@ MeshDefect defect_of(Check c) {
   switch (c) {
     case Check::empty: return MeshDefect::empty;
     case Check::non_finite: return MeshDefect::non_finite;
+    case Check::overflow: return MeshDefect::coordinate_overflow;
     case Check::out_of_range: return MeshDefect::index_out_of_range;
-    case Check::repeated_index: return MeshDefect::degenerate_faces;
+    case Check::repeated_index: return MeshDefect::repeated_index_faces;
     case Check::duplicate_faces: return MeshDefect::duplicate_faces;
     case Check::open_boundary: return MeshDefect::open_boundary;
     case Check::non_manifold_edge: return MeshDefect::non_manifold_edge;
@@ -101,7 +106,7 @@ MeshDefect defect_of(Check c) {
 struct Analysis {
   MeshFacts facts;
   std::vector<int> non_finite, pinched, pinched_fans, unreferenced, outside_largest;
-  std::vector<Index> out_of_range, repeated, zero_area, flip;
+  std::vector<Index> out_of_range, repeated, zero_area, overflow, flip;
   std::vector<std::pair<Index, Index>> duplicates;  // (face, earlier face, same vertices)
   std::vector<Edge> boundary, non_manifold, conflicts;
   Index first_non_manifold_faces = 0;  // faces on the first non-manifold edge
@@ -304,7 +309,9 @@ void analyse_components(const Eigen::Ref<const Faces>& F, const std::vector<char
   std::sort(a.facts.component_sizes.rbegin(), a.facts.component_sizes.rend());
 }
 
-// Zero-area faces, smallest angle, bounding box and signed volume (finite V only).
+// Zero-area and overflowing faces, smallest angle, bounding box and signed volume (finite V
+// only). A face has zero area when its edge cross product is below the rounding error of its
+// own evaluation (4 eps |u| |w|): its orientation is then noise (a needle or a flat triangle).
 void analyse_geometry(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F,
                       const std::vector<char>& valid, const std::vector<char>& referenced,
                       Analysis& a) {
@@ -319,8 +326,13 @@ void analyse_geometry(const Eigen::Ref<const Points>& V, const Eigen::Ref<const 
   for (Index t = 0; t < F.rows(); ++t) {
     if (!valid[t]) continue;
     const Eigen::Vector3d p[3] = {V.row(F(t, 0)), V.row(F(t, 1)), V.row(F(t, 2))};
-    const Eigen::Vector3d n = (p[1] - p[0]).cross(p[2] - p[0]);
-    if ((n.array() == 0).all()) a.zero_area.push_back(t);
+    const Eigen::Vector3d u0 = p[1] - p[0], w0 = p[2] - p[0], n = u0.cross(w0);
+    const double nn = n.norm(), scale = u0.norm() * w0.norm();
+    if (!std::isfinite(nn) || !std::isfinite(scale)) {
+      a.overflow.push_back(t);
+      continue;
+    }
+    if (nn <= 4 * std::numeric_limits<double>::epsilon() * scale) a.zero_area.push_back(t);
     // The smallest angle of a triangle faces its shortest edge.
     int j = 0;
     for (int k = 1; k < 3; ++k)
@@ -331,8 +343,10 @@ void analyse_geometry(const Eigen::Ref<const Points>& V, const Eigen::Ref<const 
     if (!(angle >= min_angle)) min_angle = angle;
   }
   f.zero_area_faces = Index(a.zero_area.size());
+  f.overflow_faces = Index(a.overflow.size());
   f.min_angle_deg = min_angle * 180 / kPi;
-  f.signed_volume = signed_volume(F, V);
+  f.signed_volume = signed_volume(V, F);
+  if (!std::isfinite(f.signed_volume) && a.overflow.empty()) f.overflow_faces = f.n_faces;
   f.bbox_min.setConstant(INFINITY);
   f.bbox_max.setConstant(-INFINITY);
   for (Index v = 0; v < V.rows(); ++v)
@@ -386,6 +400,7 @@ bool present(Check c, const MeshFacts& f) {
   switch (c) {
     case Check::empty: return !f.n_vertices || !f.n_faces;
     case Check::non_finite: return f.non_finite_vertices > 0;
+    case Check::overflow: return f.overflow_faces > 0;
     case Check::out_of_range: return f.out_of_range_faces > 0;
     case Check::repeated_index: return f.repeated_index_faces > 0;
     case Check::duplicate_faces: return f.duplicate_faces > 0;
@@ -406,6 +421,7 @@ std::string summary(Check c, const MeshFacts& f) {
   switch (c) {
     case Check::empty: return "no vertices or no faces";
     case Check::non_finite: return plural(f.non_finite_vertices, "non-finite vertex", "non-finite vertices");
+    case Check::overflow: return plural(f.overflow_faces, "face", "faces") + " whose area overflows";
     case Check::out_of_range: return plural(f.out_of_range_faces, "face", "faces") + " out of range";
     case Check::repeated_index: return plural(f.repeated_index_faces, "face", "faces") + " repeating a vertex";
     case Check::duplicate_faces: return plural(f.duplicate_faces, "duplicate face", "duplicate faces");
@@ -435,14 +451,20 @@ std::string describe(Check c, const Analysis& a, const Eigen::Ref<const Faces>& 
       s << "NaN or Inf coordinates at " << plural(f.non_finite_vertices, "vertex", "vertices")
         << " (first at vertices " << index_list(a.non_finite) << ")";
       break;
+    case Check::overflow:
+      s << "coordinates too large: the area or enclosed volume of "
+        << plural(f.overflow_faces, "face", "faces") << " overflows double precision";
+      if (!a.overflow.empty()) s << " (first at faces " << face_list(a.overflow, F) << ")";
+      s << "; scale the mesh down (e.g. to a unit bounding box)";
+      break;
     case Check::out_of_range:
       s << "face indices outside 0.." << f.n_vertices - 1 << " in "
         << plural(f.out_of_range_faces, "face", "faces") << " (first at faces "
         << face_list(a.out_of_range, F) << ")";
       break;
     case Check::repeated_index:
-      s << "degenerate faces repeating a vertex index: " << f.repeated_index_faces
-        << " (first at faces " << face_list(a.repeated, F) << ")";
+      s << "faces repeating a vertex index: " << f.repeated_index_faces
+        << " (first at faces " << face_list(a.repeated, F) << "); remove them";
       break;
     case Check::duplicate_faces:
       s << "duplicate faces (the same three vertices as an earlier face): " << f.duplicate_faces
@@ -497,8 +519,9 @@ std::string describe(Check c, const Analysis& a, const Eigen::Ref<const Faces>& 
         << " (first at vertices " << index_list(a.unreferenced) << ")";
       break;
     case Check::zero_area:
-      s << "degenerate faces of exactly zero area (coincident or collinear corners): "
-        << f.zero_area_faces << " (first at faces " << face_list(a.zero_area, F) << ")";
+      s << "degenerate faces of zero area to rounding (coincident, collinear or needle corners): "
+        << f.zero_area_faces << " (first at faces " << face_list(a.zero_area, F)
+        << "); collapse them or move their corners apart";
       break;
   }
   return s.str();
@@ -511,6 +534,7 @@ std::vector<int> elements(Check c, const Analysis& a, const Eigen::Ref<const Fac
     case Check::out_of_range:
     case Check::genus: break;
     case Check::non_finite: out = a.non_finite; break;
+    case Check::overflow: add_corners(out, a.overflow, F); break;
     case Check::repeated_index: add_corners(out, a.repeated, F); break;
     case Check::duplicate_faces:
       for (const auto& d : a.duplicates)

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 
 #include "spharm/basis_pass.hpp"
 
@@ -11,9 +12,9 @@ namespace spharm {
 MatrixX3d reconstruct_real(const Eigen::Ref<const MatrixX3d>& a,
                            const Eigen::Ref<const MatrixX3d>& S, int degree,
                            const Progress& progress) {
-  const int L = int(std::lround(std::sqrt(double(a.rows())))) - 1;
-  if (L < 0 || num_coeffs(L) != a.rows())
-    throw std::invalid_argument("coefficients must have (L+1)^2 rows");
+  const int L = degree_of_rows(a.rows());
+  if (L < 0)
+    throw std::invalid_argument("C must have (L+1)^2 rows, got " + std::to_string(a.rows()));
   if (degree < 0) degree = L;
   if (degree > L) {
     std::ostringstream os;
@@ -36,7 +37,11 @@ ReconstructionError reconstruction_error(const Eigen::Ref<const MatrixX3d>& V,
   if (!V.allFinite() || !R.allFinite()) throw std::invalid_argument("points contain NaN or Inf");
   const Eigen::RowVector3d lo = V.colwise().minCoeff(), hi = V.colwise().maxCoeff();
   const double side = (hi - lo).maxCoeff();
-  if (!(side > 0)) throw std::invalid_argument("the original points have a zero-size bounding box");
+  if (!std::isfinite(side))
+    throw std::invalid_argument("V's bounding box overflows (coordinates near 1e308): scale V and R down");
+  if (!(side > 0))
+    throw std::invalid_argument("V has a zero-size bounding box (all its points coincide): the errors "
+                                "are relative to its longest side, so V needs at least two distinct points");
   // Translation cancels in the difference; only the scale matters.
   const Eigen::VectorXd d = (V - R).rowwise().norm() / side;
   ReconstructionError e;

@@ -1,13 +1,20 @@
 #include "spharm/register.hpp"
 
+#include "spharm/orientation.hpp"
+#include "spharm/untangle.hpp"
+
 #include <algorithm>
+#include <chrono>
+#include <cstdint>
 #include <cmath>
 #include <limits>
-#include <set>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace spharm {
+
+using constants::kPi;
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
@@ -32,13 +39,34 @@ Eigen::Vector3d slerp(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double
   return ((std::sin((1 - t) * w) * a + std::sin(t * w) * b) / std::sin(w)).normalized();
 }
 
+// Progress of a loop of unknown cost per pass: reports the fraction at most every 0.05 s of
+// work (the callback is cheap, but a pass of a small mesh is microseconds), so a long warp
+// answers a cancel within ~0.1 s.
+class Ticker {
+ public:
+  Ticker(const Progress& progress, double p0, double p1) : progress_(progress), p0_(p0), p1_(p1) {}
+  void operator()(double fraction) {
+    if (!progress_) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_ < std::chrono::milliseconds(50)) return;
+    last_ = now;
+    report(progress_, p0_ + (p1_ - p0_) * fraction);
+  }
+
+ private:
+  const Progress& progress_;
+  double p0_, p1_;
+  std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
+};
+
 // The warp of one candidate: rotate by G, then `steps` STPS warps along the landmark
-// geodesics from G P to Q. Applied to X (rows).
+// geodesics from G P to Q. Applied to X (rows). `tick`, if given, hears the fraction of steps.
 Points warp(const Eigen::Matrix3d& G, const Points& P, const Points& Q, const Points& X, int steps,
-            StpsScheme scheme) {
+            StpsScheme scheme, Ticker* tick = nullptr) {
   const Points start = rotate_rows(P, G);
   Points cur = start, Y = rotate_rows(X, G);
   for (int j = 1; j <= steps; ++j) {
+    if (tick) (*tick)(double(j - 1) / steps);
     Points next = Q;
     if (j < steps)
       for (Eigen::Index i = 0; i < P.rows(); ++i)
@@ -47,6 +75,40 @@ Points warp(const Eigen::Matrix3d& G, const Points& P, const Points& Q, const Po
     cur = next;
   }
   return Y;
+}
+
+// Landmark pairs (i, j) whose targets coincide while their sources do not: no bijection takes
+// two points to one. Angles below 1e-9 rad count as coincident.
+std::vector<std::pair<int, int>> coincident_targets(const Points& P, const Points& Q) {
+  std::vector<std::pair<int, int>> out;
+  for (Eigen::Index i = 0; i < Q.rows(); ++i)
+    for (Eigen::Index j = i + 1; j < Q.rows(); ++j)
+      if (angle_between(Q.row(i), Q.row(j)) < 1e-9 && angle_between(P.row(i), P.row(j)) >= 1e-9)
+        out.push_back({int(i), int(j)});
+  return out;
+}
+
+// The landmark pairs whose arrangement differs most between the spheres: for each pair (i, j)
+// the number of third landmarks k on the other side of the great circle through them
+// (orientation of (i, j, k) on the individual's sphere against the template's); the pairs of
+// the largest count (at most 5), none when every triple agrees.
+std::vector<std::pair<int, int>> order_conflicts(const Points& P, const Points& Q) {
+  const Eigen::Index n = P.rows();
+  std::vector<std::pair<int, std::pair<int, int>>> counts;
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (Eigen::Index j = i + 1; j < n; ++j) {
+      int c = 0;
+      for (Eigen::Index k = 0; k < n; ++k)
+        if (k != i && k != j &&
+            orientation(P.row(i), P.row(j), P.row(k)) != orientation(Q.row(i), Q.row(j), Q.row(k)))
+          ++c;
+      if (c > 0) counts.push_back({c, {int(i), int(j)}});
+    }
+  std::stable_sort(counts.begin(), counts.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::vector<std::pair<int, int>> out;
+  for (const auto& c : counts)
+    if (out.size() < 5 && c.first == counts.front().first) out.push_back(c.second);
+  return out;
 }
 
 DistortionCosts failed_costs(Eigen::Index faces) {
@@ -126,122 +188,6 @@ LandmarkAlignment align_landmarks(const Eigen::Ref<const Points>& A, const Eigen
   return out;
 }
 
-int untangle(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& S, Points& Y,
-             const std::vector<bool>& fixed, int max_rings) {
-  const double orient = signed_volume(F, S) < 0 ? -1.0 : 1.0;
-  const Eigen::Index nv = Y.rows(), nf = F.rows();
-  // Vertex -> incident faces (CSR).
-  std::vector<Eigen::Index> first(size_t(nv) + 1, 0), faces(size_t(3 * nf));
-  for (Eigen::Index f = 0; f < nf; ++f)
-    for (int k = 0; k < 3; ++k) ++first[size_t(F(f, k)) + 1];
-  for (size_t v = 0; v < size_t(nv); ++v) first[v + 1] += first[v];
-  std::vector<Eigen::Index> fill(first.begin(), first.end() - 1);
-  for (Eigen::Index f = 0; f < nf; ++f)
-    for (int k = 0; k < 3; ++k) faces[size_t(fill[size_t(F(f, k))]++)] = f;
-  auto good = [&](Eigen::Index f) {
-    const Eigen::Vector3d a = Y.row(F(f, 0)), b = Y.row(F(f, 1)), c = Y.row(F(f, 2));
-    return orient * a.dot(b.cross(c)) > 0;
-  };
-  // Vertex v is valid where v . n_e > 0 for the unit normals n_e = orient (a x b) of the edges
-  // (a, b) of its 1-ring: a convex cone (the ring's kernel). The move maximises the smallest
-  // margin min_e v . n_e by a pattern search on the sphere (untangling by max-min, one vertex
-  // at a time; neighbours follow in later sweeps when the kernel is empty).
-  std::vector<Eigen::Vector3d> normals;
-  auto ring_normals = [&](Eigen::Index v) {
-    normals.clear();
-    for (Eigen::Index i = first[size_t(v)]; i < first[size_t(v) + 1]; ++i) {
-      const Eigen::Index f = faces[size_t(i)];
-      const int k = F(f, 0) == v ? 0 : (F(f, 1) == v ? 1 : 2);
-      const Eigen::Vector3d n = orient * Eigen::Vector3d(Y.row(F(f, (k + 1) % 3))).cross(Eigen::Vector3d(Y.row(F(f, (k + 2) % 3))));
-      if (n.norm() > 1e-300) normals.push_back(n.normalized());
-    }
-  };
-  auto margin = [&](const Eigen::Vector3d& x) {
-    double m = 1;
-    for (const auto& n : normals) m = std::min(m, x.dot(n));
-    return m;
-  };
-  // Size of v's 1-ring (largest distance to a neighbour): the scale of the moves.
-  auto ring_size = [&](Eigen::Index v) {
-    double h = 0;
-    for (Eigen::Index i = first[size_t(v)]; i < first[size_t(v) + 1]; ++i)
-      for (int k = 0; k < 3; ++k) h = std::max(h, (Y.row(F(faces[size_t(i)], k)) - Y.row(v)).norm());
-    return h;
-  };
-  // The point of largest smallest margin near v (pattern search from v and its ring mean);
-  // `best` comes in as v's margin and leaves as the point's. Needs ring_normals(v) first.
-  auto kernel_point = [&](Eigen::Index v, double& best) {
-    Eigen::Vector3d x = Y.row(v).transpose(), mean = Eigen::Vector3d::Zero();
-    for (Eigen::Index i = first[size_t(v)]; i < first[size_t(v) + 1]; ++i)
-      for (int k = 0; k < 3; ++k) mean += Y.row(F(faces[size_t(i)], k)).transpose();
-    if (mean.norm() > 1e-300 && margin(mean.normalized()) > best) x = mean.normalized(), best = margin(x);
-    for (double h = 0.5 * ring_size(v); h > 1e-9; h *= 0.5) {
-      const Eigen::Matrix3d R = rotation_between(Eigen::Vector3d::UnitZ(), x);
-      for (bool step = true; step;) {
-        step = false;
-        for (int d = 0; d < 12 && !step; ++d) {
-          const double t = d * 3.14159265358979323846 / 6;
-          const Eigen::Vector3d y = (x + h * (std::cos(t) * R.col(0) + std::sin(t) * R.col(1))).normalized();
-          const double m = margin(y);
-          if (m > best) x = y, best = m, step = true;
-        }
-      }
-    }
-    return x;
-  };
-  std::set<Eigen::Index> active, moved;
-  for (Eigen::Index f = 0; f < nf; ++f)
-    if (!good(f))
-      for (int k = 0; k < 3; ++k) active.insert(F(f, k));
-  if (active.empty()) return 0;
-  for (int ring = 0; ring <= max_rings; ++ring) {
-    for (int sweep = 0; sweep < 30; ++sweep) {
-      bool changed = false;
-      for (Eigen::Index v : active) {
-        if (fixed[size_t(v)]) continue;
-        ring_normals(v);
-        double best = margin(Y.row(v).transpose());
-        if (best > 1e-3 * ring_size(v)) continue;  // comfortably inside its kernel already
-        const Eigen::Vector3d x = kernel_point(v, best);
-        if (best > margin(Y.row(v).transpose()) + 1e-15) {
-          const bool was_bad = margin(Y.row(v).transpose()) <= 0;
-          Y.row(v) = x.transpose();
-          moved.insert(v);
-          changed = changed || was_bad;
-        }
-      }
-      if (!changed) break;
-    }
-    bool all = true;
-    for (Eigen::Index f = 0; f < nf && all; ++f) all = good(f);
-    if (all) {
-      // Centre the moved vertices in their kernels (max-min margin, a few sweeps): the first
-      // pass stops as soon as a vertex is valid and leaves thin triangles behind.
-      for (int sweep = 0; sweep < 5; ++sweep)
-        for (Eigen::Index v : moved) {
-          if (fixed[size_t(v)]) continue;
-          ring_normals(v);
-          double best = margin(Y.row(v).transpose());
-          const Eigen::Vector3d x = kernel_point(v, best);
-          Y.row(v) = x.transpose();
-        }
-      return int(moved.size());
-    }
-    // Grow the movable set by one ring around the faces still flipped.
-    std::set<Eigen::Index> grown = active;
-    for (Eigen::Index f = 0; f < nf; ++f)
-      if (!good(f))
-        for (int k = 0; k < 3; ++k)
-          for (Eigen::Index i = first[size_t(F(f, k))]; i < first[size_t(F(f, k)) + 1]; ++i)
-            for (int j = 0; j < 3; ++j) grown.insert(F(faces[size_t(i)], j));
-    for (Eigen::Index v : active)
-      for (Eigen::Index i = first[size_t(v)]; i < first[size_t(v) + 1]; ++i)
-        for (int j = 0; j < 3; ++j) grown.insert(F(faces[size_t(i)], j));
-    active.swap(grown);
-  }
-  return -1;
-}
-
 double pole_objective(const Eigen::Vector3d& P, const Eigen::Ref<const Points>& L) {
   return (L * P).cwiseAbs().maxCoeff();
 }
@@ -283,7 +229,7 @@ Eigen::Vector3d pole_point(const Eigen::Ref<const Points>& Lraw) {
     const Eigen::Vector3d e1 = R.col(0), e2 = R.col(1);
     bool moved = false;
     for (int k = 0; k < 16 && !moved; ++k) {
-      const double a = k * 3.14159265358979323846 / 8;
+      const double a = k * kPi / 8;
       const Eigen::Vector3d p = std::cos(h) * best + std::sin(h) * (std::cos(a) * e1 + std::sin(a) * e2);
       if (pole_objective(p.normalized(), L) < fbest) {
         best = p.normalized(), fbest = pole_objective(best, L), moved = true;
@@ -330,26 +276,47 @@ std::string to_string(RegisterMethod m) {
   return "?";
 }
 
-RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& Sraw,
+RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Eigen::Ref<const Faces>& F,
                                   const Eigen::Ref<const Points>& Praw, const Eigen::Ref<const Points>& Qraw,
                                   const RegisterOptions& o, const Progress& progress) {
   if (Praw.rows() != Qraw.rows() || Praw.rows() < 1)
     throw std::invalid_argument("individual and template need the same number of landmarks (at least one)");
-  if (o.top_k < 1 || o.max_level < 1 || o.max_level > 7 || o.max_steps < 1 || o.search_faces < 20)
-    throw std::invalid_argument("top_k, max_steps >= 1, max_level in 1..7, search_faces >= 20 required");
+  auto need = [](bool ok, const char* name, const char* rule, int value) {
+    if (!ok)
+      throw std::invalid_argument(std::string("register_landmarks: ") + name + " must be " + rule + ", got " +
+                                  std::to_string(value));
+  };
+  need(o.top_k >= 1, "top_k", ">= 1", o.top_k);
+  need(o.max_level >= 1 && o.max_level <= 7, "max_level", "in 1..7", o.max_level);
+  need(o.max_steps >= 1, "max_steps", ">= 1", o.max_steps);
+  need(o.search_faces >= 20, "search_faces", ">= 20", o.search_faces);
+  need(o.repair_faces >= -1, "repair_faces", ">= 0 (or -1 for max(64, M/200))", o.repair_faces);
   if (F.rows() == 0 || F.minCoeff() < 0 || F.maxCoeff() >= Sraw.rows())
     throw std::invalid_argument("faces are empty or index outside the sphere's vertices");
   const Points S = normalized_rows(Sraw), P0 = normalized_rows(Praw), Q0 = normalized_rows(Qraw);
   const bool rotated = o.method == RegisterMethod::RBstps || o.method == RegisterMethod::RHstps;
   const bool hierarchical = o.method == RegisterMethod::Hstps || o.method == RegisterMethod::RHstps;
+  const int orient = surface_orientation(S, F);
   if (o.fold_free) {
-    const DistortionCosts own = distortion_costs(F, S, S);
-    if (own.flipped > 0)
-      throw std::invalid_argument("the individual's map already has " + std::to_string(own.flipped) +
-                                  " flipped faces: a fold-free registration needs a bijective map "
-                                  "(repair the parameterization or pass fold_free=False)");
+    const SphereCertificate own = certify_sphere(S, F, orient);
+    if (!own.bijective)
+      throw std::invalid_argument("the individual's map S is not bijective (" + std::to_string(own.flipped) +
+                                  " flipped faces, covers the sphere " + std::to_string(own.coverings()) +
+                                  " times): a fold-free registration needs a bijective map; "
+                                  "repair the parameterization (sp.parameterize)");
   }
   report(progress, 0);
+  RegisterResult out;
+  // Two landmarks sent to one point: no warp can be a bijection; refuse before searching.
+  out.fault_pairs = coincident_targets(P0, Q0);
+  if (!out.fault_pairs.empty()) {
+    out.sphere = S;
+    out.costs = distortion_costs(F, S, S);
+    out.area_sum = certify_sphere(S, F, orient).area_sum;
+    out.folded = true;
+    out.fault = "coincident_targets";
+    return out;
+  }
 
   // 4.3.3: pole rotations. The individual's pole sign and spin are chosen to match the template.
   Eigen::Matrix3d Rt = Eigen::Matrix3d::Identity(), Ri = Eigen::Matrix3d::Identity();
@@ -370,12 +337,11 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
   const Points Sr = rotate_rows(S, Ri);
 
   // Scoring mesh for the search: own mesh when small enough, else an icosphere.
-  RegisterResult out;
   const bool own_mesh = F.rows() <= o.search_faces;
   Scorer search{F, Sr, P, Q, o.scheme};
   if (!own_mesh) {
     int level = 2;
-    while (20.0 * std::pow(4.0, level + 1) <= o.search_faces) ++level;
+    while (level < 10 && 20.0 * std::pow(4.0, level + 1) <= o.search_faces) ++level;
     const SphereMesh ico = icosphere(level);
     search.F = ico.F;
     search.X = ico.V;
@@ -450,14 +416,17 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
     Points Y;
     DistortionCosts costs;
     int moved = 0;
+    bool certified = false;
   };
   // The candidate's warp (costs known from the scoring when its steps were scored), untangled
   // when few faces fold. A warp that fails (e.g. a landmark sent antipodal to its target)
   // keeps the scorer's failed costs, as in the ranking.
-  auto realise = [&](const Candidate& c, bool scored) {
+  // The certificate (no flipped face and a single covering) is what `found` means: a warp
+  // can flip nothing and still wrap the sphere several times (landmarks in another order).
+  auto realise = [&](const Candidate& c, bool scored, Ticker* tick) {
     Realised r{c, {}, scored ? c.costs : DistortionCosts{}, 0};
     try {
-      r.Y = warp(c.G, P, Q, Sr, c.steps, o.scheme);
+      r.Y = warp(c.G, P, Q, Sr, c.steps, o.scheme, tick);
     } catch (const std::invalid_argument&) {
       r.costs = failed_costs(F.rows());
       return r;
@@ -465,23 +434,32 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
     if (!scored) r.costs = distortion_costs(F, Sr, r.Y);
     if (o.fold_free && r.costs.flipped > 0 && r.costs.flipped <= repair_limit) {
       Points Yr = r.Y;
-      const int moved = untangle(F, Sr, Yr, fixed);
+      const int moved = untangle(Sr, F, Yr, fixed);
       if (moved >= 0) r.Y = Yr, r.moved = moved, r.costs = distortion_costs(F, Sr, r.Y);
     }
+    r.certified = r.costs.flipped == 0 && certify_sphere(r.Y, F, orient).bijective;
     return r;
   };
-  Realised chosen = realise(top.front(), true);
+  Realised chosen = realise(top.front(), true, nullptr);
   if (chosen.Y.rows() == 0) warp(top.front().G, P, Q, Sr, top.front().steps, o.scheme);  // its error
-  if (chosen.costs.flipped > 0 && o.fold_free) {
+  if (!chosen.certified && o.fold_free) {
     Realised least = chosen;
     bool found = false;
+    int doublings = 1;
+    while ((std::int64_t(2) << doublings) <= o.max_steps) ++doublings;
     for (size_t k = 0; k < top.size() && !found; ++k) {
-      for (int steps = k == 0 ? 2 : 1; steps <= o.max_steps && !found; steps *= 2) {
+      int round = 0;
+      for (int steps = k == 0 ? 2 : 1; steps <= o.max_steps && !found; steps *= 2, ++round) {
         Candidate c = top[k];
         c.steps = steps;
-        Realised r = realise(c, steps == 1);
-        found = r.costs.flipped == 0;
-        if (found || selection_better(r.costs, least.costs)) least = std::move(r);
+        // This candidate's share of [0.8, 0.95], split evenly over its step doublings.
+        const double share = 0.15 / double(top.size());
+        const double q0 = 0.8 + share * (double(k) + double(round) / (doublings + 1));
+        Ticker tick(progress, q0, q0 + share / (doublings + 1));
+        Realised r = realise(c, steps == 1, &tick);
+        found = r.certified;
+        if (found || (!least.certified && selection_better(r.costs, least.costs))) least = std::move(r);
+        if (steps > o.max_steps / 2) break;  // the next doubling would overflow past max_steps
       }
       report(progress, 0.8 + 0.15 * double(k + 1) / double(top.size()));
     }
@@ -491,7 +469,14 @@ RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen:
   // The result in the template's frame, its costs against the original map, landmark error.
   out.sphere = rotate_rows(chosen.Y, Rt.transpose());
   out.costs = distortion_costs(F, S, out.sphere);
-  out.folded = out.costs.flipped > 0;
+  const SphereCertificate cert = certify_sphere(out.sphere, F, orient);
+  out.area_sum = cert.area_sum;
+  out.certified = cert.bijective;
+  out.folded = !out.certified;
+  if (!out.certified) {
+    out.fault_pairs = order_conflicts(P0, Q0);
+    out.fault = out.costs.flipped > 0 ? "flipped_faces" : "multiple_covering";
+  }
   out.steps = chosen.c.steps;
   out.repaired = chosen.moved;
   out.template_rotation = Rt;

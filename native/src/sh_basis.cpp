@@ -3,29 +3,17 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace spharm {
 
-namespace {
-constexpr double kPi = 3.14159265358979323846;
-}
+using constants::kPi;
 
-void sphere_to_angles(const Eigen::Ref<const MatrixX3d>& S, Eigen::VectorXd& theta,
-                      Eigen::VectorXd& phi) {
-  const Eigen::Index n = S.rows();
-  theta.resize(n);
-  phi.resize(n);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const double x = S(i, 0), y = S(i, 1), z = S(i, 2);
-    // atan2 of (rho, z) keeps full accuracy near the poles, unlike acos(z).
-    theta[i] = std::atan2(std::hypot(x, y), z);
-    double p = std::atan2(y, x);
-    if (p < 0) p += 2 * kPi;
-    if (p >= 2 * kPi) p = 0;  // -0 and rounding
-    phi[i] = p;
-  }
-}
+namespace {
+// Largest table sph_harm builds (bytes): it returns an (N, (L+1)^2) dense matrix.
+constexpr double kMaxResultBytes = 8e9;
+}  // namespace
 
 LegendreTable::LegendreTable(int L_) : L(L_) {
   if (L < 0) throw std::invalid_argument("degree L must be >= 0");
@@ -158,7 +146,21 @@ Eigen::MatrixXcd sph_harm(int L, const Eigen::Ref<const Eigen::VectorXd>& theta,
                           const Eigen::Ref<const Eigen::VectorXd>& phi) {
   if (theta.size() != phi.size())
     throw std::invalid_argument("sph_harm: theta and phi must have the same length");
+  if (L < 0) throw std::invalid_argument("sph_harm: degree L must be >= 0, got " + std::to_string(L));
   const Eigen::Index n = theta.size(), K = num_coeffs(L);
+  for (Eigen::Index i = 0; i < n; ++i)
+    if (!std::isfinite(theta[i]) || !std::isfinite(phi[i]))
+      throw std::invalid_argument("sph_harm: " + std::string(std::isfinite(theta[i]) ? "phi" : "theta") + "[" +
+                                  std::to_string(i) + "] is NaN or Inf");
+  // The result and its real twin take 24 bytes per entry: refuse sizes no machine here holds
+  // instead of failing in the allocator.
+  const double bytes = 24.0 * double(n) * double(K);
+  if (bytes > kMaxResultBytes)
+    throw std::invalid_argument("sph_harm: " + std::to_string(n) + " points x " + std::to_string(K) +
+                                " harmonics (L = " + std::to_string(L) + ") need " +
+                                std::to_string(bytes / 1e9).substr(0, 6) + " GB (limit " +
+                                std::to_string(kMaxResultBytes / 1e9).substr(0, 4) +
+                                " GB): evaluate fewer points per call or a lower L");
   LegendreTable table(L);
   Eigen::VectorXd z(n), st(n), c(n), s(n);
   for (Eigen::Index i = 0; i < n; ++i) {
@@ -189,8 +191,8 @@ Eigen::MatrixXcd sph_harm(int L, const Eigen::Ref<const Eigen::VectorXd>& theta,
 
 MatrixX3cd real_to_complex(const Eigen::Ref<const MatrixX3d>& a) {
   const Eigen::Index K = a.rows();
-  const int L = int(std::lround(std::sqrt(double(K)))) - 1;
-  if (num_coeffs(L) != K) throw std::invalid_argument("coefficient rows must be (L+1)^2");
+  const int L = degree_of_rows(K);
+  if (L < 0) throw std::invalid_argument("coefficients must have (L+1)^2 rows, got " + std::to_string(K));
   MatrixX3cd c(K, 3);
   const double r2 = 1.0 / std::sqrt(2.0);
   for (int l = 0; l <= L; ++l) {
@@ -209,8 +211,8 @@ MatrixX3cd real_to_complex(const Eigen::Ref<const MatrixX3d>& a) {
 
 MatrixX3d complex_to_real(const Eigen::Ref<const MatrixX3cd>& c) {
   const Eigen::Index K = c.rows();
-  const int L = int(std::lround(std::sqrt(double(K)))) - 1;
-  if (num_coeffs(L) != K) throw std::invalid_argument("coefficient rows must be (L+1)^2");
+  const int L = degree_of_rows(K);
+  if (L < 0) throw std::invalid_argument("coefficients must have (L+1)^2 rows, got " + std::to_string(K));
   MatrixX3d a(K, 3);
   const double s2 = std::sqrt(2.0);
   for (int l = 0; l <= L; ++l) {

@@ -5,9 +5,7 @@
 
 namespace spharm {
 
-namespace {
-constexpr double kPi = 3.14159265358979323846;
-}  // namespace
+using constants::kPi;
 
 // Golub-Welsch: n is small here (<= a few hundred), so the dense eigenproblem is instant.
 void gauss_legendre(int n, Eigen::VectorXd& x, Eigen::VectorXd& w) {

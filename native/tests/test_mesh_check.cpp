@@ -186,7 +186,7 @@ TEST(MeshCheck, DegenerateDuplicateAndUnreferenced) {
   Faces F = tetra_faces();
   F.row(1) << 0, 1, 1;
   auto r = spharm::check_mesh(tetra_points(), F);
-  EXPECT_EQ(r.defect, MeshDefect::degenerate_faces);
+  EXPECT_EQ(r.defect, MeshDefect::repeated_index_faces);
   EXPECT_EQ(r.facts.repeated_index_faces, 1);
   EXPECT_EQ(r.elements, (std::vector<int>{0, 1}));
 
@@ -205,15 +205,28 @@ TEST(MeshCheck, DegenerateDuplicateAndUnreferenced) {
   EXPECT_EQ(r.facts.bbox_max, Eigen::Vector3d(1, 1, 1));  // of the referenced vertices
 }
 
-TEST(MeshCheck, ZeroAreaOnlyWhenExactlyZero) {
-  // Vertex 3 moved onto edge 1-2 makes face (1, 2, 3) exactly collinear; 1e-12 above the
-  // edge it is a sliver and passes.
+TEST(MeshCheck, ZeroAreaToRounding) {
+  // Vertex 3 moved onto edge 1-2 makes face (1, 2, 3) exactly collinear; 1e-17 above the edge
+  // (a needle whose cross product is below its own rounding error) it is still degenerate;
+  // 1e-12 above it is a sliver and passes.
   Points V = tetra_points();
   V.row(3) << 0.5, 0.5, 1e-12;
   EXPECT_EQ(spharm::check_mesh(V, tetra_faces()).defect, MeshDefect::none);
-  V.row(3) << 0.5, 0.5, 0;
+  for (double h : {1e-17, 0.0}) {
+    V.row(3) << 0.5, 0.5, h;
+    const auto r = spharm::check_mesh(V, tetra_faces());
+    EXPECT_EQ(r.defect, MeshDefect::degenerate_faces) << h;
+    EXPECT_EQ(r.facts.zero_area_faces, 1) << h;
+    EXPECT_NE(r.message.find("zero area to rounding"), std::string::npos) << r.message;
+  }
+}
+
+TEST(MeshCheck, OverflowingCoordinates) {
+  const Points V = tetra_points() * 1e300;
   const auto r = spharm::check_mesh(V, tetra_faces());
-  EXPECT_EQ(r.defect, MeshDefect::degenerate_faces);
-  EXPECT_EQ(r.facts.zero_area_faces, 1);
-  EXPECT_NE(r.message.find("exactly zero area"), std::string::npos) << r.message;
+  EXPECT_EQ(r.defect, MeshDefect::coordinate_overflow);
+  EXPECT_EQ(r.facts.overflow_faces, 4);
+  EXPECT_NE(r.message.find("scale the mesh down"), std::string::npos) << r.message;
+  // At 1e110 every area is finite (1e220) but the enclosed volume (1e330) overflows.
+  EXPECT_EQ(spharm::check_mesh(tetra_points() * 1e110, tetra_faces()).defect, MeshDefect::coordinate_overflow);
 }

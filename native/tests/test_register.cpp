@@ -52,8 +52,10 @@ TEST(Register, RHstpsIsFoldFreeAndExact) {
   const Eigen::Matrix3d G = Eigen::AngleAxisd(2.0, Eigen::Vector3d(0.3, 1, -0.2).normalized()).toRotationMatrix();
   spharm::Points Q = P * G.transpose() + 0.05 * random_unit(10, 22);
   for (int i = 0; i < 10; ++i) Q.row(i).normalize();
-  const auto r = spharm::register_landmarks(m.F, m.V, P, Q);
+  const auto r = spharm::register_landmarks(m.V, m.F, P, Q);
   EXPECT_EQ(r.costs.flipped, 0);
+  EXPECT_TRUE(r.certified);
+  EXPECT_NEAR(r.area_sum, 4 * spharm::constants::kPi, 1e-9);
   EXPECT_LT(r.landmark_error, 1e-9);
   EXPECT_GT(r.candidates, 42);
 }

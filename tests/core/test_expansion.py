@@ -125,29 +125,29 @@ def test_ellipsoid_is_degree_one():
 
 def test_errors_a_user_can_cause():
     S = random_sphere(50, 12)
-    with pytest.raises(ValueError, match="use degree <="):
+    with pytest.raises(sp.SpharmError, match="use degree <="):
         sp.expand(S, S, 10)  # 121 coefficients, 50 points
-    with pytest.raises(ValueError, match="unit vectors"):
+    with pytest.raises(sp.SpharmError, match="unit vectors"):
         sp.expand(S, S * 2, 3)
-    with pytest.raises(ValueError, match="correspond"):
+    with pytest.raises(sp.SpharmError, match="correspond"):
         sp.expand(S[:-1], S, 3)
-    with pytest.raises(ValueError, match="unknown method"):
+    with pytest.raises(sp.SpharmError, match="unknown expansion method"):
         sp.expand(S, S, 3, "fft")
     bad = S.copy()
     bad[3, 1] = np.nan
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(sp.SpharmError, match="NaN"):
         sp.expand(bad, S, 3)
-    with pytest.raises(ValueError, match="lsf"):
+    with pytest.raises(sp.SpharmError, match="lsf"):
         sp.expand(S, S, 3, "lsf", max_gram_gb=1e-9)
     before = S.copy()
-    with pytest.raises(ValueError):
+    with pytest.raises(sp.SpharmError):
         sp.expand(S, S * 2, 3)
     assert np.array_equal(S, before)  # inputs untouched
 
 
 def test_coincident_points_are_refused_not_garbage():
     S = np.repeat(random_sphere(10, 13), 20, axis=0)  # 200 points, only 10 distinct
-    with pytest.raises(ValueError, match="rank-deficient"):
+    with pytest.raises(sp.SpharmError, match="rank-deficient"):
         sp.expand(S, S, 5, "lsf")
 
 

@@ -138,3 +138,115 @@ def test_random_file_bytes(tmp_path, shared_data, ext):
             continue
         assert W.dtype == np.float64 and W.shape[1:] == (3,) and G.dtype == np.int32 and G.shape[1:] == (3,)
         checked(W, G)
+
+
+# ------------------------------------------------------------- loaders: headers against bodies
+
+def _ply_counts(raw):
+    """{element: count} of a PLY header, read independently of the loader (regex on the text)."""
+    import re
+    head = raw.split(b"end_header", 1)[0].decode("latin-1")
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^element (\w+) (\d+)\s*$", head, re.M)}
+
+
+def _off_counts(raw):
+    t = [ln.split("#", 1)[0].split() for ln in raw.decode("latin-1").splitlines()]
+    t = [x for x in t if x]
+    head = t[0][1:] if len(t[0]) > 1 else t[1]
+    return int(head[0]), int(head[1])
+
+
+def _agrees(ext, raw, V, F):
+    """The accepted mesh holds exactly what the file's header (or line count) announces."""
+    if ext in (".ply", ".ply-ascii"):
+        c = _ply_counts(raw)
+        return len(V) == c["vertex"] and len(F) == c["face"]  # knight: triangles only
+    if ext == ".off":
+        nv, nf = _off_counts(raw)
+        return len(V) == nv and len(F) == nf
+    if ext == ".obj":
+        lines = [ln.split() for ln in raw.decode("latin-1").splitlines()]
+        return (len(V) == sum(1 for t in lines if t and t[0] == "v") and
+                len(F) == sum(max(len(t) - 3, 0) for t in lines if t and t[0] == "f"))  # fans
+    if raw[:5] == b"solid" and b"facet" in raw:
+        return len(F) == raw.count(b"facet normal")
+    return len(raw) == 84 + 50 * len(F) == 84 + 50 * int(np.frombuffer(raw, "<u4", 1, 80)[0])
+
+
+def _good_file(tmp_path, ext, V, F):
+    """Bytes of knight_502 in one format (".ply-ascii": ascii PLY written here)."""
+    if ext == ".stl":
+        tris = V[F].astype("<f4")
+        return b"\0" * 80 + np.uint32(len(F)).tobytes() + b"".join(
+            b"\0" * 12 + t.tobytes() + b"\0\0" for t in tris)
+    if ext == ".ply-ascii":
+        head = (f"ply\nformat ascii 1.0\nelement vertex {len(V)}\nproperty double x\n"
+                f"property double y\nproperty double z\nelement face {len(F)}\n"
+                "property list uchar int vertex_indices\nend_header\n")
+        return (head + "".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in V) +
+                "".join(f"3 {a} {b} {c}\n" for a, b, c in F)).encode()
+    path = tmp_path / f"good{ext}"
+    save_mesh(path, V, F)
+    return path.read_bytes()
+
+
+def _mutate(rng, raw, text):
+    """One structured mutation: header counts changed (by a little, a lot, to 2^31 - 1), the
+    body cut or extended, lines dropped or repeated, tokens dropped, bytes flipped."""
+    kind = int(rng.integers(7))
+    if kind == 0 or kind == 1:  # a count in the header (or the OFF counts line)
+        import re
+        s = raw.decode("latin-1")
+        nums = [m for m in re.finditer(r"(?:element \w+ |^)(\d+)", s[:400], re.M)]
+        if nums:
+            m = nums[int(rng.integers(len(nums)))]
+            n = int(m.group(1))
+            new = int(rng.choice([n + 1, n - 1, n + 98, max(n // 2, 0), 40_000_000, 2**31 - 1, 0]))
+            return (s[:m.start(1)] + str(max(new, 0)) + s[m.end(1):]).encode("latin-1")
+    if kind == 2:  # cut short
+        return raw[: int(rng.integers(1, len(raw)))]
+    if kind == 3:  # extra data after the body
+        return raw + (b"3 1 2 3\n" if text else bytes(rng.integers(256, size=int(rng.integers(1, 60)), dtype=np.uint8)))
+    if kind == 4 and text:  # a line dropped or repeated
+        lines = raw.split(b"\n")
+        i = int(rng.integers(len(lines)))
+        lines = lines[:i] + lines[i + 1:] if rng.integers(2) else lines[:i] + [lines[i]] + lines[i:]
+        return b"\n".join(lines)
+    if kind == 5 and text:  # a token dropped from a line
+        lines = raw.split(b"\n")
+        i = int(rng.integers(len(lines)))
+        t = lines[i].split()
+        if len(t) > 1:
+            del t[int(rng.integers(len(t)))]
+            lines[i] = b" ".join(t)
+        return b"\n".join(lines)
+    b = np.frombuffer(raw, np.uint8).copy()  # bytes flipped
+    at = rng.integers(len(b), size=int(rng.integers(1, 8)))
+    b[at] = rng.integers(256, size=len(at))
+    return b.tobytes()
+
+
+@pytest.mark.parametrize("ext", [".ply", ".ply-ascii", ".obj", ".off", ".stl"])
+def test_mutated_files_are_refused_or_agree_with_their_header(tmp_path, shared_data, ext):
+    """0 crashes (nothing but SpharmError is raised), 0 accepted files whose header disagrees
+    with their body; 150 seeded mutations per format."""
+    V, F = sp.load_mesh(shared_data / "meshes" / "knight_502.ply")
+    raw = _good_file(tmp_path, ext, V, F)
+    suffix = ".ply" if ext == ".ply-ascii" else ext
+    rng = np.random.default_rng(sum(map(ord, ext)))
+    accepted = refused = 0
+    for i in range(150):
+        data = _mutate(rng, raw, text=ext not in (".ply", ".stl"))
+        path = tmp_path / f"m{i}{suffix}"
+        path.write_bytes(data)
+        try:
+            W, G = sp.load_mesh(path)
+        except sp.SpharmError as e:
+            assert str(path) in str(e) or path.name in str(e), str(e)  # the file is named
+            refused += 1
+            continue
+        accepted += 1
+        assert W.dtype == np.float64 and W.shape[1:] == (3,) and G.dtype == np.int32
+        assert _agrees(ext, data, W, G), f"case {i}: accepted a file whose header disagrees"
+        checked(W, G)
+    assert refused > 50  # the mutations do reach the refusals

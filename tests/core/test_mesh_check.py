@@ -161,7 +161,7 @@ def defective(kind):
         return V, F, "inconsistent_orientation", F[7]
     if kind == "repeat":
         F[3, 2] = F[3, 0]
-        return V, F, "degenerate_faces", F[3]
+        return V, F, "repeated_index_faces", F[3]
     if kind == "duplicate":
         return V, np.vstack([F, F[5, [1, 2, 0]]]), "duplicate_faces", F[5]
     if kind == "two":
@@ -210,7 +210,7 @@ def test_small_defect_messages():
     assert message("torus").startswith("surface has genus 1 (1 handle): Euler characteristic")
     assert f"first at vertices {a}-{b}; the first has 4 faces" in message("fin")
     assert "flipping 1 face (first at faces 7)" in message("flip")
-    assert "exactly zero area" in message("flat")
+    assert "zero area to rounding" in message("flat")
 
 
 @pytest.mark.parametrize("V, F, defect", [

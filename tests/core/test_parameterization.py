@@ -183,7 +183,7 @@ def test_garbage_is_refused():
     Vn[3, 1] = np.nan
     with pytest.raises(SpharmError):
         sp.parameterize(Vn, F)
-    with pytest.raises(SpharmError, match="unknown method"):
+    with pytest.raises(SpharmError, match="unknown parameterization method 'conformal'"):
         sp.parameterize(V, F, method="conformal")
     with pytest.raises(SpharmError, match="unknown option"):
         sp.parameterize(V, F, sweeps=3)
@@ -194,12 +194,11 @@ def test_garbage_is_refused():
 
 
 def test_native_core_refuses_bad_meshes_by_itself():
-    """Without the Python-side mesh check, the core raises ValueError, never crashes."""
+    """Without the Python-side mesh check, the core raises SpharmError, never crashes."""
     def call(V, F):
         V = np.ascontiguousarray(V, float)
         F = np.ascontiguousarray(F, np.int32)
-        return _native.parameterize(V, F, "equal_area", 0.3, 1.0, 1.2, 2, 20, 4, 3, 30, 1e-4,
-                                    np.zeros((0, 3)), None)
+        return _native.parameterize(V, F, _native.ParameterizeOptions(), np.zeros((0, 3)), None)
 
     V, F = ellipsoid(1)
     bad = {
@@ -215,7 +214,7 @@ def test_native_core_refuses_bad_meshes_by_itself():
     for what, (Vb, Fb) in bad.items():
         try:
             call(Vb, Fb)
-        except ValueError:
+        except SpharmError:
             continue
         pytest.fail(f"{what}: accepted")
 

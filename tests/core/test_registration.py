@@ -221,6 +221,15 @@ def test_foe_sign_convention_makes_the_result_unique():
 
 # ------------------------------------------------------------- register_landmarks
 
+def paper_method(*args, **kw):
+    """The paper's method as published (no fold avoidance): its folded map is never returned,
+    only carried by the RegistrationFoldError."""
+    with pytest.raises(rg.RegistrationFoldError) as e:
+        sp.register_landmarks(*args, fold_free=False, **kw)
+    assert e.value.result.folded
+    return e.value.result
+
+
 @pytest.fixture(scope="module")
 def generated_case():
     """An icosphere map and 16 landmarks whose targets are a smooth warp plus a rotation."""
@@ -247,8 +256,8 @@ def test_methods_land_landmarks(generated_case, method):
 def test_hierarchical_search_beats_plain_stps(generated_case):
     # BSTPS with the maps 120 degrees apart folds; HSTPS finds a rotation that does not.
     S, F, idx, Q = generated_case
-    b = sp.register_landmarks(S, F, idx, Q, "bstps")
-    h = sp.register_landmarks(S, F, idx, Q, "hstps")
+    b = paper_method(S, F, idx, Q, "bstps")
+    h = sp.register_landmarks(S, F, idx, Q, "hstps", fold_free=False)
     assert b.costs["flipped"] > 0
     assert h.costs["flipped"] == 0 and h.candidates > 42 and h.levels >= 2
 
@@ -266,8 +275,8 @@ def test_fold_avoidance_splits_the_displacement():
     S, F = sp.icosphere(4)
     P = np.vstack([ring(25, 6), ring(70, 8), ring(130, 6)])
     Q = np.vstack([ring(25, 6, 100), ring(70, 8), ring(130, 6)])
-    assert sp.register_landmarks(S, F, P, Q, "bstps").costs["flipped"] > 0
-    res = sp.register_landmarks(S, F, P, Q, "bstps", fold_free=True)
+    assert paper_method(S, F, P, Q, "bstps").costs["flipped"] > 0
+    res = sp.register_landmarks(S, F, P, Q, "bstps")
     assert res.steps > 1 and res.costs["flipped"] == 0 and res.landmark_error < 1e-9
 
 
@@ -278,7 +287,7 @@ def test_swapped_landmarks_still_give_a_fold_free_map():
     P = unit(np.random.default_rng(0).normal(size=(10, 3)))
     Q = P.copy()
     Q[[0, 1]] = P[[1, 0]]
-    assert sp.register_landmarks(S, F, P, Q, "r-hstps", fold_free=False).costs["flipped"] > 0
+    assert paper_method(S, F, P, Q, "r-hstps").costs["flipped"] > 0
     res = sp.register_landmarks(S, F, P, Q, "r-hstps", max_steps=8)
     assert res.costs["flipped"] == 0 and res.landmark_error < 1e-9
 

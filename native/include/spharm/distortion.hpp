@@ -10,6 +10,7 @@
 #pragma once
 #include <Eigen/Dense>
 
+#include "spharm/orientation.hpp"
 #include "spharm/sampling.hpp"
 
 namespace spharm {
@@ -28,12 +29,10 @@ DistortionCosts distortion_costs(const Eigen::Ref<const Faces>& F,
                                  const Eigen::Ref<const Points>& after,
                                  bool after_is_sphere = true);
 
-// Signed area of the spherical triangle (a, b, c) on the unit sphere:
-// 2 atan2(a.(b x c), 1 + a.b + b.c + c.a). Positive when counter-clockwise seen from outside.
-double spherical_triangle_area(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                               const Eigen::Vector3d& c);
-
-// Enclosed signed volume of a closed triangle mesh (positive for outward faces).
-double signed_volume(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& V);
+// The (F, V) order of signed_volume, until parameterize.cpp and parameterize_mesh.cpp call
+// the (V, F) one of orientation.hpp.
+inline double signed_volume(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& V) {
+  return signed_volume(V, F);
+}
 
 }  // namespace spharm

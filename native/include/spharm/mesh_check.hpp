@@ -6,8 +6,10 @@
 // Check order (the first one found is the defect; the others are listed as "also found"):
 //   empty                    no vertices or no faces
 //   non_finite               NaN or Inf coordinates
+//   coordinate_overflow      coordinates so large (near 1e150 and beyond) that a face's area or
+//                            the enclosed volume overflows double precision
 //   index_out_of_range       a face index < 0 or >= #V (stops the topology analysis)
-//   degenerate_faces         a face repeating a vertex index, e.g. (4, 4, 9)
+//   repeated_index_faces     a face repeating a vertex index, e.g. (4, 4, 9)
 //   duplicate_faces          two faces on the same three vertices (any order)
 //   open_boundary            edges with one face; holes = boundary loops
 //   non_manifold_edge        edges with more than two faces
@@ -18,11 +20,13 @@
 //   unreferenced_vertices    vertices no face uses (after the topology: a loose vertex is the
 //                            lesser, trivially fixed problem, and on an open mesh the holes are
 //                            what the user must hear about)
-//   degenerate_faces         a face of exactly zero area (the cross product of two edges is the
-//                            zero vector: coincident or exactly collinear corners). Geometry
+//   degenerate_faces         a face of zero area to rounding: the cross product of two edges
+//                            below 4 eps |e1| |e2|, the rounding error of its own evaluation
+//                            (coincident, collinear or needle corners, whose orientation is
+//                            noise). The one validity rule: parameterize refuses them too. Geometry
 //                            comes after topology on purpose: coincident but topologically
 //                            distinct vertices are fine as long as no face spans two of them,
-//                            and slivers of tiny but non-zero area pass.
+//                            and slivers whose area is above rounding pass.
 #pragma once
 #include <Eigen/Dense>
 
@@ -37,7 +41,9 @@ enum class MeshDefect {
   none,
   empty,
   non_finite,
+  coordinate_overflow,
   index_out_of_range,
+  repeated_index_faces,
   degenerate_faces,
   duplicate_faces,
   open_boundary,
@@ -63,7 +69,8 @@ struct MeshFacts {
   Eigen::Index out_of_range_faces = 0;     // faces with an index outside 0..#V-1
   Eigen::Index repeated_index_faces = 0;   // faces like (a, a, b)
   Eigen::Index duplicate_faces = 0;        // faces whose vertex set an earlier face has
-  Eigen::Index zero_area_faces = 0;        // valid faces whose edge cross product is exactly 0
+  Eigen::Index zero_area_faces = 0;        // valid faces of zero area to rounding (see above)
+  Eigen::Index overflow_faces = 0;         // valid faces whose area overflows (all if the volume does)
   Eigen::Index boundary_edges = 0;         // edges with one face
   Eigen::Index boundary_loops = 0;         // connected pieces of the boundary-edge graph
   Eigen::Index non_manifold_edges = 0;     // edges with three or more faces
@@ -99,7 +106,8 @@ struct MeshCheck {
 //   defect    the first defect in check order, MeshDefect::none for a valid genus-0 mesh
 //   message   e.g. "mesh is open: 5 holes, 223 boundary edges (first at vertices 12-57)"
 //   elements  always VERTEX indices (valid ones), so a caller can select them:
-//               non_finite: the bad vertices; degenerate/duplicate faces: their corners;
+//               non_finite: the bad vertices; coordinate_overflow, repeated-index,
+//               degenerate and duplicate faces: their corners;
 //               open_boundary: all boundary vertices; non_manifold_edge: their endpoints;
 //               non_manifold_vertex: the pinched vertices; multiple_components: every
 //               vertex outside the largest component; inconsistent_orientation: corners of

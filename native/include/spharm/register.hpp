@@ -32,11 +32,16 @@
 //     is flipped. Otherwise the displacement
 //     is split into 2, 4, ..., max_steps STPS steps along the landmarks' geodesics (a
 //     composition of small warps, each near the identity), again with the local untangling.
-//     Landmarks still land exactly. If every top-K candidate still folds, the least-folding
-//     result is returned with folded = true (the caller raises).
+//     Landmarks still land exactly. "Fold-free" means certified (orientation.hpp): no flipped
+//     face AND a signed spherical area of 4 pi, since a warp of landmarks in another order can
+//     flip nothing and still wrap the sphere several times. If every top-K candidate fails the
+//     certificate, the least-folding result is returned with certified = false and the
+//     landmark pairs at fault (the caller raises). Target landmarks that coincide while their
+//     sources do not are found first and returned uncertified without a search.
 #pragma once
 #include <Eigen/Dense>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "spharm/distortion.hpp"
@@ -64,11 +69,6 @@ LandmarkAlignment align_landmarks(const Eigen::Ref<const Points>& A, const Eigen
 // pattern search beyond).
 double pole_objective(const Eigen::Vector3d& P, const Eigen::Ref<const Points>& L);
 Eigen::Vector3d pole_point(const Eigen::Ref<const Points>& L);
-// Local untangling (see fold_free above) of the map Y of S (same faces): moves vertices of
-// flipped faces, except `fixed` ones, into the kernel of their 1-ring (max-min margin). Returns
-// the number of vertices moved, or -1 if faces are still flipped after max_rings expansions.
-int untangle(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& S, Points& Y,
-             const std::vector<bool>& fixed, int max_rings = 8);
 
 // Spin gamma about z minimising sum |Rz(gamma) a_i - b_i|^2, and Rz(gamma).
 Eigen::Matrix3d best_spin(const Eigen::Ref<const Points>& A, const Eigen::Ref<const Points>& B);
@@ -85,6 +85,8 @@ struct RegisterOptions {
   int top_k = 5;
   int max_level = 4;          // rotation samples: icosphere levels 1..max_level (42..2562 axes)
   int search_faces = 20480;   // candidates scored on the own mesh up to this size, else an icosphere
+  // Default for every method: a returned map must be certified, so the paper's plain methods
+  // (which fold, its Table 3) are only reachable with fold_free = false, as a refused result.
   bool fold_free = true;
   int max_steps = 64;         // fold avoidance: at most this many STPS steps
   bool fit_spin = true;       // spin about the pole in closed form; false: gamma = 0 (the paper)
@@ -102,10 +104,18 @@ struct RegisterResult {
   int levels = 0;                      // HSTPS levels run
   int search_faces = 0;                // faces of the mesh candidates were scored on
   int repaired = 0;                    // vertices moved by the local untangling
-  bool folded = false;
+  double area_sum = 0;                 // signed spherical area of `sphere` (4 pi: covered once)
+  bool certified = false;              // no flipped face AND area_sum = 4 pi (a bijection)
+  bool folded = false;                 // = !certified
+  // When not certified: why ("coincident_targets": two landmarks sent to one point, nothing
+  // searched; "flipped_faces"; "multiple_covering": nothing flipped but the sphere covered
+  // area_sum / 4 pi times) and the landmark index pairs at fault (coincident targets, or the
+  // pairs whose arrangement differs most between the two spheres; may be empty).
+  std::string fault;
+  std::vector<std::pair<int, int>> fault_pairs;
 };
 
-RegisterResult register_landmarks(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& S,
+RegisterResult register_landmarks(const Eigen::Ref<const Points>& S, const Eigen::Ref<const Faces>& F,
                                   const Eigen::Ref<const Points>& P, const Eigen::Ref<const Points>& Q,
                                   const RegisterOptions& options = {}, const Progress& progress = {});
 

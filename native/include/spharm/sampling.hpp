@@ -2,10 +2,9 @@
 #pragma once
 #include <Eigen/Dense>
 
-namespace spharm {
+#include "spharm/types.hpp"
 
-using Faces = Eigen::Matrix<int, Eigen::Dynamic, 3>;
-using Points = Eigen::Matrix<double, Eigen::Dynamic, 3>;
+namespace spharm {
 
 struct SphereMesh {
   Points V;  // unit vectors

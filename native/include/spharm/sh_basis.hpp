@@ -18,18 +18,12 @@
 #include <Eigen/Dense>
 #include <complex>
 
+#include "spharm/types.hpp"
+
 namespace spharm {
 
-using MatrixX3d = Eigen::Matrix<double, Eigen::Dynamic, 3>;
-using MatrixX3cd = Eigen::Matrix<std::complex<double>, Eigen::Dynamic, 3>;
-using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-inline Eigen::Index num_coeffs(int L) { return Eigen::Index(L + 1) * (L + 1); }
 inline Eigen::Index coeff_index(int l, int m) { return Eigen::Index(l) * l + l + m; }
-
-// Polar angle and azimuth of unit vectors (rows of `S`), azimuth in [0, 2 pi).
-void sphere_to_angles(const Eigen::Ref<const MatrixX3d>& S, Eigen::VectorXd& theta,
-                      Eigen::VectorXd& phi);
 
 // Complex harmonics Y(i, l*l+l+m) = Y_l^m(theta_i, phi_i), shape (N, (L+1)^2).
 Eigen::MatrixXcd sph_harm(int L, const Eigen::Ref<const Eigen::VectorXd>& theta,

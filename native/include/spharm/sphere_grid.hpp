@@ -23,7 +23,6 @@ class SphereGrid {
   // A grid exact for products up to total degree `exact_degree`, for coefficients of degree L.
   SphereGrid(int L, int exact_degree);
 
-  int degree() const { return L_; }
   Eigen::Index size() const { return Eigen::Index(n_lat_) * n_lon_; }
   // Unit vectors of the grid nodes, ring by ring (row r * n_lon + j).
   MatrixX3d points() const;
@@ -33,8 +32,6 @@ class SphereGrid {
   // sum over nodes of quadrature weight * X(node) * u_lm(node): the exact integrals
   // int X u_lm dA when X is band-limited to exact_degree - L.
   Packed integrate(const MatrixX3d& X) const;
-  // Quadrature weights of the nodes (sum 4 pi).
-  const Eigen::VectorXd& weights() const { return w_; }
 
  private:
   int L_, n_lat_, n_lon_;
