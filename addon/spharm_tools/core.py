@@ -23,6 +23,7 @@ from .registration import (Registration, RegistrationFoldError, align_foe, align
                            register_landmarks, stps)
 from .sh_rotation import euler_zyz, rotate_coefficients, wigner_real
 from .shrec import ShrecAlignment, align_shrec
+from .correspondence import Correspondence, refine_correspondence
 
 __all__ = [
     "Cancelled", "MeshError", "SpharmError",
@@ -35,4 +36,5 @@ __all__ = [
     "align_landmarks", "stps", "register_landmarks", "align_foe", "Registration",
     "RegistrationFoldError",
     "rotate_coefficients", "euler_zyz", "wigner_real", "align_shrec", "ShrecAlignment",
+    "refine_correspondence", "Correspondence",
 ]

@@ -147,7 +147,7 @@ class _Scorer:
         return np.asarray(d2), np.asarray(Ro).reshape(-1, 3, 3), np.asarray(sc)
 
 
-def _refine(score, R0, degree, h=1e-4, max_iter=60):
+def _refine(score, R0, degree, gtol, h=1e-4, max_iter=60):
     """BFGS over w with R = expm(w) R0, central-difference gradients in one native call."""
     from scipy.optimize import minimize
 
@@ -160,7 +160,7 @@ def _refine(score, R0, degree, h=1e-4, max_iter=60):
         return d2[0], (d2[1:4] - d2[4:7]) / (2 * h)
 
     res = minimize(f_and_g, np.zeros(3), jac=True, method="BFGS",
-                   options=dict(maxiter=max_iter, gtol=1e-12))
+                   options=dict(maxiter=max_iter, gtol=gtol))
     R = _expm(res.x) @ R0
     U, _, Vt = np.linalg.svd(R)
     return U @ Vt
@@ -198,6 +198,8 @@ def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_
     if np.linalg.norm(b[1:]) == 0 or np.linalg.norm(a[1:]) == 0:
         raise SpharmError("a surface with all coefficients of degree >= 1 zero (a point) cannot be aligned")
     score = _Scorer(a, b, scale)
+    # BFGS stops when the gradient of d2 is negligible next to the surfaces' own size.
+    gtol = 1e-10 * (np.linalg.norm(a[1:]) ** 2 + np.linalg.norm(b[1:]) ** 2)
 
     # Level 1, exhaustive; seeds in distinct basins.
     R1 = level1_rotations()
@@ -219,7 +221,7 @@ def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_
             if dl[j] <= best:
                 R, best = Rs[j], dl[j]
         if refine:
-            R = _refine(score, R, degree)
+            R = _refine(score, R, degree, gtol)
         finals.append(R)
     dfin, Ros, scs = score(np.array(finals), degree)
     order = np.argsort(dfin, kind="stable")

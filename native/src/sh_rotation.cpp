@@ -206,7 +206,9 @@ std::vector<RotationScore> score_rotations(const Eigen::Ref<const MatrixX3d>& a,
   // Degree 0 (the centroid) is left out of both norms and of the cross term.
   const double nA = A.bottomRows(K - 1).squaredNorm(), nB = B.bottomRows(K - 1).squaredNorm();
   std::vector<RotationScore> out(size_t(Rs.rows()));
-#pragma omp parallel for schedule(dynamic, 4)
+  // Small batches (the refinement's finite differences) run serially: waking the team costs
+  // more than the work.
+#pragma omp parallel for schedule(dynamic, 4) if (Rs.rows() >= 32)
   for (Eigen::Index i = 0; i < Rs.rows(); ++i) {
     Eigen::Matrix3d Rp;
     for (int r = 0; r < 3; ++r)

@@ -1,0 +1,240 @@
+"""Correspondence refinement: a smooth, fold-free warp of a subject's sphere so that its
+surface, sampled on the template's sampling mesh, lands on the template's points.
+
+Why: an equal-area map spreads any local change of area (a bump) over the whole sphere, so
+two shapes that differ only locally get maps that differ globally, and sample points with
+the same index stop corresponding far from the change (NOTES section 10). After object and
+parameter alignment (align_shrec, or landmarks and register_landmarks), this step moves the
+subject's sample points on its own sphere instead.
+
+The warp: w(s) = (s + u(s)) / |s + u(s)|, u a tangent field spanned by the gradients and
+curls of the real harmonics of degrees 1..warp_degree (each field scaled to unit L2 norm
+over the sphere; the degree-1 curls are the rotations). Its coefficients minimise
+    E = sum_i a_i rho(|Ro X(w(s_i)) + t - Y(s_i)|) / sum_i a_i
+        + smoothness * R^2 * sum_k (l_k (l_k + 1) / 2)^2 alpha_k^2
+(a_i the spherical areas of the sample points, Y the template, R^2 its mean squared radius
+so that `smoothness` has no unit, rho Huber's loss so that a local difference such as a
+bump is an outlier the warp does not chase), by Gauss-Newton with iteratively re-weighted
+residuals; each step also refits the object rotation and translation (Ro, t) by weighted
+Kabsch when rigid=True. A step is taken only if it lowers E and keeps the warped sampling
+mesh bijective (parameterization_quality of the sampling mesh and its warped copy: no face
+flipped, signed areas summing to 4 pi), so the result is certified fold-free.
+"""
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from . import _validate
+from .errors import SpharmError
+from .expansion import expand, sph_harm, sphere_angles, vertex_sphere_areas
+from .parameterization import parameterization_quality
+from .reconstruction import reconstruct
+from .sampling import icosphere
+
+
+@dataclass
+class Correspondence:
+    """Result of refine_correspondence.
+
+    sphere (P, 3): the warped sample points w(s_i) on the subject's sphere; points (P, 3):
+    the correspondence points Ro X(w(s_i)) + t in the template's frame; faces (M, 3): the
+    sampling mesh; object_rotation Ro, translation t; rms_before / rms_after: area-weighted
+    RMS distance to the template's points at the same sample index, before (identity warp,
+    same rigid fit) and after; iterations; converged (the last relative decrease of E was
+    below tol, or no descent step was left; False when max_iter ran out or only folding
+    steps would have lowered E); quality: parameterization_quality of the sampling mesh
+    and the warped sampling (its 'bijective' is True by construction); warp: the field's
+    coefficients; coeffs: the subject re-expanded on the refined correspondence when
+    coeffs_degree was given (X_refined(s) = points at s).
+    """
+    sphere: np.ndarray
+    points: np.ndarray
+    faces: np.ndarray
+    object_rotation: np.ndarray
+    translation: np.ndarray
+    rms_before: float
+    rms_after: float
+    iterations: int
+    converged: bool
+    quality: dict
+    warp: np.ndarray
+    coeffs: Optional[np.ndarray] = None
+
+
+def _tangent_frame(P):
+    """Two orthonormal tangent vectors at each unit vector P (N, 3)."""
+    a = np.where(np.abs(P[:, 2:3]) < 0.9, np.array([[0.0, 0, 1]]), np.array([[1.0, 0, 0]]))
+    e1 = np.cross(a, P)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, np.cross(P, e1)
+
+
+def _real_harmonics(L, P):
+    """Real orthonormal harmonics of degrees 1..L at P: (N, (L+1)^2 - 1) and their degrees."""
+    Y = sph_harm(L, *sphere_angles(P))
+    cols, deg = [], []
+    for l in range(1, L + 1):
+        for m in range(-l, l + 1):
+            y = Y[:, l * l + l + abs(m)]
+            cols.append(y.real if m == 0 else np.sqrt(2) * (y.real if m > 0 else y.imag))
+            deg.append(l)
+    return np.array(cols).T, np.array(deg)
+
+
+def warp_basis(L, S, h=1e-5):
+    """Tangent fields at S (N, 3): grad Y_k and S x grad Y_k for the real harmonics of
+    degrees 1..L, each scaled by 1/sqrt(l(l+1)) (unit L2 norm over the sphere).
+    Returns (B (N, 3, K), degrees (K,)); surface gradients by central differences."""
+    e1, e2 = _tangent_frame(S)
+    grad = 0
+    for e in (e1, e2):
+        plus = S + h * e
+        minus = S - h * e
+        Yp, deg = _real_harmonics(L, plus / np.linalg.norm(plus, axis=1, keepdims=True))
+        Ym, _ = _real_harmonics(L, minus / np.linalg.norm(minus, axis=1, keepdims=True))
+        grad = grad + ((Yp - Ym) / (2 * h))[:, None, :] * e[:, :, None]
+    grad = grad / np.sqrt(deg * (deg + 1.0))
+    curl = np.cross(S[:, :, None], grad, axis=1)
+    return np.concatenate([grad, curl], axis=2), np.concatenate([deg, deg])
+
+
+def _kabsch(X, Y, w):
+    """Ro, t minimising sum_i w_i |Ro X_i + t - Y_i|^2 (proper rotation)."""
+    wn = w / w.sum()
+    mx, my = wn @ X, wn @ Y
+    H = (X - mx).T @ ((Y - my) * wn[:, None])
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    Ro = Vt.T @ np.diag([1, 1, d]) @ U.T
+    return Ro, my - Ro @ mx
+
+
+def _huber_weights(r, c):
+    a = np.linalg.norm(r, axis=1)
+    return np.where(a <= c, 1.0, c / np.maximum(a, 1e-300))
+
+
+def refine_correspondence(C, C_template, sampling=4, *, warp_degree=6, smoothness=1e-4, robust=True,
+                          rigid=True, max_iter=40, tol=1e-5, coeffs_degree=None):
+    """Warp the subject's sphere so that its sampled surface matches the template's points.
+
+    C, C_template: ((L+1)^2, 3) complex coefficients, already aligned (object and parameter
+    space; e.g. align_shrec's coeffs). sampling: an icosphere level (default 4) or a sphere
+    mesh (S (P, 3) unit vectors, F (M, 3) faces, fold-free). warp_degree (6): highest degree of
+    the tangent field. smoothness (1e-4): weight of the bending penalty (module docstring).
+    robust (True): Huber weights with threshold 1.345 * 1.4826 * median residual. rigid
+    (True): refit the object rotation and translation each step. max_iter (40), tol (1e-5):
+    Gauss-Newton stopping. coeffs_degree: if given, also re-expand the refined points on S at
+    this degree (needs (degree+1)^2 <= P).
+    Returns a Correspondence. The inputs are not modified.
+    """
+    C, L = _validate.coefficients(C, "C")
+    Ct, _ = _validate.coefficients(C_template, "C_template")
+    if isinstance(sampling, (int, np.integer)) and not isinstance(sampling, bool):
+        S, F = icosphere(int(sampling))
+    else:
+        try:
+            S, F = sampling
+        except (TypeError, ValueError):
+            raise SpharmError("sampling must be an icosphere level or a tuple (S, F) of a sphere mesh") from None
+    S = _validate.unit_vectors(S, "sampling S")
+    F = _validate.faces(F, len(S), "sampling F")
+    warp_degree = _validate.degree(warp_degree, "warp_degree")
+    if warp_degree < 1:
+        raise SpharmError("warp_degree must be >= 1")
+    if not np.isfinite(smoothness) or smoothness < 0:
+        raise SpharmError(f"smoothness must be a finite number >= 0, got {smoothness!r}")
+    if coeffs_degree is not None:
+        coeffs_degree = _validate.degree(coeffs_degree, "coeffs_degree")
+        if (coeffs_degree + 1) ** 2 > len(S):
+            raise SpharmError(f"coeffs_degree {coeffs_degree} needs at least {(coeffs_degree + 1) ** 2} "
+                              f"sample points; the sampling has {len(S)}: lower it or refine the sampling")
+    q0 = parameterization_quality(S, F, S)
+    if not q0["bijective"]:
+        raise SpharmError("the sampling mesh is not a bijective sphere mesh "
+                          f"({q0['flipped']} faces flipped against the others, signed areas sum to "
+                          f"{q0['area_sum']:.6g}, not 4 pi): pass an icosphere level or a fold-free (S, F)")
+
+    area = vertex_sphere_areas(S, F)
+    Y = reconstruct(Ct, S)
+    R2 = float(area @ np.sum((Y - area @ Y / area.sum()) ** 2, axis=1) / area.sum())
+    B, deg = warp_basis(warp_degree, S)
+    K = B.shape[2]
+    Lam = smoothness * R2 * (deg * (deg + 1.0) / 2) ** 2
+
+    def evaluate(alpha, Ro=None, t=None, weights=None):
+        U = B @ alpha
+        Z = S + U
+        W = Z / np.linalg.norm(Z, axis=1, keepdims=True)
+        X = reconstruct(C, W)
+        if rigid and Ro is None:
+            Ro, t = _kabsch(X, Y, area if weights is None else area * weights)
+        elif Ro is None:
+            Ro, t = np.eye(3), np.zeros(3)
+        r = X @ Ro.T + t - Y
+        return W, X, Ro, t, r, Z
+
+    def energy(r, alpha, weights):
+        a = area * weights
+        return float(a @ np.sum(r * r, axis=1) / a.sum() + Lam @ alpha ** 2)
+
+    alpha = np.zeros(K)
+    W, X, Ro, t, r, Z = evaluate(alpha)
+    rms_before = float(np.sqrt(area @ np.sum(r * r, axis=1) / area.sum()))
+    weights = np.ones(len(S))
+    converged, it = False, 0
+    h = 1e-5
+    for it in range(1, max_iter + 1):
+        if robust:
+            c = 1.345 * 1.4826 * float(np.median(np.linalg.norm(r, axis=1)))
+            weights = _huber_weights(r, max(c, 1e-12 * np.sqrt(R2)))
+            W, X, Ro, t, r, Z = evaluate(alpha, weights=weights)
+        E0 = energy(r, alpha, weights)
+        # Jacobian of the residuals: dX/d(tangent) at W by central differences, times the
+        # tangent part of each basis field at W (the derivative of the normalisation).
+        e1, e2 = _tangent_frame(W)
+        nz = np.linalg.norm(Z, axis=1)
+        J = np.zeros((len(S), 3, K))
+        for e in (e1, e2):
+            Xp = reconstruct(C, (W + h * e) / np.linalg.norm(W + h * e, axis=1, keepdims=True))
+            Xm = reconstruct(C, (W - h * e) / np.linalg.norm(W - h * e, axis=1, keepdims=True))
+            dX = ((Xp - Xm) / (2 * h)) @ Ro.T                     # (P, 3)
+            ce = np.einsum("pj,pjk->pk", e, B) / nz[:, None]      # (P, K)
+            J += dX[:, :, None] * ce[:, None, :]
+        a = area * weights / np.sum(area * weights)
+        Jw = J * np.sqrt(a)[:, None, None]
+        Jf = Jw.reshape(-1, K)
+        A = Jf.T @ Jf + np.diag(Lam)
+        g = Jf.T @ (r * np.sqrt(a)[:, None]).reshape(-1) + Lam * alpha
+        step = -np.linalg.solve(A, g)
+        accepted = folded = False
+        for _ in range(12):
+            trial = alpha + step
+            Wt, Xt, Rot, tt, rt, Zt = evaluate(trial, None if rigid else Ro, None if rigid else t, weights)
+            if energy(rt, trial, weights) < E0:
+                if parameterization_quality(S, F, Wt)["bijective"]:
+                    accepted = True
+                    break
+                folded = True
+            step = step / 2
+        if not accepted:
+            # No descent left at this linearisation is convergence; a descent that only
+            # folding forbids is not.
+            converged = not folded
+            break
+        alpha, W, X, Ro, t, r, Z = trial, Wt, Xt, Rot, tt, rt, Zt
+        E1 = energy(r, alpha, weights)
+        if E0 - E1 <= tol * E0:
+            converged = True
+            break
+
+    quality = parameterization_quality(S, F, W)
+    if not quality["bijective"]:  # only accepted (certified) steps are ever kept
+        raise RuntimeError("refine_correspondence: the kept warp is not bijective (a defect)")
+    points = X @ Ro.T + t
+    rms_after = float(np.sqrt(area @ np.sum((points - Y) ** 2, axis=1) / area.sum()))
+    coeffs = expand(points, S, coeffs_degree) if coeffs_degree is not None else None
+    return Correspondence(sphere=W, points=points, faces=F, object_rotation=Ro, translation=t,
+                          rms_before=rms_before, rms_after=rms_after, iterations=it,
+                          converged=converged, quality=quality, warp=alpha, coeffs=coeffs)

@@ -1,0 +1,129 @@
+"""Correspondence refinement (sp.refine_correspondence) on a planted case: the subject is the
+template re-parameterized by a known smooth warp of the sphere plus a local bump, so the true
+correspondence is known. After refinement the points match the template's at the same sample
+index away from the bump (far better than before), the bump stays (its displacement is not
+slid away), and the warped sampling is certified fold-free."""
+import numpy as np
+import pytest
+
+import spharm_tools.core as sp
+from spharm_tools.correspondence import warp_basis
+
+
+def blob(L=8, seed=0):
+    rng = np.random.default_rng(seed)
+    S, _ = sp.icosphere(4)
+    th, ph = sp.sphere_angles(S)
+    Y = sp.sph_harm(L, th, ph).real[:, 1:]
+    deg = np.floor(np.sqrt(np.arange(1, Y.shape[1] + 1)))
+    f = Y @ (rng.normal(size=Y.shape[1]) / (1 + deg) ** 2)
+    return sp.expand(S * np.array([1.6, 1.0, 0.7]) * (1 + 0.2 * f / np.abs(f).max())[:, None], S, L)
+
+
+def unit(X):
+    return X / np.linalg.norm(X, axis=1, keepdims=True)
+
+
+def psi(S):
+    """A known smooth bijective warp: a twist about z, then a push towards e."""
+    a = 0.5 * S[:, 2]
+    c, s = np.cos(a), np.sin(a)
+    T = np.stack([c * S[:, 0] - s * S[:, 1], s * S[:, 0] + c * S[:, 1], S[:, 2]], axis=1)
+    e = unit(np.array([[1.0, 0.5, 0.3]]))[0]
+    return unit(T + 0.3 * (e - (T @ e)[:, None] * T))
+
+
+BUMP_AT = unit(np.array([[0.2, 1.0, 0.4]]))[0]
+
+
+def planted(L=20, height=0.3, width=0.35):
+    """Template coefficients, subject coefficients, and the bump profile g(s) in [0, 1]."""
+    Ct = blob()
+    S5, _ = sp.icosphere(5)
+    Xt = sp.reconstruct(Ct, S5)
+    mu = Xt.mean(axis=0)
+    rms = np.sqrt(np.mean(np.sum((Xt - mu) ** 2, axis=1)))
+    g = np.exp(-np.arccos(np.clip(S5 @ BUMP_AT, -1, 1)) ** 2 / width ** 2)
+    V = Xt + height * rms * g[:, None] * unit(Xt - mu)
+    C = sp.expand(V, psi(S5), L)                     # X_sub(psi(s)) = X_t(s) + bump(s)
+    return Ct, C, lambda S: np.exp(-np.arccos(np.clip(S @ BUMP_AT, -1, 1)) ** 2 / width ** 2), height * rms
+
+
+@pytest.fixture(scope="module")
+def case():
+    Ct, C, g, h = planted()
+    res = sp.refine_correspondence(C, Ct, sampling=3)
+    return Ct, C, g, h, res
+
+
+def test_points_correspond_far_from_the_bump(case):
+    Ct, C, g, h, res = case
+    S, F = sp.icosphere(3)
+    Y = sp.reconstruct(Ct, S)
+    far = g(S) < 1e-3
+    before = np.linalg.norm(sp.reconstruct(C, S) - Y, axis=1)[far]
+    after = np.linalg.norm(res.points - Y, axis=1)[far]
+    assert np.sqrt(np.mean(after ** 2)) < 0.2 * np.sqrt(np.mean(before ** 2))
+    # the warped sample points approach the true correspondence psi(s)
+    ang = np.arccos(np.clip(np.sum(res.sphere * psi(S), axis=1), -1, 1))[far]
+    ang0 = np.arccos(np.clip(np.sum(S * psi(S), axis=1), -1, 1))[far]
+    assert np.median(ang) < 0.25 * np.median(ang0)
+    assert res.rms_after < res.rms_before
+
+
+def test_bump_is_not_slid_away(case):
+    Ct, C, g, h, res = case
+    S, _ = sp.icosphere(3)
+    Y = sp.reconstruct(Ct, S)
+    top = g(S) > 0.8
+    kept = np.linalg.norm(res.points - Y, axis=1)[top]
+    assert np.mean(kept) > 0.7 * h * np.mean(g(S)[top])
+    # against the true correspondence the bump is there at its full height
+    truth = np.linalg.norm(sp.reconstruct(C, psi(S)) - Y, axis=1)[top]
+    assert np.mean(kept) > 0.7 * np.mean(truth)
+
+
+def test_warp_is_certified_fold_free(case):
+    *_, res = case
+    S, F = sp.icosphere(3)
+    q = sp.parameterization_quality(S, F, res.sphere)
+    assert q["bijective"] and q["flipped"] == 0
+    assert res.quality["bijective"]
+    assert np.allclose(np.linalg.norm(res.sphere, axis=1), 1)
+
+
+def test_identity_when_already_corresponding():
+    Ct = blob(seed=4)
+    res = sp.refine_correspondence(Ct, Ct, sampling=2)
+    S, _ = sp.icosphere(2)
+    assert np.abs(res.sphere - S).max() < 1e-8
+    assert res.rms_after < 1e-8
+
+
+def test_warp_basis_fields_are_tangent_and_unit_norm():
+    S, F = sp.icosphere(4)
+    B, deg = warp_basis(3, S)
+    assert np.abs(np.einsum("pj,pjk->pk", S, B)).max() < 1e-8
+    w = sp.vertex_sphere_areas(S, F)
+    norms = np.einsum("p,pk->k", w, np.sum(B ** 2, axis=1))
+    assert np.allclose(norms, 1, rtol=2e-2)
+    # the degree-1 curls are the infinitesimal rotations: omega x s
+    curl1 = B[:, :, len(deg) // 2: len(deg) // 2 + 3]
+    A = np.stack([np.cross(np.eye(3)[j], S) for j in range(3)], axis=2).reshape(-1, 3)  # A omega = omega x s
+    for k in range(3):
+        omega, *_ = np.linalg.lstsq(A, curl1[:, :, k].reshape(-1), rcond=None)
+        assert np.linalg.norm(omega) > 0.1
+        assert np.abs(np.cross(omega, S) - curl1[:, :, k]).max() < 1e-6
+
+
+def test_refuses_bad_arguments():
+    Ct = blob(seed=5)
+    with pytest.raises(sp.SpharmError, match="coeffs_degree"):
+        sp.refine_correspondence(Ct, Ct, sampling=1, coeffs_degree=10)
+    S, F = sp.icosphere(1)
+    folded = S.copy()
+    folded[0] = -folded[0]
+    with pytest.raises(sp.SpharmError, match="flipped"):
+        sp.refine_correspondence(Ct, Ct, sampling=(folded, F))
+    with pytest.raises(sp.SpharmError, match="smoothness"):
+        sp.refine_correspondence(Ct, Ct, sampling=1, smoothness=-1)
