@@ -4,6 +4,8 @@ attributes, colour attributes and a material, the panel's operators and the head
 `batch.py --study`. A small study is made here from numpy arrays (the Study API: points(),
 sampling, table(), pca(), group_test()), so the oracles are plain numpy formulas."""
 import math
+import shutil
+import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +18,9 @@ from spharm_tools import batch
 from spharm_tools.blender import morph, population
 from spharm_tools.errors import SpharmError
 from spharm_tools.population import statistics, view
+
+from conftest import ROOT
+from helpers import blender_env
 
 
 @dataclass
@@ -267,13 +272,14 @@ def test_batch_study_writes_blend_and_renders(ctx, study, tmp_path, capsys):
     population.open_study(study)  # the reader batch.py opens by its folder
     out, renders = tmp_path / "pop.blend", tmp_path / "renders"
     argv = ["--study", study.path, "--stats", "group:a:b", "--n-perm", "20", "--output", str(out),
-            "--renders", str(renders), "--resolution", "32", "24", "--samples", "1"]
+            "--renders", str(renders), "--resolution", "32", "24", "--samples", "1", "--modes", "2"]
     assert batch.main(argv) == 0
     text = capsys.readouterr().out
     assert "stats: group a (4) vs b (4)" in text
     assert study.calls == [("group", "a", "b", {"n_perm": 20})]
+    assert "the study has 2 modes: no renders of mode 3" in text
     names = ["mean.png", "significance.png", "significance_legend.png"] + [
-        f"mode{k}_{t}.png" for k in (1, 2, 3) for t in ("m2", "0", "p2")]
+        f"mode{k}_{t}.png" for k in (1, 2) for t in ("m2", "0", "p2")]
     assert sorted(p.name for p in renders.iterdir()) == sorted(names)
     assert all((renders / n).stat().st_size > 0 for n in names)
     # a mode render differs from the mean's, the significance map from both
@@ -334,3 +340,32 @@ def test_a_written_render_gets_its_legend(ctx, study, tmp_path):
     scene.render.filepath = str(tmp_path / "plain.png")
     bpy.ops.render.render(write_still=True)
     assert (tmp_path / "plain.png").is_file() and not (tmp_path / "plain_legend.png").exists()
+
+
+@pytest.mark.skipif(shutil.which("blender") is None, reason="needs Debian's blender")
+@pytest.mark.skipif(bool(bpy.app.binary_path), reason="run from the bpy-module session only")
+def test_batch_study_in_debian_blender_on_a_real_study(tmp_path):
+    """The chain the report runs: a study made by run_cohort (6 generated subjects), read by
+    Debian's Blender (its Python with zarr), PCA, group test and Cycles renders."""
+    from spharm_tools.population import Study, run_cohort
+    from spharm_tools.population.synthetic import make_cohort
+
+    S, F = sp.icosphere(3)
+    cohort = make_cohort(S * (1 + 0.3 * S[:, [0]] ** 2 + 0.2 * S[:, [2]]), F, tmp_path / "cohort", 6, seed=2)
+    study = tmp_path / "study"
+    summary = run_cohort(cohort.manifest, study, workers=0, degree=4, level=2, progress=False, log=lambda s: None)
+    assert len(summary["done"]) == 6
+    renders = tmp_path / "renders"
+    run = subprocess.run(["blender", "-b", "--factory-startup", "--python-exit-code", "1", "--python",
+                          str(ROOT / "addon" / "spharm_tools" / "batch.py"), "--", "--study", str(study),
+                          "--stats", "group:a:b", "--n-perm", "50", "--modes", "1", "--renders",
+                          str(renders), "--resolution", "32", "24", "--samples", "1"],
+                         capture_output=True, text=True, timeout=300, env=blender_env())
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "stats: group a (3) vs b (3)" in run.stdout
+    names = ["mean.png", "mode1_m2.png", "mode1_0.png", "mode1_p2.png", "significance.png",
+             "significance_legend.png"]
+    assert sorted(p.name for p in renders.iterdir()) == sorted(names)
+    assert all((renders / n).stat().st_size > 0 for n in names)
+    assert (tmp_path / "study.blend").stat().st_size > 0  # the default output, beside the study
+    assert len(Study(study).points()) == 6

@@ -137,7 +137,8 @@ def render_all(scene, mean, plain, folder, stats):
             render_still(scene, folder / f"mode{k}_{tag}.png")
         population.set_mode(mean, k, 0.0)
     if modes < RENDER_MODES:
-        say("render", f"the study has {modes} modes: no renders of modes {modes + 1}-{RENDER_MODES}")
+        say("render", f"the study has {modes} modes: no renders of mode"
+                      + (f" {RENDER_MODES}" if modes + 1 == RENDER_MODES else f"s {modes + 1}-{RENDER_MODES}"))
     if stats:
         materials[0] = shown
         render_still(scene, folder / "significance.png")
