@@ -166,7 +166,7 @@ def _refine(score, R0, degree, gtol, h=1e-4, max_iter=60):
     return U @ Vt
 
 
-def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_starts=3,
+def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_starts=6,
                 basin_angle=np.pi / 4, scale=False, refine=True, ambiguity_tol=0.05):
     """Align a surface to a template by parameter and object rotation (SHREC; module docstring).
 
@@ -174,8 +174,10 @@ def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_
     align_foe, which the level-1 grid does not need but which makes the answer near the
     identity). degree (default the smaller L): degrees 1..degree are compared in refinement
     and in the reported distances; search_degree (12, at most degree): degrees compared by
-    the grid levels. max_level (4, in 1..6): finest icosphere level of axes. n_starts (3):
-    basins searched, seeded by the best level-1 candidates at least basin_angle (rad) apart.
+    the grid levels. max_level (4, in 1..6): finest icosphere level of axes. n_starts (6):
+    basins searched, seeded by the best level-1 candidates at least basin_angle (rad) apart
+    (more than the 4 half-turn alignments of an ellipsoid, which a near-ellipsoidal shape
+    makes nearly equal at the grid's resolution).
     scale: also fit a scale factor (default False: sizes are kept). refine: BFGS refinement
     after the grid (default True). ambiguity_tol (0.05): relative margin for `ambiguous`.
     Returns a ShrecAlignment. C and C_template are not modified.

@@ -63,6 +63,17 @@ def test_noisy_copy_and_scale():
     assert res.distance <= np.sqrt(np.linalg.norm(s_true * P[1:] - Ct[1:]) ** 2 / (4 * np.pi)) * (1 + 1e-9)
 
 
+def test_near_ellipsoid_searches_every_half_turn_basin():
+    # 4% off an ellipsoid: its four half-turn alignments score nearly alike on the coarse
+    # grid (with n_starts=3 this case ends 180 degrees off); the default seeds them all.
+    Ct = blob(seed=3, amp=0.04)
+    Rp0, Ro0 = Rotation.random(2, random_state=103).as_matrix()
+    C = sp.rotate_coefficients(Ct, Rp0) @ Ro0.T
+    res = sp.align_shrec(C, Ct)
+    assert rotation_angle(res.param_rotation, Rp0.T) < np.radians(0.01)
+    assert res.distance < 1e-6 and not res.ambiguous
+
+
 def test_symmetric_shape_is_reported_ambiguous():
     # An exact ellipsoid: its half-turns about x, y, z (object and map together) leave it
     # unchanged, so four alignments are equally good.
