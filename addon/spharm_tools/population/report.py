@@ -121,37 +121,49 @@ def _null(test, path, plt):
     plt.close(fig)
 
 
-def _significance_map(mean, faces, test, alpha, path, plt):
-    """Two opposite views of the mean surface, shaded, coloured by -log10 p_fwe where
-    p_fwe < alpha and grey elsewhere (a face takes its most significant vertex's colour;
-    matplotlib, no Blender)."""
+def draw_surface(ax, V, F, colour=(0.75, 0.75, 0.75, 1.0), elev=25, azim=-60):
+    """Draws the triangle mesh (V, F) on the matplotlib 3-D axes ax, Lambert-shaded from the
+    viewing direction; colour is one RGBA or one per face (M, 4)."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    value = -np.log10(np.clip(test.p_fwe, 1e-300, 1))
-    low, top = -np.log10(alpha), max(-np.log10(alpha) + 0.5, -np.log10(1 / (test.n_perm + 1)))
-    cmap = plt.get_cmap("YlOrRd")
-    tri = mean[faces]
+    tri = V[F]
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
-    face_value = value[faces].max(axis=1)
-    colour = np.where((face_value >= low)[:, None],
-                      cmap(0.25 + 0.75 * np.clip((face_value - low) / (top - low), 0, 1)),
+    e, a = np.radians(elev), np.radians(azim)
+    view = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    shade = 0.45 + 0.55 * np.abs(normal @ view)
+    rgba = np.broadcast_to(np.asarray(colour, dtype=float), (len(F), 4)).copy()
+    rgba[:, :3] *= shade[:, None]
+    ax.add_collection3d(Poly3DCollection(tri, facecolors=rgba, edgecolor="none"))
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    mid, half = (lo + hi) / 2, (hi - lo).max() / 2
+    for setter, m in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid):
+        setter(m - half, m + half)
+    ax.set_box_aspect((1, 1, 1))
+    ax.view_init(elev, azim)
+    ax.set_axis_off()
+
+
+def significance_colours(p, F, alpha, n_perm, plt):
+    """Per-face RGBA: -log10 p on a ramp where p < alpha (a face takes its most significant
+    vertex), grey elsewhere; and the ramp's (cmap, low, top) for a colour bar."""
+    value = -np.log10(np.clip(p, 1e-300, 1))
+    low, top = -np.log10(alpha), max(-np.log10(alpha) + 0.5, -np.log10(1 / (n_perm + 1)))
+    cmap = plt.get_cmap("YlOrRd")
+    face = value[F].max(axis=1)
+    colour = np.where((face >= low)[:, None],
+                      cmap(0.25 + 0.75 * np.clip((face - low) / (top - low), 0, 1)),
                       np.array([0.75, 0.75, 0.75, 1.0]))
+    return colour, (cmap, low, top)
+
+
+def _significance_map(mean, faces, test, alpha, path, plt):
+    """Two opposite views of the mean surface coloured by -log10 p_fwe (matplotlib)."""
+    colour, (cmap, low, top) = significance_colours(test.p_fwe, faces, alpha, test.n_perm, plt)
     fig = plt.figure(figsize=(9, 4))
-    lo, hi = mean.min(axis=0), mean.max(axis=0)
     for j, azim in enumerate((-60, 120)):
-        ax = fig.add_axes([0.43 * j, 0.0, 0.43, 1.0], projection="3d")
-        view = np.array([np.cos(np.radians(azim)), np.sin(np.radians(azim)), 0.5])
-        shade = 0.45 + 0.55 * np.abs(normal @ (view / np.linalg.norm(view)))
-        ax.add_collection3d(Poly3DCollection(tri, facecolors=colour * np.c_[shade, shade,
-                                                                             shade, np.ones_like(shade)],
-                                             edgecolor="none"))
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_zlim(lo[2], hi[2])
-        ax.set_box_aspect(hi - lo)
-        ax.view_init(25, azim)
-        ax.set_axis_off()
+        draw_surface(fig.add_axes([0.43 * j, 0.0, 0.43, 1.0], projection="3d"), mean, faces,
+                     colour, azim=azim)
     cax = fig.add_axes([0.89, 0.2, 0.02, 0.6])
     fig.colorbar(plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(low, top)), cax=cax,
                  label=f"-log10 p_fwe (grey: p_fwe >= {alpha})")
