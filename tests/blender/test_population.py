@@ -4,6 +4,8 @@ attributes, colour attributes and a material, the panel's operators and the head
 `batch.py --study`. A small study is made here from numpy arrays (the Study API: points(),
 sampling, table(), pca(), group_test()), so the oracles are plain numpy formulas."""
 import math
+import shutil
+import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +18,9 @@ from spharm_tools import batch
 from spharm_tools.blender import morph, population
 from spharm_tools.errors import SpharmError
 from spharm_tools.population import statistics, view
+
+from conftest import ROOT
+from helpers import blender_env
 
 
 @dataclass
@@ -44,7 +49,7 @@ class FakeStudy:
     carries a bump. pca() is the plain SVD of the points; group_test() returns fixed fields
     (a smooth p map with its lowest values at the bump) recording how it was called."""
 
-    def __init__(self, path, n=8, level=2, seed=1, bump=0.3):
+    def __init__(self, path, n=8, level=2, seed=1, bump=0.3, noise=0.02):
         rng = np.random.default_rng(seed)
         self.path = str(path)
         S, self.F = sp.icosphere(level)
@@ -57,7 +62,7 @@ class FakeStudy:
         bump = np.exp(-20 * np.sum((S - [1, 0, 0]) ** 2, axis=1))[:, None] * S * bump
         self.X = np.stack([base + w[i, 0] * fields[0] + w[i, 1] * fields[1]
                            + (self.groups[i] == "b") * bump for i in range(n)])
-        self.X += rng.normal(scale=0.02, size=self.X.shape)
+        self.X += rng.normal(scale=noise, size=self.X.shape)
         self.bump = bump
         self.calls = []
 
@@ -267,13 +272,14 @@ def test_batch_study_writes_blend_and_renders(ctx, study, tmp_path, capsys):
     population.open_study(study)  # the reader batch.py opens by its folder
     out, renders = tmp_path / "pop.blend", tmp_path / "renders"
     argv = ["--study", study.path, "--stats", "group:a:b", "--n-perm", "20", "--output", str(out),
-            "--renders", str(renders), "--resolution", "32", "24", "--samples", "1"]
+            "--renders", str(renders), "--resolution", "32", "24", "--samples", "1", "--modes", "2"]
     assert batch.main(argv) == 0
     text = capsys.readouterr().out
     assert "stats: group a (4) vs b (4)" in text
     assert study.calls == [("group", "a", "b", {"n_perm": 20})]
+    assert "the study has 2 modes: no renders of mode 3" in text
     names = ["mean.png", "significance.png", "significance_legend.png"] + [
-        f"mode{k}_{t}.png" for k in (1, 2, 3) for t in ("m2", "0", "p2")]
+        f"mode{k}_{t}.png" for k in (1, 2) for t in ("m2", "0", "p2")]
     assert sorted(p.name for p in renders.iterdir()) == sorted(names)
     assert all((renders / n).stat().st_size > 0 for n in names)
     # a mode render differs from the mean's, the significance map from both
@@ -312,3 +318,54 @@ def test_with_the_statistics_layer(ctx, tmp_path):
     significant = test.p_fwe < 0.05
     assert significant.any() and bump[significant].min() > 0.5  # at the planted bump only
     assert mean[population.TEST_KEY]["n_a"] == 6 and mean[population.TEST_KEY]["n_perm"] == test.n_perm
+
+
+def test_a_written_render_gets_its_legend(ctx, study, tmp_path):
+    """The add-on's render_write handler puts the shown statistic's colour bar beside each
+    image Blender writes, and nothing beside a render that shows no statistic."""
+    mean = population.load_study(study, k=1, subjects="none")
+    population.group_test(mean, "group", "a", "b")
+    scene = ctx.scene
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    scene.collection.objects.link(cam)
+    scene.camera, cam.location, cam.rotation_euler = cam, (0, -8, 0), (math.pi / 2, 0, 0)
+    scene.render.engine, scene.cycles.samples, scene.cycles.use_denoising = 'CYCLES', 1, False
+    scene.render.resolution_x, scene.render.resolution_y = 16, 12
+    scene.frame_start = scene.frame_end = 2
+    scene.render.filepath = str(tmp_path / "frame_")
+    bpy.ops.render.render(animation=True)
+    assert (tmp_path / "frame_0002.png").is_file()
+    assert (tmp_path / "frame_0002_legend.png").stat().st_size > 1000
+    population.show_statistic(mean, None)
+    scene.render.filepath = str(tmp_path / "plain.png")
+    bpy.ops.render.render(write_still=True)
+    assert (tmp_path / "plain.png").is_file() and not (tmp_path / "plain_legend.png").exists()
+
+
+@pytest.mark.skipif(shutil.which("blender") is None, reason="needs Debian's blender")
+@pytest.mark.skipif(bool(bpy.app.binary_path), reason="run from the bpy-module session only")
+def test_batch_study_in_debian_blender_on_a_real_study(tmp_path):
+    """The chain the report runs: a study made by run_cohort (6 generated subjects), read by
+    Debian's Blender (its Python with zarr), PCA, group test and Cycles renders."""
+    from spharm_tools.population import Study, run_cohort
+    from spharm_tools.population.synthetic import make_cohort
+
+    S, F = sp.icosphere(3)
+    cohort = make_cohort(S * (1 + 0.3 * S[:, [0]] ** 2 + 0.2 * S[:, [2]]), F, tmp_path / "cohort", 6, seed=2)
+    study = tmp_path / "study"
+    summary = run_cohort(cohort.manifest, study, workers=0, degree=4, level=2, progress=False, log=lambda s: None)
+    assert len(summary["done"]) == 6
+    renders = tmp_path / "renders"
+    run = subprocess.run(["blender", "-b", "--factory-startup", "--python-exit-code", "1", "--python",
+                          str(ROOT / "addon" / "spharm_tools" / "batch.py"), "--", "--study", str(study),
+                          "--stats", "group:a:b", "--n-perm", "50", "--modes", "1", "--renders",
+                          str(renders), "--resolution", "32", "24", "--samples", "1"],
+                         capture_output=True, text=True, timeout=300, env=blender_env())
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "stats: group a (3) vs b (3)" in run.stdout
+    names = ["mean.png", "mode1_m2.png", "mode1_0.png", "mode1_p2.png", "significance.png",
+             "significance_legend.png"]
+    assert sorted(p.name for p in renders.iterdir()) == sorted(names)
+    assert all((renders / n).stat().st_size > 0 for n in names)
+    assert (tmp_path / "study.blend").stat().st_size > 0  # the default output, beside the study
+    assert len(Study(study).points()) == 6
