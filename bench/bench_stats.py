@@ -121,18 +121,26 @@ def main():
              "| step | median s | min s | max s | runs | peak MiB | load | notes |",
              "|---|---|---|---|---|---|---|---|"]
 
+    def emit(line):
+        lines.append(line)
+        print(line, flush=True)
+        if args.out:
+            Path(args.out).write_text("\n".join(lines) + "\n")
+
+    for line in lines:
+        print(line, flush=True)
     res, times, peak, loads = measure(lambda: st.pca(X, procrustes="none"), args.repeat)
-    lines.append(row("PCA, SVD of the n x 3P matrix (all modes)", times, peak, loads,
+    emit(row("PCA, SVD of the n x 3P matrix (all modes)", times, peak, loads,
                      f"{len(res.variance)} modes"))
     _, times, peak, loads = measure(lambda: st.procrustes(X, "similarity"), args.repeat)
-    lines.append(row("generalised Procrustes (similarity)", times, peak, loads))
+    emit(row("generalised Procrustes (similarity)", times, peak, loads))
     res, times, peak, loads = measure(lambda: st.pca(X, procrustes="similarity"),
                                       args.repeat)
-    lines.append(row("PCA with similarity Procrustes (`pca` default)", times, peak, loads))
+    emit(row("PCA with similarity Procrustes (`pca` default)", times, peak, loads))
 
     test, times, peak, loads = measure(
         lambda: st.group_test(X, labels, "a", "b", n_perm=args.perms, seed=0), 1)
-    lines.append(row(f"Hotelling T^2, {args.perms} permutations, in process", times, peak,
+    emit(row(f"Hotelling T^2, {args.perms} permutations, in process", times, peak,
                      loads, f"{int((test.p_fwe < 0.05).sum())} points p_fwe < 0.05"))
     serial_p = test.p
     if args.workers:
@@ -145,21 +153,18 @@ def main():
                 lambda: st.group_test(X, labels, "a", "b", n_perm=args.perms, seed=0,
                                       client=client), 1)
         same = "same p as in process" if np.array_equal(par.p, serial_p) else "p DIFFER"
-        lines.append(row(f"Hotelling T^2, {args.perms} permutations, dask {args.workers} "
+        emit(row(f"Hotelling T^2, {args.perms} permutations, dask {args.workers} "
                          "processes x 1 thread", times, peak, loads,
                          f"{same}; peak is the client's"))
 
     loop = per_point_loop(X, labels, args.loop_points, args.loop_perms)
     scaled = loop * (P / args.loop_points) * (args.perms / args.loop_perms)
-    lines += ["", f"Per-point loop (the peers' scheme, numpy per point and relabeling): "
+    for line in ["", f"Per-point loop (the peers' scheme, numpy per point and relabeling): "
               f"{loop:.2f} s for {args.loop_points} points x {args.loop_perms} relabelings, "
               f"so about {scaled / 3600:.1f} h for {P} points x {args.perms}.",
               "", f"Peak resident set of the process: "
-              f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10:.0f} MiB."]
-    text = "\n".join(lines) + "\n"
-    if args.out:
-        Path(args.out).write_text(text)
-    print(text)
+              f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10:.0f} MiB."]:
+        emit(line)
 
 
 if __name__ == "__main__":

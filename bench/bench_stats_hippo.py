@@ -148,7 +148,7 @@ def main():
     add("normal t: points p < 0.05 (uncorrected)", lambda p, m, h, n: f"{int((n.p < 0.05).sum())} ({100 * (n.p < 0.05).mean():.1f}%)")
     add("normal t: points p_fwe < 0.05", lambda p, m, h, n: str(int((n.p_fwe < 0.05).sum())))
     add("normal t: min p_fwe; max abs t", lambda p, m, h, n: f"{n.p_fwe.min():.3g}; {np.abs(n.statistic).max():.3g}")
-    add("max |effect| a - b (voxels)", lambda p, m, h, n: f"{np.linalg.norm(h.effect, axis=1).max():.3g}")
+    add("max norm of the effect a - b (voxels)", lambda p, m, h, n: f"{np.linalg.norm(h.effect, axis=1).max():.3g}")
     lines += ["", "The two columns' correspondences differ (their maps differ), so point p is "
               "not the same anatomy in both: the maps compare by where on the shape they "
               "light up, not point by point.", "",
