@@ -166,9 +166,11 @@ def _legends_after_render(scene, *args):
         print(f"spharm-tools: no legend: {e}")
 
 
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
+
+
 def register():
-    for c in classes:
-        bpy.utils.register_class(c)
+    _register_classes()
     bpy.types.Scene.spharm_population = PointerProperty(type=SPHARM_PopulationSettings)
     bpy.app.handlers.render_write.append(_legends_after_render)
 
@@ -177,5 +179,4 @@ def unregister():
     if _legends_after_render in bpy.app.handlers.render_write:
         bpy.app.handlers.render_write.remove(_legends_after_render)
     del bpy.types.Scene.spharm_population
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+    _unregister_classes()
