@@ -1,6 +1,9 @@
 #include "spharm/expand.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <numeric>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
@@ -18,6 +21,17 @@ constexpr double kPi = 3.14159265358979323846;
 // 7396^2 Gram matrix is memory bound and ~10x slower).
 constexpr Eigen::Index kGramRows = 512;
 
+// Distinct rows of S (exact comparison).
+Eigen::Index count_distinct(const Eigen::Ref<const MatrixX3d>& S) {
+  std::vector<Eigen::Index> idx(S.rows());
+  std::iota(idx.begin(), idx.end(), Eigen::Index(0));
+  auto row = [&](Eigen::Index i) { return std::array<double, 3>{S(i, 0), S(i, 1), S(i, 2)}; };
+  std::sort(idx.begin(), idx.end(), [&](Eigen::Index a, Eigen::Index b) { return row(a) < row(b); });
+  Eigen::Index n = S.rows() > 0 ? 1 : 0;
+  for (std::size_t k = 1; k < idx.size(); ++k) n += row(idx[k]) != row(idx[k - 1]);
+  return n;
+}
+
 void validate(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const MatrixX3d>& S, int L) {
   if (L < 0) throw std::invalid_argument("degree L must be >= 0");
   if (V.rows() != S.rows()) {
@@ -26,13 +40,16 @@ void validate(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const Matri
        << " points: they must correspond one to one";
     throw std::invalid_argument(os.str());
   }
+  // Fewer (distinct) points than coefficients leave the fit undetermined for every method;
+  // the message names the highest degree the points do determine.
   const Eigen::Index K = num_coeffs(L);
-  if (S.rows() < K) {
+  auto refuse_count = [&](Eigen::Index n, const char* what) {
     std::ostringstream os;
-    os << "degree " << L << " has " << K << " coefficients per coordinate but only " << S.rows()
-       << " points are given; use degree <= " << int(std::floor(std::sqrt(double(S.rows())))) - 1;
+    os << "degree " << L << " has " << K << " coefficients per coordinate but only " << n << what
+       << "; use degree <= " << int(std::floor(std::sqrt(double(n)))) - 1;
     throw std::invalid_argument(os.str());
-  }
+  };
+  if (S.rows() < K) refuse_count(S.rows(), " points are given");
   if (!V.allFinite()) throw std::invalid_argument("surface vertices contain NaN or Inf");
   if (!S.allFinite()) throw std::invalid_argument("sphere points contain NaN or Inf");
   for (Eigen::Index i = 0; i < S.rows(); ++i) {
@@ -44,6 +61,8 @@ void validate(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const Matri
       throw std::invalid_argument(os.str());
     }
   }
+  const Eigen::Index distinct = count_distinct(S);
+  if (distinct < K) refuse_count(distinct, " distinct sphere points are given (points coincide)");
 }
 
 
@@ -67,8 +86,8 @@ double lsf_cost_in_passes(Eigen::Index N, int L) {
 
 // Exact least squares over all degrees <= L: the normal equations G a = b (b = B^T V) with
 // the Gram matrix from the points' moments (gram.hpp), solved to cg_tol.
-void expand_lsf(const SpherePoints& pts, int L, const Packed& b, const ExpandOptions& opt,
-                const Progress& progress, ExpandResult& out) {
+void expand_lsf(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, int L, const Packed& b,
+                const ExpandOptions& opt, const Progress& progress, ExpandResult& out) {
   if (gram_bytes(L) > opt.max_gram_bytes) {
     std::ostringstream os;
     os << "method 'lsf' at degree " << L << " needs " << gram_bytes(L) / 1e9
@@ -78,10 +97,12 @@ void expand_lsf(const SpherePoints& pts, int L, const Packed& b, const ExpandOpt
   }
   Eigen::MatrixXd G = gram_matrix(pts, L, sub_progress(progress, 0, 0.6));
   report(progress, 0.65);
-  const PcgResult x = solve_normal(G, to_gram_order(b, L), opt.cg_tol);
-  out.coeffs = unpack(from_gram_order(x.x, L), L);
-  out.iterations = x.iterations;
-  out.relative_residual = x.relative_residual;
+  const LeastSquares x =
+      solve_least_squares(G, to_gram_order(b, L), V.colwise().squaredNorm().transpose().array(), L, opt.cg_tol);
+  out.coeffs = unpack(from_gram_order(x.solve.x, L), L);
+  out.iterations = x.solve.iterations;
+  out.relative_residual = x.solve.relative_residual;
+  out.regularization = x.regularization;
   out.method_used = ExpandMethod::Lsf;
 }
 
@@ -153,8 +174,6 @@ bool expand_cg(const SpherePoints& pts, const LegendreTable& table, int L, const
 MatrixX3d expand_irf(const SpherePoints& pts, const LegendreTable& table, int L,
                      const Eigen::Ref<const MatrixX3d>& V, const ExpandOptions& opt,
                      const Progress& progress, int& sweeps) {
-  if (opt.irf_band < 1) throw std::invalid_argument("irf band must be >= 1 degree");
-  if (opt.irf_passes < 1) throw std::invalid_argument("irf passes must be >= 1");
   const int L0 = std::max(0, std::min(opt.irf_initial_degree, L));
   std::vector<std::pair<int, int>> bands{{0, L0}};
   for (int l = L0 + 1; l <= L; l += opt.irf_band) bands.push_back({l, std::min(L, l + opt.irf_band - 1)});
@@ -213,6 +232,22 @@ MatrixX3d expand_irf(const SpherePoints& pts, const LegendreTable& table, int L,
 
 }  // namespace
 
+void ExpandOptions::validate() const {
+  auto refuse = [](const char* name, const std::string& rule, double value) {
+    std::ostringstream os;
+    os << "expand option " << name << " must be " << rule << ", got " << value;
+    throw std::invalid_argument(os.str());
+  };
+  if (irf_initial_degree < 0) refuse("irf_initial_degree", ">= 0", irf_initial_degree);
+  if (irf_band < 1) refuse("irf_band", ">= 1", irf_band);
+  if (irf_passes < 1) refuse("irf_passes", ">= 1", irf_passes);
+  if (!(irf_tol >= 0) || !std::isfinite(irf_tol)) refuse("irf_tol", "a finite number >= 0", irf_tol);
+  if (!(cg_tol > 0) || !std::isfinite(cg_tol)) refuse("cg_tol (Python: tol)", "a finite number > 0", cg_tol);
+  if (cg_max_iter < 1) refuse("cg_max_iter (Python: max_iter)", ">= 1", cg_max_iter);
+  // +inf is allowed: no limit.
+  if (!(max_gram_bytes > 0)) refuse("max_gram_bytes (Python: max_gram_gb)", "> 0", max_gram_bytes);
+}
+
 ExpandMethod parse_expand_method(const std::string& name) {
   if (name == "auto") return ExpandMethod::Auto;
   if (name == "lsf") return ExpandMethod::Lsf;
@@ -234,6 +269,7 @@ std::string to_string(ExpandMethod m) {
 
 ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const MatrixX3d>& S,
                     int L, const ExpandOptions& opt, const Progress& progress) {
+  opt.validate();
   validate(V, S, L);
   const SpherePoints pts(S);
   const LegendreTable table(L);
@@ -246,7 +282,7 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
   const Packed b = analyse(pts, table, V);  // B^T V, shared by lsf and cg
   switch (opt.method) {
     case ExpandMethod::Lsf:
-      expand_lsf(pts, L, b, opt, progress, out);
+      expand_lsf(pts, V, L, b, opt, progress, out);
       break;
     case ExpandMethod::Cg:
       expand_cg(pts, table, L, b, opt, progress, 0, out);
@@ -259,11 +295,11 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
       const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
       if (lsf_fits && lsf < 7) {
-        expand_lsf(pts, L, b, opt, progress, out);
+        expand_lsf(pts, V, L, b, opt, progress, out);
         break;
       }
       if (!expand_cg(pts, table, L, b, opt, progress, lsf, out) && lsf_fits)
-        expand_lsf(pts, L, b, opt, progress, out);
+        expand_lsf(pts, V, L, b, opt, progress, out);
       break;
     }
   }

@@ -194,34 +194,111 @@ MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b) {
   return cholesky_solve(G, MatrixX3d(b));
 }
 
-PcgResult solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) {
-  {
-    const Eigen::Index K = G.rows();
-    Eigen::MatrixXf F(K, K);
+namespace {
+// CG on G x = b in double, preconditioned by a single-precision Cholesky factor of G (half the
+// work of a double one). False if that factor fails or CG does not gain digits fast enough.
+bool solve_single_preconditioned(const Eigen::MatrixXd& G, const MatrixX3d& b, double tol, PcgResult& out) {
+  const Eigen::Index K = G.rows();
+  Eigen::MatrixXf F(K, K);
 #pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads())
-    for (Eigen::Index j = 0; j < K; ++j) F.col(j).tail(K - j) = G.col(j).tail(K - j).cast<float>();
-    if (cholesky_in_place(F)) {
-      auto precondition = [&](const MatrixX3d& r) -> MatrixX3d {
-        return cholesky_solve(F, Eigen::Matrix<float, Eigen::Dynamic, 3>(r.cast<float>())).template cast<double>();
-      };
-      // A sound single-precision factor gains digits by the handful each step; slower than
-      // a factor 2 a step means G is too ill-conditioned for it: the double solve is cheaper.
-      double last = 1;
-      const PcgResult cg = pcg(
-          b, [&](const MatrixX3d& p) { return symmetric_product(G, p); }, precondition, tol, 30,
-          [&](int it, double rel) {
-            const bool gaining = it < 3 || rel <= 0.5 * last;
-            last = rel;
-            return gaining;
-          });
-      if (cg.converged) return cg;
-    }
-  }
+  for (Eigen::Index j = 0; j < K; ++j) F.col(j).tail(K - j) = G.col(j).tail(K - j).cast<float>();
+  if (!cholesky_in_place(F)) return false;
+  auto precondition = [&](const MatrixX3d& r) -> MatrixX3d {
+    return cholesky_solve(F, Eigen::Matrix<float, Eigen::Dynamic, 3>(r.cast<float>())).template cast<double>();
+  };
+  // A sound single-precision factor gains digits by the handful each step; slower than
+  // a factor 2 a step means G is too ill-conditioned for it.
+  double last = 1;
+  out = pcg(
+      b, [&](const MatrixX3d& p) { return symmetric_product(G, p); }, precondition, tol, 30,
+      [&](int it, double rel) {
+        const bool gaining = it < 3 || rel <= 0.5 * last;
+        last = rel;
+        return gaining;
+      });
+  return out.converged;
+}
+
+// Rungs of the regularisation weight mu, relative to G's mean diagonal (about N / 4pi: the
+// points per unit area), tried from the smallest: below the first a single-precision factor
+// of G + mu D cannot be sound on any ill-conditioned G; above the last the penalty no longer
+// regularises a fit but replaces it (all points on a few spots), and the sampling is refused.
+constexpr double kFirstWeight = 1e-8, kLastWeight = 1e-3, kWeightStep = 10;
+// A larger weight is taken while the fit's residual stays within this fraction of the
+// residual at the smallest weight that solves stably (it damps the unsampled directions
+// further at no visible cost to the fit).
+constexpr double kResidualSlack = 1e-3;
+constexpr int kExtraRungs = 2;
+
+// l(l+1) / (L(L+1)) in gram order: the Laplace-Beltrami eigenvalues, 1 at degree L.
+Eigen::VectorXd laplace_weights(int L) {
+  Packed deg(num_packed(L), 6);
+  for (int m = 0; m <= L; ++m)
+    for (int l = m; l <= L; ++l) deg.row(packed_offset(L, m) + (l - m)).setConstant(L > 0 ? double(l) * (l + 1) / (double(L) * (L + 1)) : 0.0);
+  return to_gram_order(deg, L).col(0);
+}
+}  // namespace
+
+PcgResult solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) {
+  PcgResult cg;
+  if (solve_single_preconditioned(G, b, tol, cg)) return cg;
   PcgResult direct;
   direct.x = solve_spd(G, b);
   direct.relative_residual = 0;
   direct.converged = true;
   return direct;
+}
+
+LeastSquares solve_least_squares(Eigen::MatrixXd& G, const MatrixX3d& b, const Eigen::Array3d& vtv, int L,
+                                 double tol) {
+  LeastSquares out;
+  if (solve_single_preconditioned(G, b, tol, out.solve)) return out;
+  {
+    // The exact answer in double where a double factor exists (a copy: G is needed below).
+    Eigen::MatrixXd H = G;
+    if (cholesky_in_place(H)) {
+      out.solve.x = cholesky_solve(H, MatrixX3d(b));
+      out.solve.iterations = 0;
+      out.solve.relative_residual = 0;
+      out.solve.converged = true;
+      return out;
+    }
+  }
+  // ||V - B x||^2 = V^T V - 2 x^T b + x^T G x, summed over x, y, z.
+  auto residual = [&](const MatrixX3d& x) {
+    return (vtv - 2 * x.cwiseProduct(b).colwise().sum().transpose().array() +
+            x.cwiseProduct(symmetric_product(G, x)).colwise().sum().transpose().array())
+        .sum();
+  };
+  const Eigen::VectorXd D = laplace_weights(L);
+  const double scale = G.diagonal().mean();
+  const Eigen::VectorXd diag = G.diagonal();
+  double first_residual = -1;
+  int extra = 0;
+  for (double w = kFirstWeight; w <= kLastWeight * (1 + 1e-9) && extra < kExtraRungs; w *= kWeightStep) {
+    G.diagonal() += w * scale * D;
+    PcgResult cg;
+    const bool ok = solve_single_preconditioned(G, b, tol, cg);
+    G.diagonal() = diag;
+    if (!ok) {
+      if (first_residual >= 0) break;  // a larger weight that fails: keep the last good one
+      continue;
+    }
+    const double r = residual(cg.x);
+    if (first_residual >= 0 && r > (1 + kResidualSlack) * first_residual) break;
+    if (first_residual < 0) {
+      first_residual = r;
+    } else {
+      ++extra;
+    }
+    out.solve = cg;
+    out.regularization = w;
+  }
+  if (first_residual < 0)
+    throw std::invalid_argument(
+        "the sphere points do not determine the expansion (rank-deficient sampling: points "
+        "coincide or cluster); lower the degree or fix the spherical map");
+  return out;
 }
 
 MatrixX3d to_gram_order(const Packed& p, int L) {

@@ -2,7 +2,11 @@
 // method, truncation, sampling-mesh counts, the paper's error measures.
 #include <gtest/gtest.h>
 
+#include <functional>
+#include <limits>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "spharm/basis_pass.hpp"
 #include "spharm/expand.hpp"
@@ -130,4 +134,91 @@ TEST(Gram, SolveFallsBackToDoubleWhenSinglePrecisionCannot) {
       EXPECT_LT((sol.x - x).norm() / x.norm(), 1e-4);
     }
   }
+}
+
+TEST(Expand, IllConditionedSamplingGetsTheRegularisedFitNotARefusal) {
+  // Points only outside a polar cap (a map whose density drops to nothing there): enough
+  // points for degree L, but the Gram matrix is numerically singular, beyond a double
+  // Cholesky factor. lsf must return the regularised least-squares fit and say so.
+  const int L = 24;
+  spharm::MatrixX3d all = random_sphere(20000, 11);
+  std::vector<Eigen::Index> keep;
+  for (Eigen::Index i = 0; i < all.rows(); ++i)
+    if (all(i, 2) < 0.2) keep.push_back(i);
+  spharm::MatrixX3d S(keep.size(), 3);
+  for (std::size_t k = 0; k < keep.size(); ++k) S.row(k) = all.row(keep[k]);
+  ASSERT_GT(S.rows(), 4 * spharm::num_coeffs(L));
+  // A smooth surface: an ellipsoid, band-limited at degree 1.
+  spharm::MatrixX3d V = S;
+  V.col(0) *= 2.0;
+  spharm::ExpandOptions o;
+  o.method = spharm::ExpandMethod::Lsf;
+  const auto r = spharm::expand(V, S, L, o);
+  EXPECT_GT(r.regularization, 0);
+  EXPECT_TRUE(r.coeffs.allFinite());
+  // The fit at the points is as good as exact (the surface lies in the span), and the
+  // surface stays near the ellipsoid (extent 2) inside the unsampled cap, where the
+  // penalty fills in a smooth surface instead of the exact solve's wild values.
+  const spharm::MatrixX3d R = spharm::reconstruct_real(r.coeffs, S);
+  EXPECT_LT((R - V).cwiseAbs().maxCoeff(), 1e-3);
+  spharm::MatrixX3d cap(all.rows() - S.rows(), 3);
+  for (Eigen::Index i = 0, k = 0; i < all.rows(); ++i)
+    if (!(all(i, 2) < 0.2)) cap.row(k++) = all.row(i);
+  spharm::MatrixX3d cap_v = cap;
+  cap_v.col(0) *= 2.0;
+  EXPECT_LT((spharm::reconstruct_real(r.coeffs, cap) - cap_v).cwiseAbs().maxCoeff(), 1.0);
+  EXPECT_LT(r.coeffs.bottomRows(r.coeffs.rows() - 4).norm(), 0.2 * r.coeffs.topRows(4).norm());
+  // A well-spread sampling gets the exact answer, no regularisation.
+  const spharm::MatrixX3d S2 = random_sphere(4000, 12);
+  EXPECT_EQ(spharm::expand(S2, S2, L, o).regularization, 0);
+}
+
+TEST(Expand, CoincidentPointsAreRefusedByEveryMethod) {
+  // 400 copies of 10 points: enough rows for degree 5 (36 coefficients), too few distinct.
+  const spharm::MatrixX3d base = random_sphere(10, 13);
+  spharm::MatrixX3d S(400, 3);
+  for (int i = 0; i < 400; ++i) S.row(i) = base.row(i % 10);
+  for (auto m : {spharm::ExpandMethod::Lsf, spharm::ExpandMethod::Irf, spharm::ExpandMethod::Cg,
+                 spharm::ExpandMethod::Auto}) {
+    spharm::ExpandOptions o;
+    o.method = m;
+    try {
+      spharm::expand(S, S, 5, o);
+      ADD_FAILURE() << spharm::to_string(m) << " accepted coincident points";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("10 distinct"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("degree <= 2"), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(Expand, OptionsOutOfRangeAreRefusedByName) {
+  const spharm::MatrixX3d S = random_sphere(200, 14);
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  const std::vector<std::pair<std::string, std::function<void(spharm::ExpandOptions&)>>> bad = {
+      {"cg_tol", [&](auto& o) { o.cg_tol = nan; }},
+      {"cg_tol", [&](auto& o) { o.cg_tol = 0; }},
+      {"cg_max_iter", [](auto& o) { o.cg_max_iter = 0; }},
+      {"cg_max_iter", [](auto& o) { o.cg_max_iter = -3; }},
+      {"irf_initial_degree", [](auto& o) { o.irf_initial_degree = -5; }},
+      {"irf_band", [](auto& o) { o.irf_band = 0; }},
+      {"irf_passes", [](auto& o) { o.irf_passes = 0; }},
+      {"irf_tol", [&](auto& o) { o.irf_tol = inf; }},
+      {"max_gram_bytes", [&](auto& o) { o.max_gram_bytes = nan; }},
+  };
+  for (const auto& [name, set] : bad)
+    for (auto m : {spharm::ExpandMethod::Cg, spharm::ExpandMethod::Lsf}) {
+      spharm::ExpandOptions o;
+      o.method = m;
+      set(o);
+      try {
+        spharm::expand(S, S, 3, o);
+        ADD_FAILURE() << name << " accepted";
+      } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+      }
+    }
+  spharm::ExpandOptions o;
+  o.max_gram_bytes = inf;  // no limit
+  EXPECT_NO_THROW(o.validate());
 }

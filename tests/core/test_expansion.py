@@ -145,10 +145,26 @@ def test_errors_a_user_can_cause():
     assert np.array_equal(S, before)  # inputs untouched
 
 
-def test_coincident_points_are_refused_not_garbage():
+@pytest.mark.parametrize("method", ["auto", "lsf", "irf", "cg"])
+def test_coincident_points_are_refused_not_garbage(method):
+    # cg used to report "converged" here with coefficients that fit only 10 points.
     S = np.repeat(random_sphere(10, 13), 20, axis=0)  # 200 points, only 10 distinct
-    with pytest.raises(ValueError, match="rank-deficient"):
-        sp.expand(S, S, 5, "lsf")
+    with pytest.raises(ValueError, match=r"only 10 distinct.*use degree <= 2"):
+        sp.expand(S, S, 5, method)
+
+
+@pytest.mark.parametrize("option,value,name", [
+    ("tol", float("nan"), "tol"), ("tol", 0.0, "tol"), ("max_iter", 0, "max_iter"),
+    ("max_iter", -4, "max_iter"), ("irf_initial_degree", -5, "irf_initial_degree"),
+    ("irf_band", 0, "irf_band"), ("irf_passes", 0, "irf_passes"), ("irf_tol", float("inf"), "irf_tol"),
+    ("max_gram_gb", float("nan"), "max_gram_gb"),
+])
+def test_options_out_of_range_are_refused_by_name(option, value, name):
+    # cg with tol=nan or max_iter <= 0 used to return all-zero coefficients silently.
+    S = random_sphere(300, 16)
+    for method in ("cg", "auto"):
+        with pytest.raises(ValueError, match=name):
+            sp.expand(S, S, 4, method, **{option: value})
 
 
 def test_progress_reports_and_cancels():

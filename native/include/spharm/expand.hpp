@@ -40,6 +40,9 @@ struct ExpandOptions {
   int cg_max_iter = 300;
   // lsf refuses when its Gram matrix and factor (12 (L+1)^4 bytes) exceed this.
   double max_gram_bytes = 4e9;
+
+  // Throws std::invalid_argument naming the first option out of range (NaN included).
+  void validate() const;
 };
 
 struct ExpandResult {
@@ -47,6 +50,11 @@ struct ExpandResult {
   ExpandMethod method_used = ExpandMethod::Lsf;
   int iterations = 0;           // cg iterations, irf sweeps, or lsf refinement steps
   double relative_residual = 0; // max over x, y, z of ||B^T r|| / ||B^T V||
+  // lsf only: 0 for the exact least-squares answer; > 0 where the sampling's Gram matrix was
+  // too ill-conditioned for it (density drops on thin parts of a map), the weight mu
+  // (relative to the Gram matrix's mean diagonal) of the Laplace-Beltrami penalty
+  // mu sum l(l+1)/(L(L+1)) a_lm^2 of the stable regularised answer returned (gram.hpp).
+  double regularization = 0;
 };
 
 // Throws std::invalid_argument for unusable inputs (shapes, L < 0, fewer points than

@@ -40,6 +40,21 @@ MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b);
 // relative_residual = 0 for the direct fallback.
 PcgResult solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol);
 
+// The least-squares coefficients from the normal equations G x = b, exact wherever a stable
+// solve exists: solve_normal's single-precision path, else a double Cholesky factor. Where G
+// is too ill-conditioned even for that (a map whose point density drops on thin parts), the
+// Tikhonov solution of (G + mu D) x = b, D the Laplace-Beltrami eigenvalues l(l+1)/(L(L+1))
+// on the diagonal: mu the smallest of a ladder (relative to G's mean diagonal) that solves
+// stably, raised while the fit's residual ||V - B x||^2 (from vtv = V^T V per column, b and
+// G) grows by under 0.1%. G is left as given (its diagonal restored). Throws std::invalid_argument (rank-deficient
+// sampling) when no rung of the ladder solves.
+struct LeastSquares {
+  PcgResult solve;
+  double regularization = 0;  // mu / mean diag(G); 0 for the exact answer
+};
+LeastSquares solve_least_squares(Eigen::MatrixXd& G, const MatrixX3d& b, const Eigen::Array3d& vtv, int L,
+                                 double tol);
+
 // Packed coefficients (basis_pass.hpp) to gram order ((L+1)^2 x 3) and back.
 MatrixX3d to_gram_order(const Packed& p, int L);
 Packed from_gram_order(const Eigen::Ref<const MatrixX3d>& x, int L);
