@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <string>
 
 #include "spharm/distortion.hpp"
 #include "spharm/parameterize.hpp"
@@ -125,4 +126,37 @@ TEST(Parameterize, ParallelPathsAreDeterministicAndCertified) {
   EXPECT_TRUE(spharm::certify_sphere_map(m.V, m.F, a).bijective);
   const auto q = spharm::distortion_costs(m.F, m.V, a, true);
   EXPECT_LT(q.adc_avg, 1.1);
+}
+
+TEST(Parameterize, OptionsOutOfRangeAreRefusedByName) {
+  const auto m = spharm::icosphere(1);
+  const double nan = std::nan(""), inf = INFINITY;
+  struct Bad {
+    const char* name;
+    void (*set)(spharm::ParameterizeOptions&, double);
+    double value;
+  };
+  const Bad bad[] = {
+      {"length_weight", [](auto& o, double v) { o.length_weight = v; }, nan},
+      {"length_weight", [](auto& o, double v) { o.length_weight = v; }, inf},
+      {"area_power", [](auto& o, double v) { o.area_power = v; }, inf},
+      {"area_power", [](auto& o, double v) { o.area_power = v; }, 0},
+      {"level_growth", [](auto& o, double v) { o.level_growth = v; }, nan},
+      {"level_sweeps", [](auto& o, double v) { o.level_sweeps = int(v); }, -1},
+      {"level_global_steps", [](auto& o, double v) { o.level_global_steps = int(v); }, -1},
+      {"final_sweeps", [](auto& o, double v) { o.final_sweeps = int(v); }, -1},
+      {"global_steps", [](auto& o, double v) { o.global_steps = int(v); }, -1},
+      {"vertex_iterations", [](auto& o, double v) { o.vertex_iterations = int(v); }, 0},
+      {"tolerance", [](auto& o, double v) { o.tolerance = v; }, nan},
+  };
+  for (const Bad& b : bad) {
+    spharm::ParameterizeOptions o;
+    b.set(o, b.value);
+    try {
+      spharm::parameterize(m.V, m.F, o);
+      ADD_FAILURE() << b.name << " = " << b.value << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(b.name), std::string::npos) << e.what();
+    }
+  }
 }

@@ -65,6 +65,9 @@ struct ParameterizeOptions {
   int vertex_iterations = 3;
   // Stop the final sweeps when the energy drops by less than this fraction per sweep.
   double tolerance = 1e-4;
+
+  // Throws std::invalid_argument naming the first option out of range (NaN included).
+  void validate() const;
 };
 
 struct Certificate {
