@@ -238,3 +238,20 @@ def test_good_for_spharm_low_degree(shared_data, mapped):
         ours = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, S, L), S))[1]
         ref = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, Sr, L), Sr))[1]
         assert ours < 1.15 * ref, (L, ours, ref)
+
+
+def test_every_degree_the_points_support_is_fitted_on_a_certified_map(shared_data, mapped):
+    """Issue 15: lsf used to refuse degree 53 on spot_2930's certified map (2930 points for
+    2916 coefficients) as a "rank-deficient sampling". The Gram matrix there is too
+    ill-conditioned for an exact solve; the stable regularised fit must come back instead,
+    fit the points at least as well as degree 40 does, and only degree 54 (more coefficients
+    than points) is refused, naming the highest degree that works."""
+    V, F, S = mapped("spot_2930")
+    err40 = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, S, 40, "lsf"), S))[1]
+    for method in ("lsf", "auto"):
+        C = sp.expand(V, S, 53, method)
+        assert np.isfinite(C).all()
+        err53 = sp.reconstruction_error(V, sp.reconstruct(C, S))[1]
+        assert err53 < err40, (method, err53, err40)
+    with pytest.raises(ValueError, match="use degree <= 53"):
+        sp.expand(V, S, 54, "lsf")
