@@ -60,6 +60,8 @@ def main():
     ap.add_argument("--level", type=int, default=3)
     ap.add_argument("--degree", type=int, default=20)
     ap.add_argument("--perms", type=int, default=1000)
+    ap.add_argument("--warp", default="6:1e-4,10:1e-5",
+                    help="refinement settings warp_degree:smoothness, comma separated")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "correspondence.md"))
     args = ap.parse_args()
     rng = np.random.default_rng(0)
@@ -79,7 +81,9 @@ def main():
     foot = g[tree.query(Yt - Yt.mean(0))[1]] > 0.1
 
     labels = np.array([0] * args.n + [1] * args.n)
-    sets = {"sampled after SHREC": [], "refined (refine_correspondence)": [], "truth (known correspondence)": []}
+    settings = [(int(a), float(b)) for a, b in (w.split(":") for w in args.warp.split(","))]
+    refined = {f"refined, warp_degree {d}, smoothness {sm:g}": (d, sm) for d, sm in settings}
+    sets = {"sampled after SHREC": [], **{k: [] for k in refined}, "truth (known correspondence)": []}
     t_align = t_refine = 0.0
     for i, lab in enumerate(labels):
         V = base + smooth_field(S0, rng) + (args.bump * rms * g[:, None] * normal if lab else 0)
@@ -93,10 +97,11 @@ def main():
         res = sp.align_shrec(C, Ct)
         t_align += time.perf_counter() - t0
         sets["sampled after SHREC"].append(sp.reconstruct(res.coeffs, St))
-        t0 = time.perf_counter()
-        ref = sp.refine_correspondence(res.coeffs, Ct, sampling=(St, Fs))
-        t_refine += time.perf_counter() - t0
-        sets["refined (refine_correspondence)"].append(ref.points)
+        for name, (d, sm) in refined.items():
+            t0 = time.perf_counter()
+            ref = sp.refine_correspondence(res.coeffs, Ct, sampling=(St, Fs), warp_degree=d, smoothness=sm)
+            t_refine += (time.perf_counter() - t0) / len(refined)
+            sets[name].append(ref.points)
         # truth: the template point's vertex, carried to this subject, in the template frame
         k = tree.query(Yt - Yt.mean(0))[1]
         Xk = V[k]
@@ -107,10 +112,10 @@ def main():
         print(f"subject {i} group {'ab'[lab]}: shrec {res.distance:.4f} refine {ref.rms_before:.4f} -> {ref.rms_after:.4f}", flush=True)
 
     lines = ["# Correspondence refinement on a generated two-group cohort (NOTES section 10)", "",
-             f"Command: `PYTHONPATH=addon python3 bench/bench_correspondence.py` (n = {args.n} + {args.n}, bump "
+             f"Command: `PYTHONPATH=addon python3 bench/bench_correspondence.py` (defaults: n = {args.n} + {args.n}, bump "
              f"{args.bump} x RMS radius, degree {args.degree}, icosphere level {args.level}, {args.perms} permutations)", "",
              f"Load: `{os.popen('uptime').read().strip()}`; alignment (parameterize + FOE + SHREC) "
-             f"{t_align / len(labels):.2f} s per subject, refinement {t_refine / len(labels):.2f} s per subject.", "",
+             f"{t_align / len(labels):.2f} s per subject, refinement {t_refine / len(labels):.2f} s per subject and setting.", "",
              f"Bump footprint: {foot.mean():.1%} of the sample points.", "",
              "| correspondence | significant (FWER p < 0.05) | significant far from the bump | Dice with the bump |",
              "|---|---|---|---|"]

@@ -31,7 +31,7 @@ import numpy as np
 
 from . import _native, _validate
 from .errors import SpharmError
-from .sh_rotation import rotate_coefficients, rotation
+from .sh_rotation import rotate_coefficients
 
 _FOUR_PI = 4 * np.pi
 
