@@ -3,7 +3,7 @@ T^2 test on a generated cohort (subjects x icosphere points), against the per-po
 peers use (SlicerSALT's shapeAnalysisMANCOVA, SPHARM-MAT's MATLAB: one point at a time),
 timed on a subset and scaled to the whole surface.
 
-    python3 bench/bench_stats.py --subjects 1000 --level 5 --perms 10000 --out bench/results/stats.md
+    python3 bench/bench_stats.py --subjects 1000 --points 10242 --perms 10000 --out bench/results/stats.md
 
 Memory is the peak of Python's traced allocations (numpy's arrays included) during the call,
 beyond the input array; the machine's load average is recorded beside each figure.
@@ -20,15 +20,22 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
-import spharm_tools.core as sp  # noqa: E402
 from spharm_tools.population import statistics as st  # noqa: E402
 
 
-def cohort(n, level, seed=0):
-    """n subjects on icosphere `level`: an ellipsoid with smooth random deformations (degree
-    <= 3 polynomial fields), random small rotations, group b with a local bump."""
+def sphere_points(P):
+    """P near-uniform unit vectors (golden-angle spiral): the statistics need points only."""
+    z = 1 - (2 * np.arange(P) + 1) / P
+    phi = np.arange(P) * np.pi * (3 - np.sqrt(5))
+    r = np.sqrt(1 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def cohort(n, P, seed=0):
+    """n subjects on P sphere points: an ellipsoid with smooth random deformations (degree
+    <= 3 polynomial fields) and noise, group b with a local bump."""
     rng = np.random.default_rng(seed)
-    S = np.asarray(sp.icosphere(level)[0])
+    S = sphere_points(P)
     x, y, z = S.T
     basis = np.stack([x, y, z, x * y, y * z, z * x, x * x - y * y, 3 * z * z - 1, x * y * z],
                      axis=1)
@@ -46,15 +53,19 @@ def cohort(n, level, seed=0):
     return X, labels
 
 
+CPU = []   # process CPU seconds (all threads) of each measured call, in order
+
+
 def measure(fn, repeat):
     """(result, seconds list, peak traced bytes, load averages before/after)."""
     times, peak, loads = [], 0, [os.getloadavg()[0]]
     out = None
     for _ in range(repeat):
         tracemalloc.start()
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
+        CPU.append(time.process_time() - c0)
         peak = max(peak, tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
         loads.append(os.getloadavg()[0])
@@ -87,15 +98,17 @@ def blas_name():
 
 
 def row(name, times, peak, loads, extra=""):
+    cpu = statistics.median(CPU[-len(times):])
     return (f"| {name} | {statistics.median(times):.2f} | {min(times):.2f} | {max(times):.2f} "
-            f"| {len(times)} | {peak / 2**20:.0f} | {min(loads):.1f}-{max(loads):.1f} | "
-            f"{extra} |")
+            f"| {cpu:.2f} | {len(times)} | {peak / 2**20:.0f} | {min(loads):.1f}-{max(loads):.1f} "
+            f"| {extra} |")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--subjects", type=int, default=1000)
-    ap.add_argument("--level", type=int, default=5, help="icosphere level (5: 10,242 points)")
+    ap.add_argument("--points", type=int, default=10242, help="points per subject (10,242: "
+                    "an icosphere of level 5)")
     ap.add_argument("--perms", type=int, default=10000)
     ap.add_argument("--repeat", type=int, default=3, help="runs of the PCA (the test runs once "
                     "per engine)")
@@ -108,7 +121,7 @@ def main():
     args = ap.parse_args()
 
     t0 = time.perf_counter()
-    X, labels = cohort(args.subjects, args.level)
+    X, labels = cohort(args.subjects, args.points)
     n, P, _ = X.shape
     made = time.perf_counter() - t0
     lines = [f"# Population statistics: {n} subjects x {P} points, {args.perms} permutations",
@@ -117,9 +130,11 @@ def main():
              f"(OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}); input "
              f"{X.nbytes / 2**20:.0f} MiB float64, generated in {made:.1f} s.", "",
              "Memory: peak traced allocation during the call beyond the input (numpy arrays "
-             "included); load: 1-minute load average before and after the runs.", "",
-             "| step | median s | min s | max s | runs | peak MiB | load | notes |",
-             "|---|---|---|---|---|---|---|---|"]
+             "included); CPU s: the process's CPU time over all its threads (the in-process "
+             "work only, not dask workers'); load: 1-minute load average before and after the "
+             "runs.", "",
+             "| step | median s | min s | max s | CPU s (median) | runs | peak MiB | load | notes |",
+             "|---|---|---|---|---|---|---|---|---|"]
 
     def emit(line):
         lines.append(line)

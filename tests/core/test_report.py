@@ -90,7 +90,7 @@ def test_report_runs_blender_headless_with_the_documented_command(tmp_path):
     argv = json.loads(log.read_text())
     assert argv == ["-b", "--python-exit-code", "1", "--python", str(report.BATCH), "--",
                     "--study", str(tmp_path / "study"), "--stats", "group:ctl:pat",
-                    "--renders", str(out / "renders")]
+                    "--n-perm", "100", "--renders", str(out / "renders")]
     assert report.BATCH.name == "batch.py" and report.BATCH.is_file()
     page = res["html"].read_text()
     names = report.render_names()

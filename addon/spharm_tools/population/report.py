@@ -6,7 +6,7 @@ of modes 1-3 at -2, 0 and +2 sigma and of the significance map.
 The renders come from Debian's Blender, run headless on the add-on's batch.py:
 
     blender -b --python-exit-code 1 --python <addon>/spharm_tools/batch.py -- \\
-        --study STUDY --stats COLUMN:A:B --renders DIR
+        --study STUDY --stats COLUMN:A:B --n-perm N --renders DIR
 
 which writes mean.png, mode{k}_m2.png, mode{k}_0.png, mode{k}_p2.png (k = 1, 2, 3),
 significance.png and significance_legend.png into DIR. Without Blender (or a batch.py that
@@ -35,11 +35,12 @@ def render_names(n_modes=RENDER_MODES):
     return names + ["significance.png", "significance_legend.png"]
 
 
-def blender_command(blender, study_path, column, a, b, render_dir):
-    """The headless Blender command line that renders a study's figures."""
+def blender_command(blender, study_path, column, a, b, n_perm, render_dir):
+    """The headless Blender command line that renders a study's figures (its significance
+    map from the same number of relabelings as the report's test)."""
     return [blender, "-b", "--python-exit-code", "1", "--python", str(BATCH), "--",
             "--study", str(study_path), "--stats", f"{column}:{a}:{b}",
-            "--renders", str(render_dir)]
+            "--n-perm", str(n_perm), "--renders", str(render_dir)]
 
 
 def _open_study(study):
@@ -171,7 +172,7 @@ def _significance_map(mean, faces, test, alpha, path, plt):
     plt.close(fig)
 
 
-def _render(blender, study_path, column, a, b, render_dir, timeout):
+def _render(blender, study_path, column, a, b, n_perm, render_dir, timeout):
     """Runs Blender; returns (files found, note or None)."""
     if study_path is None:
         return [], "no renders: the study was given as an object, not a folder Blender can open"
@@ -179,7 +180,7 @@ def _render(blender, study_path, column, a, b, render_dir, timeout):
     if exe is None:
         return [], f"no renders: Blender ({blender!r}) is not on this machine"
     render_dir.mkdir(parents=True, exist_ok=True)
-    cmd = blender_command(exe, study_path, column, a, b, render_dir)
+    cmd = blender_command(exe, study_path, column, a, b, n_perm, render_dir)
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -237,7 +238,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
 
     notes, found = [], []
     if renders:
-        found, note = _render(blender, path, column, a, b, out / "renders", timeout)
+        found, note = _render(blender, path, column, a, b, n_perm, out / "renders", timeout)
         if note:
             notes.append(note)
     else:
