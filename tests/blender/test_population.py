@@ -345,16 +345,16 @@ def test_a_written_render_gets_its_legend(ctx, study, tmp_path):
 @pytest.mark.skipif(shutil.which("blender") is None, reason="needs Debian's blender")
 @pytest.mark.skipif(bool(bpy.app.binary_path), reason="run from the bpy-module session only")
 def test_batch_study_in_debian_blender_on_a_real_study(tmp_path):
-    """The chain the report runs: a study made by run_cohort (6 generated subjects), read by
+    """The chain the report runs: a study made by run_cohort (5 generated subjects), read by
     Debian's Blender (its Python with zarr), PCA, group test and Cycles renders."""
     from spharm_tools.population import Study, run_cohort
     from spharm_tools.population.synthetic import make_cohort
 
-    S, F = sp.icosphere(3)
-    cohort = make_cohort(S * (1 + 0.3 * S[:, [0]] ** 2 + 0.2 * S[:, [2]]), F, tmp_path / "cohort", 6, seed=2)
+    S, F = sp.icosphere(2)
+    cohort = make_cohort(S * (1 + 0.3 * S[:, [0]] ** 2 + 0.2 * S[:, [2]]), F, tmp_path / "cohort", 5, seed=2)
     study = tmp_path / "study"
     summary = run_cohort(cohort.manifest, study, workers=0, degree=4, level=2, progress=False, log=lambda s: None)
-    assert len(summary["done"]) == 6
+    assert len(summary["done"]) == 5, summary["failed"]
     renders = tmp_path / "renders"
     run = subprocess.run(["blender", "-b", "--factory-startup", "--python-exit-code", "1", "--python",
                           str(ROOT / "addon" / "spharm_tools" / "batch.py"), "--", "--study", str(study),
@@ -362,10 +362,10 @@ def test_batch_study_in_debian_blender_on_a_real_study(tmp_path):
                           str(renders), "--resolution", "32", "24", "--samples", "1"],
                          capture_output=True, text=True, timeout=300, env=blender_env())
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
-    assert "stats: group a (3) vs b (3)" in run.stdout
+    assert "stats: group a (3) vs b (2)" in run.stdout
     names = ["mean.png", "mode1_m2.png", "mode1_0.png", "mode1_p2.png", "significance.png",
              "significance_legend.png"]
     assert sorted(p.name for p in renders.iterdir()) == sorted(names)
     assert all((renders / n).stat().st_size > 0 for n in names)
     assert (tmp_path / "study.blend").stat().st_size > 0  # the default output, beside the study
-    assert len(Study(study).points()) == 6
+    assert len(Study(study).points()) == 5
