@@ -26,6 +26,7 @@ from .registration import (Registration, RegistrationFoldError, align_foe, align
 from .morph import Morph, landmark_points, morph
 from .sh_rotation import euler_zyz, rotate_coefficients, wigner_real
 from .shrec import ShrecAlignment, align_shrec
+from .correspondence import Correspondence, refine_correspondence
 from .population import Study, run_cohort
 
 __all__ = [
@@ -43,4 +44,5 @@ __all__ = [
     "run_cohort", "Study",
     "rotate_coefficients", "euler_zyz", "wigner_real", "align_shrec", "ShrecAlignment",
     "morph", "Morph", "landmark_points",
+    "refine_correspondence", "Correspondence",
 ]

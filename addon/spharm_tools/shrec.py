@@ -147,7 +147,7 @@ class _Scorer:
         return np.asarray(d2), np.asarray(Ro).reshape(-1, 3, 3), np.asarray(sc)
 
 
-def _refine(score, R0, degree, h=1e-4, max_iter=60):
+def _refine(score, R0, degree, gtol, h=1e-4, max_iter=60):
     """BFGS over w with R = expm(w) R0, central-difference gradients in one native call."""
     from scipy.optimize import minimize
 
@@ -160,13 +160,13 @@ def _refine(score, R0, degree, h=1e-4, max_iter=60):
         return d2[0], (d2[1:4] - d2[4:7]) / (2 * h)
 
     res = minimize(f_and_g, np.zeros(3), jac=True, method="BFGS",
-                   options=dict(maxiter=max_iter, gtol=1e-12))
+                   options=dict(maxiter=max_iter, gtol=gtol))
     R = _expm(res.x) @ R0
     U, _, Vt = np.linalg.svd(R)
     return U @ Vt
 
 
-def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_starts=3,
+def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_starts=6,
                 basin_angle=np.pi / 4, scale=False, refine=True, ambiguity_tol=0.05):
     """Align a surface to a template by parameter and object rotation (SHREC; module docstring).
 
@@ -174,8 +174,10 @@ def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_
     align_foe, which the level-1 grid does not need but which makes the answer near the
     identity). degree (default the smaller L): degrees 1..degree are compared in refinement
     and in the reported distances; search_degree (12, at most degree): degrees compared by
-    the grid levels. max_level (4, in 1..6): finest icosphere level of axes. n_starts (3):
-    basins searched, seeded by the best level-1 candidates at least basin_angle (rad) apart.
+    the grid levels. max_level (4, in 1..6): finest icosphere level of axes. n_starts (6):
+    basins searched, seeded by the best level-1 candidates at least basin_angle (rad) apart
+    (more than the 4 half-turn alignments of an ellipsoid, which a near-ellipsoidal shape
+    makes nearly equal at the grid's resolution).
     scale: also fit a scale factor (default False: sizes are kept). refine: BFGS refinement
     after the grid (default True). ambiguity_tol (0.05): relative margin for `ambiguous`.
     Returns a ShrecAlignment. C and C_template are not modified.
@@ -198,6 +200,8 @@ def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_
     if np.linalg.norm(b[1:]) == 0 or np.linalg.norm(a[1:]) == 0:
         raise SpharmError("a surface with all coefficients of degree >= 1 zero (a point) cannot be aligned")
     score = _Scorer(a, b, scale)
+    # BFGS stops when the gradient of d2 is negligible next to the surfaces' own size.
+    gtol = 1e-10 * (np.linalg.norm(a[1:]) ** 2 + np.linalg.norm(b[1:]) ** 2)
 
     # Level 1, exhaustive; seeds in distinct basins.
     R1 = level1_rotations()
@@ -219,7 +223,7 @@ def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_
             if dl[j] <= best:
                 R, best = Rs[j], dl[j]
         if refine:
-            R = _refine(score, R, degree)
+            R = _refine(score, R, degree, gtol)
         finals.append(R)
     dfin, Ros, scs = score(np.array(finals), degree)
     order = np.argsort(dfin, kind="stable")

@@ -183,7 +183,7 @@ def test_garbage_is_refused():
     Vn[3, 1] = np.nan
     with pytest.raises(SpharmError):
         sp.parameterize(Vn, F)
-    with pytest.raises(SpharmError, match="unknown method"):
+    with pytest.raises(SpharmError, match="unknown parameterization method 'conformal'"):
         sp.parameterize(V, F, method="conformal")
     with pytest.raises(SpharmError, match="unknown option"):
         sp.parameterize(V, F, sweeps=3)
@@ -194,12 +194,11 @@ def test_garbage_is_refused():
 
 
 def test_native_core_refuses_bad_meshes_by_itself():
-    """Without the Python-side mesh check, the core raises ValueError, never crashes."""
+    """Without the Python-side mesh check, the core raises SpharmError, never crashes."""
     def call(V, F):
         V = np.ascontiguousarray(V, float)
         F = np.ascontiguousarray(F, np.int32)
-        return _native.parameterize(V, F, "equal_area", 0.3, 1.0, 1.2, 2, 20, 4, 3, 30, 1e-4,
-                                    np.zeros((0, 3)), None)
+        return _native.parameterize(V, F, _native.ParameterizeOptions(), np.zeros((0, 3)), None)
 
     V, F = ellipsoid(1)
     bad = {
@@ -215,7 +214,7 @@ def test_native_core_refuses_bad_meshes_by_itself():
     for what, (Vb, Fb) in bad.items():
         try:
             call(Vb, Fb)
-        except ValueError:
+        except SpharmError:
             continue
         pytest.fail(f"{what}: accepted")
 
@@ -238,3 +237,20 @@ def test_good_for_spharm_low_degree(shared_data, mapped):
         ours = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, S, L), S))[1]
         ref = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, Sr, L), Sr))[1]
         assert ours < 1.15 * ref, (L, ours, ref)
+
+
+def test_every_degree_the_points_support_is_fitted_on_a_certified_map(shared_data, mapped):
+    """Issue 15: lsf used to refuse degree 53 on spot_2930's certified map (2930 points for
+    2916 coefficients) as a "rank-deficient sampling". The Gram matrix there is too
+    ill-conditioned for an exact solve; the stable regularised fit must come back instead,
+    fit the points at least as well as degree 40 does, and only degree 54 (more coefficients
+    than points) is refused, naming the highest degree that works."""
+    V, F, S = mapped("spot_2930")
+    err40 = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, S, 40, "lsf"), S))[1]
+    for method in ("lsf", "auto"):
+        C = sp.expand(V, S, 53, method)
+        assert np.isfinite(C).all()
+        err53 = sp.reconstruction_error(V, sp.reconstruct(C, S))[1]
+        assert err53 < err40, (method, err53, err40)
+    with pytest.raises(ValueError, match="use degree <= 53"):
+        sp.expand(V, S, 54, "lsf")
