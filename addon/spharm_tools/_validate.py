@@ -10,6 +10,8 @@ from .errors import SpharmError
 
 def points(X, name, allow_empty=False):
     """(N, 3) finite float64 array, C-contiguous."""
+    if np.iscomplexobj(X):
+        raise SpharmError(f"{name} must hold real coordinates, got complex values")
     try:
         A = np.ascontiguousarray(X, dtype=np.float64)
     except (TypeError, ValueError) as e:

@@ -124,6 +124,7 @@ def _read_off(path):
         if k < 0 or len(t) < 1 + k:
             raise SpharmError(f"{path} line {n}: face {i} announces {k} corners but lists {len(t) - 1}")
         faces.append(_numbers(t[1:1 + k], int, path, n, "face indices"))
+    _check_polygons(path, faces, nv, [f"line {n}" for n, _ in body[nv:]])
     return V, _fans(faces)
 
 
@@ -341,6 +342,7 @@ def _read_ply(path):
         V = np.array([_numbers([v["x"], v["y"], v["z"]], float, path, n, "vertex coordinates")
                       for n, v in body["vertex"]], dtype=np.float64).reshape(-1, 3)
         faces = [_numbers(f[flist], int, path, n, "face indices") for n, f in body.get("face", [])]
+        _check_polygons(path, faces, len(V), [f"line {n}" for n, _ in body.get("face", [])])
         return V, _fans(faces)
     body = _ply_binary(path, raw, elements, start, _PLY_FORMATS[fmt])
     vb = body["vertex"]
@@ -352,8 +354,31 @@ def _read_ply(path):
     if fb is None:
         return V, []
     if isinstance(fb, np.ndarray):
-        return V, [_fan(fb[flist].astype(np.int64))] if len(fb) and fb[flist].ndim == 2 else []
-    return V, _fans([f[flist].astype(np.int64).tolist() for f in fb])
+        P = fb[flist].astype(np.int64) if len(fb) else np.zeros((0, 3), np.int64)
+        _check_polygons(path, P, len(V), None)
+        return V, [_fan(P)]
+    faces = [f[flist].astype(np.int64).tolist() for f in fb]
+    _check_polygons(path, faces, len(V), None)
+    return V, _fans(faces)
+
+
+def _check_polygons(path, faces, nv, where):
+    """Faces must have 3 or more corners, each one of the nv vertices the header declares:
+    anything else means the body does not hold what the header says (e.g. face bytes read as
+    vertices, or vertex bytes as faces). `where` names each face's line (None: its row)."""
+    if isinstance(faces, np.ndarray):  # polygons of one size: find the first bad row at once
+        bad = np.flatnonzero(((faces < 0) | (faces >= nv)).any(axis=1)) if faces.shape[1] >= 3 else [0]
+        faces = faces[bad[:1]] if len(bad) else []
+        where = [f"element 'face' row {int(bad[0])}"] if len(bad) else where
+    for r, f in enumerate(faces):
+        at = where[r] if where else f"element 'face' row {r}"
+        if len(f) < 3:
+            raise SpharmError(f"{path}: {at}: a face with {len(f)} corners (3 or more needed): the "
+                              "header's counts do not match the body")
+        bad = [int(i) for i in f if not 0 <= i < nv]
+        if bad:
+            raise SpharmError(f"{path}: {at}: face corner {bad[0]} is not one of the {nv} vertices "
+                              "the header declares")
 
 
 # ---------------------------------------------------------------- STL

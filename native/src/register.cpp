@@ -88,10 +88,11 @@ std::vector<std::pair<int, int>> coincident_targets(const Points& P, const Point
   return out;
 }
 
-// The landmark pairs whose arrangement differs most between the spheres: for each pair (i, j)
-// the number of third landmarks k on the other side of the great circle through them
-// (orientation of (i, j, k) on the individual's sphere against the template's); the pairs of
-// the largest count (at most 5), none when every triple agrees.
+// The landmark pairs whose arrangement differs between the spheres: for each pair (i, j) the
+// number of third landmarks k on the other side of the great circle through them (orientation
+// of (i, j, k) on the individual's sphere against the template's). A smooth warp moves a few
+// landmarks across such circles; a swapped or misnumbered pair moves most of them. So the
+// pairs of the largest count (at most 5) are named only when it exceeds half the others.
 std::vector<std::pair<int, int>> order_conflicts(const Points& P, const Points& Q) {
   const Eigen::Index n = P.rows();
   std::vector<std::pair<int, std::pair<int, int>>> counts;
@@ -102,7 +103,7 @@ std::vector<std::pair<int, int>> order_conflicts(const Points& P, const Points& 
         if (k != i && k != j &&
             orientation(P.row(i), P.row(j), P.row(k)) != orientation(Q.row(i), Q.row(j), Q.row(k)))
           ++c;
-      if (c > 0) counts.push_back({c, {int(i), int(j)}});
+      if (2 * c > n - 2) counts.push_back({c, {int(i), int(j)}});
     }
   std::stable_sort(counts.begin(), counts.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
   std::vector<std::pair<int, int>> out;

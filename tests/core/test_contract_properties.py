@@ -58,8 +58,13 @@ def unit_rows(S):
     return np.allclose(np.linalg.norm(S, axis=1), 1, atol=1e-9)
 
 
+def small(v, limit):
+    """Not an integer in [limit, 2^31): sizes the core accepts but that take long to build."""
+    return not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and limit <= v < 2**31)
+
+
 @SETTINGS
-@given(level=scalars)
+@given(level=scalars.filter(lambda v: small(v, 7)))
 def test_icosphere(level):
     def check(out):
         V, F = out
@@ -68,7 +73,7 @@ def test_icosphere(level):
 
 
 @SETTINGS
-@given(nt=scalars, npp=scalars)
+@given(nt=scalars.filter(lambda v: small(v, 400)), npp=scalars.filter(lambda v: small(v, 400)))
 def test_latlong_grid(nt, npp):
     def check(out):
         V, F = out

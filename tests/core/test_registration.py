@@ -363,8 +363,8 @@ def test_a_sliver_flipped_by_the_warp_is_untangled_locally():
     idx = np.random.default_rng(4).choice(len(S), 10, replace=False)
     X = S[idx]
     Q = unit(X + 0.2 * np.c_[np.sin(3 * X[:, 1]), np.sin(3 * X[:, 2]), np.sin(3 * X[:, 0])])
-    assert sp.register_landmarks(S, F, idx, Q, "bstps").costs["flipped"] == 1
-    res = sp.register_landmarks(S, F, idx, Q, "bstps", fold_free=True)
+    assert paper_method(S, F, idx, Q, "bstps").costs["flipped"] == 1
+    res = sp.register_landmarks(S, F, idx, Q, "bstps")
     assert res.costs["flipped"] == 0 and 0 < res.repaired <= 10 and res.steps == 1
     assert res.landmark_error < 1e-9 and np.allclose(res.sphere[idx], Q, atol=1e-12)
 
@@ -398,6 +398,6 @@ def test_real_maps_fsaverage5_white_onto_pial(shared_data):
         return unit(np.asarray(S, float)), np.asarray(F)
     S_ind, F = sphere("fsaverage5_white_lh_sphere_praunhoppe")
     S_tpl, _ = sphere("fsaverage5_sphere_lh")
-    assert sp.register_landmarks(S_ind, F, idx, S_tpl[idx], "bstps", scheme="angles").costs["flipped"] > 0
+    assert paper_method(S_ind, F, idx, S_tpl[idx], "bstps", scheme="angles").costs["flipped"] > 0
     res = sp.register_landmarks(S_ind, F, idx, S_tpl[idx])
     assert res.costs["flipped"] == 0 and res.landmark_error < 1e-9 and res.costs["adc_worst"] < 5
