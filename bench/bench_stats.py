@@ -3,7 +3,7 @@ T^2 test on a generated cohort (subjects x icosphere points), against the per-po
 peers use (SlicerSALT's shapeAnalysisMANCOVA, SPHARM-MAT's MATLAB: one point at a time),
 timed on a subset and scaled to the whole surface.
 
-    python3 bench/bench_stats.py --subjects 1000 --level 5 --perms 10000 --out bench/results/stats.md
+    python3 bench/bench_stats.py --subjects 1000 --points 10242 --perms 10000 --out bench/results/stats.md
 
 Memory is the peak of Python's traced allocations (numpy's arrays included) during the call,
 beyond the input array; the machine's load average is recorded beside each figure.
@@ -20,15 +20,22 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
-import spharm_tools.core as sp  # noqa: E402
 from spharm_tools.population import statistics as st  # noqa: E402
 
 
-def cohort(n, level, seed=0):
-    """n subjects on icosphere `level`: an ellipsoid with smooth random deformations (degree
-    <= 3 polynomial fields), random small rotations, group b with a local bump."""
+def sphere_points(P):
+    """P near-uniform unit vectors (golden-angle spiral): the statistics need points only."""
+    z = 1 - (2 * np.arange(P) + 1) / P
+    phi = np.arange(P) * np.pi * (3 - np.sqrt(5))
+    r = np.sqrt(1 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def cohort(n, P, seed=0):
+    """n subjects on P sphere points: an ellipsoid with smooth random deformations (degree
+    <= 3 polynomial fields) and noise, group b with a local bump."""
     rng = np.random.default_rng(seed)
-    S = np.asarray(sp.icosphere(level)[0])
+    S = sphere_points(P)
     x, y, z = S.T
     basis = np.stack([x, y, z, x * y, y * z, z * x, x * x - y * y, 3 * z * z - 1, x * y * z],
                      axis=1)
@@ -46,15 +53,19 @@ def cohort(n, level, seed=0):
     return X, labels
 
 
+CPU = []   # process CPU seconds (all threads) of each measured call, in order
+
+
 def measure(fn, repeat):
     """(result, seconds list, peak traced bytes, load averages before/after)."""
     times, peak, loads = [], 0, [os.getloadavg()[0]]
     out = None
     for _ in range(repeat):
         tracemalloc.start()
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
+        CPU.append(time.process_time() - c0)
         peak = max(peak, tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
         loads.append(os.getloadavg()[0])
@@ -87,15 +98,17 @@ def blas_name():
 
 
 def row(name, times, peak, loads, extra=""):
+    cpu = statistics.median(CPU[-len(times):])
     return (f"| {name} | {statistics.median(times):.2f} | {min(times):.2f} | {max(times):.2f} "
-            f"| {len(times)} | {peak / 2**20:.0f} | {min(loads):.1f}-{max(loads):.1f} | "
-            f"{extra} |")
+            f"| {cpu:.2f} | {len(times)} | {peak / 2**20:.0f} | {min(loads):.1f}-{max(loads):.1f} "
+            f"| {extra} |")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--subjects", type=int, default=1000)
-    ap.add_argument("--level", type=int, default=5, help="icosphere level (5: 10,242 points)")
+    ap.add_argument("--points", type=int, default=10242, help="points per subject (10,242: "
+                    "an icosphere of level 5)")
     ap.add_argument("--perms", type=int, default=10000)
     ap.add_argument("--repeat", type=int, default=3, help="runs of the PCA (the test runs once "
                     "per engine)")
@@ -108,7 +121,7 @@ def main():
     args = ap.parse_args()
 
     t0 = time.perf_counter()
-    X, labels = cohort(args.subjects, args.level)
+    X, labels = cohort(args.subjects, args.points)
     n, P, _ = X.shape
     made = time.perf_counter() - t0
     lines = [f"# Population statistics: {n} subjects x {P} points, {args.perms} permutations",
@@ -117,22 +130,32 @@ def main():
              f"(OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}); input "
              f"{X.nbytes / 2**20:.0f} MiB float64, generated in {made:.1f} s.", "",
              "Memory: peak traced allocation during the call beyond the input (numpy arrays "
-             "included); load: 1-minute load average before and after the runs.", "",
-             "| step | median s | min s | max s | runs | peak MiB | load | notes |",
-             "|---|---|---|---|---|---|---|---|"]
+             "included); CPU s: the process's CPU time over all its threads (the in-process "
+             "work only, not dask workers'); load: 1-minute load average before and after the "
+             "runs.", "",
+             "| step | median s | min s | max s | CPU s (median) | runs | peak MiB | load | notes |",
+             "|---|---|---|---|---|---|---|---|---|"]
 
+    def emit(line):
+        lines.append(line)
+        print(line, flush=True)
+        if args.out:
+            Path(args.out).write_text("\n".join(lines) + "\n")
+
+    for line in lines:
+        print(line, flush=True)
     res, times, peak, loads = measure(lambda: st.pca(X, procrustes="none"), args.repeat)
-    lines.append(row("PCA, SVD of the n x 3P matrix (all modes)", times, peak, loads,
+    emit(row("PCA, SVD of the n x 3P matrix (all modes)", times, peak, loads,
                      f"{len(res.variance)} modes"))
     _, times, peak, loads = measure(lambda: st.procrustes(X, "similarity"), args.repeat)
-    lines.append(row("generalised Procrustes (similarity)", times, peak, loads))
+    emit(row("generalised Procrustes (similarity)", times, peak, loads))
     res, times, peak, loads = measure(lambda: st.pca(X, procrustes="similarity"),
                                       args.repeat)
-    lines.append(row("PCA with similarity Procrustes (`pca` default)", times, peak, loads))
+    emit(row("PCA with similarity Procrustes (`pca` default)", times, peak, loads))
 
     test, times, peak, loads = measure(
         lambda: st.group_test(X, labels, "a", "b", n_perm=args.perms, seed=0), 1)
-    lines.append(row(f"Hotelling T^2, {args.perms} permutations, in process", times, peak,
+    emit(row(f"Hotelling T^2, {args.perms} permutations, in process", times, peak,
                      loads, f"{int((test.p_fwe < 0.05).sum())} points p_fwe < 0.05"))
     serial_p = test.p
     if args.workers:
@@ -145,21 +168,18 @@ def main():
                 lambda: st.group_test(X, labels, "a", "b", n_perm=args.perms, seed=0,
                                       client=client), 1)
         same = "same p as in process" if np.array_equal(par.p, serial_p) else "p DIFFER"
-        lines.append(row(f"Hotelling T^2, {args.perms} permutations, dask {args.workers} "
+        emit(row(f"Hotelling T^2, {args.perms} permutations, dask {args.workers} "
                          "processes x 1 thread", times, peak, loads,
                          f"{same}; peak is the client's"))
 
     loop = per_point_loop(X, labels, args.loop_points, args.loop_perms)
     scaled = loop * (P / args.loop_points) * (args.perms / args.loop_perms)
-    lines += ["", f"Per-point loop (the peers' scheme, numpy per point and relabeling): "
+    for line in ["", f"Per-point loop (the peers' scheme, numpy per point and relabeling): "
               f"{loop:.2f} s for {args.loop_points} points x {args.loop_perms} relabelings, "
               f"so about {scaled / 3600:.1f} h for {P} points x {args.perms}.",
               "", f"Peak resident set of the process: "
-              f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10:.0f} MiB."]
-    text = "\n".join(lines) + "\n"
-    if args.out:
-        Path(args.out).write_text(text)
-    print(text)
+              f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10:.0f} MiB."]:
+        emit(line)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,10 @@ from .distortion import distortion_costs
 from .parameterization import parameterization_quality, parameterize
 from .registration import (Registration, RegistrationFoldError, align_foe, align_landmarks,
                            register_landmarks, stps)
+from .morph import Morph, landmark_points, morph
+from .sh_rotation import euler_zyz, rotate_coefficients, wigner_real
+from .shrec import ShrecAlignment, align_shrec
+from .correspondence import Correspondence, refine_correspondence
 from .population import Study, run_cohort
 
 __all__ = [
@@ -38,4 +42,7 @@ __all__ = [
     "align_landmarks", "stps", "register_landmarks", "align_foe", "Registration",
     "RegistrationFoldError",
     "run_cohort", "Study",
+    "rotate_coefficients", "euler_zyz", "wigner_real", "align_shrec", "ShrecAlignment",
+    "morph", "Morph", "landmark_points",
+    "refine_correspondence", "Correspondence",
 ]

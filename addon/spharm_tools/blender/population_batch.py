@@ -137,12 +137,13 @@ def render_all(scene, mean, plain, folder, stats):
             render_still(scene, folder / f"mode{k}_{tag}.png")
         population.set_mode(mean, k, 0.0)
     if modes < RENDER_MODES:
-        say("render", f"the study has {modes} modes: no renders of modes {modes + 1}-{RENDER_MODES}")
+        say("render", f"the study has {modes} modes: no renders of mode"
+                      + (f" {RENDER_MODES}" if modes + 1 == RENDER_MODES else f"s {modes + 1}-{RENDER_MODES}"))
     if stats:
         materials[0] = shown
         render_still(scene, folder / "significance.png")
-        population.write_legend(mean, "p_fwe", folder / "significance_legend.png")
-        say("render", str(folder / "significance_legend.png"))
+        for legend in population.render_legends(scene, folder / "significance.png"):
+            say("render", str(legend))
     else:
         say("render", "no --stats: no significance map")
 
