@@ -1,4 +1,4 @@
-"""Screenshot of the SPHARM sidebar in Blender's real UI (for docs/panel.png).
+"""Screenshot of the SPHARM sidebar in Blender's real UI at its default width (docs/panel.png).
 
 Needs a display: run under Xvfb on a machine without one, on a .blend the demo wrote (a file
 given on the command line also keeps the splash screen away). Blender 3.x has no Python access
@@ -30,7 +30,8 @@ def setup():
     scene = bpy.context.scene
     ind, tpl = bpy.data.objects.get(args.active), bpy.data.objects.get(args.template)
     scene.spharm.template = tpl
-    scene.spharm.morph_degrees = "3,6"
+    scene.spharm.morph_degrees = "2,6,12"
+    scene.spharm.show_landmarks = True
     for o in bpy.context.view_layer.objects:
         o.select_set(o == ind)
     bpy.context.view_layer.objects.active = ind
@@ -64,17 +65,6 @@ def show_tab(window, region, category):
     window.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
     window.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y)
     window.event_simulate('LEFTMOUSE', 'RELEASE', x=x, y=y)
-    widen(window, region)
-
-
-def widen(window, region, pixels=120):
-    """Drag the sidebar's left edge outwards so labels fit."""
-    x, y = region.x + 1, region.y + region.height // 2
-    window.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
-    window.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y)
-    for dx in range(10, pixels + 1, 10):
-        window.event_simulate('MOUSEMOVE', 'NOTHING', x=x - dx, y=y)
-    window.event_simulate('LEFTMOUSE', 'RELEASE', x=x - pixels, y=y)
 
 
 def guarded(step):

@@ -32,10 +32,11 @@ venv_for() {  # makes the venv of bpy $1 (once) and prints its python
   echo "$dir/bin/python"
 }
 
-native_for() {  # an in-tree native module for the Python $1 (built when missing)
+native_for() {  # a native module for the Python $1: in-tree (built when missing) or an installed wheel
   local py=$1 suffix
   suffix=$("$py" -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
   [ -f "addon/spharm_tools/_native$suffix" ] && return 0
+  "$py" -c "import spharm_native._native" >/dev/null 2>&1 && return 0
   local tag; tag=$("$py" -c 'import sys; print("%d%d" % sys.version_info[:2])')
   PYTHON="$py" BUILD_DIR="build-py$tag" SYSTEM_PYTHON=0 SPHARM_BUILD_TESTS=OFF nice bash scripts/build.sh >&2
 }
@@ -44,7 +45,7 @@ summary() {  # pytest's closing counts of a log, e.g. "52 passed, 3 skipped"
   grep -E '^[=]* ?[0-9]+ (passed|failed|error)' "$1" | tail -1 | sed -E 's/=//g; s/ in [0-9.]+s.*//; s/^ *//'
 }
 
-rows=() failed=0
+rows=() failed=0 n_ok=0 n_bad=0
 for v in $matrix; do
   log=$(mktemp); rc=0
   if [ "$v" = debian ]; then
@@ -53,16 +54,18 @@ for v in $matrix; do
     bash scripts/test_blender.sh "$@" >"$log" 2>&1 || rc=$?
   else
     label="bpy $v (extension)"
-    py=$(venv_for "$v") || { rows+=("| $label | - | venv/pip install failed |"); failed=1; continue; }
+    py=$(venv_for "$v") || { rows+=("| $label | - | venv/pip install failed |"); failed=1; n_bad=$((n_bad + 1)); continue; }
     pyver=$("$py" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
-    native_for "$py" || { rows+=("| $label | $pyver | native build failed |"); failed=1; continue; }
-    "$py" -m pytest -q -p no:cacheprovider tests/blender "$@" >"$log" 2>&1 || rc=$?
+    native_for "$py" || { rows+=("| $label | $pyver | native build failed |"); failed=1; n_bad=$((n_bad + 1)); continue; }
+    # test_ui_session drives Debian's Blender whatever the bpy: once, from scripts/test.sh
+    "$py" -m pytest -q -p no:cacheprovider tests/blender --ignore=tests/blender/test_ui_session.py "$@" >"$log" 2>&1 || rc=$?
   fi
   result=$(summary "$log"); [ -n "$result" ] || result="no pytest summary"
   if [ $rc -ne 0 ]; then
     failed=1; result="FAILED (exit $rc): $result"
     tail -30 "$log" >&2
   fi
+  if [ $rc -eq 0 ]; then n_ok=$((n_ok + 1)); else n_bad=$((n_bad + 1)); fi
   echo "matrix: $label: $result" >&2
   rows+=("| $label | $pyver | $result |")
   rm -f "$log"
@@ -70,4 +73,5 @@ done
 table=$(printf '| Blender | Python | tests/blender |\n|---|---|---|\n'; printf '%s\n' "${rows[@]}")
 echo "$table"
 [ -n "${MATRIX_REPORT:-}" ] && echo "$table" >"$MATRIX_REPORT"
+echo "matrix: $n_ok passed, $n_bad failed"  # Blender versions, not tests
 exit $failed

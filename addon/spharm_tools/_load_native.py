@@ -69,16 +69,21 @@ def load(package, folder):
     if name in sys.modules:
         return sys.modules[name]
     _pure_wheels_on_path(folder)
+    failures = []
     try:
         return importlib.import_module(name)
-    except ImportError:
-        pass
+    except ImportError as e:
+        failures.append(e)
     try:
         module = importlib.import_module(f"{WHEEL_PACKAGE}._native")
-    except ImportError:
+    except ImportError as e:
+        failures.append(e)
         module = _from_bundled_wheel(folder)
     if module is None:
         found = available_pythons(folder)
+        if python_tag() in found:  # there is one for this Python, but it does not load
+            raise ImportError(f"spharm-tools' native module for Python {_version(python_tag())} "
+                              f"does not load: {failures[0]}") from failures[0]
         have = ", ".join(_version(t) for t in found) or "none (build it: bash scripts/build.sh)"
         raise ImportError(
             f"spharm-tools has no native module for Python {sys.version_info[0]}.{sys.version_info[1]} "

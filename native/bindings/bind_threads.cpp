@@ -1,6 +1,7 @@
 // Thread count of the core's OpenMP regions, for the Blender add-on's preference: set from
 // the thread that then runs the work (an OpenMP setting belongs to the calling thread).
 #include "common.hpp"
+#include "spharm/basis_pass.hpp"
 
 #ifdef _OPENMP
 #include <omp.h>

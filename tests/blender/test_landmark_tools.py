@@ -69,7 +69,7 @@ def test_list_shows_landmarks_in_natural_order(ctx):
     obj = activate(blob("b", level=2))
     for name in ("LM_10", "other", "LM_2", "LM_1"):
         obj.vertex_groups.new(name=name)
-    ul = SimpleNamespace(bitflag_filter_item=landmarks.SPHARM_UL_landmarks.bitflag_filter_item)
+    ul = SimpleNamespace(bitflag_filter_item=1 << 30)  # UIList.bitflag_filter_item, an RNA constant
     flags, order = landmarks.SPHARM_UL_landmarks.filter_items(ul, ctx, obj, "vertex_groups")
     assert [bool(f) for f in flags] == [True, False, True, True]
     shown = sorted((order[i], g.name) for i, g in enumerate(obj.vertex_groups) if flags[i])
@@ -123,6 +123,7 @@ def selected_pair(ctx, landmarks_ind=8, mapped=True):
     if not mapped:
         for o in (tpl, ind):
             o.data.attributes.remove(o.data.attributes[storage.SPHERE])
+    ctx.view_layer.update()  # bases for the new objects, so that they can be selected
     for o in ctx.view_layer.objects:
         o.select_set(o in (tpl, ind))
     ctx.view_layer.objects.active = tpl

@@ -9,6 +9,8 @@ import re
 import bpy
 import numpy as np
 
+from ..errors import SpharmError
+
 
 def mesh_arrays(obj):
     """(V (N, 3) float64, F (M, 3) int64, tri_polygons (M,) int64) of a mesh object."""
@@ -68,7 +70,7 @@ def set_point_attribute(mesh, name, values):
     """Create or overwrite the FLOAT_VECTOR point attribute `name` with values (N, 3)."""
     values = np.asarray(values, dtype=np.float32).reshape(-1, 3)
     if len(values) != len(mesh.vertices):
-        raise ValueError(f"{len(values)} values for {len(mesh.vertices)} vertices")
+        raise SpharmError(f"{len(values)} values for {len(mesh.vertices)} vertices")
     attr = mesh.attributes.get(name)
     if attr is not None and (attr.domain != 'POINT' or attr.data_type != 'FLOAT_VECTOR'):
         mesh.attributes.remove(attr)
@@ -112,7 +114,7 @@ def select_elements(obj, vertices):
 
     view_layer = bpy.context.view_layer
     if view_layer.objects.get(obj.name) is None:
-        raise ValueError(f"{obj.name} is not in the view layer: it cannot enter Edit Mode")
+        raise SpharmError(f"{obj.name} is not in the view layer: it cannot enter Edit Mode")
     if obj.mode == 'EDIT':
         bpy.ops.object.mode_set(mode='OBJECT')
     for o in view_layer.objects:

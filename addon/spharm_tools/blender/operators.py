@@ -221,19 +221,12 @@ class SPHARM_OT_check_mesh(_Step, bpy.types.Operator):
         return {'FINISHED'}
 
 
-def _prop_like(name, **overrides):
-    """An operator property like Scene.spharm's `name` (same type, label, tooltip, limits)."""
-    rna = properties.SPHARM_Settings.bl_rna.properties[name]
-    kw = dict(name=rna.name, description=rna.description)
-    if rna.type == 'INT':
-        kw.update(default=rna.default, min=rna.hard_min, max=rna.hard_max)
-        return bpy.props.IntProperty(**kw, **overrides)
-    if rna.type == 'ENUM':
-        items = [(i.identifier, i.name, i.description) for i in rna.enum_items]
-        return bpy.props.EnumProperty(items=items, default=rna.default, **kw, **overrides)
-    if rna.type == 'BOOLEAN':
-        return bpy.props.BoolProperty(default=rna.default, **kw, **overrides)
-    return bpy.props.StringProperty(default=rna.default, **kw, **overrides)
+def _prop_like(name):
+    """An operator property made like Scene.spharm's `name` (same type, label, tooltip,
+    default and limits), read from the settings' own definition."""
+    deferred = properties.SPHARM_Settings.__annotations__[name]
+    kw = {k: v for k, v in deferred.keywords.items() if k not in ("update", "poll")}
+    return deferred.function(**kw)
 
 
 class SPHARM_OT_parameterize(_JobOperator, bpy.types.Operator):
@@ -422,7 +415,7 @@ class SPHARM_OT_morph_selected(_JobOperator, bpy.types.Operator):
 
 def _other_selected(context):
     active = context.active_object
-    return [o for o in context.selected_objects if o != active and o.type == 'MESH']
+    return [o for o in context.view_layer.objects.selected if o != active and o.type == 'MESH']
 
 
 def _make_active(context, obj):
