@@ -1,6 +1,11 @@
 """Expansion benchmark (issue: time and peak memory of the SPHARM expansion).
 
     python3 bench/bench_expand.py [--degrees 10 40 85] [--methods auto lsf irf]
+        [--repeats 5] [--baseline FOLDER]
+
+With --baseline (a folder holding another build's spharm_tools, e.g. the main branch's), each
+case runs alternately on that build and on this one, --repeats times each, in one run at the
+same load: the table gives the median and the min-max of both.
 
 Per case (surface + sphere map, degree, method) one fresh subprocess, so that its peak
 resident memory is its own. Cases: the shared reference-sphere pairs (FreeSurfer fsaverage5,
@@ -56,7 +61,8 @@ dt = time.perf_counter() - t
 Em, Ea = sp.reconstruction_error(V, sp.reconstruct(C, S))
 rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 print(json.dumps(dict(n=len(V), seconds=dt, peak_mb=rss / 1024, before_mb=rss0 / 1024,
-                      Ea=Ea, Em=Em, used=info["method"], iterations=info["iterations"])))
+                      Ea=Ea, Em=Em, used=info["method"], iterations=info["iterations"],
+                      regularization=info.get("regularization", 0))))
 """
 
 
@@ -75,7 +81,7 @@ def shown_args():
     for a in sys.argv[1:]:
         if skip:
             skip = False
-        elif a in ("--pkg", "--out"):
+        elif a in ("--pkg", "--out", "--baseline"):
             skip = True
         else:
             args.append(a)
@@ -90,7 +96,11 @@ def main():
                     help="surface names, fibonacci_100k or scattered_134k")
     ap.add_argument("--pkg", default=str(ROOT / "addon"), help="folder holding spharm_tools")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "expand.md"))
+    ap.add_argument("--repeats", type=int, default=1, help="runs per case (median, min, max)")
+    ap.add_argument("--baseline", default=None, help="folder holding the baseline build's spharm_tools")
     args = ap.parse_args()
+    if args.baseline or args.repeats > 1:
+        return compare(args)
     cases = [f"{s}|{p}" for s, p in PAIRS] + SCATTERED
     if args.cases:
         cases = [c for c in cases if c.split("|")[0] in args.cases]
@@ -123,6 +133,58 @@ def main():
         ratio = f"{300 / r['seconds']:.0f}x-{2100 / r['seconds']:.0f}x" if L == 85 else ""
         lines.append(f"| {name} | {r['n']} | {L} | {method} | {r['used']} | {r['iterations']} | "
                      f"{r['seconds']:.2f} | {r['peak_mb']:.0f} | {r['Ea']:.4e} | {ratio} |")
+    Path(args.out).write_text("\n".join(lines) + "\n")
+    print("wrote", args.out)
+
+
+def stats(xs):
+    xs = sorted(xs)
+    return f"{xs[len(xs) // 2]:.2f} ({xs[0]:.2f}-{xs[-1]:.2f})"
+
+
+def compare(args):
+    """Baseline and this build interleaved, `repeats` runs each per case."""
+    cases = [f"{s}|{p}" for s, p in PAIRS] + SCATTERED
+    if args.cases:
+        cases = [c for c in cases if c.split("|")[0] in args.cases]
+    builds = [("this", args.pkg)] + ([("baseline", args.baseline)] if args.baseline else [])
+    load0 = os.getloadavg()
+    rows = []
+    for case in cases:
+        for L in args.degrees:
+            for method in args.methods:
+                res = {b: [] for b, _ in builds}
+                loads = []
+                for _ in range(args.repeats):
+                    for b, pkg in builds:
+                        res[b].append(run(case, L, method, pkg))
+                        loads.append(os.getloadavg()[0])
+                name = case.split("|")[0] + (" / " + case.split("|")[1] if "|" in case else "")
+                rows.append((name, L, method, res, (min(loads), max(loads))))
+                print(name, L, method, {b: [r.get("seconds", r.get("error")) for r in v] for b, v in res.items()},
+                      flush=True)
+    load1 = os.getloadavg()
+    lines = ["# Expansion benchmark: this build against a baseline, interleaved", "",
+             "Command: `" + " ".join(["python3 bench/bench_expand.py"] + shown_args()) + "`",
+             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+             f"{time.strftime('%Y-%m-%d %H:%M')}; load average (1, 5, 15 min) at the start "
+             f"{load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f}, at the end {load1[0]:.1f} / {load1[1]:.1f} / "
+             f"{load1[2]:.1f}. Times: median (min-max) of the runs, in seconds.", "",
+             "| surface / map | N | L | method | " + " | ".join(f"{b}: time (s) | {b}: E_a | {b}: used" for b, _ in builds)
+             + " | load |",
+             "|---|---|---|---|" + "---|---|---|" * len(builds) + "---|"]
+    for name, L, method, res, (lo, hi) in rows:
+        cells = []
+        n = ""
+        for b, _ in builds:
+            ok = [r for r in res[b] if "error" not in r]
+            if not ok:
+                cells += [f"error: {res[b][0]['error']}", "", ""]
+                continue
+            n = ok[0]["n"]
+            extra = f" reg {ok[0]['regularization']:g}" if ok[0].get("regularization") else ""
+            cells += [stats([r["seconds"] for r in ok]), f"{ok[0]['Ea']:.4e}", ok[0]["used"] + extra]
+        lines.append(f"| {name} | {n} | {L} | {method} | " + " | ".join(cells) + f" | {lo:.1f}-{hi:.1f} |")
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("wrote", args.out)
 

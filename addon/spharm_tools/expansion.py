@@ -65,8 +65,11 @@ def expand(V, S, L, method=None, *, progress=None, return_info=False, **options)
     progress: optional callable(fraction) returning True/False/None; False cancels (raises
     Cancelled).
     Returns C ((L+1)^2, 3) complex128, or (C, info) with return_info=True, info holding the
-    method used, iterations (CG passes, IRF sweeps or lsf refinement steps) and the final
-    relative residual (0 after a plain direct solve).
+    method used, iterations (CG passes, IRF sweeps or lsf refinement steps), the final
+    relative residual (0 after a plain direct solve) and regularization: 0 for the exact
+    least-squares answer, > 0 where lsf's Gram matrix was too ill-conditioned for it (thin
+    parts of a map) and the stable fit with that weight of a Laplace-Beltrami l(l+1) penalty
+    (relative to the Gram matrix's mean diagonal) is returned instead.
     Raises SpharmError naming the argument or option at fault (a degree the sampling cannot
     determine, an unknown method, ...).
     """

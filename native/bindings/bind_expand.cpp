@@ -35,6 +35,7 @@ SPHARM_BIND(expand) {
         out["method"] = spharm::to_string(r.method_used);
         out["iterations"] = r.iterations;
         out["relative_residual"] = r.relative_residual;
+        out["regularization"] = r.regularization;  // > 0: the stable regularised lsf fit
         return out;
       },
       py::arg("V"), py::arg("S"), py::arg("L"), py::arg("options"), py::arg("progress"));

@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "parameterize_optimiser.hpp"
-#include "spharm/distortion.hpp"
+#include "spharm/orientation.hpp"
 
 namespace spharm {
 
@@ -72,7 +72,7 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
   const int n = int(V.rows());
   // Work with outward faces; the map's orientation then follows the surface's own.
   Faces F = F0;
-  if (signed_volume(F0, V) < 0) F.col(1).swap(F.col(2));
+  if (surface_orientation(V, F0) < 0) F.col(1).swap(F.col(2));
   const double lambda = o.length_weight >= 0 ? o.length_weight
                                              : (o.method == ParameterizeMethod::EqualArea ? 0.3 : 1.0);
   ProgressiveMesh pm(F, n);

@@ -1,6 +1,8 @@
 // Progressive mesh: simplification to a tetrahedron and fold-free vertex splits.
 #include "parameterize_progressive_mesh.hpp"
 
+#include "spharm/types.hpp"
+
 #include <cmath>
 #include <functional>
 #include <queue>
@@ -10,7 +12,6 @@
 namespace spharm::param {
 
 namespace {
-constexpr double kPi = 3.14159265358979323846;
 // A split vertex is first tried this fraction of its longest new edge away from its parent,
 // then at halved offsets, up to kSplitTries times.
 constexpr double kSplitOffset = 0.3;
@@ -90,7 +91,7 @@ bool place_split(ProgressiveMesh& pm, Points& S, const Collapse& rec) {
     }
   }
   if (ns != 2) return false;
-  const double two_pi = 2 * kPi;
+  const double two_pi = 2 * constants::kPi;
   auto ccw = [&](double from, double to) {  // CCW angle from `from` to `to`, in [0, 2 pi)
     double d = std::fmod(to - from, two_pi);
     return d < 0 ? d + two_pi : d;

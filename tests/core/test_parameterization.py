@@ -248,9 +248,10 @@ def test_every_degree_the_points_support_is_fitted_on_a_certified_map(shared_dat
     V, F, S = mapped("spot_2930")
     err40 = sp.reconstruction_error(V, sp.reconstruct(sp.expand(V, S, 40, "lsf"), S))[1]
     for method in ("lsf", "auto"):
-        C = sp.expand(V, S, 53, method)
+        C, info = sp.expand(V, S, 53, method, return_info=True)
         assert np.isfinite(C).all()
+        assert info["method"] == "lsf" and info["regularization"] > 0, info
         err53 = sp.reconstruction_error(V, sp.reconstruct(C, S))[1]
         assert err53 < err40, (method, err53, err40)
-    with pytest.raises(ValueError, match="use degree <= 53"):
+    with pytest.raises(SpharmError, match="use degree <= 53"):
         sp.expand(V, S, 54, "lsf")
