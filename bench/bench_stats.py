@@ -117,6 +117,7 @@ def main():
     ap.add_argument("--loop-points", type=int, default=20,
                     help="points the per-point loop is timed on")
     ap.add_argument("--loop-perms", type=int, default=100)
+    ap.add_argument("--skip-pca", action="store_true", help="time the group test only")
     ap.add_argument("--out", help="markdown file to write (default: print)")
     args = ap.parse_args()
 
@@ -144,14 +145,15 @@ def main():
 
     for line in lines:
         print(line, flush=True)
-    res, times, peak, loads = measure(lambda: st.pca(X, procrustes="none"), args.repeat)
-    emit(row("PCA, SVD of the n x 3P matrix (all modes)", times, peak, loads,
-                     f"{len(res.variance)} modes"))
-    _, times, peak, loads = measure(lambda: st.procrustes(X, "similarity"), args.repeat)
-    emit(row("generalised Procrustes (similarity)", times, peak, loads))
-    res, times, peak, loads = measure(lambda: st.pca(X, procrustes="similarity"),
-                                      args.repeat)
-    emit(row("PCA with similarity Procrustes (`pca` default)", times, peak, loads))
+    if not args.skip_pca:
+        res, times, peak, loads = measure(lambda: st.pca(X, procrustes="none"), args.repeat)
+        emit(row("PCA, SVD of the n x 3P matrix (all modes)", times, peak, loads,
+                         f"{len(res.variance)} modes"))
+        _, times, peak, loads = measure(lambda: st.procrustes(X, "similarity"), args.repeat)
+        emit(row("generalised Procrustes (similarity)", times, peak, loads))
+        res, times, peak, loads = measure(lambda: st.pca(X, procrustes="similarity"),
+                                          args.repeat)
+        emit(row("PCA with similarity Procrustes (`pca` default)", times, peak, loads))
 
     test, times, peak, loads = measure(
         lambda: st.group_test(X, labels, "a", "b", n_perm=args.perms, seed=0), 1)
@@ -173,12 +175,13 @@ def main():
                          f"{same}; peak is the client's"))
 
     loop = per_point_loop(X, labels, args.loop_points, args.loop_perms)
-    scaled = loop * (P / args.loop_points) * (args.perms / args.loop_perms)
-    for line in ["", f"Per-point loop (the peers' scheme, numpy per point and relabeling): "
+    scaled = loop * (P / max(1, args.loop_points)) * (args.perms / args.loop_perms)
+    looped = ["", f"Per-point loop (the peers' scheme, numpy per point and relabeling): "
               f"{loop:.2f} s for {args.loop_points} points x {args.loop_perms} relabelings, "
-              f"so about {scaled / 3600:.1f} h for {P} points x {args.perms}.",
-              "", f"Peak resident set of the process: "
-              f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10:.0f} MiB."]:
+              f"so about {scaled / 3600:.1f} h for {P} points x {args.perms}."]
+    for line in (looped if args.loop_points else []) + [
+            "", f"Peak resident set of the process: "
+            f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10:.0f} MiB."]:
         emit(line)
 
 
