@@ -1,7 +1,7 @@
 """Statistics of SPHARM-MAT's hippocampus cohort (groups a and b, 5 + 5), side by side:
   * "SPHARM-MAT": its own CALD maps (des/*.mat sph_verts) at degree 15, i.e. its fvec
-    (sp.expand on those maps reproduces fvec to 7.5e-14), FOE-aligned with sp.align_foe and
-    reconstructed with sp.reconstruct on the study's icosphere;
+    (NOTES section 10: sp.expand on those maps reproduces it), FOE-aligned with
+    sp.align_foe and reconstructed with sp.reconstruct on the study's icosphere;
   * "spharm-tools": the cohort runner on the same meshes (sp.run_cohort, degree 15).
 Mean (similarity Procrustes), PCA (similarity), and the group test (rigid Procrustes,
 Hotelling T^2 and the normal t, all 252 relabelings) on the same sampling.
