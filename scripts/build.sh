@@ -2,15 +2,16 @@
 # Builds the native core and places the _native module inside addon/spharm_tools/, for the
 # `python3` on PATH (PYTHON picks another) and, when its minor version differs, for Debian's
 # /usr/bin/python3 too (the Python Debian's Blender runs; SYSTEM_PYTHON=0 skips that).
-# BUILD_DIR picks the build folder (default build/); SPHARM_ARCH the -march= value (default
-# CMakeLists.txt's portable x86-64-v2; `native` for a build tuned to this CPU only);
-# SPHARM_BUILD_TESTS=OFF skips the GoogleTest units.
+# BUILD_DIR picks the build folder (default build/); SPHARM_ARCH the -march= value. This
+# in-tree build runs only on the machine that made it, so it defaults to `native` (faster:
+# faster, bench/results/arch.md); releases (wheels, the extension zip) are built portable by
+# packaging/ with CMakeLists.txt's x86-64-v2. SPHARM_BUILD_TESTS=OFF skips the GoogleTest units.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 py=${PYTHON:-python3}
 dir=${BUILD_DIR:-build}
 opts=(-G Ninja -DCMAKE_BUILD_TYPE=Release)
-[ -n "${SPHARM_ARCH+x}" ] && opts+=("-DSPHARM_ARCH=$SPHARM_ARCH")
+opts+=("-DSPHARM_ARCH=${SPHARM_ARCH-native}")
 [ -n "${SPHARM_BUILD_TESTS:-}" ] && opts+=("-DSPHARM_BUILD_TESTS=$SPHARM_BUILD_TESTS")
 pybind_dir() { "$1" -c 'import pybind11; print(pybind11.get_cmake_dir())' 2>/dev/null || echo /usr/lib/cmake/pybind11; }
 cmake -S . -B "$dir" "${opts[@]}" -DPython_EXECUTABLE="$(command -v "$py")" -Dpybind11_DIR="$(pybind_dir "$py")" >/dev/null
