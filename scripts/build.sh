@@ -3,8 +3,8 @@
 # `python3` on PATH (PYTHON picks another) and, when its minor version differs, for Debian's
 # /usr/bin/python3 too (the Python Debian's Blender runs; SYSTEM_PYTHON=0 skips that).
 # BUILD_DIR picks the build folder (default build/); SPHARM_ARCH the -march= value. This
-# in-tree build runs only on the machine that made it, so it defaults to `native` (faster:
-# faster, bench/results/arch.md); releases (wheels, the extension zip) are built portable by
+# in-tree build runs only on the machine that made it, so it defaults to `native` (faster, see
+# bench/results/arch.md); releases (wheels, the extension zip) are built portable by
 # packaging/ with CMakeLists.txt's x86-64-v2. SPHARM_BUILD_TESTS=OFF skips the GoogleTest units.
 set -euo pipefail
 cd "$(dirname "$0")/.."
