@@ -118,3 +118,23 @@ def test_report_refusals(tmp_path):
     with pytest.raises(SpharmError, match="no column 'dx'"):
         report.make_report(study, tmp_path / "r", column="dx", renders=False)
     assert not os.path.exists(tmp_path / "r")          # nothing written on a refusal
+
+
+def test_cli_forwards_the_report_options(monkeypatch):
+    """`spharm-tools report` passes the options given, and only those (the others keep
+    make_report's own defaults)."""
+    from spharm_tools.population import cli
+
+    seen = {}
+
+    def record(study, out, **options):
+        seen.update(study=study, out=out, options=options)
+
+    monkeypatch.setattr(report, "make_report", record)
+    assert cli.main(["report", "S", "--out", "D", "--column", "dx", "--a", "ctl",
+                     "--n-perm", "99", "--covariates", "age,sex", "--no-renders"]) == 0
+    assert seen == {"study": "S", "out": "D",
+                    "options": {"column": "dx", "a": "ctl", "n_perm": 99,
+                                "covariates": ("age", "sex"), "renders": False}}
+    assert cli.main(["report", "S", "--out", "D"]) == 0
+    assert seen["options"] == {}

@@ -2,7 +2,8 @@
 
     spharm-tools cohort MANIFEST --out STUDY [--template ID|MESH] [--degree L] [--level K]
                         [--workers N] [--scheduler ADDRESS] [--retry-failed] ...
-    spharm-tools report STUDY --out DIR        (the statistics report, when installed)
+    spharm-tools report STUDY --out DIR [--column C] [--a A] [--b B] [--statistic S]
+                        [--n-perm N] [--covariates AGE,...] [--seed K] [--no-renders]
 
 Exit status: 0 when every subject of the study is done, 1 when any failed (or is pending),
 2 for bad input (the message names the manifest row and column).
@@ -41,23 +42,39 @@ def _parser():
     c.add_argument("--param-method", default=d["param_method"], help="parameterize method (default: its own)")
     c.add_argument("--expand-method", default=d["expand_method"], help="expand method (default %(default)s)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
-    r = sub.add_parser("report", help="the statistics report of a study (needs the statistics layer)")
+    r = sub.add_parser("report", help="the statistics report of a study: plots, Blender renders, "
+                       "one HTML page (options left out take report.make_report's defaults)")
     r.add_argument("study")
     r.add_argument("--out", required=True, help="folder for the report")
+    r.add_argument("--column", help="the manifest column that holds the groups")
+    r.add_argument("--a", help="the first group (default: the column's first value)")
+    r.add_argument("--b", help="the second group (default: the column's second value)")
+    r.add_argument("--statistic", choices=("hotelling", "normal_t"))
+    r.add_argument("--n-perm", type=int, help="permutations of the group test")
+    r.add_argument("--covariates", help="comma-separated columns regressed out first")
+    r.add_argument("--seed", type=int)
+    r.add_argument("--blender", help="the Blender executable for the renders")
+    r.add_argument("--no-renders", dest="renders", action="store_false", default=None,
+                   help="plots and page only, no Blender renders")
     return p
+
+
+REPORT_OPTIONS = ("column", "a", "b", "statistic", "n_perm", "seed", "blender", "renders")
+
+
+def _report(args):
+    from .report import make_report
+    options = {k: getattr(args, k) for k in REPORT_OPTIONS if getattr(args, k) is not None}
+    if args.covariates:
+        options["covariates"] = tuple(c for c in args.covariates.split(",") if c)
+    make_report(args.study, args.out, **options)
 
 
 def main(argv=None):
     args = _parser().parse_args(argv)
     try:
         if args.command == "report":
-            try:
-                from .report import make_report
-            except ImportError:
-                print("spharm-tools report: the statistics layer (population/report.py) is not in "
-                      "this build", file=sys.stderr)
-                return 2
-            make_report(args.study, args.out)
+            _report(args)
             return 0
         from .engine import run_cohort
         summ = run_cohort(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
