@@ -24,11 +24,12 @@ READ_FORMATS = (".ply", ".obj", ".off", ".stl")
 WRITE_FORMATS = (".ply", ".obj", ".off")
 
 
-def _meshio():
+def meshio_module(purpose):
+    """meshio, or a SpharmError saying that `purpose` needs it."""
     try:
         import meshio
     except ImportError:  # pragma: no cover - meshio is a dependency; Blender may lack it
-        raise SpharmError("writing PLY needs the meshio package: "
+        raise SpharmError(f"{purpose} needs the meshio package: "
                           "pip install meshio (or apt install python3-meshio)") from None
     return meshio
 
@@ -497,7 +498,7 @@ def save_mesh(path, V, F, format=None):
     Va = _validate.points(V, "V")
     Fa = _validate.faces(F, len(Va), "F")
     if ext == ".ply":
-        meshio = _meshio()
+        meshio = meshio_module("writing PLY")
         meshio.ply.write(str(p), meshio.Mesh(Va, [("triangle", Fa)]))
     else:
         with open(p, "w") as fh:

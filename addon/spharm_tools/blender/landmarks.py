@@ -98,6 +98,14 @@ class _LandmarkOp:
         obj = context.active_object
         return obj is not None and obj.type == 'MESH'
 
+    def active_landmark(self, context):
+        """The landmark picked in the list (the active vertex group), or None, reported."""
+        group = context.active_object.vertex_groups.active
+        if group is None or not group.name.startswith(_prefix(context)):
+            self.report({'ERROR'}, f"pick a landmark (a group named {_prefix(context)}...) in the list")
+            return None
+        return group
+
 
 class SPHARM_OT_landmark_add(_LandmarkOp, bpy.types.Operator):
     """Make a landmark of the selected vertex (Edit Mode): a vertex group named the next
@@ -127,13 +135,11 @@ class SPHARM_OT_landmark_remove(_LandmarkOp, bpy.types.Operator):
     bl_label = "Remove Landmark"
 
     def execute(self, context):
-        obj = context.active_object
-        group = obj.vertex_groups.active
-        if group is None or not group.name.startswith(_prefix(context)):
-            self.report({'ERROR'}, f"pick a landmark (a group named {_prefix(context)}...) in the list")
+        group = self.active_landmark(context)
+        if group is None:
             return {'CANCELLED'}
         name = group.name
-        obj.vertex_groups.remove(group)
+        context.active_object.vertex_groups.remove(group)
         refresh_overlay(context)
         self.report({'INFO'}, f"landmark {name} removed")
         return {'FINISHED'}
@@ -145,10 +151,8 @@ class SPHARM_OT_landmark_jump(_LandmarkOp, bpy.types.Operator):
     bl_label = "Jump to Landmark"
 
     def execute(self, context):
-        obj = context.active_object
-        group = obj.vertex_groups.active
+        obj, group = context.active_object, self.active_landmark(context)
         if group is None:
-            self.report({'ERROR'}, "pick a landmark in the list")
             return {'CANCELLED'}
         if obj.mode == 'EDIT':
             obj.update_from_editmode()

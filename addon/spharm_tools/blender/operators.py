@@ -336,11 +336,8 @@ def _keys_text(out):
     return f"added {out.name}: shape keys {', '.join(k.name for k in out.data.shape_keys.key_blocks[1:])}"
 
 
-class SPHARM_OT_morph(_SettingsStep, bpy.types.Operator):
-    """New object morphing the template into the active mesh with animated shape keys"""
-    bl_idname = "spharm.morph"
-    bl_label = "Create Morph"
-    from_settings = _MORPH_SETTINGS
+class _MorphOptions:
+    """The morph's own settings as operator properties (Blender collects a mixin's annotations)."""
     sampling: _prop_like("sampling")
     ico_level: _prop_like("ico_level")
     n_theta: _prop_like("n_theta")
@@ -348,6 +345,13 @@ class SPHARM_OT_morph(_SettingsStep, bpy.types.Operator):
     frame_start: _prop_like("frame_start")
     frame_end: _prop_like("frame_end")
     morph_degrees: _prop_like("morph_degrees")
+
+
+class SPHARM_OT_morph(_MorphOptions, _SettingsStep, bpy.types.Operator):
+    """New object morphing the template into the active mesh with animated shape keys"""
+    bl_idname = "spharm.morph"
+    bl_label = "Create Morph"
+    from_settings = _MORPH_SETTINGS
 
     def act(self, context):
         return _keys_text(_morph_object(context, self, _settings(context).template, _active_mesh(context)))
@@ -366,7 +370,7 @@ class _MorphJob:
         return _morph_object(self.context, self.op, self.tpl, self.ind)
 
 
-class SPHARM_OT_morph_selected(_JobOperator, bpy.types.Operator):
+class SPHARM_OT_morph_selected(_MorphOptions, _JobOperator, bpy.types.Operator):
     """Morph the active mesh (template) into the other selected mesh (individual) in one go:
     check both, map them (unless they carry a map), expand both, register the individual,
     create the morph, with the panel's settings. Esc cancels; undone as one step"""
@@ -376,13 +380,6 @@ class SPHARM_OT_morph_selected(_JobOperator, bpy.types.Operator):
     degree: _prop_like("degree")
     expand_method: _prop_like("expand_method")
     reg_method: _prop_like("reg_method")
-    sampling: _prop_like("sampling")
-    ico_level: _prop_like("ico_level")
-    n_theta: _prop_like("n_theta")
-    n_phi: _prop_like("n_phi")
-    frame_start: _prop_like("frame_start")
-    frame_end: _prop_like("frame_end")
-    morph_degrees: _prop_like("morph_degrees")
     remap: bpy.props.BoolProperty(name="Map Again", default=False,
                                   description="Parameterize both meshes even if they carry a sphere map")
 

@@ -10,16 +10,7 @@ Writing: .vtk and .vtu through meshio (float64 points, exact round trip), .vtp t
 import numpy as np
 
 from ..errors import SpharmError
-from ..mesh_io import _fan  # the polygon -> triangle fan rule of every mesh reader
-
-
-def _meshio():
-    try:
-        import meshio
-    except ImportError:  # pragma: no cover - meshio is a dependency; Blender may lack it
-        raise SpharmError("VTK files need the meshio package: pip install meshio "
-                          "(or apt install python3-meshio)") from None
-    return meshio
+from ..mesh_io import _fan, meshio_module  # _fan: the polygon -> triangle fan rule of every mesh reader
 
 
 def _vtk(path):
@@ -128,7 +119,7 @@ def read_mesh(path):
                 return _read_polydata(path, raw)
             except (SpharmError, ValueError, IndexError, AttributeError) as e:
                 raise SpharmError(f"cannot read VTK POLYDATA file {path}: {e}") from None
-    meshio = _meshio()
+    meshio = meshio_module("VTK files")
     reader = meshio.vtk if path.suffix.lower() == ".vtk" else meshio.vtu
     try:
         m = reader.read(str(path))
@@ -145,7 +136,7 @@ def read_mesh(path):
 def write_mesh(path, V, F):
     if path.suffix.lower() == ".vtp":
         return _write_vtp(path, V, F)
-    meshio = _meshio()
+    meshio = meshio_module("VTK files")
     writer = meshio.vtk if path.suffix.lower() == ".vtk" else meshio.vtu
     writer.write(str(path), meshio.Mesh(V, [("triangle", F)]))
 
