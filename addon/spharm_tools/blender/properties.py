@@ -3,13 +3,12 @@
 Scene.spharm, so a script sets the same properties a user sets in the panel and runs the
 operator. The options of the core's parameterize and expand are typed properties whose
 defaults are read from the core (each default lives there once)."""
-import inspect
 
 import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from .. import expansion, parameterization
+from .. import _native, _validate, parameterization
 
 ADDON = __package__.rpartition(".")[0]  # spharm_tools, or bl_ext.<repo>.spharm_tools
 DEFAULT_DEGREE = 15  # of a new scene, unless the add-on preferences say otherwise
@@ -20,7 +19,7 @@ _param_items = [
 ]
 assert [m for m, _, _ in _param_items] == list(parameterization.METHODS)
 
-# Tooltips of the core's parameterize options (defaults: parameterization.OPTIONS).
+# Tooltips of the core's parameterize options (defaults: the native ParameterizeOptions).
 PARAM_OPTION_HELP = {
     "area_power": ("Area Power", "Exponent of the area term: above 1 weighs the worst faces more"),
     "level_growth": ("Level Growth", "Relax the whole map each time the vertex count grows by this factor"),
@@ -31,7 +30,6 @@ PARAM_OPTION_HELP = {
     "vertex_iterations": ("Vertex Steps", "Descent steps per vertex visit"),
     "tolerance": ("Tolerance", "Stop the final rounds when a round lowers the energy by less than this fraction"),
 }
-_expand_defaults = {k: p.default for k, p in inspect.signature(expansion.expand).parameters.items()}
 EXPAND_OPTION_HELP = {
     "irf": {"irf_initial_degree": ("First Degree", "IRF: degrees 0..this fitted first"),
             "irf_band": ("Band", "IRF: degrees fitted together in each later band"),
@@ -138,9 +136,12 @@ class SPHARM_Settings(bpy.types.PropertyGroup):
                                               "the morph changes coarse shape first")
 
 
-# The core's options as typed properties, named param_<option> / expand_<option>.
+# The core's options as typed properties, named param_<option> / expand_<option>, with the
+# defaults of the C++ option structs (the one copy of each).
+_param_defaults = _validate.option_defaults(_native.ParameterizeOptions)
+_expand_defaults = _validate.option_defaults(_native.ExpandOptions)
 for _k, (_label, _tip) in PARAM_OPTION_HELP.items():
-    SPHARM_Settings.__annotations__["param_" + _k] = _typed(_k, parameterization.OPTIONS[_k], _label, _tip)
+    SPHARM_Settings.__annotations__["param_" + _k] = _typed(_k, _param_defaults[_k], _label, _tip)
 for _group in EXPAND_OPTION_HELP.values():
     for _k, (_label, _tip) in _group.items():
         SPHARM_Settings.__annotations__["expand_" + _k] = _typed(_k, _expand_defaults[_k], _label, _tip)
