@@ -60,7 +60,7 @@ def test_parameterize_a_shared_mesh(ctx, data):
     obj = activate(mesh_object(data / "meshes" / "spot_2930.ply", "spot"))
     before = coords(obj)
     ctx.scene.spharm.param_level_growth = 1.0  # the typed options reach the core, which refuses this
-    with pytest.raises(RuntimeError, match="level_growth must be > 1"):
+    with pytest.raises(RuntimeError, match="level_growth must be a finite number > 1"):
         bpy.ops.spharm.parameterize()
     assert storage.load_sphere(obj.data) is None
     ctx.scene.spharm.param_level_growth = 1.2
