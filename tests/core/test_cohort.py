@@ -193,10 +193,16 @@ def test_dask_run_equals_serial_run(killed, cohort):
     assert a.status() == b.status() and sorted(summ["computed"]) == sorted(a.subjects)
     for x, y in ((a.coefficients(), b.coefficients()), (a.coefficients(False), b.coefficients(False)),
                  (a.points(), b.points()), (a.template_points(), b.template_points())):
-        np.testing.assert_array_equal(x, y)
+        # Equal to rounding, not bitwise: BLAS and Eigen kernels may take other SIMD paths
+        # for other memory alignments in another process (seen: 3e-13 on values of 26).
+        np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-12 * np.abs(x).max())
     ta, tb = a.table(), b.table()
     for k in ta:
-        if not k.startswith("seconds"):
+        if k.startswith("seconds"):
+            continue
+        if ta[k].dtype.kind == "f":
+            np.testing.assert_allclose(ta[k], tb[k], rtol=1e-7, atol=1e-12, err_msg=k)
+        else:
             np.testing.assert_array_equal(ta[k], tb[k], err_msg=k)
 
 

@@ -173,9 +173,9 @@ def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=Fals
     workers: local worker processes (default one per core; 0 = in this process);
     scheduler: address of an existing Dask scheduler (workers is then ignored);
     threads: native OpenMP threads per local worker (default cores // workers; workers=0
-    uses this process's, set by OMP_NUM_THREADS before it starts). Results are bitwise
-    equal for equal thread counts only: parameterize rounds differently with other counts
-    (about 1e-5 relative in the map, 1e-3 in the coefficients after the whole pipeline);
+    uses this process's, set by OMP_NUM_THREADS before it starts). Results agree to
+    rounding for equal thread counts only: parameterize rounds differently with other counts
+    (visibly, in the map and in the coefficients after the whole pipeline);
     retry_failed: run the failed subjects again; progress: show a tqdm bar (default: when
     stderr is a terminal); log: callable(str) for the per-subject lines (default print).
     Returns a summary dict: done, failed ({id: reason}), computed (ids run now), skipped
