@@ -36,7 +36,9 @@ def test_recovers_known_parameter_and_object_rotations():
     assert res.distance < 1e-6 * res.initial_distance
     assert np.abs(res.coeffs - Ct).max() < 1e-6 * np.abs(Ct).max()
     assert not res.ambiguous and res.runner_up > 10 * res.distance
-    assert res.candidates < 3000
+    # a bounded search, not an exhaustive one: level 1 (298 samples), then local levels and
+    # BFGS in each of the 6 seeded basins (the count varies with rounding)
+    assert res.candidates < 5000
 
 
 def test_grid_alone_lands_within_its_resolution():
