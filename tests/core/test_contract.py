@@ -81,13 +81,20 @@ def test_two_equal_target_landmarks_are_refused_naming_the_pair(knight):
     assert e.value.pairs == [(1, 4)]
 
 
-def test_the_paper_methods_without_fold_avoidance_raise_with_the_folded_result():
+def swapped_landmarks():
+    """An icosphere and 10 random landmarks whose targets swap the first two: any single
+    STPS warp of these folds the map."""
     S, F = sp.icosphere(3)
     rng = np.random.default_rng(0)
     P = rng.normal(size=(10, 3))
     P /= np.linalg.norm(P, axis=1, keepdims=True)
     Q = P.copy()
     Q[[0, 1]] = P[[1, 0]]
+    return S, F, P, Q
+
+
+def test_the_paper_methods_without_fold_avoidance_raise_with_the_folded_result():
+    S, F, P, Q = swapped_landmarks()
     with raises(RegistrationFoldError, "fold_free=True") as e:
         sp.register_landmarks(S, F, P, Q, "bstps", fold_free=False)
     r = e.value.result
@@ -188,12 +195,7 @@ def test_binary_stl_count_must_match_the_file_size(tmp_path):
 def test_register_with_a_million_steps_reports_progress_and_cancels():
     # Two landmarks trading places with the local untangling off: one STPS folds, so the
     # fold-free search splits the warp, here up to 2^20 steps, which must stay cancellable.
-    S, F = sp.icosphere(3)
-    rng = np.random.default_rng(0)
-    P = rng.normal(size=(10, 3))
-    P /= np.linalg.norm(P, axis=1, keepdims=True)
-    Q = P.copy()
-    Q[[0, 1]] = P[[1, 0]]
+    S, F, P, Q = swapped_landmarks()
     seen = []
 
     def progress(f):
