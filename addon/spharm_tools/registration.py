@@ -333,7 +333,11 @@ def align_foe(V, S, L, *, return_info=False, **expand_options):
     Q = (W * D).T          # map rotation: p' = Q p
     V2 = (V - center) @ R.T
     S2 = S @ Q.T
-    C2 = expand(V2, S2, L, **expand_options)
+    # The fit on the rotated map is the rotated fit (the basis of each degree only mixes
+    # unitarily under a rotation), so rotate the coefficients instead of expanding again.
+    from .sh_rotation import rotate_coefficients
+    C2 = rotate_coefficients(C, Q) @ R.T
+    C2[0] -= (R @ center) * np.sqrt(4 * np.pi)
     if return_info:
         return C2, dict(R=R, Q=Q, center=center, axes=s, sphere=S2, vertices=V2)
     return C2
