@@ -20,18 +20,21 @@ from spharm_tools.population.store import subject_key
 ROOT = Path(__file__).resolve().parents[2]
 SETTINGS = dict(degree=10, level=3)
 N = 8
-RECOVERY = 0.75  # median correspondence error / deformation (both RMS, after a rigid fit)
+RECOVERY = 0.5  # median sliding error / deformation (both RMS, synthetic.correspondence_error)
 
 
 def _base_mesh():
-    """A01 of SPHARM-MAT's hippocampus cohort (2386 vertices) when ../shared is there, else
-    a smooth generated blob (an icosphere pushed out by a few harmonics)."""
+    """A smooth real shape: A01 of SPHARM-MAT's hippocampus cohort at degree 6 on icosphere
+    level 4 (2562 vertices) when ../shared is there, else a smooth generated blob (an
+    icosphere pushed out by a few harmonics). A01's own mesh is a voxel staircase: its vertex
+    normals jump at voxel scale, so a displacement along them would be rough, not smooth."""
+    S4, F4 = sp.icosphere(4)
     des = ROOT / ".." / "shared" / "data" / "cohorts" / "spharmmat_hippo" / "des" / "a01_l_hippo_CALD_LSF_des.mat"
     if des.is_file():
-        return sp.load_mesh(des)
-    V, F = sp.icosphere(4)
-    r = 1 + 0.3 * V[:, 2] ** 2 + 0.15 * V[:, 0] * V[:, 1]
-    return V * r[:, None] * np.array([2.0, 1.0, 0.7]), F
+        V, F = sp.load_mesh(des)
+        return sp.reconstruct(sp.expand(V, sp.parameterize(V, F), 6), S4), F4
+    r = 1 + 0.3 * S4[:, 2] ** 2 + 0.15 * S4[:, 0] * S4[:, 1]
+    return S4 * r[:, None] * np.array([2.0, 1.0, 0.7]), F4
 
 
 @pytest.fixture(scope="module")
@@ -56,21 +59,15 @@ def serial(cohort):
     return out, summ
 
 
-def _truth(study, cohort):
-    """True correspondence points of every done subject in the template's frame."""
+def _errors(study, cohort):
+    """Per done subject: (sliding error, distance off its true surface, deformation), RMS
+    (synthetic.correspondence_error), the template being the base mesh."""
     T = study.template()
     R, c = np.asarray(T["frame_rotation"]), np.asarray(T["frame_center"])
     Y = study.template_points() @ R + c            # the template's points in the base frame
-    idx = [cohort.ids.index(s) for s in study.done if s in cohort.ids]
-    return [(cohort.deformation(i, Y) - c) @ R.T for i in idx]
-
-
-def _errors(study, cohort):
-    P = study.points()
-    truth = _truth(study, cohort)
-    err = np.array([synthetic.procrustes_rms(p, t) for p, t in zip(P, truth)])
-    size = np.array([synthetic.procrustes_rms(study.template_points(), t) for t in truth])
-    return err, size
+    done = [s for s in study.done if s in cohort.ids]
+    return np.array([synthetic.correspondence_error(cohort, cohort.ids.index(s), P @ R + c, Y)
+                     for s, P in zip(done, study.points())]).T
 
 
 def test_correspondence_recovers_known_deformation(serial, cohort):
@@ -78,17 +75,19 @@ def test_correspondence_recovers_known_deformation(serial, cohort):
     st = sp.Study(out)
     assert st.subjects == cohort.ids + ["broken"]
     assert len(st.done) == N and summ["computed"] == st.subjects
-    err, size = _errors(st, cohort)
+    slide, off, size = _errors(st, cohort)
     # without registration the same subjects come out far worse
     none = sp.run_cohort(cohort.manifest, cohort.dir / "none", workers=0, template=cohort.template,
                          register="none", **SETTINGS)
-    err0, _ = _errors(sp.Study(none["path"]), cohort)
-    assert np.median(err0) > 3 * np.median(err), (err0, err)
+    slide0, _, _ = _errors(sp.Study(none["path"]), cohort)
+    assert np.median(slide0) > 3 * np.median(slide), (slide0, slide)
     if "refine" not in st.settings["landmark_free"]:
         pytest.skip("first-order-ellipsoid alignment alone leaves the map shifts (NOTES section 10); "
                     "recovering the deformation needs this build's correspondence refinement")
-    # the deformation is recovered: the error is well below the deformation itself
-    assert np.median(err / size) < RECOVERY, (err, size)
+    # the deformation is recovered: the points slide on the surface by well under the
+    # deformation itself, and lie on the subject's true surface to its expansion's accuracy
+    assert np.median(slide / size) < RECOVERY, (slide, size)
+    assert np.median(off / size) < RECOVERY, (off, size)
 
 
 def test_broken_subject_fails_alone_with_reason(serial):

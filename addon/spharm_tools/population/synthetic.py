@@ -31,7 +31,7 @@ class Cohort:
 
     def __init__(self, V, F, manifest, ids, params, rotations, shifts, amplitude):
         from scipy.spatial import cKDTree
-        self.V, self.manifest, self.ids = V, manifest, ids
+        self.V, self.F, self.manifest, self.ids = V, F, manifest, ids
         e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
         fn = np.cross(e1, e2)                     # area-weighted face normals
         vn = np.zeros_like(V)
@@ -100,9 +100,73 @@ def make_cohort(V, F, folder, n, *, amplitude=0.15, waves=3, frequency=1.5, seed
     return coh
 
 
-def procrustes_rms(X, Y):
-    """RMS distance between point sets X and Y (P, 3) after the best rigid fit of X onto Y."""
-    Xc, Yc = X - X.mean(0), Y - Y.mean(0)
-    U, _, Wt = np.linalg.svd(Xc.T @ Yc)
+def _closest_on_triangles(P, A, B, C):
+    """Closest points to P (..., 3) on the triangles (A, B, C) (..., 3): barycentric
+    coordinates (..., 3) and squared distances (...). Inside the triangle it is the plane's
+    foot; outside, the nearest of the three edges' clamped projections."""
+    def on_edge(X, Y):
+        d = Y - X
+        t = np.clip(np.einsum("...i,...i", P - X, d) / np.maximum(np.einsum("...i,...i", d, d), 1e-300), 0, 1)
+        return t, np.sum((X + t[..., None] * d - P) ** 2, axis=-1)
+    e0, e1, w = B - A, C - A, P - A
+    d00, d01, d11 = (np.einsum("...i,...i", a, b) for a, b in ((e0, e0), (e0, e1), (e1, e1)))
+    d20, d21 = np.einsum("...i,...i", w, e0), np.einsum("...i,...i", w, e1)
+    den = np.maximum(d00 * d11 - d01 * d01, 1e-300)
+    v, u = (d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den
+    bary = np.stack([1 - v - u, v, u], axis=-1)
+    dist = np.sum((A + v[..., None] * e0 + u[..., None] * e1 - P) ** 2, axis=-1)
+    inside = (v >= 0) & (u >= 0) & (v + u <= 1)
+    dist = np.where(inside, dist, np.inf)
+    for (i, j), (X, Y) in zip(((0, 1), (1, 2), (2, 0)), ((A, B), (B, C), (C, A))):
+        t, d = on_edge(X, Y)
+        b = np.zeros(bary.shape)
+        b[..., i], b[..., j] = 1 - t, t
+        better = d < dist
+        bary = np.where(better[..., None], b, bary)
+        dist = np.where(better, d, dist)
+    return bary, dist
+
+
+def closest_points(P, V, F, k=12):
+    """Closest points to P (N, 3) on the triangle mesh (V, F), searched among the k faces
+    with the nearest centroids: (faces (N,), barycentric coordinates (N, 3), distances (N,))."""
+    from scipy.spatial import cKDTree
+    P = np.asarray(P, float)
+    _, cand = cKDTree(V[F].mean(axis=1)).query(P, k=min(k, len(F)))
+    T = V[F[cand]]                                          # (N, k, 3 corners, 3)
+    bary, d2 = _closest_on_triangles(P[:, None, :], T[:, :, 0], T[:, :, 1], T[:, :, 2])
+    best = np.argmin(d2, axis=1)
+    rows = np.arange(len(P))
+    return cand[rows, best], bary[rows, best], np.sqrt(d2[rows, best])
+
+
+def _rigid_fit(X, Y):
+    """X moved by the rigid motion that best fits it onto Y (both (P, 3))."""
+    mx, my = X.mean(0), Y.mean(0)
+    U, _, Wt = np.linalg.svd((X - mx).T @ (Y - my))
     D = np.diag([1, 1, np.sign(np.linalg.det(U @ Wt))])
-    return float(np.sqrt((((Xc @ U @ D @ Wt) - Yc) ** 2).sum(axis=1).mean()))
+    return (X - mx) @ (U @ D @ Wt) + my
+
+
+def correspondence_error(cohort, i, points, template_points):
+    """How well correspondence points of subject i recover the known correspondence.
+
+    points (P, 3): subject i's correspondence points; template_points (P, 3): the template's
+    points at the same sample index, in the base frame (the template being the base mesh).
+    Each template point is placed on the base mesh (its nearest point x); its true
+    correspondent is the same mesh point on subject i's deformed mesh. The subject's points,
+    rigidly fitted onto the true correspondents, are placed on that deformed mesh in turn and
+    read back as base-mesh points x'. Returns RMS values of: |x' - x| (the sliding error:
+    the correspondence itself), the subject points' distance off its deformed mesh (the
+    surface fit: truncation of the expansion, not correspondence), and the deformation
+    |truth - x| (the scale both are judged by)."""
+    V, F = cohort.V, cohort.F
+    Vd = cohort.deformation(i, V)
+    fY, bY, _ = closest_points(template_points, V, F)
+    x = np.einsum("pk,pkc->pc", bY, V[F[fY]])
+    truth = np.einsum("pk,pkc->pc", bY, Vd[F[fY]])
+    fitted = _rigid_fit(np.asarray(points, float), truth)
+    fP, bP, off = closest_points(fitted, Vd, F)
+    x1 = np.einsum("pk,pkc->pc", bP, V[F[fP]])
+    rms = lambda a: float(np.sqrt(np.mean(a * a) * (3 if a.ndim == 2 else 1)))
+    return rms(x1 - x), rms(off), rms(truth - x)
