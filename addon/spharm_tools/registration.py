@@ -284,7 +284,7 @@ def _degree1_matrix(C):
     return np.real(np.stack([_Y1 * (cm - cp), -1j * _Y1 * (cm + cp), np.sqrt(2) * _Y1 * c0], axis=1))
 
 
-def align_foe(V, S, L, *, return_info=False, **expand_options):
+def align_foe(V, S, L, *, return_info=False, coefficients=None, **expand_options):
     """Landmark-free first-order-ellipsoid (FOE) normalisation (Brechbuhler et al. 1995).
 
     The degree-1 part of the expansion is an ellipsoid x(p) = c + A p, A = U diag(s) W^T.
@@ -301,13 +301,20 @@ def align_foe(V, S, L, *, return_info=False, **expand_options):
     Returns C ((L+1)^2, 3) complex, the coefficients of the normalised surface on the rotated
     map; with return_info=True also a dict: R (object rotation), Q (map rotation, p' = Q p),
     center, axes (s1, s2, +-s3), sphere (the rotated map), vertices (the moved surface).
+    coefficients: the expansion of V on S at degree L when the caller already has it (it is
+    then used as given, not fitted again; expand_options are ignored).
     """
     V = _validate.points(V, "V")
     S = _validate.unit_vectors(S, "S")
     L = _validate.degree(L)
     if L < 1:
         raise SpharmError("the first-order ellipsoid needs L >= 1")
-    C = expand(V, S, L, **expand_options)
+    if coefficients is None:
+        C = expand(V, S, L, **expand_options)
+    else:
+        C, Lc = _validate.coefficients(coefficients, "coefficients")
+        if Lc != L:
+            raise SpharmError(f"coefficients are of degree {Lc}, not L = {L}")
     center = np.real(C[0]) / np.sqrt(4 * np.pi)
     U, s, Wt = np.linalg.svd(_degree1_matrix(C))
     W = Wt.T

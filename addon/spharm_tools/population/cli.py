@@ -39,6 +39,9 @@ def _parser():
                    help="registration with landmarks (default %(default)s)")
     c.add_argument("--landmark-free", default=d["landmark_free"],
                    help="landmark-free steps joined by + (default: all this build has, from foe+shrec)")
+    c.add_argument("--align-degree", type=int, default=d["align_degree"],
+                   help="degrees the landmark-free alignment compares (default %(default)s; the "
+                        "stored fits keep --degree)")
     c.add_argument("--param-method", default=d["param_method"], help="parameterize method (default: its own)")
     c.add_argument("--expand-method", default=d["expand_method"], help="expand method (default %(default)s)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -82,8 +85,8 @@ def main(argv=None):
                           progress=False if args.no_progress else None,
                           template=args.template, degree=args.degree, level=args.level,
                           register=args.register, landmark_method=args.landmark_method,
-                          landmark_free=args.landmark_free, param_method=args.param_method,
-                          expand_method=args.expand_method)
+                          landmark_free=args.landmark_free, align_degree=args.align_degree,
+                          param_method=args.param_method, expand_method=args.expand_method)
     except SpharmError as e:
         print(f"spharm-tools {args.command}: {e}", file=sys.stderr)
         return 2

@@ -75,7 +75,7 @@ def _candidate(subject, settings, Vs):
     L = min(settings["degree"], 10)
     try:
         st = pipeline._prepare(subject, settings, L)
-        C = sp.align_foe(st["V"], st["S"], L, method=settings["expand_method"])
+        C = sp.align_foe(st["V"], st["S"], L, coefficients=st["C"])
         return sp.reconstruct(C, Vs)
     except Exception:  # a bad candidate is simply not a template
         return None

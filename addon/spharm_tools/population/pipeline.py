@@ -49,12 +49,18 @@ DEFAULTS = dict(
     register="auto",
     landmark_method="r-hstps",
     landmark_free=None,   # None: every landmark-free step this build has (landmark_free_steps)
+    align_degree=15,      # degrees SHREC and the refinement compare (the stored fits keep `degree`)
 )
 
 
-def _shrec(C, template, st):
-    """SHREC (sp.align_shrec): parameter and object rotation in coefficient space."""
-    res = sp.align_shrec(C, template["coefficients"])
+def _align_degree(C, settings):
+    return min(settings["align_degree"], int(round(np.sqrt(len(C)))) - 1)
+
+
+def _shrec(C, template, st, settings):
+    """SHREC (sp.align_shrec): parameter and object rotation in coefficient space, compared
+    on degrees 1..align_degree (a rotation is fixed by the coarse shape); C keeps its degree."""
+    res = sp.align_shrec(C, template["coefficients"], degree=_align_degree(C, settings))
     Rp, Ro = np.asarray(res.param_rotation), np.asarray(res.object_rotation)
     st["S"] = st["S"] @ Rp.T                       # X_al(s) = scale Ro X(Rp^T s) + t
     st["V"] = res.scale * st["V"] @ Ro.T + res.translation
@@ -71,11 +77,14 @@ def _dense_level(L):
     return k
 
 
-def _refine(C, template, st, Vs, Fs, L):
+def _refine(C, template, st, Vs, Fs, settings):
     """sp.refine_correspondence: a smooth fold-free warp of the map so that the sampled
-    surface lands on the template's points. The registered coefficients are the subject on
-    the warped map, re-expanded at degree L from a sampling dense enough for L."""
-    res = sp.refine_correspondence(C, template["coefficients"], (Vs, Fs))
+    surface, to degree align_degree, lands on the template's points. The registered
+    coefficients are the subject on the warped map, re-expanded at its full degree L from a
+    sampling dense enough for L."""
+    L = settings["degree"]
+    n = (_align_degree(C, settings) + 1) ** 2
+    res = sp.refine_correspondence(C[:n], template["coefficients"][:n], (Vs, Fs))
     Ro, t = np.asarray(res.object_rotation), np.asarray(res.translation)
     from ..correspondence import warp_basis
     Sd, _ = sp.icosphere(_dense_level(L))
@@ -116,8 +125,8 @@ def resolve_settings(**settings):
     s.update({k: v for k, v in settings.items() if v is not None})
     if s["register"] not in REGISTER:
         raise SpharmError(f"unknown register {s['register']!r}: choose one of {', '.join(REGISTER)}")
-    for k in ("degree", "level"):
-        if isinstance(s[k], bool) or not isinstance(s[k], (int, np.integer)) or s[k] < (1 if k == "degree" else 0):
+    for k in ("degree", "level", "align_degree"):
+        if isinstance(s[k], bool) or not isinstance(s[k], (int, np.integer)) or s[k] < (0 if k == "level" else 1):
             raise SpharmError(f"{k} must be a positive integer, got {s[k]!r}")
         s[k] = int(s[k])
     have = landmark_free_steps()
@@ -179,7 +188,7 @@ def _prepare(subject, settings, degree):
 
 
 def _foe(st, degree, settings):
-    C, info = sp.align_foe(st["V"], st["S"], degree, return_info=True, method=settings["expand_method"])
+    C, info = sp.align_foe(st["V"], st["S"], degree, return_info=True, coefficients=st["C"])
     st.update(V=info["vertices"], S=info["sphere"], foe=info)
     return C
 
@@ -247,11 +256,11 @@ def align(st, subject, template, settings, Vs, Fs):
     C = _step(subject.where("mesh") + " (foe)", _foe, st, L, settings)
     st["figures"]["rms_foe"] = _rms(C, template["coefficients"])
     if "shrec" in steps:
-        C = _step(subject.where("mesh") + " (shrec)", _shrec, C, template, st)
+        C = _step(subject.where("mesh") + " (shrec)", _shrec, C, template, st, settings)
         st["figures"]["rms_shrec"] = _rms(C, template["coefficients"])
     if "refine" in steps:
         st["C_aligned"] = C
-        C = _step(subject.where("mesh") + " (refine)", _refine, C, template, st, Vs, Fs, L)
+        C = _step(subject.where("mesh") + " (refine)", _refine, C, template, st, Vs, Fs, settings)
     return C
 
 
