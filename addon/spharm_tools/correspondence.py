@@ -116,7 +116,7 @@ def _huber_weights(r, c):
 
 
 def refine_correspondence(C, C_template, sampling=4, *, warp_degree=6, smoothness=1e-4, robust=True,
-                          rigid=True, max_iter=40, tol=1e-5, coeffs_degree=None):
+                          rigid=True, max_iter=40, tol=1e-3, coeffs_degree=None):
     """Warp the subject's sphere so that its sampled surface matches the template's points.
 
     C, C_template: ((L+1)^2, 3) complex coefficients, already aligned (object and parameter
@@ -124,7 +124,7 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=6, smoothnes
     mesh (S (P, 3) unit vectors, F (M, 3) faces, fold-free). warp_degree (6): highest degree of
     the tangent field. smoothness (1e-4): weight of the bending penalty (module docstring).
     robust (True): Huber weights with threshold 1.345 * 1.4826 * median residual. rigid
-    (True): refit the object rotation and translation each step. max_iter (40), tol (1e-5):
+    (True): refit the object rotation and translation each step. max_iter (40), tol (1e-3):
     Gauss-Newton stopping. coeffs_degree: if given, also re-expand the refined points on S at
     this degree (needs (degree+1)^2 <= P).
     Returns a Correspondence. The inputs are not modified.
