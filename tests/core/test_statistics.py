@@ -120,15 +120,17 @@ def test_procrustes_keeps_aligned_input_in_place():
 
 
 # ----------------------------------------------------------------------------- PCA
-def test_pca_matches_covariance_eigenvectors():
+@pytest.mark.parametrize("n, P", [(9, 4), (20, 2)])      # n <= 3P (Gram route), n > 3P (SVD)
+def test_pca_matches_covariance_eigenvectors(n, P):
     rng = np.random.default_rng(2)
-    X = rng.normal(size=(9, 4, 3)) * np.array([1.0, 2.0, 0.5])
+    X = rng.normal(size=(n, P, 3)) * np.array([1.0, 2.0, 0.5])
     res = st.pca(X, procrustes="none")
-    D = (X - X.mean(0)).reshape(9, -1)
-    vals, vecs = np.linalg.eigh(np.cov(D, rowvar=False))             # 12 x 12 oracle
-    vals, vecs = vals[::-1][:8], vecs[:, ::-1][:, :8]
+    k = min(n - 1, 3 * P)
+    D = (X - X.mean(0)).reshape(n, -1)
+    vals, vecs = np.linalg.eigh(np.cov(D, rowvar=False))             # 3P x 3P oracle
+    vals, vecs = vals[::-1][:k], vecs[:, ::-1][:, :k]
     np.testing.assert_allclose(res.variance, vals, rtol=1e-10)
-    flat = res.modes.reshape(8, -1)
+    flat = res.modes.reshape(k, -1)
     np.testing.assert_allclose(np.abs(np.sum(flat * vecs.T, axis=1)), 1.0, atol=1e-8)
     np.testing.assert_allclose(res.scores, D @ flat.T, atol=1e-10)
     np.testing.assert_allclose(res.explained.sum(), 1.0)
@@ -137,7 +139,7 @@ def test_pca_matches_covariance_eigenvectors():
     np.testing.assert_allclose(res.shape(0, 2.0), X.mean(0) + 2 * np.sqrt(vals[0]) *
                                res.modes[0])
     with pytest.raises(SpharmError, match="k must be"):
-        st.pca(X, k=9)
+        st.pca(X, k=k + 1)
 
 
 def test_pca_recovers_two_planted_modes(sampling):

@@ -233,12 +233,19 @@ def _pca(Y, k, w):
     D = (Y - mean).reshape(n, 3 * R)
     if not np.all(w == 1):
         D *= np.repeat(sw, 3)[None, :]
-    # LAPACK on the tall transpose (its QR-first path), which is far quicker than on the
-    # wide matrix itself: D^T = W S U^T, so D = U S W^T.
-    W, S, Ut = np.linalg.svd(D.T, full_matrices=False)
-    U, Vt = Ut.T, W.T
-    total = (S ** 2).sum()
-    U, S, Vt = U[:, :k], S[:k], Vt[:k]
+    total = float(np.vdot(D, D))
+    if n <= D.shape[1]:
+        # D = U S Vt from the n x n Gram matrix D D^T = U S^2 U^T (the method of snapshots):
+        # one matrix product and an n x n eigenproblem instead of LAPACK's SVD of the n x 3P
+        # matrix. Singular values below sqrt(eps) S_1 lose relative precision (their variance
+        # is at rounding level anyway).
+        lam, U = np.linalg.eigh(D @ D.T)
+        # (contiguous copies: numpy multiplies negatively strided views without BLAS)
+        U, S = np.ascontiguousarray(U[:, ::-1][:, :k]), np.sqrt(np.clip(lam[::-1][:k], 0, None))
+        Vt = (U.T @ D) / np.where(S > 0, S, np.inf)[:, None]
+    else:
+        U, S, Vt = np.linalg.svd(D, full_matrices=False)
+        U, S, Vt = U[:, :k], S[:k], Vt[:k]
     flip = np.sign(Vt[np.arange(k), np.abs(Vt).argmax(axis=1)])
     flip[flip == 0] = 1.0
     U, Vt = U * flip, Vt * flip[:, None]
