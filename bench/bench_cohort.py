@@ -171,9 +171,11 @@ def main(argv=None):
                     base = rate if w == 1 else base
                     eff = rate / (w * base) if base else float("nan")
                     load = os.getloadavg()[0]
+                    tab = sp.Study(out).table()
+                    stage = {k: float(np.nanmedian(tab[k])) for k in ("seconds_map", "seconds_expand", "seconds")}
                     rows.append(dict(V=len(V), L=L, w=w, n=n, failed=len(summ["failed"]), wall=wall,
                                      rate=rate, eff=eff, peak=max(peaks.values()) if peaks else float("nan"),
-                                     load=load))
+                                     load=load, **stage))
                     r = rows[-1]
                     print(f"{r['V']} vertices, L={L}, {w} workers: {n} done ({r['failed']} failed) in "
                           f"{wall:.1f} s = {rate:.1f} subjects/min, efficiency {eff:.2f}, peak "
@@ -186,14 +188,17 @@ def main(argv=None):
              f"Machine: {os.cpu_count()} cores; `uptime` load average (1 min) after each run in "
              "the last column.", "",
              f"| vertices | L | workers | subjects done | wall (s) | subjects/min | efficiency | "
-             f"peak MB per worker | {ns} subjects on {nw} workers (min) | load |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             f"peak MB per worker | {ns} subjects on {nw} workers (min) | median s per subject: "
+             "load+check+map / expand / align and the rest | load |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         per_worker = r["rate"] / r["w"]
         eff = r["eff"] if np.isfinite(r["eff"]) else 1.0
         proj = ns / (per_worker * nw * min(eff, 1.0))
         lines.append(f"| {r['V']} | {r['L']} | {r['w']} | {r['n']} | {r['wall']:.1f} | {r['rate']:.1f} | "
-                     f"{r['eff']:.2f} | {r['peak']:.0f} | {proj:.1f} | {r['load']:.1f} |")
+                     f"{r['eff']:.2f} | {r['peak']:.0f} | {proj:.1f} | {r['seconds_map']:.2f} / "
+                     f"{r['seconds_expand']:.2f} / {r['seconds'] - r['seconds_map'] - r['seconds_expand']:.2f} | "
+                     f"{r['load']:.1f} |")
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
