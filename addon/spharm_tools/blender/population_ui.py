@@ -9,7 +9,7 @@ from bpy.props import EnumProperty, IntProperty, PointerProperty, StringProperty
 from ..errors import SpharmError
 from ..population import view
 from ..population.statistics import N_PERM, STATISTICS
-from . import operators, population
+from . import operators, population, properties
 
 _STATISTIC_TEXT = {"hotelling": ("Hotelling T\u00b2", "Per point, on the 3-D displacement"),
                    "normal_t": ("Normal t", "Per point, on the displacement along the mean's normal")}
@@ -45,7 +45,7 @@ class SPHARM_PopulationSettings(bpy.types.PropertyGroup):
     n_perm: IntProperty(name="Permutations", default=N_PERM, min=1, max=1000000)
     covariates: StringProperty(name="Covariates", default="",
                                description="Manifest columns regressed out first, comma-separated")
-    show: EnumProperty(name="Show", items=SHOW_ITEMS, default="p_fwe", update=_show_update,
+    show: EnumProperty(name="Show", items=SHOW_ITEMS, default="p_fwe", update=properties.detached(_show_update),
                        description="Statistic shown on the mean shape")
 
 

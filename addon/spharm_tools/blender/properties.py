@@ -4,6 +4,9 @@ Scene.spharm, so a script sets the same properties a user sets in the panel and 
 operator. The options of the core's parameterize and expand are typed properties whose
 defaults are read from the core (each default lives there once)."""
 
+import builtins
+import types
+
 import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
@@ -49,17 +52,36 @@ def _typed(name, default, label, tip):
                          description=tip)
 
 
+def detached(func):
+    """`func` (two arguments) as a bpy.props callback (update=, poll=) that holds no reference
+    to its module: it looks `func` up by name in sys.modules at each call.
+
+    Why: bpy 4.2 (the module from PyPI) keeps every property callback alive after its class is
+    unregistered. A callback's globals hold `bpy`, so the bpy module is never freed while Python
+    shuts down and Blender's clean exit (run when it is freed) never happens; the C++ static
+    destructors then free Blender's space types after the interpreter is gone, and
+    bpy_class_free's PyGILState_Ensure segfaults (exit 139, gdb: SpaceType::~SpaceType ->
+    bpy_class_free -> PyThreadState_New(interp=0x0)). A callback whose globals are only the
+    builtins leaves that chain open: the process exits 0. Later Blenders are unaffected."""
+    where = (func.__module__, func.__qualname__)
+    return types.FunctionType(_FORWARD, {"__builtins__": builtins}, func.__name__, None,
+                              (types.CellType(where),))
+
+
+def _forwarder():
+    where = None
+
+    def forward(a, b):
+        module, name = where
+        return getattr(__import__("sys").modules[module], name)(a, b)
+    return forward
+
+
+_FORWARD = _forwarder().__code__
+
+
 def _is_mesh(self, obj):
     return obj.type == 'MESH'
-
-
-# bpy 4.2 (the module from PyPI) segfaults at process exit once a PropertyGroup with a
-# PointerProperty poll callback was registered, unregistered or not: after the interpreter
-# has finalized, a C++ static destructor (SpaceType::~SpaceType) frees registered classes
-# through bpy_class_free, whose PyGILState_Ensure then dereferences the dead interpreter
-# (gdb: PyThreadState_New (interp=0x0)). There the pickers go without the mesh filter; the
-# operators refuse a non-mesh Template or Sphere Object with a message all the same.
-_MESH_POLL = None if (not bpy.app.binary_path and bpy.app.version[:2] == (4, 2)) else _is_mesh
 
 
 def _overlay_update(self, context):
@@ -89,7 +111,7 @@ class SPHARM_Settings(bpy.types.PropertyGroup):
                                                   "(off: the method's own, 0.3 equal-area, 1 low-stretch)")
     param_length_weight: FloatProperty(name="Weight", default=0.3, min=0.0,
                                        description="Weight of the length-distortion term against the area term")
-    sphere_source: PointerProperty(name="Sphere Object", type=bpy.types.Object, poll=_MESH_POLL,
+    sphere_source: PointerProperty(name="Sphere Object", type=bpy.types.Object, poll=detached(_is_mesh),
                                    description="A mesh with the same vertices on a sphere (e.g. an "
                                                "imported reference sphere) to use as the map")
     degree: IntProperty(name="Degree", default=DEFAULT_DEGREE, min=0, max=200,
@@ -115,12 +137,12 @@ class SPHARM_Settings(bpy.types.PropertyGroup):
     landmark_prefix: StringProperty(name="Prefix", default="LM_",
                                     description="Landmarks are vertex groups named with this prefix, "
                                                 "ordered by name (numbers compared numerically)")
-    show_landmarks: BoolProperty(name="Show Landmarks", default=False, update=_overlay_update,
+    show_landmarks: BoolProperty(name="Show Landmarks", default=False, update=detached(_overlay_update),
                                  description="Draw the landmarks of the active object and the template "
                                              "as labelled points in the viewport")
     landmark_mismatch: StringProperty(name="Mismatch", default="",
                                       description="Names found on one side only at the last Match")
-    template: PointerProperty(name="Template", type=bpy.types.Object, poll=_MESH_POLL,
+    template: PointerProperty(name="Template", type=bpy.types.Object, poll=detached(_is_mesh),
                               description="Template object with the same landmark names")
     reg_method: EnumProperty(name="Registration", default="r-hstps", items=[
         ("object", "Object Space", "Similarity alignment of the landmarks only"),
