@@ -9,6 +9,9 @@
 # a legacy add-on (it then unpacks the wheel of its Python itself, see _load_native.py).
 #   PYTHONS="python3 ~/.pyenv/versions/3.13.0/bin/python3"  interpreters to build wheels for
 #   OUT=dist  WORK=build-extension
+#   REBUILD=1  builds the native wheels again (by default a wheel already in WORK/raw/<tag>
+#              is reused: each takes 5-15 minutes on 2 cores)
+# Prints the zip's path; WORK/auditwheel.txt keeps `auditwheel show` of each native wheel.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
@@ -18,33 +21,42 @@ py=python3  # runs auditwheel and Blender's builder (the bpy module's copy of bl
 version=$("$py" -c 'import tomllib, sys; print(tomllib.load(open(sys.argv[1], "rb"))["version"])' addon/spharm_tools/blender_manifest.toml)
 "$py" -c "import auditwheel" 2>/dev/null || "$py" -m pip install -q auditwheel patchelf
 
-rm -rf "$work/raw" "$work/wheels" "$work/stage"
+[ "${REBUILD:-0}" = 1 ] && rm -rf "$work/raw"
+rm -rf "$work/wheels" "$work/stage" "$work/auditwheel.txt"
 mkdir -p "$work/raw" "$work/wheels" "$work/stage" "$out"
 
 # 1. The native module, once per Python ABI, portable and with its libraries vendored.
 for p in $pythons; do
   tag=$("$p" -c 'import sys; print("cp%d%d" % sys.version_info[:2])')
-  echo "package: native wheel for $tag" >&2
-  # One CMake folder for all: the core compiles once, only the bindings again per Python.
-  (cd packaging/native_wheel && nice "$p" -m pip wheel -q --no-deps -C build-dir="$root/$work/cmake" \
-     -w "$root/$work/raw/$tag" .)
-  nice "$py" -m auditwheel repair -q -w "$work/wheels" "$work"/raw/"$tag"/spharm_native-*-"$tag"-*.whl
+  if ! ls "$work"/raw/"$tag"/spharm_native-*-"$tag"-*.whl >/dev/null 2>&1; then
+    echo "package: building the native wheel for $tag" >&2
+    # A CMake folder per Python: one shared folder would keep the first Python in its cache.
+    (cd packaging/native_wheel && nice "$p" -m pip wheel -q --no-deps -C build-dir="$root/$work/cmake-$tag" \
+       -w "$root/$work/raw/$tag" .)
+  fi
+  nice "$py" -m auditwheel repair -w "$work/wheels" "$work"/raw/"$tag"/spharm_native-*-"$tag"-*.whl \
+    >"$work/repair-$tag.log" 2>&1 || { cat "$work/repair-$tag.log" >&2; exit 1; }
 done
 for w in "$work"/wheels/spharm_native-*.whl; do
-  show=$("$py" -m auditwheel show "$w")
-  echo "$show" | grep -q 'is consistent with the following platform tag' || { echo "$show" >&2; echo "package: $w is not manylinux-compliant" >&2; exit 1; }
-  echo "package: $(basename "$w"): $(echo "$show" | grep -o '"manylinux_[0-9_]*x86_64"' | head -1)" >&2
+  show=$("$py" -m auditwheel show "$w" 2>/dev/null)
+  echo "$show" >>"$work/auditwheel.txt"
+  platform=$(echo "$show" | tr '\n' ' ' | grep -o 'consistent with the following platform tag: "manylinux_[0-9_]*x86_64"' | grep -o '"[^"]*"')
+  [ -n "$platform" ] || { echo "$show" >&2; echo "package: $w is not manylinux-compliant" >&2; exit 1; }
+  echo "package: $(basename "$w"): auditwheel show: $platform" >&2
 done
 
 # 2. meshio and what it needs, as wheels (numpy ships with Blender).
-"$py" -m pip download -q --only-binary=:all: --python-version 3.11 -d "$work/deps" meshio
+for p in $pythons; do  # pure-Python today; per Python all the same, should one become binary
+  "$py" -m pip download -q --only-binary=:all: --python-version "$("$p" -c 'import sys; print("%d.%d" % sys.version_info[:2])')" \
+    --platform manylinux_2_28_x86_64 --platform any -d "$work/deps" meshio
+done
 cp "$work"/deps/*.whl "$work/wheels/"
 rm -f "$work"/wheels/numpy-*.whl
 
 # 3. The package, its manifest listing the wheels, built by Blender's builder.
 pkg="$work/stage/spharm_tools"
 mkdir -p "$pkg/wheels"
-(cd addon && find spharm_tools -name '*.py' -o -name '*.toml') | while read -r f; do
+(cd addon && find spharm_tools \( -name '*.py' -o -name '*.toml' \) -not -path '*/_wheels/*') | while read -r f; do
   mkdir -p "$work/stage/$(dirname "$f")"; cp "addon/$f" "$work/stage/$f"; done
 cp "$work"/wheels/*.whl "$pkg/wheels/"
 "$py" - "$pkg" <<'PY'
