@@ -7,7 +7,8 @@
 # libgomp travel inside them, plus meshio and its pure-Python dependencies (numpy is in
 # Blender). Its files sit in one spharm_tools/ folder, so Blender 3.x installs the same zip as
 # a legacy add-on (it then unpacks the wheel of its Python itself, see _load_native.py).
-#   PYTHONS="python3 ~/.pyenv/versions/3.13.0/bin/python3"  interpreters to build wheels for
+#   PYTHONS="python3 /path/to/python3.13"  interpreters to build wheels for (default: python3 and
+#              a Python 3.13: PYTHON313, python3.13 or pyenv's, see python313.sh)
 #   OUT=dist  WORK=build-extension
 #   REBUILD=1  builds the native wheels again (by default a wheel already in WORK/raw/<tag>
 #              is reused: each takes 5-15 minutes on 2 cores)
@@ -16,7 +17,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 out=${OUT:-dist}; work=${WORK:-build-extension}
-pythons=${PYTHONS:-"python3 $HOME/.pyenv/versions/3.13.0/bin/python3"}
+. scripts/python313.sh
+py313=$(find_python313 || true)
+if [ -z "${PYTHONS:-}" ] && [ -z "$py313" ]; then
+  echo "package: no Python 3.13 (PYTHON313): the zip gets no cp313 module, Blender 5.1+ will refuse it" >&2
+fi
+pythons=${PYTHONS:-"python3 $py313"}
 py=python3  # runs auditwheel and Blender's builder (the bpy module's copy of blender_ext.py)
 version=$("$py" -c 'import tomllib, sys; print(tomllib.load(open(sys.argv[1], "rb"))["version"])' addon/spharm_tools/blender_manifest.toml)
 "$py" -c "import auditwheel" 2>/dev/null || "$py" -m pip install -q auditwheel patchelf

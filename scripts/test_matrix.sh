@@ -5,7 +5,8 @@
 #   5.3.1       the newest bpy on PyPI (Python 3.13, from pyenv)
 # Each bpy gets its own virtualenv under MATRIX_VENVS (default ~/.cache/spharm-venvs), made
 # and filled on first use (bpy, pytest, scipy, meshio; ~400 MB a version). The native module
-# is built for each Python that needs it (build-py313/ for 3.13). Prints a Markdown table of
+# comes from the in-tree build, or else the extension's wheel (scripts/package_extension.sh),
+# or else is built for that Python (build-py313/ for 3.13). Prints a Markdown table of
 # the results and exits non-zero if any version failed.
 #   MATRIX="debian 4.2.23 5.3.1"  picks versions;  arguments go to pytest (e.g. -k morph).
 #   MATRIX_REPORT=file            also writes the table there.
@@ -13,12 +14,13 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 venvs=${MATRIX_VENVS:-$HOME/.cache/spharm-venvs}
 matrix=${MATRIX:-"debian 4.2.23 4.5.17 5.0.1 5.3.1"}
-py313=${PYTHON313:-$HOME/.pyenv/versions/3.13.0/bin/python3}
+. scripts/python313.sh
+py313=$(find_python313 || true)
 
 python_for() {  # base interpreter of a bpy version: 5.1+ wheels are Python 3.13 only
   case "$1" in
     4.*|5.0.*) command -v python3.11 || command -v python3 ;;
-    *) echo "$py313" ;;
+    *) [ -n "$py313" ] && echo "$py313" ;;
   esac
 }
 
@@ -32,12 +34,21 @@ venv_for() {  # makes the venv of bpy $1 (once) and prints its python
   echo "$dir/bin/python"
 }
 
-native_for() {  # a native module for the Python $1: in-tree (built when missing) or an installed wheel
-  local py=$1 suffix
+native_for() {  # a native module for the Python $1: in-tree, installed, the extension's wheel, or built
+  local py=$1 suffix tag wheel
+  native_path=""
   suffix=$("$py" -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
   [ -f "addon/spharm_tools/_native$suffix" ] && return 0
   "$py" -c "import spharm_native._native" >/dev/null 2>&1 && return 0
-  local tag; tag=$("$py" -c 'import sys; print("%d%d" % sys.version_info[:2])')
+  tag=$("$py" -c 'import sys; print("%d%d" % sys.version_info[:2])')
+  # The repaired wheel of scripts/package_extension.sh, unpacked beside the venv (PYTHONPATH of
+  # this run only; the clean-profile install test leaves it out).
+  wheel=$(ls build-extension/wheels/spharm_native-*-cp$tag-*.whl 2>/dev/null | tail -1)
+  if [ -n "$wheel" ]; then
+    native_path="$PWD/build-extension/site-cp$tag"
+    [ -d "$native_path/spharm_native" ] || "$py" -m pip install -q --no-deps --target "$native_path" "$wheel" >&2
+    return 0
+  fi
   PYTHON="$py" BUILD_DIR="build-py$tag" SYSTEM_PYTHON=0 SPHARM_BUILD_TESTS=OFF nice bash scripts/build.sh >&2
 }
 
@@ -45,9 +56,15 @@ summary() {  # pytest's closing counts of a log, e.g. "52 passed, 3 skipped"
   grep -E '^[=]* ?[0-9]+ (passed|failed|error)' "$1" | tail -1 | sed -E 's/=//g; s/ in [0-9.]+s.*//; s/^ *//'
 }
 
-rows=() failed=0 n_ok=0 n_bad=0
+rows=() failed=0 n_ok=0 n_bad=0 n_skip=0
 for v in $matrix; do
   log=$(mktemp); rc=0
+  if [ "$v" != debian ] && [ -z "$(python_for "$v")" ]; then
+    # Not a failure of the add-on: this machine lacks the Python that bpy $v is built for.
+    echo "matrix: bpy $v skipped: it needs Python 3.13 and none was found (set PYTHON313; Debian 13 has python3.13)" >&2
+    rows+=("| bpy $v (extension) | 3.13 | skipped: no Python 3.13 on this machine (PYTHON313) |")
+    n_skip=$((n_skip + 1)); continue
+  fi
   if [ "$v" = debian ]; then
     label="Debian Blender $(blender -v 2>/dev/null | awk '/^Blender/{print $2; exit}') (legacy add-on)"
     pyver=$(/usr/bin/python3 -c 'import sys; print("%d.%d" % sys.version_info[:2])')
@@ -58,7 +75,8 @@ for v in $matrix; do
     pyver=$("$py" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
     native_for "$py" || { rows+=("| $label | $pyver | native build failed |"); failed=1; n_bad=$((n_bad + 1)); continue; }
     # test_ui_session drives Debian's Blender whatever the bpy: once, from scripts/test.sh
-    "$py" -m pytest -q -p no:cacheprovider tests/blender --ignore=tests/blender/test_ui_session.py "$@" >"$log" 2>&1 || rc=$?
+    PYTHONPATH="$native_path${PYTHONPATH:+:$PYTHONPATH}" \
+      "$py" -m pytest -q -p no:cacheprovider tests/blender --ignore=tests/blender/test_ui_session.py "$@" >"$log" 2>&1 || rc=$?
   fi
   result=$(summary "$log"); [ -n "$result" ] || result="no pytest summary"
   if [ $rc -ne 0 ]; then
@@ -73,5 +91,5 @@ done
 table=$(printf '| Blender | Python | tests/blender |\n|---|---|---|\n'; printf '%s\n' "${rows[@]}")
 echo "$table"
 [ -n "${MATRIX_REPORT:-}" ] && echo "$table" >"$MATRIX_REPORT"
-echo "matrix: $n_ok passed, $n_bad failed"  # Blender versions, not tests
+echo "matrix: $n_ok passed, $n_bad failed, $n_skip skipped"  # Blender versions, not tests
 exit $failed

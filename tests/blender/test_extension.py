@@ -31,6 +31,7 @@ def test_zip_installs_and_runs_the_pipeline(package, data, tmp_path):
     env = dict(blender_env(), BLENDER_USER_RESOURCES=str(tmp_path / "profile"),
                BLENDER_USER_SCRIPTS=str(tmp_path / "profile" / "scripts"),
                BLENDER_USER_CONFIG=str(tmp_path / "profile" / "config"))
+    env.pop("PYTHONPATH", None)  # a user's Blender sees no native module of this checkout
     session = str(HERE / "extension_session.py")
     if bpy.app.binary_path:  # inside a Blender binary (Debian's): a new Blender process
         cmd = [bpy.app.binary_path, "-b", "--factory-startup", "--python", session, "--", *args]
