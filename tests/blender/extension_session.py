@@ -5,6 +5,9 @@ operators. Writes what it saw as JSON. test_extension.py starts it in a new proc
     python3 extension_session.py ZIP MESH OUT.json          (bpy module 4.2+: an extension)
     blender -b --python extension_session.py -- ZIP MESH OUT.json   (3.x: a legacy add-on)
 
+With MESH `-` it only installs and enables, and records the error enabling raised (a zip
+without a module for this Python must be refused with a message naming the Pythons).
+
 Its profile comes from the environment (BLENDER_USER_RESOURCES, or BLENDER_USER_SCRIPTS
 for 3.x), so nothing of the user's own Blender is touched.
 """
@@ -21,21 +24,29 @@ seen = {"blender": bpy.app.version_string, "python": "%d.%d" % sys.version_info[
 
 
 def install():
-    """The package's module name once installed and enabled."""
-    if bpy.app.version >= (4, 2, 0):
-        bpy.ops.extensions.package_install_files(repo="user_default", filepath=zip_path,
-                                                 enable_on_install=True)
-        return "bl_ext.user_default.spharm_tools"
+    """The package's module name once installed and enabled; the error enabling raised, if
+    any, goes to seen["enable_error"]."""
     import addon_utils
 
-    bpy.ops.preferences.addon_install(filepath=zip_path)
-    addon_utils.enable("spharm_tools", default_set=True, handle_error=None)
-    return "spharm_tools"
+    if bpy.app.version >= (4, 2, 0):
+        bpy.ops.extensions.package_install_files(repo="user_default", filepath=zip_path,
+                                                 enable_on_install=False)
+        name = "bl_ext.user_default.spharm_tools"
+    else:
+        bpy.ops.preferences.addon_install(filepath=zip_path)
+        name = "spharm_tools"
+
+    def failed(exc):
+        seen["enable_error"] = str(exc)
+    addon_utils.enable(name, default_set=True, handle_error=failed)
+    seen["enabled"] = name in bpy.context.preferences.addons
+    return name
 
 
 def run():
     name = install()
-    seen["enabled"] = name in bpy.context.preferences.addons
+    if mesh_path == "-":
+        return
     pkg = importlib.import_module(name)
     native = importlib.import_module(name + "._native")
     seen["package"], seen["native"] = pkg.__file__, native.__file__
