@@ -67,7 +67,7 @@ class SPHARM_PT_map(_StepPanel, bpy.types.Panel):
         col.prop(s, "param_method")
         layout.operator("spharm.parameterize", icon='SPHERE')
         col = _split(layout)
-        col.prop(s, "sphere_source")
+        col.prop(s, "sphere_source", text="Sphere")  # "Sphere Object" is cut at the default width
         layout.operator("spharm.sphere_from_object", text="Use Object as Map")
         if storage.SPHERE in me.attributes:
             _costs(layout.box().column(align=True), storage.load_dict(me, storage.QUALITY),
@@ -101,7 +101,7 @@ class SPHARM_PT_expand(_StepPanel, bpy.types.Panel):
         col.prop(s, "expand_method")
         for k in properties.EXPAND_OPTION_HELP.get(s.expand_method, {}):
             col.prop(s, "expand_" + k)
-        col.prop(s, "use_registered")
+        layout.prop(s, "use_registered")  # a checkbox's label gets the whole row
         layout.operator("spharm.expand", icon='FORCE_HARMONIC')
         for key, label in ((storage.COEFFS, "Coefficients"), (storage.COEFFS_REGISTERED, "Registered")):
             g = me.get(key)
@@ -143,7 +143,7 @@ class SPHARM_PT_register(_StepPanel, bpy.types.Panel):
         side.separator()
         side.operator("spharm.landmark_jump", icon='VIEWZOOM', text="")
         row = layout.row(align=True)
-        row.operator("spharm.landmark_match", icon='LINKED')
+        row.operator("spharm.landmark_match", icon='LINKED', text="Match")
         row.prop(s, "show_landmarks", icon='HIDE_OFF' if s.show_landmarks else 'HIDE_ON', text="Show")
         if s.landmark_mismatch:
             for line in _wrap(s.landmark_mismatch, 38):
