@@ -63,6 +63,12 @@ def _with_threads(run, n):
     return go
 
 
+def _status(context, text):
+    """The running step and its progress in the status bar (None gives the bar back)."""
+    if context.workspace is not None:
+        context.workspace.status_text_set(text)
+
+
 class _JobOperator(_Step):
     """stages(context) -> [(label, make_job)]: each make_job() returns an api Job, made only
     once the stage before it has finished (it may read what that one stored); message(result)
@@ -163,6 +169,7 @@ class _JobOperator(_Step):
             wm.event_timer_remove(self._timer)
             self._timer = None
         wm.progress_end()
+        _status(context, None)
         wm.spharm_job.running, wm.spharm_job.progress = "", 0.0
         if outcome != {'FINISHED'}:
             self.rollback()
@@ -178,6 +185,7 @@ class _JobOperator(_Step):
         fraction = (self._stage + self._fraction) / n
         context.window_manager.spharm_job.progress = fraction
         context.window_manager.progress_update(fraction)
+        _status(context, f"{context.window_manager.spharm_job.running}: {fraction:.0%} done (Esc cancels)")
         for area in context.screen.areas if context.screen else ():
             if area.type == 'VIEW_3D':
                 area.tag_redraw()
