@@ -44,3 +44,35 @@ def test_package_imports_itself_relatively():
     """Absolute `spharm_tools` imports would break under bl_ext.<repo>.spharm_tools."""
     for path in PKG.rglob("*.py"):
         assert not list(absolute_imports(ast.parse(path.read_text()))), path
+
+
+def test_property_callbacks_keep_no_module_alive():
+    """Every bpy.props callback of the add-on holds only the builtins as globals and forwards
+    to the function it stands for (properties.detached; bpy 4.2's exit crash, docs/blender.md)."""
+    from spharm_tools.blender import population_ui, properties
+
+    seen = 0
+    for cls in (properties.SPHARM_Settings, population_ui.SPHARM_PopulationSettings):
+        for name, prop in cls.__annotations__.items():
+            for key in ("update", "poll"):
+                fn = getattr(prop, "keywords", {}).get(key)
+                if fn is not None:
+                    assert set(fn.__globals__) == {"__builtins__"}, (cls.__name__, name, key)
+                    seen += 1
+    assert seen == 4  # two pickers' poll, the overlay's and the statistic's update
+
+    class Obj:
+        type = 'EMPTY'
+    assert properties.detached(properties._is_mesh)(None, Obj()) is False
+    Obj.type = 'MESH'
+    assert properties.detached(properties._is_mesh)(None, Obj()) is True
+
+
+@pytest.mark.skipif(bool(bpy.app.binary_path), reason="the bpy module's process exit")
+def test_the_process_exits_cleanly_after_register_and_unregister():
+    """bpy 4.2.23 segfaulted (139) at exit once a property callback had been registered."""
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import bpy, spharm_tools; "
+            "spharm_tools.register(); spharm_tools.unregister()")
+    run = subprocess.run([sys.executable, "-c", code, str(PKG.parent)], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, (run.returncode, run.stderr[-2000:])
