@@ -87,7 +87,7 @@ def test_zip_without_this_python_is_refused_naming_both(package, tmp_path):
     assert not seen["enabled"]
     own = "%d.%d" % sys.version_info[:2]
     other = "3.13" if own == "3.11" else "3.11"
-    # Blender 5.0+ refuses it itself ("This Python version (3.11) isn't compatible with
-    # (3.13)", from the wheels' tags), older ones through _load_native's ImportError
+    # Blender 4.2+ refuses it itself ("This Python version (3.11) isn't compatible with
+    # (3.13)", from the wheels' tags), 3.x through _load_native's ImportError
     message = seen["enable_error"]
     assert re.search(rf"\b{own}\b", message) and re.search(rf"\b{other}\b", message), message
