@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 dir=build-sanitize
 py=${PYTHON:-python3}
 flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g -O1"
-cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSPHARM_MARCH_NATIVE=OFF \
+cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSPHARM_ARCH=x86-64-v2 \
   -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" \
   -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined" \
   -DSPHARM_MODULE_DIR="$PWD/$dir/python/spharm_tools" \
