@@ -12,11 +12,10 @@
 namespace spharm {
 
 void require_genus0(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F) {
+  // The one validity rule: whatever check_mesh names (zero-area faces included) is refused,
+  // so the C++ API and Python's check_mesh accept exactly the same meshes.
   const MeshCheck c = check_mesh(V, F);
-  // Faces of exactly zero area (not repeated indices) are fine here: the map floors their
-  // surface areas. check_mesh names them last, after every topological defect.
-  const bool zero_area_only = c.defect == MeshDefect::degenerate_faces && c.facts.repeated_index_faces == 0;
-  if (c.defect != MeshDefect::none && !zero_area_only) throw std::invalid_argument(c.message);
+  if (c.defect != MeshDefect::none) throw std::invalid_argument(c.message);
 }
 
 Certificate certify_sphere_map(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F,

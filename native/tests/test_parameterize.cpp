@@ -9,12 +9,13 @@
 #include <string>
 
 #include "spharm/distortion.hpp"
+#include "spharm/mesh_check.hpp"
 #include "spharm/parameterize.hpp"
 #include "spharm/sampling.hpp"
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using spharm::constants::kPi;
 
 spharm::SphereMesh ellipsoid(int level, double a, double b, double c) {
   spharm::SphereMesh m = spharm::icosphere(level);
@@ -33,7 +34,7 @@ TEST(Parameterize, EllipsoidIsCertifiedAndNearEqualArea) {
   EXPECT_TRUE(c.bijective);
   EXPECT_EQ(c.flipped, 0);
   EXPECT_NEAR(c.area_sum, 4 * kPi, 1e-9);
-  const auto q = spharm::distortion_costs(m.F, m.V, S, true);
+  const auto q = spharm::distortion_costs(m.V, S, m.F, true);
   EXPECT_LT(q.adc_avg, 1.1);
   EXPECT_LT(q.adc_worst, 2.5);
 }
@@ -69,10 +70,10 @@ TEST(Parameterize, InitialMapIsOnlyImproved) {
   const auto m = ellipsoid(3, 1, 1, 2);
   // The radial projection of the ellipsoid is bijective but not equal-area.
   const spharm::Points S0 = m.V.rowwise().normalized();
-  const auto q0 = spharm::distortion_costs(m.F, m.V, S0, true);
+  const auto q0 = spharm::distortion_costs(m.V, S0, m.F, true);
   const spharm::Points S = spharm::parameterize(m.V, m.F, {}, {}, S0);
   EXPECT_TRUE(spharm::certify_sphere_map(m.V, m.F, S).bijective);
-  const auto q = spharm::distortion_costs(m.F, m.V, S, true);
+  const auto q = spharm::distortion_costs(m.V, S, m.F, true);
   EXPECT_LT(q.adc_avg, q0.adc_avg);
   EXPECT_LT(q.adc_worst, q0.adc_worst);
   spharm::Points bad = S0;
@@ -99,6 +100,18 @@ TEST(Parameterize, RefusesUnusableMeshes) {
   spharm::Faces F2(2 * m.F.rows(), 3);
   F2 << m.F, m.F.array() + int(m.V.rows());
   EXPECT_THROW(spharm::parameterize(V2, F2), std::invalid_argument);
+  // A face of zero area (a corner moved to the midpoint of the opposite edge): refused with
+  // check_mesh's message, the one validity rule of both the C++ and the Python API.
+  spharm::Points flat = m.V;
+  flat.row(m.F(0, 2)) = 0.5 * (m.V.row(m.F(0, 0)) + m.V.row(m.F(0, 1)));
+  const auto check = spharm::check_mesh(flat, m.F);
+  ASSERT_EQ(check.defect, spharm::MeshDefect::degenerate_faces);
+  try {
+    spharm::parameterize(flat, m.F);
+    ADD_FAILURE() << "a zero-area face was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()), check.message);
+  }
   spharm::ParameterizeOptions o;
   o.level_growth = 1;
   EXPECT_THROW(spharm::parameterize(m.V, m.F, o), std::invalid_argument);
@@ -124,7 +137,7 @@ TEST(Parameterize, ParallelPathsAreDeterministicAndCertified) {
   omp_set_num_threads(saved);
   EXPECT_EQ((a - b).cwiseAbs().maxCoeff(), 0.0);
   EXPECT_TRUE(spharm::certify_sphere_map(m.V, m.F, a).bijective);
-  const auto q = spharm::distortion_costs(m.F, m.V, a, true);
+  const auto q = spharm::distortion_costs(m.V, a, m.F, true);
   EXPECT_LT(q.adc_avg, 1.1);
 }
 

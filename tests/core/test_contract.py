@@ -267,7 +267,7 @@ def test_zero_total_area_names_the_mesh():
     F = np.array([[0, 1, 2], [0, 2, 1]])
     flat = np.array([[0.0, 0, 0], [1, 1, 1], [2, 2, 2]])
     with raises(sp.SpharmError, "before mesh", "zero total area"):
-        sp.distortion_costs(F, flat, np.eye(3))
+        sp.distortion_costs(flat, np.eye(3), F)
 
 
 def test_reconstruction_error_of_a_single_point_cloud_names_V():
@@ -296,6 +296,26 @@ def test_needle_face_is_degenerate():
         sp.parameterize(V, F)
 
 
+@pytest.mark.parametrize("height", [0.0, 1e-18, 0.5])
+def test_native_parameterize_refuses_what_check_mesh_refuses(height):
+    # One validity rule on both sides: the C++ core, called without Python's check_mesh in
+    # front of it, refuses a zero-area face (exact or needle) with check_mesh's own message,
+    # and takes the mesh check_mesh takes.
+    from spharm_tools import _native
+    V, F = needle_tetrahedron(height)
+    r = sp.mesh_facts(V, F)
+    call = lambda: _native.parameterize(V, F.astype(np.int32), _native.ParameterizeOptions(),
+                                        np.zeros((0, 3)), None)
+    if r["defect"] == "none":
+        S = call()
+        assert sp.parameterization_quality(V, F, S)["bijective"]
+    else:
+        assert r["defect"] == "degenerate_faces"
+        with pytest.raises(sp.SpharmError) as e:
+            call()
+        assert str(e.value) == r["message"]
+
+
 def test_repeated_index_faces_have_their_own_name():
     V, F = needle_tetrahedron(0.5)
     F = np.vstack([F, [[0, 0, 1]]])
@@ -309,8 +329,17 @@ def test_a_needle_in_the_costs_keeps_them_finite():
     V, F = needle_tetrahedron(1e-9)
     S = V - V.mean(axis=0)
     S /= np.linalg.norm(S, axis=1, keepdims=True)
-    c = sp.distortion_costs(F, V, S)
+    c = sp.distortion_costs(V, S, F)
     assert np.isfinite(c["ldc_avg"]) and c["ldc_avg"] > 1e3
+
+
+def test_distortion_costs_takes_the_vertex_arrays_first():
+    # (S_before, S_after, F), the house's (V, F) order; the old (F, before, after) call is
+    # refused, not read with the roles swapped.
+    V, F = sp.icosphere(1)
+    assert sp.distortion_costs(V, V, F)["adc_avg"] == pytest.approx(1)
+    with raises(sp.SpharmError, "S_before", "S_after", "must correspond"):
+        sp.distortion_costs(F, V, V)
 
 
 def test_huge_coordinates_are_refused_with_a_clear_message():

@@ -82,8 +82,9 @@ struct Certificate {
 Certificate certify_sphere_map(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F,
                                const Eigen::Ref<const Points>& S, double tol = 1e-8);
 
-// Checks that (V, F) is a closed, oriented, manifold, connected genus-0 triangle mesh with
-// finite coordinates; throws std::invalid_argument naming the first defect found.
+// Checks that (V, F) passes check_mesh (mesh_check.hpp): a closed, oriented, manifold,
+// connected genus-0 triangle mesh with finite coordinates, no loose vertex and no face of zero
+// area; throws std::invalid_argument with check_mesh's message for the first defect found.
 void require_genus0(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F);
 
 // The map. `initial` (optional, empty or (N, 3)) is a sphere map the caller already has:
