@@ -96,7 +96,7 @@ def parameterization_quality(V, F, S):
     if S.shape != V.shape:
         raise SpharmError(f"S has shape {S.shape}, V has {V.shape}: they must correspond")
     F = _validate.faces(F, len(V))
-    q = dict(distortion_costs(F, V, S, after_is_sphere=True))
+    q = dict(distortion_costs(V, S, F, after_is_sphere=True))
     c = _native.certify_sphere_map(V, F, S)
     q["area_sum"] = float(c["area_sum"])
     q["bijective"] = bool(c["bijective"])

@@ -236,7 +236,7 @@ def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method=None, 
         if len(V) != len(S):
             raise SpharmError(f"V has {len(V)} vertices but S_ind has {len(S)}")
     out = _native.register_landmarks(S, F, P, Q, o, progress)
-    res = Registration(sphere=out["sphere"], costs=distortion_costs(F, S, out["sphere"]),
+    res = Registration(sphere=out["sphere"], costs=distortion_costs(S, out["sphere"], F),
                        rotation=out["rotation"], landmark_error=float(out["landmark_error"]),
                        method=o.method, scheme=o.scheme, steps=out["steps"],
                        candidates=out["candidates"], levels=out["levels"],

@@ -5,9 +5,9 @@ SPHARM_BIND(distortion) {
   namespace py = pybind11;
   m.def(
       "distortion_costs",
-      [](const spharm::Faces& F, const spharm::Points& before, const spharm::Points& after,
+      [](const spharm::Points& before, const spharm::Points& after, const spharm::Faces& F,
          bool after_is_sphere) {
-        const auto c = spharm::distortion_costs(F, before, after, after_is_sphere);
+        const auto c = spharm::distortion_costs(before, after, F, after_is_sphere);
         py::dict d;
         d["adc_avg"] = c.adc_avg;
         d["adc_worst"] = c.adc_worst;
@@ -17,5 +17,5 @@ SPHARM_BIND(distortion) {
         d["degenerate"] = c.degenerate;
         return d;
       },
-      py::arg("F"), py::arg("before"), py::arg("after"), py::arg("after_is_sphere") = true);
+      py::arg("before"), py::arg("after"), py::arg("F"), py::arg("after_is_sphere") = true);
 }

@@ -9,9 +9,9 @@
 
 namespace spharm {
 
-DistortionCosts distortion_costs(const Eigen::Ref<const Faces>& F,
-                                 const Eigen::Ref<const Points>& X0,
-                                 const Eigen::Ref<const Points>& X1, bool after_is_sphere) {
+DistortionCosts distortion_costs(const Eigen::Ref<const Points>& X0,
+                                 const Eigen::Ref<const Points>& X1,
+                                 const Eigen::Ref<const Faces>& F, bool after_is_sphere) {
   if (X0.rows() != X1.rows())
     throw std::invalid_argument("before and after meshes must have the same vertices");
   if (F.rows() == 0) throw std::invalid_argument("no faces");

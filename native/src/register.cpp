@@ -135,7 +135,7 @@ struct Scorer {
 
   DistortionCosts operator()(const Candidate& c) const {
     try {
-      return distortion_costs(F, X, warp(c.G, P, Q, X, c.steps, scheme));
+      return distortion_costs(X, warp(c.G, P, Q, X, c.steps, scheme), F);
     } catch (const std::invalid_argument&) {
       return failed_costs(F.rows());  // e.g. a landmark rotated antipodal to its target
     }
@@ -312,7 +312,7 @@ RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Ei
   out.fault_pairs = coincident_targets(P0, Q0);
   if (!out.fault_pairs.empty()) {
     out.sphere = S;
-    out.costs = distortion_costs(F, S, S);
+    out.costs = distortion_costs(S, S, F);
     out.area_sum = certify_sphere(S, F, orient).area_sum;
     out.folded = true;
     out.fault = "coincident_targets";
@@ -432,11 +432,11 @@ RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Ei
       r.costs = failed_costs(F.rows());
       return r;
     }
-    if (!scored) r.costs = distortion_costs(F, Sr, r.Y);
+    if (!scored) r.costs = distortion_costs(Sr, r.Y, F);
     if (o.fold_free && r.costs.flipped > 0 && r.costs.flipped <= repair_limit) {
       Points Yr = r.Y;
       const int moved = untangle(Sr, F, Yr, fixed);
-      if (moved >= 0) r.Y = Yr, r.moved = moved, r.costs = distortion_costs(F, Sr, r.Y);
+      if (moved >= 0) r.Y = Yr, r.moved = moved, r.costs = distortion_costs(Sr, r.Y, F);
     }
     r.certified = r.costs.flipped == 0 && certify_sphere(r.Y, F, orient).bijective;
     return r;
@@ -469,7 +469,7 @@ RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Ei
 
   // The result in the template's frame, its costs against the original map, landmark error.
   out.sphere = rotate_rows(chosen.Y, Rt.transpose());
-  out.costs = distortion_costs(F, S, out.sphere);
+  out.costs = distortion_costs(S, out.sphere, F);
   const SphereCertificate cert = certify_sphere(out.sphere, F, orient);
   out.area_sum = cert.area_sum;
   out.certified = cert.bijective;

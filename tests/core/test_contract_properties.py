@@ -128,11 +128,11 @@ def test_check_mesh(V, F):
 @SETTINGS
 @given(F=st.one_of(arrays(60), st.just(ICO1[1])), A=st.one_of(arrays(), st.just(ICO1[0])),
        B=st.one_of(arrays(), st.just(ICO1[0] * 2)))
-def test_distortion_costs(F, A, B):
+def test_distortion_costs(A, B, F):
     def check(c):
         assert all(c[k] >= 1 - 1e-12 for k in ("adc_avg", "adc_worst", "ldc_avg", "ldc_worst"))
         assert c["flipped"] >= 0 and (c["flipped"] == 0) == np.isfinite(c["adc_worst"])
-    contract(lambda: sp.distortion_costs(F, A, B), check)
+    contract(lambda: sp.distortion_costs(A, B, F), check)
 
 
 param_options = st.dictionaries(

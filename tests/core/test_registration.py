@@ -68,7 +68,7 @@ def costs_oracle(F, X0, X1):
 def test_costs_of_identity_and_uniform_scaling_are_one():
     S, F = sp.icosphere(3)
     for after in (S, 3.0 * S):
-        c = sp.distortion_costs(F, S, after)
+        c = sp.distortion_costs(S, after, F)
         for k in ("adc_avg", "adc_worst", "ldc_avg", "ldc_worst"):
             assert abs(c[k] - 1) < 1e-12
         assert c["flipped"] == 0
@@ -81,7 +81,7 @@ def test_costs_of_a_known_stretch():
     X0 = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
     F = np.array([[i * 5 + j, i * 5 + j + 1, i * 5 + j + 6] for i in range(3) for j in range(4)]
                  + [[i * 5 + j, i * 5 + j + 6, i * 5 + j + 5] for i in range(3) for j in range(4)])
-    c = sp.distortion_costs(F, X0, X0 * [2, 1, 1], after_is_sphere=False)
+    c = sp.distortion_costs(X0, X0 * [2, 1, 1], F, after_is_sphere=False)
     assert abs(c["adc_avg"] - 1) < 1e-12 and abs(c["adc_worst"] - 1) < 1e-12
     assert abs(c["ldc_avg"] - np.sqrt(2)) < 1e-12 and abs(c["ldc_worst"] - np.sqrt(2)) < 1e-12
 
@@ -89,7 +89,7 @@ def test_costs_of_a_known_stretch():
 def test_costs_match_independent_oracle_on_a_warp():
     S, F = sp.icosphere(3)
     after = smooth_warp(S, 0.3)
-    c = sp.distortion_costs(F, S, after)
+    c = sp.distortion_costs(S, after, F)
     ref = costs_oracle(F, S, after)
     for k, v in ref.items():
         assert abs(c[k] - v) < 1e-9 * v, k
@@ -100,7 +100,7 @@ def test_a_flipped_face_makes_worst_costs_infinite():
     bad = S.copy()
     a, b, c = F[0]
     bad[a] = unit((S[b] + S[c] - S[a])[None])[0]  # reflect one vertex across its opposite edge
-    out = sp.distortion_costs(F, S, bad)
+    out = sp.distortion_costs(S, bad, F)
     assert out["flipped"] > 0 and np.isinf(out["adc_worst"]) and np.isinf(out["ldc_worst"])
 
 
@@ -248,7 +248,7 @@ def test_methods_land_landmarks(generated_case, method):
     assert err.max() < 1e-9 and res.landmark_error < 1e-9
     assert np.allclose(np.linalg.norm(res.sphere, axis=1), 1, atol=1e-12)
     assert np.allclose(res.rotation @ res.rotation.T, np.eye(3), atol=1e-12)
-    assert res.costs == sp.distortion_costs(F, S, res.sphere)
+    assert res.costs == sp.distortion_costs(S, res.sphere, F)
     if method == "r-hstps":
         assert res.costs["flipped"] == 0 and np.isfinite(res.costs["adc_worst"])
 
@@ -359,7 +359,7 @@ def test_a_sliver_flipped_by_the_warp_is_untangled_locally():
     m = unit(((S[b] + S[c]) / 2)[None])[0]
     S = S.copy()
     S[a] = unit((m + 1e-4 * (S[a] - m))[None])[0]
-    assert sp.distortion_costs(F, S, S)["flipped"] == 0
+    assert sp.distortion_costs(S, S, F)["flipped"] == 0
     idx = np.random.default_rng(4).choice(len(S), 10, replace=False)
     X = S[idx]
     Q = unit(X + 0.2 * np.c_[np.sin(3 * X[:, 1]), np.sin(3 * X[:, 2]), np.sin(3 * X[:, 0])])

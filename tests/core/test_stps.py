@@ -118,7 +118,7 @@ def test_tangent_scheme_handles_poles_and_date_line():
     u = sp.stps(P, Q)
     assert angle(u(P), Q).max() < 1e-9
     S, F = sp.icosphere(4)
-    assert sp.distortion_costs(F, S, u(S))["flipped"] == 0
+    assert sp.distortion_costs(S, u(S), F)["flipped"] == 0
 
 
 def test_identity_when_landmarks_do_not_move(landmarks):

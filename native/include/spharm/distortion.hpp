@@ -24,15 +24,9 @@ struct DistortionCosts {
 
 // `after` triangles are oriented by det[a, b, c] when `after_is_sphere` (points around the
 // origin), otherwise by their normals against `before`'s.
-DistortionCosts distortion_costs(const Eigen::Ref<const Faces>& F,
-                                 const Eigen::Ref<const Points>& before,
+// The (V, F) order of the house: both vertex arrays (one row per vertex), then the faces.
+DistortionCosts distortion_costs(const Eigen::Ref<const Points>& before,
                                  const Eigen::Ref<const Points>& after,
-                                 bool after_is_sphere = true);
-
-// The (F, V) order of signed_volume, until parameterize.cpp and parameterize_mesh.cpp call
-// the (V, F) one of orientation.hpp.
-inline double signed_volume(const Eigen::Ref<const Faces>& F, const Eigen::Ref<const Points>& V) {
-  return signed_volume(V, F);
-}
+                                 const Eigen::Ref<const Faces>& F, bool after_is_sphere = true);
 
 }  // namespace spharm
