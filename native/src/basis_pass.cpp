@@ -5,7 +5,7 @@
 namespace spharm {
 
 namespace {
-constexpr double kPi = 3.14159265358979323846;
+using constants::kPi;
 }
 
 SpherePoints::SpherePoints(const Eigen::Ref<const MatrixX3d>& S) {

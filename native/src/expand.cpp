@@ -16,7 +16,7 @@ namespace spharm {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using constants::kPi;
 // Rows per Gram update: rank-512 products run near GEMM speed (a 16-row update of a
 // 7396^2 Gram matrix is memory bound and ~10x slower).
 constexpr Eigen::Index kGramRows = 512;

@@ -10,7 +10,7 @@
 namespace spharm {
 
 namespace {
-constexpr double kPi = 3.14159265358979323846;
+using constants::kPi;
 
 #ifdef SPHARM_HAVE_LAPACK
 // LAPACK's Cholesky (OpenBLAS's is multithreaded and ~1.6x faster than Eigen's on one core).

@@ -51,7 +51,7 @@ SphereMesh latlong_grid(int n_theta, int n_phi) {
   if (n_theta < 3 || n_phi < 3)
     throw std::invalid_argument("latlong_grid needs n_theta >= 3 (both poles and one ring) and n_phi >= 3");
   if (double(n_theta) * n_phi > 5e7) throw std::invalid_argument("latlong_grid too large (over 5e7 vertices)");
-  const double pi = 3.14159265358979323846;
+  const double pi = constants::kPi;
   const int rings = n_theta - 2;
   SphereMesh m;
   m.V.resize(Eigen::Index(rings) * n_phi + 2, 3);

@@ -5,7 +5,7 @@
 
 namespace spharm {
 namespace {
-constexpr double kPi = 3.14159265358979323846;
+using constants::kPi;
 
 double polar(const Eigen::Vector3d& x) { return std::atan2(std::hypot(x[0], x[1]), x[2]); }
 double azimuth(const Eigen::Vector3d& x) { return std::atan2(x[1], x[0]); }

@@ -45,7 +45,7 @@ void torus(int n, int m, Points& V, Faces& F) {
   F.resize(2 * n * m, 3);
   for (int i = 0; i < n; ++i)
     for (int j = 0; j < m; ++j) {
-      const double u = 2 * M_PI * i / n, w = 2 * M_PI * j / m;
+      const double u = 2 * spharm::constants::kPi * i / n, w = 2 * spharm::constants::kPi * j / m;
       V.row(i * m + j) << (2 + std::cos(w)) * std::cos(u), (2 + std::cos(w)) * std::sin(u), std::sin(w);
       const int a = i * m + j, b = ((i + 1) % n) * m + j, c = ((i + 1) % n) * m + (j + 1) % m,
                 d = i * m + (j + 1) % m;

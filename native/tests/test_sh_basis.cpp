@@ -7,7 +7,7 @@
 #include "spharm/sh_basis.hpp"
 
 namespace {
-constexpr double kPi = 3.14159265358979323846;
+using spharm::constants::kPi;
 }
 
 TEST(ShBasis, MatchesClosedFormsAtLowDegree) {

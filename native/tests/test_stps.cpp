@@ -7,7 +7,7 @@
 #include "spharm/stps.hpp"
 
 namespace {
-constexpr double kPi = 3.14159265358979323846;
+using spharm::constants::kPi;
 
 spharm::Points random_unit(int n, unsigned seed) {
   std::srand(seed);

@@ -14,8 +14,7 @@ using MatrixX3cd = Eigen::Matrix<std::complex<double>, Eigen::Dynamic, 3>;
 // (M, 3) triangles, indices into Points.
 using Faces = Eigen::Matrix<int, Eigen::Dynamic, 3>;
 
-// In its own namespace so that units still carrying a file-local kPi compile; a unit takes it
-// with `using constants::kPi;`.
+// The one pi of the native code; a unit takes it with `using constants::kPi;`.
 namespace constants {
 constexpr double kPi = 3.14159265358979323846;
 }  // namespace constants
