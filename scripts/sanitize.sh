@@ -16,6 +16,14 @@ cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSPHARM_ARCH=x8
   -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined" \
   -DSPHARM_MODULE_DIR="$PWD/$dir/python/spharm_tools" \
   -DPython_EXECUTABLE="$(command -v "$py")" >/dev/null
+export ASAN_OPTIONS=abort_on_error=1:detect_leaks=0:strict_init_order=1
+export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+# The C++ units first (core and tests only), so that their result comes before the slower
+# sanitized build of the bindings.
+if grep -q '^build spharm_gtest[ :]' "$dir/build.ninja"; then
+  cmake --build "$dir" --target spharm_gtest
+  ctest --test-dir "$dir" --output-on-failure
+fi
 cmake --build "$dir"
 # The add-on's Python files beside the sanitized module, so the tree's own build is untouched.
 mkdir -p "$dir/python/spharm_tools"
@@ -23,9 +31,6 @@ mkdir -p "$dir/python/spharm_tools"
   mkdir -p "$dir/python/spharm_tools/$(dirname "$f")"
   cp "addon/spharm_tools/$f" "$dir/python/spharm_tools/$f"
 done
-export ASAN_OPTIONS=abort_on_error=1:detect_leaks=0:strict_init_order=1
-export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-ctest --test-dir "$dir" --output-on-failure
 # Python is not built with ASan: the runtime must be loaded first. Leak checking is off (the
 # interpreter's own allocations at exit are not ours).
 asan=$(${CXX:-c++} -print-file-name=libasan.so)
