@@ -217,9 +217,11 @@ def test_foe_sign_convention_makes_the_result_unique():
         assert np.allclose(info["R"] @ R0, np.eye(3), atol=1e-6)
         outs.append(C)
     assert np.max(np.abs(outs[1] - outs[0])) < 1e-8 and np.max(np.abs(outs[2] - outs[0])) < 1e-8
-    # a caller's own expansion is used as given: the same answer, and a wrong degree refused
+    # a caller's own expansion is used as given: the same answer (to rounding: a fit's last
+    # bits follow the memory alignment of its arrays, e.g. under AddressSanitizer's allocator),
+    # and a wrong degree refused
     C0 = sp.expand(V, S, 6)
-    assert np.array_equal(sp.align_foe(V, S, 6, coefficients=C0), C)
+    assert np.max(np.abs(sp.align_foe(V, S, 6, coefficients=C0) - C)) < 1e-12
     with pytest.raises(SpharmError, match="degree 6, not L = 5"):
         sp.align_foe(V, S, 5, coefficients=C0)
 
