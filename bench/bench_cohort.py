@@ -1,7 +1,7 @@
 """Cohort throughput: subjects per minute through run_cohort (issue 10's benchmark).
 
     python3 bench/bench_cohort.py [--vertices 10242 40962] [--degrees 40 85] [--workers 1 2]
-                                  [--subjects 50] [--out bench/results/cohort.md]
+                                  [--subjects 50] [--out bench/results/cohort_grid.md]
     python3 bench/bench_cohort.py --hippo ../shared/data/cohorts/spharmmat_hippo \
                                   [--out bench/results/cohort_hippo.md]
 
