@@ -53,14 +53,14 @@ DEFAULTS = dict(
 )
 
 
-def _align_degree(C, settings):
-    return min(settings["align_degree"], int(round(np.sqrt(len(C)))) - 1)
+def _align_degree(settings):
+    return min(settings["align_degree"], settings["degree"])
 
 
 def _shrec(C, template, st, settings):
     """SHREC (sp.align_shrec): parameter and object rotation in coefficient space, compared
     on degrees 1..align_degree (a rotation is fixed by the coarse shape); C keeps its degree."""
-    res = sp.align_shrec(C, template["coefficients"], degree=_align_degree(C, settings))
+    res = sp.align_shrec(C, template["coefficients"], degree=_align_degree(settings))
     Rp, Ro = np.asarray(res.param_rotation), np.asarray(res.object_rotation)
     st["S"] = st["S"] @ Rp.T                       # X_al(s) = scale Ro X(Rp^T s) + t
     st["V"] = res.scale * st["V"] @ Ro.T + res.translation
@@ -83,7 +83,7 @@ def _refine(C, template, st, Vs, Fs, settings):
     coefficients are the subject on the warped map, re-expanded at its full degree L from a
     sampling dense enough for L."""
     L = settings["degree"]
-    n = (_align_degree(C, settings) + 1) ** 2
+    n = (_align_degree(settings) + 1) ** 2
     res = sp.refine_correspondence(C[:n], template["coefficients"][:n], (Vs, Fs))
     Ro, t = np.asarray(res.object_rotation), np.asarray(res.translation)
     from ..correspondence import warp_basis
@@ -187,7 +187,7 @@ def _prepare(subject, settings, degree):
     return dict(V=V, F=F, S=S, C=C, landmarks=lm, figures=figs)
 
 
-def _foe(st, degree, settings):
+def _foe(st, degree):
     C, info = sp.align_foe(st["V"], st["S"], degree, return_info=True, coefficients=st["C"])
     st.update(V=info["vertices"], S=info["sphere"], foe=info)
     return C
@@ -199,7 +199,7 @@ def prepare_template(subject, settings, Vs):
     positions on its normalised map, positions in its frame). Raises SpharmError."""
     try:
         st = _prepare(subject, settings, settings["degree"])
-        C = _step(subject.where("mesh") + " (template FOE)", _foe, st, settings["degree"], settings)
+        C = _step(subject.where("mesh") + " (template FOE)", _foe, st, settings["degree"])
     except _Fail as e:
         raise SpharmError(f"the template cannot be used: {e}") from None
     foe = st["foe"]
@@ -253,7 +253,7 @@ def align(st, subject, template, settings, Vs, Fs):
         return _landmark_fit(st, subject, template, settings)
     steps = settings["landmark_free"].split("+")
     st["figures"]["method"] = settings["landmark_free"]
-    C = _step(subject.where("mesh") + " (foe)", _foe, st, L, settings)
+    C = _step(subject.where("mesh") + " (foe)", _foe, st, L)
     st["figures"]["rms_foe"] = _rms(C, template["coefficients"])
     if "shrec" in steps:
         C = _step(subject.where("mesh") + " (shrec)", _shrec, C, template, st, settings)

@@ -140,12 +140,10 @@ def closest_points(P, V, F, k=12):
     return cand[rows, best], bary[rows, best], np.sqrt(d2[rows, best])
 
 
-def _rigid_fit(X, Y):
-    """X moved by the rigid motion that best fits it onto Y (both (P, 3))."""
-    mx, my = X.mean(0), Y.mean(0)
-    U, _, Wt = np.linalg.svd((X - mx).T @ (Y - my))
-    D = np.diag([1, 1, np.sign(np.linalg.det(U @ Wt))])
-    return (X - mx) @ (U @ D @ Wt) + my
+def _on_mesh(X, F, faces, bary):
+    """The mesh points of vertex positions X (N, 3) given by faces (P,) and barycentric
+    coordinates (P, 3) (the same points on any mesh with the faces F)."""
+    return np.einsum("pk,pkc->pc", bary, X[F[faces]])
 
 
 def correspondence_error(cohort, i, points, template_points):
@@ -160,13 +158,14 @@ def correspondence_error(cohort, i, points, template_points):
     the correspondence itself), the subject points' distance off its deformed mesh (the
     surface fit: truncation of the expansion, not correspondence), and the deformation
     |truth - x| (the scale both are judged by)."""
+    from ..correspondence import _kabsch
     V, F = cohort.V, cohort.F
     Vd = cohort.deformation(i, V)
     fY, bY, _ = closest_points(template_points, V, F)
-    x = np.einsum("pk,pkc->pc", bY, V[F[fY]])
-    truth = np.einsum("pk,pkc->pc", bY, Vd[F[fY]])
-    fitted = _rigid_fit(np.asarray(points, float), truth)
-    fP, bP, off = closest_points(fitted, Vd, F)
-    x1 = np.einsum("pk,pkc->pc", bP, V[F[fP]])
-    rms = lambda a: float(np.sqrt(np.mean(a * a) * (3 if a.ndim == 2 else 1)))
-    return rms(x1 - x), rms(off), rms(truth - x)
+    x, truth = _on_mesh(V, F, fY, bY), _on_mesh(Vd, F, fY, bY)
+    P = np.asarray(points, float)
+    Ro, t = _kabsch(P, truth, np.ones(len(P)))
+    fP, bP, off = closest_points(P @ Ro.T + t, Vd, F)
+    rms = lambda d: float(np.sqrt(np.mean(d ** 2)))
+    return (rms(np.linalg.norm(_on_mesh(V, F, fP, bP) - x, axis=1)), rms(off),
+            rms(np.linalg.norm(truth - x, axis=1)))
