@@ -99,6 +99,25 @@ def warp_basis(L, S, h=1e-5):
     return np.concatenate([grad, curl], axis=2), np.concatenate([deg, deg])
 
 
+_BASES = {}
+
+
+def cached_warp_basis(L, S):
+    """warp_basis(L, S), read-only, kept for the last two (L, S): a cohort warps every
+    subject on the same sampling."""
+    S = np.ascontiguousarray(S, dtype=np.float64)
+    key = (int(L), S.shape, S.tobytes())
+    out = _BASES.get(key)
+    if out is None:
+        out = warp_basis(L, S)
+        for a in out:
+            a.setflags(write=False)
+        if len(_BASES) >= 2:
+            _BASES.pop(next(iter(_BASES)))
+        _BASES[key] = out
+    return out
+
+
 def _kabsch(X, Y, w):
     """Ro, t minimising sum_i w_i |Ro X_i + t - Y_i|^2 (proper rotation)."""
     wn = w / w.sum()
@@ -159,7 +178,7 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=6, smoothnes
     area = vertex_sphere_areas(S, F)
     Y = reconstruct(Ct, S)
     R2 = float(area @ np.sum((Y - area @ Y / area.sum()) ** 2, axis=1) / area.sum())
-    B, deg = warp_basis(warp_degree, S)
+    B, deg = cached_warp_basis(warp_degree, S)
     K = B.shape[2]
     Lam = smoothness * R2 * (deg * (deg + 1.0) / 2) ** 2
 

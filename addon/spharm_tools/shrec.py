@@ -25,6 +25,7 @@ The search (choices where the 2007 paper and the issue are silent are marked *):
 The search levels score degrees 1..search_degree (a low-pass view that is cheap and
 smooth); refinement and the reported distances use 1..degree.
 """
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,6 +114,17 @@ def _axes(level):
     return V, spacing
 
 
+def _frozen(fn):
+    """fn's array, computed once per argument and read-only (every search reuses it)."""
+    @functools.lru_cache(maxsize=None)
+    def cached(*args):
+        a = fn(*args)
+        a.setflags(write=False)
+        return a
+    return functools.wraps(fn)(cached)
+
+
+@_frozen
 def level1_rotations():
     """Level 1 of the search: 42 axes x 7 spins, then identity and the three half-turns."""
     axes, _ = _axes(1)
@@ -122,6 +134,7 @@ def level1_rotations():
     return np.array(Rs)
 
 
+@_frozen
 def local_rotations(level):
     """The level-r perturbations D (level >= 2): axes of icosphere level r within one
     level-(r-1) spacing of the north pole, moved to it, times spins within one level-(r-1)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import spharm_tools.core as sp
-from spharm_tools.correspondence import warp_basis
+from spharm_tools.correspondence import cached_warp_basis, warp_basis
 
 
 def blob(L=8, seed=0):
@@ -114,6 +114,18 @@ def test_warp_basis_fields_are_tangent_and_unit_norm():
         omega, *_ = np.linalg.lstsq(A, curl1[:, :, k].reshape(-1), rcond=None)
         assert np.linalg.norm(omega) > 0.1
         assert np.abs(np.cross(omega, S) - curl1[:, :, k]).max() < 1e-6
+
+
+def test_cached_warp_basis_is_the_basis_read_only_per_sampling():
+    S3, _ = sp.icosphere(3)
+    S2, _ = sp.icosphere(2)
+    B3, d3 = cached_warp_basis(2, S3)
+    assert np.array_equal(B3, warp_basis(2, S3)[0]) and np.array_equal(d3, warp_basis(2, S3)[1])
+    assert cached_warp_basis(2, S3)[0] is B3                 # reused for the same (L, S)
+    assert cached_warp_basis(2, S2)[0].shape[0] == len(S2)   # another sampling, another basis
+    assert cached_warp_basis(3, S3)[0].shape[2] == 2 * 15    # another degree, another basis
+    with pytest.raises(ValueError):
+        B3[0, 0, 0] = 1.0                                    # callers cannot corrupt the cache
 
 
 def test_refuses_bad_arguments():

@@ -86,9 +86,9 @@ def _refine(C, template, st, Vs, Fs, settings):
     n = (_align_degree(settings) + 1) ** 2
     res = sp.refine_correspondence(C[:n], template["coefficients"][:n], (Vs, Fs))
     Ro, t = np.asarray(res.object_rotation), np.asarray(res.translation)
-    from ..correspondence import warp_basis
+    from ..correspondence import cached_warp_basis
     Sd, _ = sp.icosphere(_dense_level(L))
-    B, _ = warp_basis(_warp_degree(len(res.warp)), Sd)
+    B, _ = cached_warp_basis(_warp_degree(len(res.warp)), Sd)
     Z = Sd + B @ res.warp
     Wd = Z / np.linalg.norm(Z, axis=1, keepdims=True)
     Creg = sp.expand(sp.reconstruct(C, Wd) @ Ro.T + t, Sd, L)
