@@ -20,7 +20,7 @@ from spharm_tools.population.store import subject_key
 ROOT = Path(__file__).resolve().parents[2]
 SETTINGS = dict(degree=10, level=3)
 N = 8
-RECOVERY = 0.5  # median sliding error / deformation (both RMS, synthetic.correspondence_error)
+RECOVERY = 0.3  # median sliding error / deformation (both RMS, synthetic.correspondence_error)
 
 
 def _base_mesh():

@@ -472,6 +472,9 @@ def test_study_mixin():
         study.pca(space="voxels")
 
 
+PIPELINE_GROUP = 12  # subjects per group: with 8 even the true correspondence finds the bump only in part
+
+
 def test_through_the_pipeline(tmp_path):
     """The planted bump through the whole chain: vertex orders shuffled and shapes rotated at
     random, then parameterization, expansion, alignment to the template and correspondence
@@ -483,9 +486,9 @@ def test_through_the_pipeline(tmp_path):
     centre = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
     radius = 0.35
     normals = st.vertex_normals(ellipsoid(V), F)
-    rows, meshes = ["id,mesh,group"], {}
-    for i in range(16):
-        grp = "a" if i < 8 else "b"
+    rows, meshes, generated = ["id,mesh,group"], {}, []
+    for i in range(2 * PIPELINE_GROUP):
+        grp = "a" if i < PIPELINE_GROUP else "b"
         X = ellipsoid(V) + smooth_fields(V, rng, 1, 0.05)[0]
         if grp == "b":
             X = X + 0.3 * bump(V, centre, radius)[:, None] * normals
@@ -493,6 +496,7 @@ def test_through_the_pipeline(tmp_path):
         inverse = np.argsort(order)
         R = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
         meshes[f"s{i:02d}"] = (X[order] @ R.T, order)
+        generated.append(X)
         sp.save_mesh(str(tmp_path / f"s{i:02d}.ply"), X[order] @ R.T,
                      inverse[F].astype(np.int32))
         rows.append(f"s{i:02d},s{i:02d}.ply,{grp}")
@@ -513,6 +517,11 @@ def test_through_the_pipeline(tmp_path):
     nearest = scipy.spatial.cKDTree(Vt).query(points)[1]
     where = V[order[nearest]]
     planted = bump(where, centre, radius) >= 0.5
+    # The oracle: the same test on the true correspondents (the generating vertices) finds
+    # the bump, so the cohort is one where a correct correspondence must find it too.
+    truth = st.group_test(np.stack([X[order[nearest]] for X in generated]),
+                          np.array(["a"] * PIPELINE_GROUP + ["b"] * PIPELINE_GROUP), "a", "b", n_perm=1000)
+    assert dice(truth.p_fwe < 0.05, planted) >= 0.9
     found = res.p_fwe < 0.05
     far = int(np.sum(found & (cap_angle(where, centre) > 2 * radius)))
     facts = (f"{found.sum()} points significant, {planted.sum()} planted, Dice "
@@ -521,7 +530,9 @@ def test_through_the_pipeline(tmp_path):
     # NOTES section 10: without refining each map against the template, an equal-area map
     # spreads the bump's area and the group difference shows up far from it. The refinement
     # removes those false positives (asserted), but pulling every subject onto one template
-    # also weakens the bump itself: the issue's Dice >= 0.7 is not reached yet (known, open).
+    # also weakens the bump itself (in the cap the group difference is a third of the true
+    # one and group b's points scatter twice as much as a's): the issue's Dice >= 0.7 is not
+    # reached yet (known, open).
     assert "refine" in steps.split("+"), f"this build's landmark-free steps: {steps!r}"
     assert far == 0, facts
     if dice(found, planted) < 0.7:

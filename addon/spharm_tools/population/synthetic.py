@@ -9,6 +9,11 @@ t_i a random shift, and its vertices (and faces) in a random order. The true cor
 of a base point x in subject i, in the base frame, is x + a f_i(x) n(x) (deformation(i, x)).
 The displacement is along the normal because a tangential one slides points along the
 surface without changing its shape: no shape-based correspondence can (or should) see it.
+For the same reason f_i has no pose in it: it is projected (area-weighted least squares on
+the base mesh) off the six fields n . e and ((x - c) x n) . e that a small translation or
+rotation produces along the normal. Left in, that part of the "deformation" is a pose
+change that rigid alignment removes, and the points it slides along the surface would count
+as correspondence error that no shape-based method can avoid (pose_free=False keeps it).
 """
 from pathlib import Path
 
@@ -51,12 +56,33 @@ class Cohort:
         n = np.einsum("pk,pkc->pc", w, self._normals[j])
         return n / np.linalg.norm(n, axis=1, keepdims=True)
 
+    def _pose_fields(self, X, n):
+        """(k, 6): the normal components of unit translations and rotations at X."""
+        return np.hstack([n, np.cross((np.asarray(X) - self.center) / self.scale, n)])
+
     def field(self, i, X):
         """f_i(X) n(X) (k, 3): the unit-amplitude displacement of subject i at base-frame
         points X."""
-        W, ph, A = self.params[i]
-        Z = (np.asarray(X) - self.center) / self.scale
-        return (np.sin(Z @ W.T + ph) @ A * self.scale)[:, None] * self.normal(X)
+        W, ph, A, pose = self.params[i]
+        n = self.normal(X)
+        f = self._waves(X, W, ph, A) - self._pose_fields(X, n) @ pose
+        return (f * self.scale)[:, None] * n
+
+    def _waves(self, X, W, ph, A):
+        """The raw scalar field sin(Z W^T + ph) A at X, Z = (X - c) / scale."""
+        return np.sin((np.asarray(X) - self.center) / self.scale @ W.T + ph) @ A
+
+    def pose_part(self, W, ph, A):
+        """The six coefficients of the pose fields in the raw field (_waves), by
+        area-weighted least squares on the base mesh."""
+        V, F = self.V, self.F
+        area = np.zeros(len(V))
+        np.add.at(area, F.ravel(), np.repeat(np.linalg.norm(
+            np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1) / 6, 3))
+        n = self.normal(V)
+        G = self._pose_fields(V, n) * np.sqrt(area)[:, None]
+        f = self._waves(V, W, ph, A) * np.sqrt(area)
+        return np.linalg.lstsq(G, f, rcond=None)[0]
 
     def deformation(self, i, X):
         """The true correspondents, in the base frame, of base-frame points X in subject i."""
@@ -64,7 +90,7 @@ class Cohort:
 
 
 def make_cohort(V, F, folder, n, *, amplitude=0.15, waves=3, frequency=1.5, seed=0,
-                groups=("a", "b"), shuffle=True, fmt=".ply"):
+                groups=("a", "b"), shuffle=True, fmt=".ply", pose_free=True):
     """Write n subjects (subject i has amplitude[i] = amplitude, subject 0 included) and a
     manifest.csv (id, mesh, group, age) into folder. Returns a Cohort."""
     rng = np.random.default_rng(seed)
@@ -79,7 +105,7 @@ def make_cohort(V, F, folder, n, *, amplitude=0.15, waves=3, frequency=1.5, seed
         W = rng.normal(size=(waves, 3)) * frequency
         ph = rng.uniform(0, 2 * np.pi, waves)
         A = rng.normal(size=waves) / np.sqrt(waves)
-        params.append((W, ph, A))
+        params.append((W, ph, A, coh.pose_part(W, ph, A) if pose_free else np.zeros(6)))
         amps.append(float(amplitude))
         R = random_rotation(rng)
         t = rng.normal(size=3) * coh.scale
