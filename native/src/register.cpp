@@ -126,21 +126,38 @@ struct Candidate {
   int steps = 1;
 };
 
+// Kernel matrices up to this many entries are kept (8 bytes each).
+constexpr Eigen::Index kKernelEntries = Eigen::Index(1) << 24;
+
 struct Scorer {
   Faces F;
   Points X;  // the scoring mesh in the (pre-rotated) frame
   const Points& P;
   const Points& Q;
   StpsScheme scheme;
+  // stps_kernel_matrix(X, P): a one-step warp rotates X and P alike, which leaves it unchanged,
+  // so every candidate's one-step warp reuses it (empty until prepare(), or when too large).
+  Eigen::MatrixXd K;
 
+  void prepare() {
+    if (K.size() == 0 && X.rows() * P.rows() <= kKernelEntries)
+      K = stps_kernel_matrix(X, P.rowwise().normalized());
+  }
+  // warp(G, P, Q, X, steps, scheme), through K when it can.
+  Points warped(const Eigen::Matrix3d& G, int steps, Ticker* tick = nullptr) const {
+    if (steps != 1 || K.size() == 0) return warp(G, P, Q, X, steps, scheme, tick);
+    const Stps s(rotate_rows(P, G), Q, scheme);
+    return s.apply(rotate_rows(X, G), s.field_from_kernel(K));
+  }
   DistortionCosts operator()(const Candidate& c) const {
     try {
-      return distortion_costs(X, warp(c.G, P, Q, X, c.steps, scheme), F);
+      return distortion_costs(X, warped(c.G, c.steps), F);
     } catch (const std::invalid_argument&) {
       return failed_costs(F.rows());  // e.g. a landmark rotated antipodal to its target
     }
   }
-  void score(std::vector<Candidate>& cs) const {
+  void score(std::vector<Candidate>& cs) {
+    prepare();
 #pragma omp parallel for schedule(dynamic, 1)
     for (size_t i = 0; i < cs.size(); ++i) cs[i].costs = (*this)(cs[i]);
   }
@@ -339,7 +356,7 @@ RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Ei
 
   // Scoring mesh for the search: own mesh when small enough, else an icosphere.
   const bool own_mesh = F.rows() <= o.search_faces;
-  Scorer search{F, Sr, P, Q, o.scheme};
+  Scorer search{F, Sr, P, Q, o.scheme, {}};
   if (!own_mesh) {
     int level = 2;
     while (level < 10 && 20.0 * std::pow(4.0, level + 1) <= o.search_faces) ++level;
@@ -401,7 +418,8 @@ RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Ei
   }
 
   // Final scoring on the full mesh (exact when the search already used it).
-  const Scorer full{F, Sr, P, Q, o.scheme};
+  Scorer full_mesh{F, Sr, P, Q, o.scheme, {}};
+  Scorer& full = own_mesh ? search : full_mesh;  // the search's kernel when it used this mesh
   if (!own_mesh) full.score(top);
   sort_candidates(top);
   report(progress, 0.8);
@@ -427,7 +445,7 @@ RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Ei
   auto realise = [&](const Candidate& c, bool scored, Ticker* tick) {
     Realised r{c, {}, scored ? c.costs : DistortionCosts{}, 0};
     try {
-      r.Y = warp(c.G, P, Q, Sr, c.steps, o.scheme, tick);
+      r.Y = full.warped(c.G, c.steps, tick);
     } catch (const std::invalid_argument&) {
       r.costs = failed_costs(F.rows());
       return r;

@@ -30,6 +30,11 @@ Eigen::Vector3d sphere_exp(const Eigen::Vector3d& x, const Eigen::Vector3d& t) {
   const double sinc = a < 1e-6 ? 1 - a * a / 6 : std::sin(a) / a;
   return (std::cos(a) * x + sinc * t).normalized();
 }
+// R between the point (x, y, z) and row i of P: the one formula of field() and the kernel matrix.
+double pair_kernel(double x, double y, double z, const Points& P, Eigen::Index i) {
+  const double dx = x - P(i, 0), dy = y - P(i, 1), dz = z - P(i, 2);
+  return stps_kernel_w(0.25 * (dx * dx + dy * dy + dz * dz));
+}
 }  // namespace
 
 StpsScheme parse_stps_scheme(const std::string& name) {
@@ -123,8 +128,7 @@ Eigen::MatrixXd Stps::field(const Eigen::Ref<const Points>& X) const {
     const double x = X(r, 0), y = X(r, 1), z = X(r, 2);
     double acc[3] = {coef_(n, 0), coef_(n, 1), k > 2 ? coef_(n, 2) : 0.0};
     for (Eigen::Index i = 0; i < n; ++i) {
-      const double dx = x - P_(i, 0), dy = y - P_(i, 1), dz = z - P_(i, 2);
-      const double R = stps_kernel_w(0.25 * (dx * dx + dy * dy + dz * dz));
+      const double R = pair_kernel(x, y, z, P_, i);
       for (Eigen::Index c = 0; c < k; ++c) acc[c] += coef_(i, c) * R;
     }
     for (Eigen::Index c = 0; c < k; ++c) U(r, c) = acc[c];
@@ -132,9 +136,28 @@ Eigen::MatrixXd Stps::field(const Eigen::Ref<const Points>& X) const {
   return U;
 }
 
+Eigen::MatrixXd stps_kernel_matrix(const Eigen::Ref<const Points>& X, const Eigen::Ref<const Points>& P) {
+  const Eigen::Index m = X.rows(), n = P.rows();
+  const Points Pc = P;
+  Eigen::MatrixXd K(m, n);
+#pragma omp parallel for schedule(static) if (m > 4096)
+  for (Eigen::Index r = 0; r < m; ++r)
+    for (Eigen::Index i = 0; i < n; ++i) K(r, i) = pair_kernel(X(r, 0), X(r, 1), X(r, 2), Pc, i);
+  return K;
+}
+
+Eigen::MatrixXd Stps::field_from_kernel(const Eigen::MatrixXd& kernel) const {
+  const Eigen::Index n = P_.rows();
+  if (kernel.cols() != n) throw std::invalid_argument("STPS kernel matrix has the wrong number of columns");
+  return (kernel * coef_.topRows(n)).rowwise() + coef_.row(n);
+}
+
 Points Stps::operator()(const Eigen::Ref<const Points>& X) const {
   if (!X.allFinite()) throw std::invalid_argument("STPS input points contain NaN or Inf");
-  const Eigen::MatrixXd U = field(X);
+  return apply(X, field(X));
+}
+
+Points Stps::apply(const Eigen::Ref<const Points>& X, const Eigen::MatrixXd& U) const {
   Points Y(X.rows(), 3);
 #pragma omp parallel for schedule(static) if (X.rows() > 4096)
   for (Eigen::Index r = 0; r < X.rows(); ++r) {

@@ -65,3 +65,23 @@ TEST(Stps, RefusesCoincidentLandmarks) {
   P.row(3) = P.row(1);
   EXPECT_THROW(spharm::Stps(P, P), std::invalid_argument);
 }
+
+// Registration scores every candidate rotation G with one kernel matrix of the unrotated
+// points: the warp through it must be the warp itself, for every scheme.
+TEST(Stps, KernelMatrixOfUnrotatedPointsGivesTheRotatedWarp) {
+  const spharm::Points P = random_unit(12, 8), X = random_unit(300, 9);
+  spharm::Points Q = P + 0.2 * random_unit(12, 10);
+  for (int i = 0; i < 12; ++i) Q.row(i).normalize();
+  const Eigen::MatrixXd K = spharm::stps_kernel_matrix(X, P);
+  ASSERT_EQ(K.rows(), 300);
+  ASSERT_EQ(K.cols(), 12);
+  EXPECT_DOUBLE_EQ(K(7, 3), spharm::stps_kernel_w(0.25 * (X.row(7) - P.row(3)).squaredNorm()));
+  const Eigen::Matrix3d G = Eigen::AngleAxisd(2.3, Eigen::Vector3d(0.3, 1, -0.4).normalized()).toRotationMatrix();
+  const spharm::Points PG = P * G.transpose(), XG = X * G.transpose();
+  for (auto s : {spharm::StpsScheme::Tangent, spharm::StpsScheme::Chord, spharm::StpsScheme::Angles}) {
+    const spharm::Stps u(PG, Q, s);
+    EXPECT_LT((u.field_from_kernel(K) - u.field(XG)).cwiseAbs().maxCoeff(), 1e-12) << spharm::to_string(s);
+    EXPECT_LT(max_angle(u.apply(XG, u.field_from_kernel(K)), u(XG)), 1e-12) << spharm::to_string(s);
+  }
+  EXPECT_THROW(spharm::Stps(P, Q).field_from_kernel(K.leftCols(5)), std::invalid_argument);
+}

@@ -32,6 +32,11 @@ double stps_q2(double W);
 double stps_kernel_w(double W);
 double stps_kernel(double z);
 
+// Kernel values R(||X_r - P_i||^2 / 4) between points X (m, 3) and sources P (n, 3): (m, n).
+// R depends only on distances, so rotating X and P together leaves the matrix unchanged: warps
+// that differ by a rotation of both (registration's candidates) share it.
+Eigen::MatrixXd stps_kernel_matrix(const Eigen::Ref<const Points>& X, const Eigen::Ref<const Points>& P);
+
 // The fitted warp. Throws std::invalid_argument for coincident landmarks, antipodal pairs
 // (Tangent: the geodesic is undefined) or mismatched shapes.
 class Stps {
@@ -42,6 +47,10 @@ class Stps {
   Points operator()(const Eigen::Ref<const Points>& X) const;
   // The splined displacement field itself, u(X): (k, 3) for Tangent/Chord, (k, 2) for Angles.
   Eigen::MatrixXd field(const Eigen::Ref<const Points>& X) const;
+  // The same field from the kernel matrix of X against sources() (stps_kernel_matrix).
+  Eigen::MatrixXd field_from_kernel(const Eigen::MatrixXd& kernel) const;
+  // New positions of X given its field U: operator()(X) is apply(X, field(X)).
+  Points apply(const Eigen::Ref<const Points>& X, const Eigen::MatrixXd& U) const;
   const Points& sources() const { return P_; }
   StpsScheme scheme() const { return scheme_; }
 
