@@ -3,6 +3,7 @@ HSTPS, R-BSTPS, R-HSTPS, each entry (average, worst)) on real cases, for the pap
 scheme and for the default tangent scheme, and the R-HSTPS time on a 50K-vertex individual.
 
     PYTHONPATH=addon python3 bench/bench_register.py          # writes bench/results/register.md
+    PYTHONPATH=addon python3 bench/bench_register.py --speed 5   # the R-HSTPS timing table only
 
 Cases (maps from ../shared/data/spheres where shipped; sp.parameterize otherwise, skipped with
 a message while it is unavailable):
@@ -159,14 +160,15 @@ def fibonacci_mesh(n):
     return S, F
 
 
-def speed(lines):
+def speed(lines, repeat=3):
     """R-HSTPS on 50K-vertex individuals with 22 landmarks whose targets are a smooth warp of
-    them plus a rotation: a Fibonacci-sphere mesh and horse_48k's Praun-Hoppe map."""
+    them plus a rotation: a Fibonacci-sphere mesh and horse_48k's Praun-Hoppe map; the
+    minimum and median of `repeat` runs after a warm-up."""
     from scipy.spatial.transform import Rotation
     rng = np.random.default_rng(0)
     S_h = sphere("horse_48k_sphere_praunhoppe")
     _, F_h = mesh("horse_48k")
-    lines += ["", "| individual | vertices | faces | R-HSTPS time (s) | rotations | ADC (avg, worst) "
+    lines += ["", "| individual | vertices | faces | R-HSTPS time (s): median (min-max) | rotations | ADC (avg, worst) "
               "| LDC (avg, worst) | flipped | untangled | landmark error (rad) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, (S, F) in (("Fibonacci sphere", fibonacci_mesh(50000)), ("horse_48k (P-H map)", (S_h, F_h))):
         idx = rng.choice(len(S), 22, replace=False)
@@ -175,18 +177,24 @@ def speed(lines):
         Q = Q @ Rotation.random(random_state=5).as_matrix().T
         sp.register_landmarks(S, F, idx, Q)  # warm-up (page faults, thread start)
         times = []
-        for _ in range(3):
+        for _ in range(repeat):
             t = time.perf_counter()
             r = sp.register_landmarks(S, F, idx, Q)
             times.append(time.perf_counter() - t)
         c = r.costs
-        lines.append(f"| {name} | {len(S)} | {len(F)} | {min(times):.2f} (median {np.median(times):.2f}) | "
+        lines.append(f"| {name} | {len(S)} | {len(F)} | {np.median(times):.2f} ({min(times):.2f}-{max(times):.2f}) | "
                      f"{r.candidates} | {fmt(c['adc_avg'], c['adc_worst'])} | {fmt(c['ldc_avg'], c['ldc_worst'])} "
                      f"| {c['flipped']} | {r.repaired} | {r.landmark_error:.1e} |")
         print(lines[-1], flush=True)
 
 
 def main():
+    if "--speed" in sys.argv:  # the timing table alone: --speed [REPEAT]
+        i = sys.argv.index("--speed")
+        lines = [f"R-HSTPS speed, {_native.num_threads()} OpenMP threads, load average {os.getloadavg()[0]:.1f}"]
+        speed(lines, int(sys.argv[i + 1]) if len(sys.argv) > i + 1 else 5)
+        print(f"load average at the end {os.getloadavg()[0]:.1f}")
+        return
     load = os.getloadavg()[0]
     lines = ["# Registration benchmark (paper section 4, Table 3)", "",
              "Command: `PYTHONPATH=addon python3 bench/bench_register.py` "
