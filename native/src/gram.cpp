@@ -4,6 +4,11 @@
 #include <cmath>
 #include <stdexcept>
 #include <type_traits>
+#include <vector>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #include "spharm/sphere_grid.hpp"
 
@@ -16,9 +21,6 @@ using constants::kPi;
 // LAPACK's Cholesky (OpenBLAS's is multithreaded and ~1.6x faster than Eigen's on one core).
 extern "C" void spotrf_(const char* uplo, const int* n, float* a, const int* lda, int* info);
 extern "C" void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info);
-extern "C" void dsymm_(const char* side, const char* uplo, const int* m, const int* n, const double* alpha,
-                       const double* a, const int* lda, const double* b, const int* ldb,
-                       const double* beta, double* c, const int* ldc);
 extern "C" void spotrs_(const char* uplo, const int* n, const int* nrhs, const float* a, const int* lda,
                         float* b, const int* ldb, int* info);
 extern "C" void dpotrs_(const char* uplo, const int* n, const int* nrhs, const double* a, const int* lda,
@@ -38,17 +40,84 @@ void potrs(int n, int nrhs, const Scalar* a, Scalar* b) {
 }
 #endif
 
-// G x for the symmetric G stored in its lower triangle (BLAS's is multithreaded, Eigen's not).
+// G x for the symmetric G stored in its lower triangle, each column read once for all three
+// right-hand sides (memory bound; BLAS's dsymm packs the matrix first, which for 3 columns
+// costs more than the product, see bench/results/expand_regularised.md). Columns are split into equal shares of the triangle, one per
+// thread, each with its own accumulator.
 MatrixX3d symmetric_product(const Eigen::MatrixXd& G, const MatrixX3d& x) {
-#ifdef SPHARM_HAVE_LAPACK
-  MatrixX3d y(x.rows(), 3);
-  const int n = int(G.rows()), three = 3;
-  const double one = 1, zero = 0;
-  dsymm_("L", "L", &n, &three, &one, G.data(), &n, x.data(), &n, &zero, y.data(), &n);
-  return y;
-#else
-  return G.selfadjointView<Eigen::Lower>() * x;
+  const Eigen::Index K = G.rows();
+  const int nt = int(std::min<Eigen::Index>(num_threads(), std::max<Eigen::Index>(1, K / 256)));
+  std::vector<MatrixX3d> acc(nt);
+#pragma omp parallel num_threads(nt)
+  {
+    int t = 0;
+#ifdef _OPENMP
+    t = omp_get_thread_num();
 #endif
+    // Column j holds K - j entries; share t covers the columns where the area before them
+    // passes t / nt of the triangle's.
+    auto split = [&](int s) {
+      const double f = double(s) / nt;
+      return Eigen::Index(std::round(double(K) * (1 - std::sqrt(1 - f))));
+    };
+    MatrixX3d& y = acc[t];
+    y = MatrixX3d::Zero(K, 3);
+    const double *x0 = x.col(0).data(), *x1 = x.col(1).data(), *x2 = x.col(2).data();
+    double *y0 = y.col(0).data(), *y1 = y.col(1).data(), *y2 = y.col(2).data();
+    for (Eigen::Index j = split(t), j1 = split(t + 1); j < j1; ++j) {
+      const double* g = G.col(j).data();
+      const double a0 = x0[j], a1 = x1[j], a2 = x2[j];
+      double s0 = g[j] * a0, s1 = g[j] * a1, s2 = g[j] * a2;
+#pragma omp simd reduction(+ : s0, s1, s2)
+      for (Eigen::Index i = j + 1; i < K; ++i) {
+        s0 += g[i] * x0[i];
+        s1 += g[i] * x1[i];
+        s2 += g[i] * x2[i];
+        y0[i] += g[i] * a0;
+        y1[i] += g[i] * a1;
+        y2[i] += g[i] * a2;
+      }
+      y0[j] += s0;
+      y1[j] += s1;
+      y2[j] += s2;
+    }
+  }
+  return reduce(acc);
+}
+
+// x = (F F^T)^{-1} r for the lower single-precision factor F, the unknowns in double: forward
+// then back substitution by columns, each column of F read once per sweep (memory bound, as
+// above: LAPACK's spotrs goes through the packing of strsm).
+MatrixX3d single_factor_solve(const Eigen::MatrixXf& F, MatrixX3d x) {
+  const Eigen::Index K = F.rows();
+  double *x0 = x.col(0).data(), *x1 = x.col(1).data(), *x2 = x.col(2).data();
+  for (Eigen::Index j = 0; j < K; ++j) {  // F y = r
+    const float* f = F.col(j).data();
+    const double d = 1.0 / f[j], a0 = x0[j] *= d, a1 = x1[j] *= d, a2 = x2[j] *= d;
+#pragma omp simd
+    for (Eigen::Index i = j + 1; i < K; ++i) {
+      const double fi = f[i];
+      x0[i] -= fi * a0;
+      x1[i] -= fi * a1;
+      x2[i] -= fi * a2;
+    }
+  }
+  for (Eigen::Index j = K - 1; j >= 0; --j) {  // F^T x = y
+    const float* f = F.col(j).data();
+    double s0 = 0, s1 = 0, s2 = 0;
+#pragma omp simd reduction(+ : s0, s1, s2)
+    for (Eigen::Index i = j + 1; i < K; ++i) {
+      const double fi = f[i];
+      s0 += fi * x0[i];
+      s1 += fi * x1[i];
+      s2 += fi * x2[i];
+    }
+    const double d = 1.0 / f[j];
+    x0[j] = (x0[j] - s0) * d;
+    x1[j] = (x1[j] - s1) * d;
+    x2[j] = (x2[j] - s2) * d;
+  }
+  return x;
 }
 
 // Lower Cholesky factor of A in place; false if A is not (numerically) positive definite.
@@ -186,49 +255,61 @@ Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& prog
   return G;
 }
 
-MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b) {
-  if (!cholesky_in_place(G))
-    throw std::invalid_argument(
-        "the sphere points do not determine the expansion (rank-deficient sampling: points "
-        "coincide or cluster); lower the degree or fix the spherical map");
-  return cholesky_solve(G, MatrixX3d(b));
-}
-
 namespace {
-// CG on G x = b in double, preconditioned by a single-precision Cholesky factor of G (half the
-// work of a double one). False if that factor fails or CG does not gain digits fast enough.
-bool solve_single_preconditioned(const Eigen::MatrixXd& G, const MatrixX3d& b, double tol, PcgResult& out) {
-  const Eigen::Index K = G.rows();
-  Eigen::MatrixXf F(K, K);
+// A single-precision Cholesky factor of G + diag(shift): half the work of a double one, and
+// sound as a preconditioner while that matrix's condition stays well inside 1 / eps_float.
+class SingleFactor {
+ public:
+  bool factor(const Eigen::MatrixXd& G, const Eigen::VectorXd& shift) {
+    const Eigen::Index K = G.rows();
+    F_.resize(K, K);
 #pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads())
-  for (Eigen::Index j = 0; j < K; ++j) F.col(j).tail(K - j) = G.col(j).tail(K - j).cast<float>();
-  if (!cholesky_in_place(F)) return false;
-  auto precondition = [&](const MatrixX3d& r) -> MatrixX3d {
-    return cholesky_solve(F, Eigen::Matrix<float, Eigen::Dynamic, 3>(r.cast<float>())).template cast<double>();
-  };
-  // A sound single-precision factor gains digits by the handful each step; slower than
-  // a factor 2 a step means G is too ill-conditioned for it.
+    for (Eigen::Index j = 0; j < K; ++j) {
+      F_.col(j).tail(K - j) = G.col(j).tail(K - j).cast<float>();
+      F_(j, j) = float(G(j, j) + shift[j]);
+    }
+    return cholesky_in_place(F_);
+  }
+  MatrixX3d solve(const MatrixX3d& r) const {
+    return single_factor_solve(F_, r);
+  }
+
+ private:
+  Eigen::MatrixXf F_;
+};
+
+// CG in double on (G + diag(shift)) x = b preconditioned by F, from x0, at most max_iter
+// steps. A sound factor gains digits by the handful each step; slower than a factor 2 a step
+// (after the first 3) means the matrix is too ill-conditioned for it, and CG stops.
+PcgResult refine(const Eigen::MatrixXd& G, const Eigen::VectorXd& shift, const SingleFactor& F,
+                 const MatrixX3d& b, double tol, int max_iter, const MatrixX3d& x0 = MatrixX3d()) {
   double last = 1;
-  out = pcg(
-      b, [&](const MatrixX3d& p) { return symmetric_product(G, p); }, precondition, tol, 30,
+  return pcg(
+      b, [&](const MatrixX3d& p) -> MatrixX3d { return symmetric_product(G, p) + shift.asDiagonal() * p; },
+      [&](const MatrixX3d& r) { return F.solve(r); }, tol, max_iter,
       [&](int it, double rel) {
         const bool gaining = it < 3 || rel <= 0.5 * last;
         last = rel;
         return gaining;
-      });
-  return out.converged;
+      },
+      x0);
 }
 
-// Rungs of the regularisation weight mu, relative to G's mean diagonal (about N / 4pi: the
-// points per unit area), tried from the smallest: below the first a single-precision factor
-// of G + mu D cannot be sound on any ill-conditioned G; above the last the penalty no longer
+// Weights mu of the penalty, relative to G's mean diagonal (about N / 4pi: the points per
+// unit area). The first is the smallest with which a single-precision factor of G + mu D is
+// sound where G itself is too ill-conditioned for one (its condition ~ 1 / mu); the ladder
+// climbs only where that factor is still unsound. Above the last the penalty no longer
 // regularises a fit but replaces it (all points on a few spots), and the sampling is refused.
-constexpr double kFirstWeight = 1e-8, kLastWeight = 1e-3, kWeightStep = 10;
+constexpr double kFirstWeight = 1e-6, kLastWeight = 1e-3, kWeightStep = 10;
 // A larger weight is taken while the fit's residual stays within this fraction of the
 // residual at the smallest weight that solves stably (it damps the unsampled directions
-// further at no visible cost to the fit).
+// further at no visible cost to the fit), at most kExtraRungs rungs up.
 constexpr double kResidualSlack = 1e-3;
 constexpr int kExtraRungs = 2;
+constexpr int kMaxSteps = 30;  // CG steps per solve with one factor
+// A CG iterate this close (relative residual) has the converged residual to far better than
+// the slack.
+constexpr double kEstimateTol = 1e-4;
 
 // l(l+1) / (L(L+1)) in gram order: the Laplace-Beltrami eigenvalues, 1 at degree L.
 Eigen::VectorXd laplace_weights(int L) {
@@ -237,68 +318,72 @@ Eigen::VectorXd laplace_weights(int L) {
     for (int l = m; l <= L; ++l) deg.row(packed_offset(L, m) + (l - m)).setConstant(L > 0 ? double(l) * (l + 1) / (double(L) * (L + 1)) : 0.0);
   return to_gram_order(deg, L).col(0);
 }
+
+[[noreturn]] void refuse_rank_deficient() {
+  throw std::invalid_argument(
+      "the sphere points do not determine the expansion (rank-deficient sampling: points "
+      "coincide or cluster); lower the degree or fix the spherical map");
+}
 }  // namespace
 
-PcgResult solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol) {
-  PcgResult cg;
-  if (solve_single_preconditioned(G, b, tol, cg)) return cg;
-  PcgResult direct;
-  direct.x = solve_spd(G, b);
-  direct.relative_residual = 0;
-  direct.converged = true;
-  return direct;
+MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b) {
+  if (!cholesky_in_place(G)) refuse_rank_deficient();
+  return cholesky_solve(G, MatrixX3d(b));
 }
 
-LeastSquares solve_least_squares(Eigen::MatrixXd& G, const MatrixX3d& b, const Eigen::Array3d& vtv, int L,
-                                 double tol) {
-  LeastSquares out;
-  if (solve_single_preconditioned(G, b, tol, out.solve)) return out;
-  {
-    // The exact answer in double where a double factor exists (a copy: G is needed below).
-    Eigen::MatrixXd H = G;
-    if (cholesky_in_place(H)) {
-      out.solve.x = cholesky_solve(H, MatrixX3d(b));
-      out.solve.iterations = 0;
-      out.solve.relative_residual = 0;
-      out.solve.converged = true;
-      return out;
-    }
-  }
+LeastSquares solve_least_squares(const Eigen::MatrixXd& G, const MatrixX3d& b, const Eigen::Array3d& vtv,
+                                 int L, double tol) {
   // ||V - B x||^2 = V^T V - 2 x^T b + x^T G x, summed over x, y, z.
   auto residual = [&](const MatrixX3d& x) {
     return (vtv - 2 * x.cwiseProduct(b).colwise().sum().transpose().array() +
             x.cwiseProduct(symmetric_product(G, x)).colwise().sum().transpose().array())
         .sum();
   };
-  const Eigen::VectorXd D = laplace_weights(L);
+  const Eigen::VectorXd D = laplace_weights(L), none = Eigen::VectorXd::Zero(G.rows());
   const double scale = G.diagonal().mean();
-  const Eigen::VectorXd diag = G.diagonal();
-  double first_residual = -1;
-  int extra = 0;
-  for (double w = kFirstWeight; w <= kLastWeight * (1 + 1e-9) && extra < kExtraRungs; w *= kWeightStep) {
-    G.diagonal() += w * scale * D;
-    PcgResult cg;
-    const bool ok = solve_single_preconditioned(G, b, tol, cg);
-    G.diagonal() = diag;
-    if (!ok) {
-      if (first_residual >= 0) break;  // a larger weight that fails: keep the last good one
-      continue;
+  LeastSquares out;
+  SingleFactor F;
+  bool tried_exact = false;
+  MatrixX3d start;
+  for (double w = kFirstWeight; w <= kLastWeight * (1 + 1e-9); w *= kWeightStep) {
+    // One factor per rung, of the penalised matrix: it preconditions the exact normal
+    // equations (the penalty is far below every eigenvalue of a well-conditioned G, so CG
+    // converges as on G itself) and, where that stalls, the penalised ones.
+    const Eigen::VectorXd shift = w * scale * D;
+    if (!F.factor(G, shift)) continue;
+    if (!tried_exact) {
+      tried_exact = true;
+      out.solve = refine(G, none, F, b, tol, kMaxSteps);
+      if (out.solve.converged) return out;
+      start = out.solve.x;
     }
-    const double r = residual(cg.x);
-    if (first_residual >= 0 && r > (1 + kResidualSlack) * first_residual) break;
-    if (first_residual < 0) {
-      first_residual = r;
-    } else {
-      ++extra;
-    }
-    out.solve = cg;
+    const PcgResult penalised = refine(G, shift, F, b, tol, kMaxSteps, start);
+    if (!penalised.converged) continue;  // the factor is unsound at this weight: climb
+    out.solve = penalised;
     out.regularization = w;
+    // Larger weights: CG on G + 10^k mu D preconditioned by the factor at hand. Its iterate
+    // decides where it already lies beyond the slack (the usual case); otherwise the weight is
+    // factored and solved like the first, to decide on the converged residual.
+    const double first = residual(penalised.x);
+    double up = w;
+    for (int k = 0; k < kExtraRungs; ++k) {
+      up *= kWeightStep;
+      if (up > kLastWeight * (1 + 1e-9)) break;
+      const Eigen::VectorXd up_shift = up * scale * D;
+      PcgResult next = refine(G, up_shift, F, b, tol, kMaxSteps, out.solve.x);
+      if (!next.converged) {
+        if (next.relative_residual <= kEstimateTol && residual(next.x) > (1 + kResidualSlack) * first) break;
+        if (!F.factor(G, up_shift)) break;
+        next = refine(G, up_shift, F, b, tol, kMaxSteps, next.x);
+        if (!next.converged) break;
+      }
+      if (residual(next.x) > (1 + kResidualSlack) * first) break;
+      out.solve = next;
+      out.regularization = up;
+    }
+    return out;
   }
-  if (first_residual < 0)
-    throw std::invalid_argument(
-        "the sphere points do not determine the expansion (rank-deficient sampling: points "
-        "coincide or cluster); lower the degree or fix the spherical map");
-  return out;
+  refuse_rank_deficient();
 }
 
 MatrixX3d to_gram_order(const Packed& p, int L) {

@@ -109,9 +109,12 @@ TEST(Gram, MomentGramEqualsTheSumOverPoints) {
   }
 }
 
-TEST(Gram, SolveFallsBackToDoubleWhenSinglePrecisionCannot) {
-  // kappa = 1e10: beyond a single-precision factor (eps ~ 6e-8), well within a double one.
-  const int K = 200;
+TEST(Gram, SolveIsExactWhereWellConditionedAndTheTikhonovSolutionWhereNot) {
+  // A symmetric matrix of gram size (L = 13) with chosen eigenvalues. kappa = 10: the exact
+  // answer. kappa = 1e10 (beyond any single-precision factor): the solution of
+  // (G + mu s D) x = b with s the mean diagonal and D = l(l+1)/(L(L+1)), against a dense
+  // double LDLT of that matrix.
+  const int L = 13, K = spharm::num_coeffs(L);
   std::mt19937 g(5);
   std::normal_distribution<double> d;
   Eigen::MatrixXd A(K, K);
@@ -120,18 +123,23 @@ TEST(Gram, SolveFallsBackToDoubleWhenSinglePrecisionCannot) {
   const Eigen::MatrixXd Q = Eigen::HouseholderQR<Eigen::MatrixXd>(A).householderQ();
   Eigen::VectorXd ev(K);
   for (int i = 0; i < K; ++i) ev[i] = std::pow(10.0, -10.0 * i / (K - 1));
-  for (double top : {1.0, 1e-10}) {  // well- and ill-conditioned
-    Eigen::VectorXd e = ev.cwiseMax(top == 1.0 ? 0.1 : 0.0);
-    Eigen::MatrixXd G = Q * e.asDiagonal() * Q.transpose();
-    const spharm::MatrixX3d x = spharm::MatrixX3d::Random(K, 3);
-    const spharm::MatrixX3d b = G * x;
-    const auto sol = spharm::solve_normal(G, b, 1e-11);
-    if (top == 1.0) {
-      EXPECT_GT(sol.iterations, 0);  // the single-precision factor and CG
-      EXPECT_LT((sol.x - x).norm() / x.norm(), 1e-9);
+  spharm::MatrixX3d deg(K, 3);  // degree of each real index, then in gram order
+  for (int l = 0; l <= L; ++l) deg.middleRows(l * l, 2 * l + 1).setConstant(double(l) * (l + 1) / (L * (L + 1.0)));
+  const Eigen::VectorXd D = spharm::to_gram_order(spharm::pack(deg, L), L).col(0);
+  for (double floor : {0.1, 0.0}) {
+    const Eigen::MatrixXd G = Q * ev.cwiseMax(floor).asDiagonal() * Q.transpose();
+    const spharm::MatrixX3d x = spharm::MatrixX3d::Random(K, 3), b = G * x;
+    const Eigen::Array3d vtv = Eigen::Array3d::Constant(1e3);
+    const auto sol = spharm::solve_least_squares(G, b, vtv, L, 1e-11);
+    if (floor > 0) {
+      EXPECT_EQ(sol.regularization, 0);
+      EXPECT_GT(sol.solve.iterations, 0);
+      EXPECT_LT((sol.solve.x - x).norm() / x.norm(), 1e-9);
     } else {
-      EXPECT_EQ(sol.iterations, 0);  // the double factorization
-      EXPECT_LT((sol.x - x).norm() / x.norm(), 1e-4);
+      ASSERT_GT(sol.regularization, 0);
+      const Eigen::MatrixXd P = G + (sol.regularization * G.diagonal().mean()) * Eigen::MatrixXd(D.asDiagonal());
+      const spharm::MatrixX3d oracle = P.ldlt().solve(b);
+      EXPECT_LT((sol.solve.x - oracle).norm() / oracle.norm(), 1e-8);
     }
   }
 }

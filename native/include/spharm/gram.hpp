@@ -33,27 +33,24 @@ Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& prog
 // throws std::invalid_argument (rank-deficient sampling) if G is not.
 MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b);
 
-// Solves the normal equations G x = b (G overwritten if the fallback runs) to relative residual
-// `tol` per column: a single-precision Cholesky factor (half the work of a double one) as
-// the preconditioner of conjugate gradients in double, which converge in a few steps; if G
-// is too ill-conditioned for single precision, solve_spd. iterations = 0 and
-// relative_residual = 0 for the direct fallback.
-PcgResult solve_normal(Eigen::MatrixXd& G, const MatrixX3d& b, double tol);
-
-// The least-squares coefficients from the normal equations G x = b, exact wherever a stable
-// solve exists: solve_normal's single-precision path, else a double Cholesky factor. Where G
-// is too ill-conditioned even for that (a map whose point density drops on thin parts), the
-// Tikhonov solution of (G + mu D) x = b, D the Laplace-Beltrami eigenvalues l(l+1)/(L(L+1))
-// on the diagonal: mu the smallest of a ladder (relative to G's mean diagonal) that solves
-// stably, raised while the fit's residual ||V - B x||^2 (from vtv = V^T V per column, b and
-// G) grows by under 0.1%. G is left as given (its diagonal restored). Throws std::invalid_argument (rank-deficient
-// sampling) when no rung of the ladder solves.
+// The least-squares coefficients from the normal equations G x = b, to relative residual `tol`
+// per column, with one single-precision Cholesky factor of G + mu D (D the Laplace-Beltrami
+// eigenvalues l(l+1)/(L(L+1)) on the diagonal, mu = 1e-6 of G's mean diagonal) as the
+// preconditioner of CG in double:
+// - exact (regularization 0) where CG on G itself converges with it, which it does in a few
+//   steps wherever G's eigenvalues lie well above mu;
+// - else (a map whose point density drops on thin parts, or nearly as many points as
+//   coefficients) the Tikhonov solution of (G + mu D) x = b, by CG with the same factor;
+//   larger weights (10 mu, 100 mu) are taken, by CG with that factor again, while the fit's
+//   residual ||V - B x||^2 (from vtv = V^T V per column, b and G) stays within 0.1% of the
+//   first's. Only where the factor is unsound at mu is it refactored at 10 mu (up to 1e-3).
+// Throws std::invalid_argument (rank-deficient sampling) when no weight solves.
 struct LeastSquares {
   PcgResult solve;
   double regularization = 0;  // mu / mean diag(G); 0 for the exact answer
 };
-LeastSquares solve_least_squares(Eigen::MatrixXd& G, const MatrixX3d& b, const Eigen::Array3d& vtv, int L,
-                                 double tol);
+LeastSquares solve_least_squares(const Eigen::MatrixXd& G, const MatrixX3d& b, const Eigen::Array3d& vtv,
+                                 int L, double tol);
 
 // Packed coefficients (basis_pass.hpp) to gram order ((L+1)^2 x 3) and back.
 MatrixX3d to_gram_order(const Packed& p, int L);

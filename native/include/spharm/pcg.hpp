@@ -17,10 +17,11 @@ struct PcgResult {
 
 // apply(P) = A P and precondition(R) ~ A^-1 R, both (K x 3) -> (K x 3). Stops at `tol`, after
 // max_iter steps, or when keep_going(iterations, relative_residual), called after every
-// step that has not converged, returns false. A zero column of B stays zero.
+// step that has not converged, returns false. From a zero start a zero column of B stays zero.
+// x0 is the starting guess (zero if empty).
 template <class Apply, class Precondition, class KeepGoing>
 PcgResult pcg(const MatrixX3d& b, Apply&& apply, Precondition&& precondition, double tol,
-              int max_iter, KeepGoing&& keep_going) {
+              int max_iter, KeepGoing&& keep_going, const MatrixX3d& x0 = MatrixX3d()) {
   using Row3 = Eigen::Array<double, 1, 3>;
   const Row3 bnorm = b.colwise().norm().array();
   const Row3 live = (bnorm > 0).cast<double>();  // zero columns: no division by 0 / 0
@@ -28,8 +29,8 @@ PcgResult pcg(const MatrixX3d& b, Apply&& apply, Precondition&& precondition, do
     return live * num / (den + (1 - live));
   };
   PcgResult out;
-  out.x = MatrixX3d::Zero(b.rows(), 3);
-  MatrixX3d r = b, z = precondition(r), p = z;
+  out.x = x0.size() ? x0 : MatrixX3d::Zero(b.rows(), 3);
+  MatrixX3d r = x0.size() ? MatrixX3d(b - apply(x0)) : b, z = precondition(r), p = z;
   Row3 rz = r.cwiseProduct(z).colwise().sum().array();
   auto rel = [&]() { return ratio(r.colwise().norm().array(), bnorm).maxCoeff(); };
   out.relative_residual = rel();
