@@ -1,6 +1,7 @@
 #include "spharm/basis_pass.hpp"
 
 #include <cmath>
+#include <stdexcept>
 
 namespace spharm {
 
@@ -150,22 +151,32 @@ Packed analyse(const SpherePoints& pts, const LegendreTable& t, const Eigen::Ref
   return reduce(acc);
 }
 
-Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const LegendreTable& t,
-                                                 const Progress& progress) {
-  // A pass of its own (it runs at degree 2L for the Gram matrix, where generic passes are
-  // dominated by storing basis values): for a chunk of points, order by order and degree by
-  // degree, the recurrence runs over the chunk's points in vectors and the sums stay in
-  // registers, so no basis value is ever stored.
+namespace {
+// The moments pass, and with kWithX also B^T X at degree LX <= t.L from the same recurrence
+// (the Legendre values of degree <= LX are a subset of those of degree t.L).
+//
+// A pass of its own (it runs at degree 2L for the Gram matrix, where generic passes are
+// dominated by storing basis values): for a chunk of points, order by order and degree by
+// degree, the recurrence runs over the chunk's points in vectors and the sums stay in
+// registers, so no basis value is ever stored.
+template <bool kWithX>
+Eigen::Matrix<double, Eigen::Dynamic, 2> moments_pass(const SpherePoints& pts, const LegendreTable& t,
+                                                      const Eigen::Ref<const MatrixX3d>* X, int LX, Packed* bx,
+                                                      const Progress& progress) {
   using Moments = Eigen::Matrix<double, Eigen::Dynamic, 2>;
   constexpr Eigen::Index kChunk = 256;
   const int L = t.L;
-  std::vector<Moments> acc(num_threads(), Moments::Zero(num_packed(L), 2));
+  const int nt = num_threads();
+  std::vector<Moments> acc(nt, Moments::Zero(num_packed(L), 2));
+  std::vector<Packed> accx(kWithX ? nt : 0, Packed::Zero(kWithX ? num_packed(LX) : 0, 6));
   detail::for_each_block(
       pts.size(), 1, [](Eigen::Index, Eigen::Index, Eigen::MatrixXd&) {},
       [&](int tid, Eigen::Index r0, const Eigen::MatrixXd& chunk) {
         const Eigen::Index n = chunk.rows();
         alignas(64) double z[kChunk], st[kChunk], pmm[kChunk], c[kChunk], s[kChunk];
         alignas(64) double wc[kChunk], ws[kChunk], p0[kChunk], p1[kChunk];
+        // With X: wc, ws times each coordinate, wx[0..2] cos parts and wx[3..5] sin parts.
+        alignas(64) double wx[kWithX ? 6 : 1][kWithX ? kChunk : 1];
         for (Eigen::Index v = 0; v < n; ++v) {
           z[v] = pts.z[r0 + v];
           st[v] = pts.sint[r0 + v];
@@ -188,17 +199,80 @@ Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const 
             p0[v] = 0;
             p1[v] = pmm[v];
           }
-          const Eigen::Index o = packed_offset(L, m);
-          double sc = 0, ss = 0;
-#pragma omp simd reduction(+ : sc, ss)
-          for (Eigen::Index v = 0; v < n; ++v) {
-            sc += p1[v] * wc[v];
-            ss += p1[v] * ws[v];
+          const bool with_x = kWithX && m <= LX;
+          if constexpr (kWithX) {
+            if (with_x)
+              for (int k = 0; k < 3; ++k)
+                for (Eigen::Index v = 0; v < n; ++v) {
+                  wx[k][v] = wc[v] * (*X)(r0 + v, k);
+                  wx[3 + k][v] = ws[v] * (*X)(r0 + v, k);
+                }
           }
-          out(o, 0) += sc;
-          out(o, 1) += ss;
-          // Two degrees per sweep over the chunk: half the loads and stores per value.
+          const Eigen::Index o = packed_offset(L, m);
+          // Adds degree l's values q (over the chunk) to the moments and, for l <= LX, to B^T X.
+          auto add_x = [&](int l, const double* sums) {
+            if constexpr (kWithX)
+              for (int k = 0; k < 6; ++k) accx[tid](packed_offset(LX, m) + (l - m), k) += sums[k];
+          };
+          {
+            double sc = 0, ss = 0;
+            double sx[6] = {0, 0, 0, 0, 0, 0};
+            if (with_x) {
+              if constexpr (kWithX) {
+                double s0 = 0, s1 = 0, s2 = 0, s3 = 0, s4 = 0, s5 = 0;
+#pragma omp simd reduction(+ : sc, ss, s0, s1, s2, s3, s4, s5)
+                for (Eigen::Index v = 0; v < n; ++v) {
+                  sc += p1[v] * wc[v];
+                  ss += p1[v] * ws[v];
+                  s0 += p1[v] * wx[0][v];
+                  s1 += p1[v] * wx[1][v];
+                  s2 += p1[v] * wx[2][v];
+                  s3 += p1[v] * wx[3][v];
+                  s4 += p1[v] * wx[4][v];
+                  s5 += p1[v] * wx[5][v];
+                }
+                sx[0] = s0, sx[1] = s1, sx[2] = s2, sx[3] = s3, sx[4] = s4, sx[5] = s5;
+                add_x(m, sx);
+              }
+            } else {
+#pragma omp simd reduction(+ : sc, ss)
+              for (Eigen::Index v = 0; v < n; ++v) {
+                sc += p1[v] * wc[v];
+                ss += p1[v] * ws[v];
+              }
+            }
+            out(o, 0) += sc;
+            out(o, 1) += ss;
+          }
           int l = m + 1;
+          if (with_x) {
+            if constexpr (kWithX) {
+              // One degree per sweep while l <= LX, with the six sums of B^T X.
+              for (; l <= LX; ++l) {
+                const double a = t.a[t.idx(l, m)], ab = a * t.b[t.idx(l, m)];
+                double sc1 = 0, ss1 = 0, s0 = 0, s1 = 0, s2 = 0, s3 = 0, s4 = 0, s5 = 0;
+#pragma omp simd reduction(+ : sc1, ss1, s0, s1, s2, s3, s4, s5)
+                for (Eigen::Index v = 0; v < n; ++v) {
+                  const double q = a * z[v] * p1[v] - ab * p0[v];
+                  p0[v] = p1[v];
+                  p1[v] = q;
+                  sc1 += q * wc[v];
+                  ss1 += q * ws[v];
+                  s0 += q * wx[0][v];
+                  s1 += q * wx[1][v];
+                  s2 += q * wx[2][v];
+                  s3 += q * wx[3][v];
+                  s4 += q * wx[4][v];
+                  s5 += q * wx[5][v];
+                }
+                out(o + (l - m), 0) += sc1;
+                out(o + (l - m), 1) += ss1;
+                const double sx[6] = {s0, s1, s2, s3, s4, s5};
+                add_x(l, sx);
+              }
+            }
+          }
+          // Two degrees per sweep over the chunk: half the loads and stores per value.
           for (; l + 1 <= L; l += 2) {
             const double a1 = t.a[t.idx(l, m)], ab1 = a1 * t.b[t.idx(l, m)];
             const double a2 = t.a[t.idx(l + 1, m)], ab2 = a2 * t.b[t.idx(l + 1, m)];
@@ -234,7 +308,22 @@ Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const 
         }
       },
       progress, 0, 1, kChunk);
+  if constexpr (kWithX) *bx = reduce(accx);
   return reduce(acc);
+}
+}  // namespace
+
+Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const LegendreTable& t,
+                                                 const Progress& progress) {
+  return moments_pass<false>(pts, t, nullptr, -1, nullptr, progress);
+}
+
+Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const LegendreTable& t,
+                                                 const Eigen::Ref<const MatrixX3d>& X, int LX, Packed& bx,
+                                                 const Progress& progress) {
+  if (LX < 0 || LX > t.L || X.rows() != pts.size())
+    throw std::invalid_argument("moments: B^T X needs 0 <= LX <= L and one row of X per point");
+  return moments_pass<true>(pts, t, &X, LX, &bx, progress);
 }
 
 Packed normal_apply(const SpherePoints& pts, const LegendreTable& t, const Packed& p) {

@@ -85,8 +85,9 @@ double lsf_cost_in_passes(Eigen::Index N, int L) {
 }
 
 // Exact least squares over all degrees <= L: the normal equations G a = b (b = B^T V) with
-// the Gram matrix from the points' moments (gram.hpp), solved to cg_tol.
-void expand_lsf(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, int L, const Packed& b,
+// the Gram matrix from the points' moments (gram.hpp), solved to cg_tol. b_known = nullptr:
+// b comes from the moments' pass.
+void expand_lsf(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, int L, const Packed* b_known,
                 const ExpandOptions& opt, const Progress& progress, ExpandResult& out) {
   if (gram_bytes(L) > opt.max_gram_bytes) {
     std::ostringstream os;
@@ -95,7 +96,10 @@ void expand_lsf(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, i
        << " GB); use method 'auto', 'cg' or 'irf', which stream the basis";
     throw std::invalid_argument(os.str());
   }
-  Eigen::MatrixXd G = gram_matrix(pts, L, sub_progress(progress, 0, 0.6));
+  Packed b;
+  const Eigen::MatrixXd G = b_known ? gram_matrix(pts, L, sub_progress(progress, 0, 0.6))
+                                    : gram_matrix(pts, L, V, b, sub_progress(progress, 0, 0.6));
+  if (b_known) b = *b_known;
   report(progress, 0.65);
   const LeastSquares x =
       solve_least_squares(G, to_gram_order(b, L), V.colwise().squaredNorm().transpose().array(), L, opt.cg_tol);
@@ -279,13 +283,12 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
     out.method_used = ExpandMethod::Irf;
     return out;
   }
-  const Packed b = analyse(pts, table, V);  // B^T V, shared by lsf and cg
   switch (opt.method) {
     case ExpandMethod::Lsf:
-      expand_lsf(pts, V, L, b, opt, progress, out);
+      expand_lsf(pts, V, L, nullptr, opt, progress, out);
       break;
     case ExpandMethod::Cg:
-      expand_cg(pts, table, L, b, opt, progress, 0, out);
+      expand_cg(pts, table, L, analyse(pts, table, V), opt, progress, 0, out);
       break;
     default: {
       // CG runs while the passes its observed rate projects cost less than the direct solve
@@ -295,11 +298,12 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
       const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
       if (lsf_fits && lsf < 7) {
-        expand_lsf(pts, V, L, b, opt, progress, out);
+        expand_lsf(pts, V, L, nullptr, opt, progress, out);
         break;
       }
+      const Packed b = analyse(pts, table, V);  // B^T V, shared with lsf if CG hands over
       if (!expand_cg(pts, table, L, b, opt, progress, lsf, out) && lsf_fits)
-        expand_lsf(pts, V, L, b, opt, progress, out);
+        expand_lsf(pts, V, L, &b, opt, progress, out);
       break;
     }
   }

@@ -155,12 +155,12 @@ inline Eigen::Index local(int L, int m, int l) {
 }
 }  // namespace
 
-Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& progress) {
+namespace {
+// G from the moments of the point measure: coefficients of rho in the real basis up to
+// degree 2L (column 0 cos parts, column 1 sin parts).
+Eigen::MatrixXd gram_from_moments(const Eigen::Matrix<double, Eigen::Dynamic, 2>& mom, int L) {
   const int D = 2 * L;
   const LegendreTable tD(D), tL(L);
-  // Moments of the point measure: coefficients of rho in the real basis up to degree 2L
-  // (column 0 cos parts, column 1 sin parts).
-  const Eigen::Matrix<double, Eigen::Dynamic, 2> mom = moments(pts, tD, progress);
 
   // 2L + 1 Gauss rings integrate u v rho exactly: in z it is (1 - z^2)^(even power) times a
   // polynomial, of total degree <= 4L. The rings are symmetric about the equator and
@@ -253,6 +253,16 @@ Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& prog
     }
   }
   return G;
+}
+}  // namespace
+
+Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& progress) {
+  return gram_from_moments(moments(pts, LegendreTable(2 * L), progress), L);
+}
+
+Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Eigen::Ref<const MatrixX3d>& X, Packed& btx,
+                            const Progress& progress) {
+  return gram_from_moments(moments(pts, LegendreTable(2 * L), X, L, btx, progress), L);
 }
 
 namespace {

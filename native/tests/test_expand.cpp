@@ -109,6 +109,22 @@ TEST(Gram, MomentGramEqualsTheSumOverPoints) {
   }
 }
 
+TEST(Gram, MomentsPassAlsoGivesTheAnalysisOfTheSurface) {
+  // The fused pass (moments at degree 2L and B^T X at L from one recurrence) against the
+  // separate passes: analyse (stored basis blocks, per-order GEMMs) and moments alone.
+  for (int L : {0, 3, 12}) {
+    const spharm::MatrixX3d S = random_sphere(700, 40 + L);
+    const spharm::MatrixX3d X = spharm::MatrixX3d::Random(S.rows(), 3);
+    const spharm::SpherePoints pts(S);
+    const spharm::LegendreTable t2(2 * L), t(L);
+    spharm::Packed bx;
+    const auto mom = spharm::moments(pts, t2, X, L, bx);
+    const spharm::Packed ref = spharm::analyse(pts, t, X);
+    EXPECT_LT((bx - ref).cwiseAbs().maxCoeff(), 1e-12 * ref.cwiseAbs().maxCoeff()) << "L = " << L;
+    EXPECT_LT((mom - spharm::moments(pts, t2)).cwiseAbs().maxCoeff(), 1e-12 * mom.cwiseAbs().maxCoeff());
+  }
+}
+
 TEST(Gram, SolveIsExactWhereWellConditionedAndTheTikhonovSolutionWhereNot) {
   // A symmetric matrix of gram size (L = 13) with chosen eigenvalues. kappa = 10: the exact
   // answer. kappa = 1e10 (beyond any single-precision factor): the solution of

@@ -58,6 +58,11 @@ Packed normal_apply(const SpherePoints& pts, const LegendreTable& table, const P
 // column 0 the cos parts, column 1 the sin parts.
 Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const LegendreTable& table,
                                                  const Progress& progress = {});
+// The same, and in the same pass B^T X at degree LX <= table.L into bx (analyse's result; lsf
+// needs both, the moments at 2L and B^T V at L).
+Eigen::Matrix<double, Eigen::Dynamic, 2> moments(const SpherePoints& pts, const LegendreTable& table,
+                                                 const Eigen::Ref<const MatrixX3d>& X, int LX, Packed& bx,
+                                                 const Progress& progress = {});
 
 }  // namespace spharm
 

@@ -27,6 +27,9 @@ namespace spharm {
 // The ((L+1)^2)^2 symmetric matrix in gram order, its lower triangle only (the upper is left
 // unset: every use reads the lower). Progress covers the moment pass.
 Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Progress& progress = {});
+// The same, and B^T X (analyse's result at degree L) into btx from the same pass.
+Eigen::MatrixXd gram_matrix(const SpherePoints& pts, int L, const Eigen::Ref<const MatrixX3d>& X, Packed& btx,
+                            const Progress& progress = {});
 
 // Both solves read only the lower triangle of G.
 // Solves G x = b for a symmetric positive definite G (overwritten) by Cholesky in place;
