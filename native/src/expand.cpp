@@ -72,15 +72,15 @@ double gram_bytes(int L) {
   return K * K * 12.0;
 }
 
-// Cost of the direct solve (moments, Gram matrix, Cholesky) in units of one CG pass over the
-// N points, from single-thread CPU times at L = 85 on 134K points (OpenBLAS's Cholesky):
-// pass 8.7e-10 N K s, moments 2.8e-10 N num_packed(2L) s, Gram 4.3e-11 (2L+1) K^2 s,
-// factor and refinement 3.2e-12 K^3 s. Only the ratios matter (both scale alike on 2 cores).
+// Cost of the direct solve (the moments pass with B^T V, Gram matrix, factor and refinement)
+// in units of one CG pass over the N points, from single-thread CPU times at L = 85 on 60K and
+// 134K points (bench/results/expand_compare.md, "auto's cost model"). Only the ratios matter
+// (both scale alike on 2 cores).
 double lsf_cost_in_passes(Eigen::Index N, int L) {
   const double n = double(N), K = double(num_coeffs(L));
   const double pass = 8.7e-10 * n * K;
-  const double lsf = 2.8e-10 * n * double(num_packed(2 * L)) + 4.3e-11 * (2 * L + 1) * K * K +
-                     3.2e-12 * K * K * K;
+  const double lsf = 3.9e-10 * n * double(num_packed(2 * L)) + 4.1e-11 * (2 * L + 1) * K * K +
+                     3.1e-12 * K * K * K;
   return lsf / pass;
 }
 
