@@ -317,8 +317,10 @@ constexpr double kFirstWeight = 1e-6, kLastWeight = 1e-3, kWeightStep = 10;
 constexpr double kResidualSlack = 1e-3;
 constexpr int kExtraRungs = 2;
 constexpr int kMaxSteps = 30;  // CG steps per solve with one factor
-// A CG iterate this close (relative residual) has the converged residual to far better than
-// the slack.
+// A next-weight CG iterate this close (relative residual) whose residual already exceeds the
+// slack ends the climb without a new factor: CG moves it from the lower weight's answer,
+// whose residual is smaller, toward the next's (a heuristic: where checked, on camel_10k,
+// the iterate's residual lay between the two).
 constexpr double kEstimateTol = 1e-4;
 
 // l(l+1) / (L(L+1)) in gram order: the Laplace-Beltrami eigenvalues, 1 at degree L.
