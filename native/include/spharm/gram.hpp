@@ -44,9 +44,12 @@ MatrixX3d solve_spd(Eigen::MatrixXd& G, const Eigen::Ref<const MatrixX3d>& b);
 //   steps wherever G's eigenvalues lie well above mu;
 // - else (a map whose point density drops on thin parts, or nearly as many points as
 //   coefficients) the Tikhonov solution of (G + mu D) x = b, by CG with the same factor;
-//   larger weights (10 mu, 100 mu) are taken, by CG with that factor again, while the fit's
-//   residual ||V - B x||^2 (from vtv = V^T V per column, b and G) stays within 0.1% of the
-//   first's. Only where the factor is unsound at mu is it refactored at 10 mu (up to 1e-3).
+//   larger weights (10 mu, 100 mu) are taken while the fit's residual ||V - B x||^2 (from
+//   vtv = V^T V per column, b and G) stays within 0.1% of the first's, judged by CG with
+//   that factor again (a new factor only where its iterate cannot decide). Only where the
+//   factor is unsound at mu is it refactored at 10 mu (up to 1e-3).
+// "Too ill-conditioned" means for a single-precision factor: where a double one would still
+// do, the answer is the regularised one, whose surface between the points is the steadier.
 // Throws std::invalid_argument (rank-deficient sampling) when no weight solves.
 struct LeastSquares {
   PcgResult solve;
