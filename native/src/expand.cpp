@@ -72,21 +72,22 @@ double gram_bytes(int L) {
   return K * K * 12.0;
 }
 
-// Cost of the direct solve (moments, Gram matrix, Cholesky) in units of one CG pass over the
-// N points, from single-thread CPU times at L = 85 on 134K points (OpenBLAS's Cholesky):
-// pass 8.7e-10 N K s, moments 2.8e-10 N num_packed(2L) s, Gram 4.3e-11 (2L+1) K^2 s,
-// factor and refinement 3.2e-12 K^3 s. Only the ratios matter (both scale alike on 2 cores).
+// Cost of the direct solve (the moments pass with B^T V, Gram matrix, factor and refinement)
+// in units of one CG pass over the N points, from single-thread CPU times at L = 85 on 60K and
+// 134K points (bench/results/expand_compare.md, "auto's cost model"). Only the ratios matter
+// (both scale alike on 2 cores).
 double lsf_cost_in_passes(Eigen::Index N, int L) {
   const double n = double(N), K = double(num_coeffs(L));
   const double pass = 8.7e-10 * n * K;
-  const double lsf = 2.8e-10 * n * double(num_packed(2 * L)) + 4.3e-11 * (2 * L + 1) * K * K +
-                     3.2e-12 * K * K * K;
+  const double lsf = 3.9e-10 * n * double(num_packed(2 * L)) + 4.1e-11 * (2 * L + 1) * K * K +
+                     3.1e-12 * K * K * K;
   return lsf / pass;
 }
 
 // Exact least squares over all degrees <= L: the normal equations G a = b (b = B^T V) with
-// the Gram matrix from the points' moments (gram.hpp), solved to cg_tol.
-void expand_lsf(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, int L, const Packed& b,
+// the Gram matrix from the points' moments (gram.hpp), solved to cg_tol. b_known = nullptr:
+// b comes from the moments' pass.
+void expand_lsf(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, int L, const Packed* b_known,
                 const ExpandOptions& opt, const Progress& progress, ExpandResult& out) {
   if (gram_bytes(L) > opt.max_gram_bytes) {
     std::ostringstream os;
@@ -95,7 +96,10 @@ void expand_lsf(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, i
        << " GB); use method 'auto', 'cg' or 'irf', which stream the basis";
     throw std::invalid_argument(os.str());
   }
-  Eigen::MatrixXd G = gram_matrix(pts, L, sub_progress(progress, 0, 0.6));
+  Packed b;
+  const Eigen::MatrixXd G = b_known ? gram_matrix(pts, L, sub_progress(progress, 0, 0.6))
+                                    : gram_matrix(pts, L, V, b, sub_progress(progress, 0, 0.6));
+  if (b_known) b = *b_known;
   report(progress, 0.65);
   const LeastSquares x =
       solve_least_squares(G, to_gram_order(b, L), V.colwise().squaredNorm().transpose().array(), L, opt.cg_tol);
@@ -279,13 +283,12 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
     out.method_used = ExpandMethod::Irf;
     return out;
   }
-  const Packed b = analyse(pts, table, V);  // B^T V, shared by lsf and cg
   switch (opt.method) {
     case ExpandMethod::Lsf:
-      expand_lsf(pts, V, L, b, opt, progress, out);
+      expand_lsf(pts, V, L, nullptr, opt, progress, out);
       break;
     case ExpandMethod::Cg:
-      expand_cg(pts, table, L, b, opt, progress, 0, out);
+      expand_cg(pts, table, L, analyse(pts, table, V), opt, progress, 0, out);
       break;
     default: {
       // CG runs while the passes its observed rate projects cost less than the direct solve
@@ -295,11 +298,12 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
       const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
       if (lsf_fits && lsf < 7) {
-        expand_lsf(pts, V, L, b, opt, progress, out);
+        expand_lsf(pts, V, L, nullptr, opt, progress, out);
         break;
       }
+      const Packed b = analyse(pts, table, V);  // B^T V, shared with lsf if CG hands over
       if (!expand_cg(pts, table, L, b, opt, progress, lsf, out) && lsf_fits)
-        expand_lsf(pts, V, L, b, opt, progress, out);
+        expand_lsf(pts, V, L, &b, opt, progress, out);
       break;
     }
   }
