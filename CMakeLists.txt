@@ -15,6 +15,15 @@ endif()
 # for the building CPU (AVX-512 where it has it) and is for developers' own builds only: a
 # module built so dies with an illegal instruction on other CPUs. Empty: the compiler's default.
 set(SPHARM_ARCH "x86-64-v2" CACHE STRING "-march= value: x86-64-v2 (portable), native, x86-64-v3, or empty")
+# Runtime dispatch for a release: the whole module once per x86-64 level listed (core and
+# bindings; Eigen's kernels are templates inlined everywhere, so one level per module rather
+# than per function), each as <package>/v2/_native, v3/, v4/; the add-on's loader imports the
+# best the CPU runs (addon/spharm_tools/_load_native.py). Set, it replaces SPHARM_ARCH.
+set(SPHARM_ISA_LEVELS "" CACHE STRING "x86-64 levels of a multi-level module, e.g. x86-64-v2;x86-64-v3;x86-64-v4")
+# The core does not depend on Python: a core-only build of the levels (SPHARM_BUILD_PYTHON=OFF)
+# leaves libspharm_core_v2.a ...; a folder of those here links them instead of compiling the
+# core again (scripts/package_extension.sh: one core build for every Python's wheel).
+set(SPHARM_CORE_PREBUILT "" CACHE PATH "Folder of prebuilt libspharm_core_<level>.a (with SPHARM_ISA_LEVELS)")
 option(SPHARM_BUILD_TESTS "Build the GoogleTest units when GTest is found" ON)
 option(SPHARM_BUILD_PYTHON "Build the pybind11 module" ON)
 set(SPHARM_MODULE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/addon/spharm_tools" CACHE PATH
@@ -33,32 +42,61 @@ find_library(CHOLMOD_LIBRARY cholmod)
 find_package(LAPACK)
 
 file(GLOB SPHARM_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/native/src/*.cpp)
-add_library(spharm_core STATIC ${SPHARM_CORE_SOURCES})
-target_include_directories(spharm_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/native/include)
-target_link_libraries(spharm_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
-# Eigen trips GCC 12's maybe-uninitialized on AVX-512 intrinsics: noise, not ours.
-target_compile_options(spharm_core PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
-if(SPHARM_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
-  target_compile_options(spharm_core PUBLIC -march=${SPHARM_ARCH})
-elseif(SPHARM_ARCH STREQUAL "native")
-  target_compile_options(spharm_core PUBLIC -march=native)
-endif()
-message(STATUS "spharm: -march=${SPHARM_ARCH}")
 if(CHOLMOD_INCLUDE_DIR AND CHOLMOD_LIBRARY)
   message(STATUS "spharm: CHOLMOD found: ${CHOLMOD_LIBRARY}")
-  target_include_directories(spharm_core PUBLIC ${CHOLMOD_INCLUDE_DIR})
-  target_link_libraries(spharm_core PUBLIC ${CHOLMOD_LIBRARY})
-  target_compile_definitions(spharm_core PUBLIC SPHARM_HAVE_CHOLMOD=1)
 else()
   message(STATUS "spharm: CHOLMOD not found, using Eigen's simplicial LDLT")
 endif()
-
 if(LAPACK_FOUND)
   message(STATUS "spharm: LAPACK found: ${LAPACK_LIBRARIES}")
-  target_link_libraries(spharm_core PUBLIC ${LAPACK_LIBRARIES})
-  target_compile_definitions(spharm_core PUBLIC SPHARM_HAVE_LAPACK=1)
 else()
   message(STATUS "spharm: LAPACK not found, using Eigen's dense Cholesky")
+endif()
+
+# The core library `target` at -march=`arch` (empty: the compiler's default), or, with
+# `prebuilt` set, that static library built before with the same options.
+function(spharm_add_core target arch prebuilt)
+  if(prebuilt)
+    add_library(${target} STATIC IMPORTED)
+    set_target_properties(${target} PROPERTIES IMPORTED_LOCATION ${prebuilt})
+    set(scope INTERFACE)
+  else()
+    add_library(${target} STATIC ${SPHARM_CORE_SOURCES})
+    # Eigen trips GCC 12's maybe-uninitialized on AVX-512 intrinsics: noise, not ours.
+    target_compile_options(${target} PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
+    set(scope PUBLIC)
+  endif()
+  target_include_directories(${target} ${scope} ${CMAKE_CURRENT_SOURCE_DIR}/native/include)
+  target_link_libraries(${target} ${scope} Eigen3::Eigen OpenMP::OpenMP_CXX)
+  if(arch AND (CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" OR arch STREQUAL "native"))
+    target_compile_options(${target} ${scope} -march=${arch})
+  endif()
+  if(CHOLMOD_INCLUDE_DIR AND CHOLMOD_LIBRARY)
+    target_include_directories(${target} ${scope} ${CHOLMOD_INCLUDE_DIR})
+    target_link_libraries(${target} ${scope} ${CHOLMOD_LIBRARY})
+    target_compile_definitions(${target} ${scope} SPHARM_HAVE_CHOLMOD=1)
+  endif()
+  if(LAPACK_FOUND)
+    target_link_libraries(${target} ${scope} ${LAPACK_LIBRARIES})
+    target_compile_definitions(${target} ${scope} SPHARM_HAVE_LAPACK=1)
+  endif()
+  message(STATUS "spharm: ${target}: -march=${arch}")
+endfunction()
+
+# One core per level, named by its subfolder (v2, v3, v4), or the one core at SPHARM_ARCH.
+set(SPHARM_LEVELS "")
+if(SPHARM_ISA_LEVELS)
+  foreach(arch IN LISTS SPHARM_ISA_LEVELS)
+    string(REGEX REPLACE "^x86-64-" "" level "${arch}")
+    set(prebuilt "")
+    if(SPHARM_CORE_PREBUILT)
+      set(prebuilt "${SPHARM_CORE_PREBUILT}/libspharm_core_${level}.a")
+    endif()
+    spharm_add_core(spharm_core_${level} "${arch}" "${prebuilt}")
+    list(APPEND SPHARM_LEVELS ${level})
+  endforeach()
+else()
+  spharm_add_core(spharm_core "${SPHARM_ARCH}" "")
 endif()
 
 if(SPHARM_BUILD_PYTHON)
@@ -69,21 +107,33 @@ if(SPHARM_BUILD_PYTHON)
   endif()
   find_package(pybind11 CONFIG REQUIRED)
   file(GLOB SPHARM_BINDING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/native/bindings/*.cpp)
-  pybind11_add_module(_native ${SPHARM_BINDING_SOURCES})
-  target_link_libraries(_native PRIVATE spharm_core)
-  if(SKBUILD)
-    # spharm_tools for the library's own wheel; spharm_native for the native-only wheel that
-    # the Blender extension bundles (packaging/native_wheel).
-    set(SPHARM_WHEEL_PACKAGE "spharm_tools" CACHE STRING "Package folder of _native in a wheel")
-    install(TARGETS _native LIBRARY DESTINATION ${SPHARM_WHEEL_PACKAGE})
+  # spharm_tools for the library's own wheel; spharm_native for the native-only wheel that
+  # the Blender extension bundles (packaging/native_wheel).
+  set(SPHARM_WHEEL_PACKAGE "spharm_tools" CACHE STRING "Package folder of _native in a wheel")
+  # The module `target` on `core`; every level's file is _native.<suffix> (its PyInit name),
+  # in the subfolder `level` of the wheel's package.
+  function(spharm_add_module target core level)
+    pybind11_add_module(${target} ${SPHARM_BINDING_SOURCES})
+    target_link_libraries(${target} PRIVATE ${core})
+    set_target_properties(${target} PROPERTIES OUTPUT_NAME _native
+      LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/${level})
+    if(SKBUILD)
+      install(TARGETS ${target} LIBRARY DESTINATION ${SPHARM_WHEEL_PACKAGE}/${level})
+    elseif(NOT level)
+      # In-tree build: the module lands beside the Python files of the add-on.
+      set_target_properties(${target} PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${SPHARM_MODULE_DIR})
+    endif()
+  endfunction()
+  if(SPHARM_ISA_LEVELS)
+    foreach(level IN LISTS SPHARM_LEVELS)
+      spharm_add_module(_native_${level} spharm_core_${level} ${level})
+    endforeach()
   else()
-    # In-tree build: the module lands beside the Python files of the add-on.
-    set_target_properties(_native PROPERTIES
-      LIBRARY_OUTPUT_DIRECTORY ${SPHARM_MODULE_DIR})
+    spharm_add_module(_native spharm_core "")
   endif()
 endif()
 
-if(SPHARM_BUILD_TESTS AND NOT SKBUILD)
+if(SPHARM_BUILD_TESTS AND NOT SKBUILD AND NOT SPHARM_ISA_LEVELS)
   find_package(GTest QUIET)
   if(GTest_FOUND)
     enable_testing()
