@@ -8,6 +8,7 @@ from . import _load_native
 # The native module of an in-tree build, of the installed spharm_native wheel, or of a wheel
 # bundled in a legacy add-on zip; ImportError naming the Python versions if none fits.
 _load_native.load(__name__, __path__[0])
+native_isa = _load_native.native_isa  # which build was loaded: "x86-64-v4", ..., "in-tree build"
 
 bl_info = {
     "name": "SPHARM Tools",
