@@ -2,17 +2,21 @@
 # Builds the installable add-on: dist/spharm_tools-<version>-linux_x64.zip, through Blender's
 # own extension builder (bl_pkg's blender_ext.py). The zip holds the Python package, its
 # manifest and, listed in the manifest's `wheels`, the native module as manylinux wheels for
-# each Python ABI current Blenders use (cp311: 4.2-5.0 and Debian's 3.4.1; cp313: 5.1+), made
-# portable (-march=x86-64-v2) and repaired by auditwheel so CHOLMOD, OpenBLAS, LAPACK and
-# libgomp travel inside them, plus meshio and its pure-Python dependencies (numpy is in
+# each Python ABI current Blenders use (cp311: 4.2-5.0 and Debian's 3.4.1; cp313: 5.1+), each
+# holding the module once per x86-64 level (v2/: portable, v3/: AVX2, v4/: AVX-512; the
+# add-on's loader picks the best the CPU runs) and repaired by auditwheel so CHOLMOD,
+# OpenBLAS, LAPACK and libgomp travel inside them, plus meshio and its pure-Python dependencies (numpy is in
 # Blender). Its files sit in one spharm_tools/ folder, so Blender 3.x installs the same zip as
 # a legacy add-on (it then unpacks the wheel of its Python itself, see _load_native.py).
 #   PYTHONS="python3 /path/to/python3.13"  interpreters to build wheels for (default: python3 and
 #              a Python 3.13: PYTHON313, python3.13 or pyenv's, see python313.sh)
 #   OUT=dist  WORK=build-extension
 #   REBUILD=1  builds the native wheels again (by default a wheel already in WORK/raw/<tag>
-#              is reused: each takes 5-15 minutes on 2 cores)
+#              with every level is reused). The core library does not depend on Python: it is
+#              built once a level (WORK/core) and linked into each Python's wheel.
 # Prints the zip's path; WORK/auditwheel.txt keeps `auditwheel show` of each native wheel.
+# Fails if a wheel is not manylinux-compliant, or if a level's module holds instructions of a
+# higher level (objdump: the v2 module no AVX at all, v3 no AVX-512).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
@@ -31,17 +35,57 @@ version=$("$py" -c 'import tomllib, sys; print(tomllib.load(open(sys.argv[1], "r
 rm -rf "$work/wheels" "$work/stage" "$work/auditwheel.txt"
 mkdir -p "$work/raw" "$work/wheels" "$work/stage" "$out"
 
-# 1. The native module, once per Python ABI, portable and with its libraries vendored.
+# 1. The native module, once per Python ABI and x86-64 level, with its libraries vendored.
+levels=$("$py" -c 'import tomllib, sys; print(tomllib.load(open(sys.argv[1], "rb"))["tool"]["scikit-build"]["cmake"]["define"]["SPHARM_ISA_LEVELS"])' packaging/native_wheel/pyproject.toml)
+level_dirs=$(echo "$levels" | tr ';' '\n' | sed 's/^x86-64-//')
+has_levels() {  # the wheel $1 holds the module of every level
+  "$py" - "$1" $level_dirs <<'PY'
+import sys, zipfile
+names = zipfile.ZipFile(sys.argv[1]).namelist()
+sys.exit(not all(any(n.startswith(f"spharm_native/{v}/_native.") for n in names) for v in sys.argv[2:]))
+PY
+}
+core_built=0
 for p in $pythons; do
   tag=$("$p" -c 'import sys; print("cp%d%d" % sys.version_info[:2])')
-  if ! ls "$work"/raw/"$tag"/spharm_native-*-"$tag"-*.whl >/dev/null 2>&1; then
+  raw=$(ls "$work"/raw/"$tag"/spharm_native-*-"$tag"-*.whl 2>/dev/null | tail -1 || true)
+  if [ -z "$raw" ] || ! has_levels "$raw"; then
+    if [ "$core_built" = 0 ]; then
+      echo "package: building the core library at ${levels//;/, }" >&2
+      cmake -S . -B "$work/core" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSPHARM_BUILD_PYTHON=OFF \
+        -DSPHARM_BUILD_TESTS=OFF "-DSPHARM_ISA_LEVELS=$levels" >/dev/null
+      nice cmake --build "$work/core" >&2
+      core_built=1
+    fi
     echo "package: building the native wheel for $tag" >&2
+    rm -rf "$work/raw/$tag"
     # A CMake folder per Python: one shared folder would keep the first Python in its cache.
     (cd packaging/native_wheel && nice "$p" -m pip wheel -q --no-deps -C build-dir="$root/$work/cmake-$tag" \
-       -w "$root/$work/raw/$tag" .)
+       -C cmake.define.SPHARM_CORE_PREBUILT="$root/$work/core" -w "$root/$work/raw/$tag" .)
   fi
   nice "$py" -m auditwheel repair -w "$work/wheels" "$work"/raw/"$tag"/spharm_native-*-"$tag"-*.whl \
     >"$work/repair-$tag.log" 2>&1 || { cat "$work/repair-$tag.log" >&2; exit 1; }
+done
+# No module may use instructions above its level: v2 none of AVX (VEX: v-mnemonics, ymm),
+# v3 none of AVX-512 (zmm, mask registers, xmm/ymm16-31). Vendored OpenBLAS dispatches on its own.
+higher_isa() {  # prints the count of instructions above level $2 in the module $1
+  local pattern
+  case "$2" in
+    v2) pattern='^\s*[0-9a-f]+:\s+v[a-z0-9]+\s|%[yz]mm|%k[0-7]' ;;
+    v3) pattern='%zmm|%k[0-7]|%[xy]mm(1[6-9]|2[0-9]|3[01])' ;;
+    *) echo 0; return ;;
+  esac
+  objdump -d --no-show-raw-insn "$1" | grep -cE "$pattern" || true
+}
+rm -rf "$work/isa"; mkdir -p "$work/isa"
+for w in "$work"/wheels/spharm_native-*.whl; do
+  (cd "$work/isa" && "$py" -m zipfile -e "$root/$w" "$(basename "$w")")
+  for v in $level_dirs; do
+    so=$(ls "$work/isa/$(basename "$w")/spharm_native/$v"/_native.*.so)
+    n=$(higher_isa "$so" "$v")
+    [ "$n" = 0 ] || { echo "package: $(basename "$w") $v/: $n instructions above x86-64-$v" >&2; exit 1; }
+  done
+  echo "package: $(basename "$w"): levels $(echo $level_dirs), none above its level (objdump)" >&2
 done
 for w in "$work"/wheels/spharm_native-*.whl; do
   show=$("$py" -m auditwheel show "$w" 2>/dev/null)

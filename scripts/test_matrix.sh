@@ -40,14 +40,17 @@ native_for() {  # a native module for the Python $1: in-tree, installed, the ext
   native_path=""
   suffix=$("$py" -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
   [ -f "addon/spharm_tools/_native$suffix" ] && return 0
-  "$py" -c "import spharm_native._native" >/dev/null 2>&1 && return 0
+  "$py" -c "import spharm_native.v2._native" >/dev/null 2>&1 && return 0
   tag=$("$py" -c 'import sys; print("%d%d" % sys.version_info[:2])')
   # The repaired wheel of scripts/package_extension.sh, unpacked beside the venv (PYTHONPATH of
   # this run only; the clean-profile install test leaves it out).
   wheel=$(ls build-extension/wheels/spharm_native-*-cp$tag-*.whl 2>/dev/null | tail -1)
   if [ -n "$wheel" ]; then
     native_path="$PWD/build-extension/site-cp$tag"
-    [ -d "$native_path/spharm_native" ] || "$py" -m pip install -q --no-deps --target "$native_path" "$wheel" >&2
+    if [ ! -d "$native_path/spharm_native" ] || [ "$wheel" -nt "$native_path/spharm_native" ]; then
+      rm -rf "$native_path"  # a wheel built since: unpack it again
+      "$py" -m pip install -q --no-deps --target "$native_path" "$wheel" >&2
+    fi
     return 0
   fi
   PYTHON="$py" BUILD_DIR="build-py$tag" SYSTEM_PYTHON=0 SPHARM_BUILD_TESTS=OFF nice bash scripts/build.sh >&2
