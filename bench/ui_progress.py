@@ -4,7 +4,12 @@ Blender with its real UI (under Xvfb): loads a big mesh, invokes Parameterize as
 progress the panel shows, takes a screenshot of the window after a few seconds, then presses Esc.
 
     xvfb-run -a -s "-screen 0 1600x1000x24" blender --enable-event-simulate EMPTY.blend \
-        --python bench/ui_progress.py -- MESH OUT.json SHOT.png [idle]
+        --python bench/ui_progress.py -- MESH OUT.json SHOT.png [idle] [bounds] [no-yield]
+
+`idle`: no job, the viewport redrawn at each tick (the cost of drawing alone). `bounds`: the
+mesh drawn as its bounding box, so software OpenGL's cost of drawing 134K vertices drops out
+and the gaps are what our job costs the UI. `no-yield`: the job's worker keeps its normal CPU
+priority (operators._yield_cpu_to_the_ui patched out), to compare.
 """
 import json
 import os
@@ -18,8 +23,8 @@ import bpy
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
 mesh_path, out_path, shot_path, *mode = sys.argv[sys.argv.index("--") + 1:]
-IDLE = mode == ["idle"]  # no job: the viewport redrawn at each tick, to time the drawing alone
-seen = {"ticks": [], "progress": []}
+IDLE, BOUNDS, NO_YIELD = "idle" in mode, "bounds" in mode, "no-yield" in mode
+seen = {"ticks": [], "progress": [], "mode": mode, "load_start": os.getloadavg()}
 
 
 def view3d():
@@ -34,8 +39,13 @@ def steps():
     from spharm_tools.blender import mesh_io
 
     spharm_tools.register()
+    if NO_YIELD:
+        from spharm_tools.blender import operators
+        operators._yield_cpu_to_the_ui = lambda: None
     V, F = sp.load_mesh(mesh_path)
     obj = mesh_io.new_mesh_object(Path(mesh_path).stem, V, F)
+    if BOUNDS:
+        obj.display_type = 'BOUNDS'
     bpy.context.view_layer.objects.active = obj
     obj.select_set(True)
     seen["vertices"] = len(V)
@@ -80,7 +90,9 @@ def tick(it=steps()):
     t = seen.pop("ticks")
     gaps = [b - a for a, b in zip(t[1:], t[2:])]  # after the mesh load
     if gaps:
-        seen["tick_gap_s"] = {"median": statistics.median(gaps), "max": max(gaps), "n": len(gaps)}
+        q = statistics.quantiles(gaps, n=10) if len(gaps) > 1 else gaps * 9
+        seen["tick_gap_s"] = {"median": statistics.median(gaps), "p90": q[-1], "max": max(gaps), "n": len(gaps)}
+    seen["load_end"] = os.getloadavg()
     Path(out_path).write_text(json.dumps(seen, indent=1))
     os._exit(0)
 

@@ -7,6 +7,7 @@ modal handler that shows progress in the panel and the status bar and cancels on
 Operators whose options a user tunes after the fact carry them as their own properties
 (Adjust Last Operation, F9), filled from the panel's settings when invoked.
 """
+import os
 import threading
 
 import bpy
@@ -61,6 +62,17 @@ def _with_threads(run, n):
             _native.set_num_threads(n)
         return run(progress)
     return go
+
+
+def _yield_cpu_to_the_ui():
+    """Lower the calling worker thread's CPU priority (Linux: per thread; the OpenMP threads
+    it starts inherit it), so a job that fills every core leaves Blender's main thread its
+    share and the UI keeps drawing (bench/results/ui_progress.md). Elsewhere: nothing."""
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + 10))
+    except (AttributeError, OSError):
+        pass
 
 
 def _status(context, text):
@@ -154,6 +166,8 @@ class _JobOperator(_Step):
         return True
 
     def _work(self, threads):  # worker thread: no bpy here, only the job's arrays
+        _yield_cpu_to_the_ui()
+
         def progress(f):
             self._fraction = f
             return not self._cancel
