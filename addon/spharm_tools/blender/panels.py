@@ -30,14 +30,16 @@ class SPHARM_PT_main(_Panel, bpy.types.Panel):
         if job.running:
             if hasattr(layout, "progress"):  # Blender 4.0+
                 layout.progress(factor=job.progress, text=f"{job.running}: Esc cancels")
-            else:
-                layout.prop(job, "progress", text=f"{job.running} (Esc cancels)", slider=True)
+            else:  # a slider's text shares its row with the value: the step gets a row of its own
+                layout.label(text=job.running, icon='SORTTIME')
+                layout.prop(job, "progress", text="Esc cancels", slider=True)
         if obj is None or obj.type != 'MESH':
             layout.label(text="Select a closed genus-0 mesh", icon='INFO')
             return
         me = obj.data
         col = layout.column(align=True)
-        col.label(text=f"{obj.name}: {len(me.vertices)} vertices", icon='MESH_DATA')
+        col.label(text=obj.name, icon='MESH_DATA')  # a long name beside the count is cut
+        col.label(text=f"{len(me.vertices)} vertices")
         verdict = me.get(storage.CHECK)
         if verdict is None:
             col.label(text="Not checked yet")
@@ -133,7 +135,9 @@ class SPHARM_PT_register(_StepPanel, bpy.types.Panel):
         layout, s, obj = self.layout, context.scene.spharm, context.active_object
         col = _split(layout)
         col.prop(s, "landmark_prefix")
-        col.prop(s, "template")
+        col = layout.column(align=True)  # the whole row for the object's name: split cuts it
+        col.label(text="Template")
+        col.prop(s, "template", text="")
         row = layout.row()
         row.template_list("SPHARM_UL_landmarks", "", obj, "vertex_groups", obj.vertex_groups,
                           "active_index", rows=4)

@@ -112,12 +112,11 @@ class SPHARM_PT_population(bpy.types.Panel):
     def draw(self, context):
         layout, s, obj = self.layout, _settings(context), context.active_object
         layout.prop(s, "study_path")
-        row = layout.row(align=True)
-        row.prop(s, "modes")
-        row.prop(s, "subjects", text="")
+        layout.prop(s, "modes")
+        layout.prop(s, "subjects", text="")  # beside Modes its items are cut at the default width
         layout.operator("spharm.load_study", icon='COMMUNITY')
         if not _is_mean(context):
-            layout.label(text="Select a study's mean shape", icon='INFO')
+            layout.label(text="Select a study's mean", icon='INFO')
             return
         info = obj[population.STUDY_KEY]
         box = layout.box().column(align=True)
