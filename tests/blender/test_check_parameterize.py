@@ -71,3 +71,24 @@ def test_parameterize_a_shared_mesh(ctx, data):
     q = storage.load_dict(obj.data, storage.QUALITY)
     assert q["flipped"] == 0 and 1 <= q["adc_avg"] < 3
     assert np.array_equal(coords(obj), before)
+
+
+def test_a_jobs_worker_thread_yields_the_cpu_to_the_ui(addon):
+    """The worker of a long step lowers its own priority (Linux, per thread), not Blender's."""
+    import os
+    import threading
+
+    from spharm_tools.blender import operators
+
+    main = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    seen = []
+
+    def worker():
+        operators._yield_cpu_to_the_ui()
+        seen.append(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen == [min(19, main + 10)]
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == main
