@@ -1,15 +1,18 @@
-"""Native module built for this CPU (-march=native: AVX-512 here) against the portable
-release build (-march=x86-64-v2, the wheels of the Blender extension), on the same calls.
+"""The instruction-set levels of the packaged native module, side by side on the same calls:
+the wheel's v2/ (portable baseline, SSE4.2), v3/ (AVX2, FMA) and v4/ (AVX-512), each forced
+with SPHARM_ISA as the add-on's loader would pick it, and optionally other builds (e.g. the
+in-tree -march=native module).
 
-    python3 bench/bench_arch.py --module native=addon/spharm_tools/_native.cpython-311-x86_64-linux-gnu.so \
-        --module portable=build-extension/unpacked/cp311 [--repeats 5] [--out bench/results/arch.md]
+    python3 bench/bench_arch.py --wheel build-extension/wheels/spharm_native-0.1.0-cp311-cp311-manylinux_2_35_x86_64.whl \
+        [--levels v2,v3,v4] [--module native=addon/spharm_tools/_native.cpython-311-x86_64-linux-gnu.so] \
+        [--repeats 5] [--out bench/results/arch.md]
 
 A --module is LABEL=PATH: a _native*.so file (copied beside a copy of the package's Python
 files) or a folder holding an unpacked spharm_native wheel (put on sys.path). Each call runs
 in a fresh subprocess, the builds alternating, one thread (OMP_NUM_THREADS=1) so that the
-instruction set, not the scheduling, is what differs. Cases: the spherical map of a shared
-mesh, the expansion (lsf: Gram assembly and dense Cholesky; cg: matrix-free passes) and the
-reconstruction at a high degree.
+instruction set, not the scheduling, is what differs; each child reports the level it loaded.
+Cases: the spherical map of a shared mesh, the expansion (lsf: Gram assembly and dense
+Cholesky; cg: matrix-free passes) and the reconstruction at a high degree.
 """
 import argparse
 import json
@@ -19,6 +22,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,7 +33,7 @@ import json, sys, time
 import numpy as np
 for p in sys.argv[1].split(":"):
     sys.path.insert(0, p)
-import spharm_tools.core as sp
+import spharm_tools, spharm_tools.core as sp
 from spharm_tools import _native
 case, data = sys.argv[2], sys.argv[3]
 V, F = sp.load_mesh(data + "/meshes/fsaverage5_white_lh.ply")
@@ -50,7 +54,8 @@ elif case == "reconstruct L=85 at 134K points":
     P = rng.normal(size=(134000, 3)); P /= np.linalg.norm(P, axis=1, keepdims=True)
     t = time.perf_counter()
     sp.reconstruct(C, P)
-print(json.dumps({"seconds": time.perf_counter() - t, "module": _native.__file__}))
+print(json.dumps({"seconds": time.perf_counter() - t, "module": _native.__file__,
+                  "isa": spharm_tools.native_isa()}))
 """
 
 CASES = ["parameterize bunny_3k", "expand lsf L=40", "expand cg L=40", "reconstruct L=85 at 134K points"]
@@ -68,39 +73,63 @@ def prepare(label, path, tmp):
     return [str(path), str(pkg.parent)]
 
 
+def builds_of(args, tmp):
+    """{label: (sys.path entries, environment additions)} of the builds to compare."""
+    out = {}
+    if args.wheel:
+        site = Path(tmp) / "wheel"
+        zipfile.ZipFile(args.wheel).extractall(site)
+        for level in args.levels.split(","):
+            out[level] = (prepare(level, site, tmp), {"SPHARM_ISA": level})
+    for m in args.module or ():
+        label, path = m.split("=", 1)
+        out[label] = (prepare(label, path, tmp), {})
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--module", action="append", required=True, help="LABEL=PATH (see above)")
+    ap.add_argument("--wheel", help="a spharm_native wheel: each of --levels of it is a build")
+    ap.add_argument("--levels", default="v2,v3,v4")
+    ap.add_argument("--module", action="append", help="LABEL=PATH, another build (see above)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "arch.md"))
     args = ap.parse_args()
-    builds = dict(m.split("=", 1) for m in args.module)
+    if not args.wheel and not args.module:
+        ap.error("give --wheel and/or --module")
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    times = {(c, b): [] for c in CASES for b in builds}
+    env.pop("PYTHONPATH", None)
+    loads = [os.getloadavg()[0]]
     with tempfile.TemporaryDirectory() as tmp:
-        paths = {b: ":".join(prepare(b, p, tmp)) for b, p in builds.items()}
+        builds = builds_of(args, tmp)
+        times = {(c, b): [] for c in CASES for b in builds}
+        loaded = {}
         for case in CASES:
             for _ in range(args.repeats):
-                for b in builds:  # alternating, so load changes hit both alike
-                    run = subprocess.run([sys.executable, "-c", CHILD, paths[b], case, str(DATA)],
-                                         capture_output=True, text=True, env=env, check=True)
-                    times[case, b].append(json.loads(run.stdout.splitlines()[-1])["seconds"])
-                    print(case, b, f"{times[case, b][-1]:.3f} s", flush=True)
-    load = os.getloadavg()
-    lines = ["# Native (-march=native) against portable (-march=x86-64-v2) builds", "",
-             f"Command: `python3 bench/bench_arch.py {' '.join('--module ' + m for m in args.module)} "
-             f"--repeats {args.repeats}`", "",
-             f"One thread (OMP_NUM_THREADS=1), {args.repeats} runs a case and build, builds alternating; "
-             f"load average at the end {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} cores "
-             "(shared machine: compare the builds within a row, the minimum first).", "",
+                for b, (path, extra) in builds.items():  # alternating, so load changes hit all alike
+                    run = subprocess.run([sys.executable, "-c", CHILD, ":".join(path), case, str(DATA)],
+                                         capture_output=True, text=True, env=dict(env, **extra), check=True)
+                    seen = json.loads(run.stdout.splitlines()[-1])
+                    times[case, b].append(seen["seconds"])
+                    loaded[b] = seen["isa"]
+                    loads.append(os.getloadavg()[0])
+                    print(case, b, seen["isa"], f"{times[case, b][-1]:.3f} s", flush=True)
+    base = next(iter(builds))
+    cmd = " ".join(sys.argv[1:])
+    lines = ["# The native module's instruction-set levels, side by side", "",
+             f"Command: `python3 bench/bench_arch.py {cmd}`", "",
+             f"One thread (OMP_NUM_THREADS=1), {args.repeats} runs a case and build, builds alternating, "
+             f"each in a fresh process; {os.cpu_count()} cores, 1-minute load average "
+             f"{min(loads):.2f}-{max(loads):.2f} during the runs (sampled after each). Loaded: "
+             + ", ".join(f"{b} = {loaded[b]}" for b in builds) + ".", "",
              "| case | " + " | ".join(f"{b} median (min-max) s" for b in builds) + " | "
-             + " / ".join(builds) + " (min) |",
+             + " / ".join(builds) + f" (median, {base} = 1) |",
              "|---|" + "---|" * (len(builds) + 1)]
     for case in CASES:
         cells = [f"{statistics.median(times[case, b]):.3f} ({min(times[case, b]):.3f}-{max(times[case, b]):.3f})"
                  for b in builds]
-        mins = [min(times[case, b]) for b in builds]
-        ratio = " / ".join(f"{m / mins[0]:.2f}" for m in mins)
+        meds = [statistics.median(times[case, b]) for b in builds]
+        ratio = " / ".join(f"{m / meds[0]:.2f}" for m in meds)
         lines.append(f"| {case} | " + " | ".join(cells) + f" | {ratio} |")
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -5,9 +5,9 @@ every step module's `from . import _native` works however the package was instal
 2. the `spharm_native` wheel installed by pip or by Blender 4.2+ from the extension's
    manifest (`wheels`), whose module carries its own copies of CHOLMOD, OpenBLAS, libgomp,
    once per x86-64 level (v2/: the portable baseline, v3/: AVX2, v4/: AVX-512): the best
-   level this CPU runs is loaded (its flags from /proc/cpuinfo), or the one the environment
-   variable SPHARM_ISA names (v2, v3, v4: for tests and benchmarks; set, the in-tree build
-   is passed over). `native_isa()` says which was loaded;
+   of v2 and v3 this CPU runs is loaded (its flags from /proc/cpuinfo; v4 only when asked,
+   see AUTO_LEVELS), or the one the environment variable SPHARM_ISA names (v2, v3, v4; set,
+   the in-tree build is passed over). `native_isa()` says which was loaded;
 3. a legacy add-on zip (Blender 3.x): the matching wheel in the package's wheels/ folder,
    unpacked once into the package folder (`_wheels/<tag>/`); pure-Python wheels there
    (meshio and its dependencies) go on sys.path as they are, when not importable already.
@@ -33,6 +33,9 @@ ISA_FLAGS = {
     "v3": {"abm", "avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe", "xsave"},
     "v4": {"avx512bw", "avx512cd", "avx512dq", "avx512f", "avx512vl"},
 }
+# Levels picked without SPHARM_ISA. v4 (AVX-512) is carried but loaded only when asked for:
+# measured on an AVX-512 CPU it is no faster than v3 overall (bench/results/arch.md).
+AUTO_LEVELS = ("v2", "v3")
 _loaded_isa = None
 
 
@@ -79,10 +82,11 @@ def missing_flags(level, flags):
 
 def choose_level(available, flags, forced=None):
     """The level to import of `available` (the wheel's, lowest first): `forced` if given, else
-    the highest the CPU with `flags` runs; the lowest is the baseline and always allowed."""
+    the highest of AUTO_LEVELS the CPU with `flags` runs; the lowest is the baseline and
+    always allowed."""
     runs = [v for v in available if v == available[0] or not missing_flags(v, flags)]
     if not forced:
-        return runs[-1]
+        return [v for v in runs if v in AUTO_LEVELS or v == runs[0]][-1]
     if forced not in available:
         raise IsaError(f"{ISA_ENV}={forced}: the native module has the levels {', '.join(available)}; "
                        f"set {ISA_ENV} to one of them, or unset it to pick the best")

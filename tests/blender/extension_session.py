@@ -49,7 +49,7 @@ def run():
         return
     pkg = importlib.import_module(name)
     native = importlib.import_module(name + "._native")
-    seen["package"], seen["native"] = pkg.__file__, native.__file__
+    seen["package"], seen["native"], seen["isa"] = pkg.__file__, native.__file__, pkg.native_isa()
     sp = importlib.import_module(name + ".core")
     storage = importlib.import_module(name + ".blender.storage")
     mesh_io = importlib.import_module(name + ".blender.mesh_io")

@@ -8,9 +8,12 @@ import subprocess
 import sys
 import zipfile
 
+from pathlib import Path
+
 import pytest
 
 import bpy
+from spharm_tools import _load_native
 
 from conftest import ROOT
 from helpers import blender_env
@@ -52,8 +55,11 @@ def test_zip_installs_and_runs_the_pipeline(package, data, tmp_path):
     assert seen["enabled"]
     profile = str(tmp_path / "profile")
     assert seen["package"].startswith(profile), seen["package"]
-    # the native module comes from the wheel (spharm_native), installed inside the profile
+    # the native module comes from the wheel (spharm_native), installed inside the profile, at
+    # the best level this CPU runs
     assert "spharm_native" in seen["native"] and seen["native"].startswith(profile), seen["native"]
+    best = _load_native.choose_level(list(_load_native.ISA_FLAGS), _load_native.cpu_flags())
+    assert seen["isa"] == f"x86-64-{best}" and Path(seen["native"]).parent.name == best, seen
     for step in ("check_mesh", "parameterize", "expand"):
         for who in ("template", "individual"):
             assert seen[f"{step} {who}"] == ["FINISHED"], step
