@@ -9,14 +9,13 @@ to the sidebar's active tab, so the script clicks it with a simulated event, whi
         --python blend_examples/panel_screenshot.py -- --output docs/panel.png
 """
 import argparse
-import os
 import sys
-import traceback
 from pathlib import Path
 
 import bpy
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
+sys.path[:0] = [str(Path(__file__).resolve().parents[1] / "addon"), str(Path(__file__).resolve().parent)]
+from ui_shots import guarded, shoot, show_tab  # noqa: E402
 
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 p = argparse.ArgumentParser()
@@ -55,38 +54,8 @@ def setup():
                     r.tag_redraw()
 
 
-def show_tab(window, region, category):
-    if hasattr(region, "active_panel_category"):  # Blender 4.1+
-        region.active_panel_category = category
-        return
-    # 3.x has no Python access to the active tab: click ours, the last of the strip at the
-    # sidebar's right edge, after the built-in Item, Tool and View (factory UI scale)
-    x, y = region.x + region.width - 14, region.y + region.height - 165
-    window.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
-    window.event_simulate('LEFTMOUSE', 'PRESS', x=x, y=y)
-    window.event_simulate('LEFTMOUSE', 'RELEASE', x=x, y=y)
-
-
-def guarded(step):
-    """Run a step from a timer; any error ends Blender with exit code 1 (a UI session would
-    otherwise stay open)."""
-    def call():
-        try:
-            step()
-        except Exception:
-            traceback.print_exc()
-            os._exit(1)
-        return None
-
-    return call
-
-
-def shoot():
-    window = bpy.context.window_manager.windows[0]
-    area = next(a for a in window.screen.areas if a.type == 'VIEW_3D')
-    with bpy.context.temp_override(window=window, area=area):
-        bpy.ops.screen.screenshot(filepath=str(Path(args.output).resolve()))
-    print(f"screenshot: {args.output}")
+def shoot_and_quit():
+    shoot(args.output)
     bpy.ops.wm.quit_blender()
 
 
@@ -99,7 +68,7 @@ def start():
 guarded(start)()
 def setup_then_shoot():
     setup()
-    bpy.app.timers.register(guarded(shoot), first_interval=3.0)  # after the UI has redrawn
+    bpy.app.timers.register(guarded(shoot_and_quit), first_interval=3.0)  # after the UI has redrawn
 
 
 bpy.app.timers.register(guarded(setup_then_shoot), first_interval=1.0)
