@@ -4,7 +4,7 @@ with SPHARM_ISA as the add-on's loader would pick it, and optionally other build
 in-tree -march=native module).
 
     python3 bench/bench_arch.py --wheel build-extension/wheels/spharm_native-0.1.0-cp311-cp311-manylinux_2_35_x86_64.whl \
-        [--levels v2,v3,v4] [--module native=addon/spharm_tools/_native.cpython-311-x86_64-linux-gnu.so] \
+        [--levels v2,v3] [--module native=addon/spharm_tools/_native.cpython-311-x86_64-linux-gnu.so] \
         [--repeats 5] [--out bench/results/arch.md]
 
 A --module is LABEL=PATH: a _native*.so file (copied beside a copy of the package's Python
@@ -79,7 +79,9 @@ def builds_of(args, tmp):
     if args.wheel:
         site = Path(tmp) / "wheel"
         zipfile.ZipFile(args.wheel).extractall(site)
-        for level in args.levels.split(","):
+        levels = args.levels.split(",") if args.levels else sorted(
+            d.name for d in (site / "spharm_native").iterdir() if any(d.glob("_native*.so")))
+        for level in levels:
             out[level] = (prepare(level, site, tmp), {"SPHARM_ISA": level})
     for m in args.module or ():
         label, path = m.split("=", 1)
@@ -90,7 +92,7 @@ def builds_of(args, tmp):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--wheel", help="a spharm_native wheel: each of --levels of it is a build")
-    ap.add_argument("--levels", default="v2,v3,v4")
+    ap.add_argument("--levels", help="comma-separated, e.g. v2,v3 (default: every level of the wheel)")
     ap.add_argument("--module", action="append", help="LABEL=PATH, another build (see above)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "arch.md"))
