@@ -107,7 +107,12 @@ def run_level(packaged, data, forced, sphere="-"):
 
 
 def test_the_wheel_holds_every_level(packaged):
-    assert packaged[1] == ALL
+    """Every level packaging/native_wheel/pyproject.toml lists, for this Python."""
+    import tomllib
+
+    with open(ROOT / "packaging" / "native_wheel" / "pyproject.toml", "rb") as f:
+        listed = tomllib.load(f)["tool"]["scikit-build"]["cmake"]["define"]["SPHARM_ISA_LEVELS"]
+    assert packaged[1] == [a.removeprefix("x86-64-") for a in listed.split(";")]
 
 
 def test_the_best_level_loads_unless_one_is_forced(packaged, data):
