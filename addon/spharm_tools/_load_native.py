@@ -15,11 +15,11 @@ every step module's `from . import _native` works however the package was instal
 Where none fits, ImportError names the Python versions found and the one running.
 """
 import importlib
+import importlib.machinery
 import importlib.util
 import os
 import re
 import sys
-import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -98,8 +98,8 @@ def choose_level(available, flags, forced=None):
 
 def wheel_levels(package_dir):
     """Levels of the installed spharm_native package folder that hold a module for this Python."""
-    suffix = sysconfig.get_config_var("EXT_SUFFIX")
-    return [v for v in ISA_FLAGS if (Path(package_dir) / v / f"_native{suffix}").is_file()]
+    names = [f"_native{s}" for s in importlib.machinery.EXTENSION_SUFFIXES + importlib.machinery.SOURCE_SUFFIXES]
+    return [v for v in ISA_FLAGS if any((Path(package_dir) / v / n).is_file() for n in names)]
 
 
 def _import_wheel():

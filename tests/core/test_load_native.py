@@ -37,8 +37,8 @@ def test_the_wheel_of_this_python_is_unpacked_and_used(fake_package):
     wheel = fake_package / "wheels" / f"fakepkg_native_wheel-0.1.0-{tag}-{tag}-manylinux_2_35_x86_64.whl"
     with zipfile.ZipFile(wheel, "w") as z:  # a stand-in: the loader only imports it
         z.writestr("fakepkg_native_wheel/__init__.py", "")
-        z.writestr("fakepkg_native_wheel/_native.py", "ANSWER = 42\n")
+        z.writestr("fakepkg_native_wheel/v2/_native.py", "ANSWER = 42\n")  # the baseline level
     module = _load_native.load("fakepkg", fake_package)
     assert module.ANSWER == 42
     assert sys.modules["fakepkg._native"] is module and sys.modules["fakepkg"]._native is module
-    assert (fake_package / "_wheels" / tag / "fakepkg_native_wheel" / "_native.py").is_file()
+    assert (fake_package / "_wheels" / tag / "fakepkg_native_wheel" / "v2" / "_native.py").is_file()

@@ -184,9 +184,12 @@ class SPHARM_Preferences(bpy.types.AddonPreferences):
                                 description="Expansion degree of a scene the add-on has not set yet")
 
     def draw(self, context):
+        from .. import native_isa
+
         row = self.layout.row()
         row.prop(self, "threads")
         row.prop(self, "default_degree")
+        self.layout.label(text=f"Native module: {native_isa()}", icon='INFO')  # for bug reports
 
 
 def preferences(context=None):
