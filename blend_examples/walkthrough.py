@@ -96,6 +96,9 @@ def install():
     bpy.context.preferences.use_preferences_save = False  # the session's profile is thrown away
     bpy.ops.preferences.addon_install(filepath=str(Path(args.zip).resolve()))
     addon_utils.enable("spharm_tools", default_set=True)
+    for mod in addon_utils.modules():  # the list's own module records: its entry opened, as a click does
+        if mod.__name__ == "spharm_tools":
+            addon_utils.module_bl_info(mod)["show_expanded"] = True
     bpy.context.preferences.active_section = 'ADDONS'
     bpy.context.window_manager.addon_search = "SPHARM"
     with override():

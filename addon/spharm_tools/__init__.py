@@ -16,7 +16,7 @@ bl_info = {
     "version": (0, 1, 0),
     "blender": (3, 4, 0),
     "location": "View3D > Sidebar > SPHARM",
-    "description": "Spherical-harmonic surface modeling, registration and morphing (Shen, Kim & Saykin 2009)",
+    "description": "SPHARM modeling, registration and morphing of surfaces",  # longer is cut in Preferences
     "category": "Mesh",
 }
 
