@@ -8,6 +8,7 @@ from . import _load_native
 # The native module of an in-tree build, of the installed spharm_native wheel, or of a wheel
 # bundled in a legacy add-on zip; ImportError naming the Python versions if none fits.
 _load_native.load(__name__, __path__[0])
+native_isa = _load_native.native_isa  # which build was loaded: "x86-64-v4", ..., "in-tree build"
 
 bl_info = {
     "name": "SPHARM Tools",
@@ -15,7 +16,7 @@ bl_info = {
     "version": (0, 1, 0),
     "blender": (3, 4, 0),
     "location": "View3D > Sidebar > SPHARM",
-    "description": "Spherical-harmonic surface modeling, registration and morphing (Shen, Kim & Saykin 2009)",
+    "description": "SPHARM modeling, registration and morphing of surfaces",  # longer is cut in Preferences
     "category": "Mesh",
 }
 
