@@ -15,6 +15,7 @@ rotation produces along the normal. Left in, that part of the "deformation" is a
 change that rigid alignment removes, and the points it slides along the surface would count
 as correspondence error that no shape-based method can avoid (pose_free=False keeps it).
 """
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,9 @@ class Cohort:
         for k in range(3):
             np.add.at(vn, F[:, k], fn)
         self._normals = vn / np.linalg.norm(vn, axis=1, keepdims=True)
+        area = np.zeros(len(V))                   # vertex areas: a third of each face's
+        np.add.at(area, F.ravel(), np.repeat(np.linalg.norm(fn, axis=1) / 6, 3))
+        self._sqrt_area = np.sqrt(area)
         self._tree = cKDTree(V)
         self.params, self.rotations, self.shifts, self.amplitude = params, rotations, shifts, amplitude
         self.center = V.mean(axis=0)
@@ -72,17 +76,16 @@ class Cohort:
         """The raw scalar field sin(Z W^T + ph) A at X, Z = (X - c) / scale."""
         return np.sin((np.asarray(X) - self.center) / self.scale @ W.T + ph) @ A
 
+    @functools.cached_property
+    def _pose_basis(self):
+        """The pose fields at the base vertices, area-weighted (the same for every subject)."""
+        return self._pose_fields(self.V, self.normal(self.V)) * self._sqrt_area[:, None]
+
     def pose_part(self, W, ph, A):
         """The six coefficients of the pose fields in the raw field (_waves), by
         area-weighted least squares on the base mesh."""
-        V, F = self.V, self.F
-        area = np.zeros(len(V))
-        np.add.at(area, F.ravel(), np.repeat(np.linalg.norm(
-            np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1) / 6, 3))
-        n = self.normal(V)
-        G = self._pose_fields(V, n) * np.sqrt(area)[:, None]
-        f = self._waves(V, W, ph, A) * np.sqrt(area)
-        return np.linalg.lstsq(G, f, rcond=None)[0]
+        f = self._waves(self.V, W, ph, A) * self._sqrt_area
+        return np.linalg.lstsq(self._pose_basis, f, rcond=None)[0]
 
     def deformation(self, i, X):
         """The true correspondents, in the base frame, of base-frame points X in subject i."""
