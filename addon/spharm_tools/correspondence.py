@@ -221,12 +221,24 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=6, smoothnes
             dX = ((Xp - Xm) / (2 * h)) @ Ro.T                     # (P, 3)
             ce = np.einsum("pj,pjk->pk", e, B) / nz[:, None]      # (P, K)
             J += dX[:, :, None] * ce[:, None, :]
+        if rigid:
+            # The rigid fit is re-solved exactly (Kabsch) for each trial warp, so the step
+            # is that of the joint problem in (warp, small rotation, translation) with the
+            # rigid part dropped (variable projection): without the coupling the warp and
+            # the rigid fit zig-zag and Gauss-Newton converges only linearly.
+            Xr = X @ Ro.T
+            skew = np.zeros((len(S), 3, 3))
+            skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = Xr[:, 2], -Xr[:, 1], Xr[:, 0]
+            skew -= np.swapaxes(skew, 1, 2)                       # d(w x Xr)/dw = -[Xr]x
+            J = np.concatenate([J, skew, np.broadcast_to(np.eye(3), (len(S), 3, 3))], axis=2)
+        n_par = J.shape[2]
         a = area * weights / np.sum(area * weights)
         Jw = J * np.sqrt(a)[:, None, None]
-        Jf = Jw.reshape(-1, K)
-        A = Jf.T @ Jf + np.diag(Lam)
-        g = Jf.T @ (r * np.sqrt(a)[:, None]).reshape(-1) + Lam * alpha
-        step = -np.linalg.solve(A, g)
+        Jf = Jw.reshape(-1, n_par)
+        lam = np.concatenate([Lam, np.zeros(n_par - K)])
+        A = Jf.T @ Jf + np.diag(lam)
+        g = Jf.T @ (r * np.sqrt(a)[:, None]).reshape(-1) + lam * np.concatenate([alpha, np.zeros(n_par - K)])
+        step = -np.linalg.solve(A, g)[:K]
         accepted = folded = False
         for _ in range(12):
             trial = alpha + step
