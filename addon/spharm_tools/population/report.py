@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpharmError
-from .statistics import N_PERM, SHAPE_PROCRUSTES, TEST_PROCRUSTES
+from .statistics import N_PERM, SHAPE_PROCRUSTES
 
 RENDER_MODES = 3
 SIGMAS = (("m2", -2), ("0", 0), ("p2", 2))
@@ -197,7 +197,7 @@ def _render(blender, study_path, column, a, b, n_perm, render_dir, timeout):
 
 def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RENDER_MODES,
                 procrustes=SHAPE_PROCRUSTES, statistic="hotelling", n_perm=N_PERM,
-                covariates=(), seed=0, alpha=0.05, test_procrustes=TEST_PROCRUSTES,
+                covariates=(), seed=0, alpha=0.05, test_procrustes=None,
                 client=None, blender="blender", renders=True, timeout=3600):
     """Writes the statistics report of a study into out_dir and returns its facts.
 
@@ -205,7 +205,8 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     Study interface. column, a, b: the grouping column and the two groups compared (default:
     the column's two values, sorted). modes: how many modes the page tabulates. procrustes:
     alignment of mean and PCA; statistic, n_perm, covariates, seed, test_procrustes, client:
-    the group test's settings (see statistics.group_test); alpha: the significance level
+    the group test's settings (see statistics.group_test; test_procrustes None: the
+    study's test_procrustes()); alpha: the significance level
     shown. blender: the Blender executable for the renders (renders=False skips them).
     Writes scree.png, scores.png, null_max.png, significance_map.png, renders/*.png (from
     Blender), report.json and index.html. Returns a dict: html (path), figures, renders,
@@ -222,6 +223,8 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     labels = np.asarray(table[column])
 
     pca = study.pca(procrustes=procrustes)
+    if test_procrustes is None:
+        test_procrustes = study.test_procrustes()
     test = study.group_test(column, a, b, statistic=statistic, n_perm=n_perm,
                             covariates=covariates, seed=seed, client=client,
                             procrustes=test_procrustes)

@@ -657,11 +657,19 @@ class StatisticsMixin:
                         procrustes, "coefficients", None, res.coefficient_mean,
                         res.coefficient_modes * flip[:, None, None])
 
+    def test_procrustes(self):
+        """The alignment group_test uses when none is given: TEST_PROCRUSTES, unless the
+        class knows its points are already in one frame."""
+        return TEST_PROCRUSTES
+
     def group_test(self, column, a, b, statistic="hotelling", n_perm=N_PERM, covariates=(),
-                   seed=0, client=None, *, procrustes=TEST_PROCRUSTES):
+                   seed=0, client=None, *, procrustes=None):
         """`group_test` of groups a and b of the table's `column`, per sampling point;
         covariates name numeric table columns (others are coded by level indicators); for
-        statistic="normal_t" the normals are those of the aligned mean on the sampling mesh."""
+        statistic="normal_t" the normals are those of the aligned mean on the sampling mesh.
+        procrustes: None for `test_procrustes()`."""
+        if procrustes is None:
+            procrustes = self.test_procrustes()
         X = self.points()
         n = len(X)
         table = self.table()

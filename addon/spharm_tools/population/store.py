@@ -194,6 +194,13 @@ def _figure(v):
 class Study(StatisticsMixin):
     """Read-only view of a study folder (module docstring)."""
 
+    def test_procrustes(self):
+        """"none" when the pipeline registered every subject into the template's frame (a
+        robust rigid fit), else the statistics default. A least-squares re-alignment of all
+        subjects would spread a local group difference over the whole surface and show it
+        as significant far from where it is (bench/results/planted_bump.md)."""
+        return "none" if self.settings.get("register", "none") != "none" else super().test_procrustes()
+
     def __init__(self, path):
         self.path = str(path)
         p = Path(path)
