@@ -134,14 +134,18 @@ def _huber_weights(r, c):
     return np.where(a <= c, 1.0, c / np.maximum(a, 1e-300))
 
 
-def refine_correspondence(C, C_template, sampling=4, *, warp_degree=6, smoothness=1e-4, robust=True,
+def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothness=1e-6, robust=True,
                           rigid=True, max_iter=40, tol=1e-3, coeffs_degree=None):
     """Warp the subject's sphere so that its sampled surface matches the template's points.
 
     C, C_template: ((L+1)^2, 3) complex coefficients, already aligned (object and parameter
     space; e.g. align_shrec's coeffs). sampling: an icosphere level (default 4) or a sphere
-    mesh (S (P, 3) unit vectors, F (M, 3) faces, fold-free). warp_degree (6): highest degree of
-    the tangent field. smoothness (1e-4): weight of the bending penalty (module docstring).
+    mesh (S (P, 3) unit vectors, F (M, 3) faces, fold-free). warp_degree (10): highest degree of
+    the tangent field. smoothness (1e-6): weight of the bending penalty (module docstring);
+    a stronger penalty leaves part of the map's distortion in place, more of it in the
+    subjects whose maps a local change distorted most, which a group test then reports as a
+    difference far from the change (bench/results/planted_bump.md). Folds are excluded by
+    the certification of every step, not by the penalty.
     robust (True): Huber weights with threshold 1.345 * 1.4826 * median residual. rigid
     (True): refit the object rotation and translation each step. max_iter (40), tol (1e-3):
     Gauss-Newton stopping. coeffs_degree: if given, also re-expand the refined points on S at
