@@ -198,3 +198,104 @@ def correspondence_error(cohort, i, points, template_points):
     rms = lambda d: float(np.sqrt(np.mean(d ** 2)))
     return (rms(np.linalg.norm(_on_mesh(V, F, fP, bP) - x, axis=1)), rms(off),
             rms(np.linalg.norm(truth - x, axis=1)))
+
+
+# ------------------------------------------------------------------ planted bump (issue 11)
+def ellipsoid(S, bend=0.0):
+    """The base shape at unit vectors S (P, 3): the ellipsoid of semi-axes 2, 1.3, 0.9, and
+    with bend > 0 bent along its long axis (y += bend x^2, z += bend (0.6 x^2 - 0.3 y^2)).
+    The plain ellipsoid has three 180-degree symmetries: aligned to a template without the
+    bump, a subject's bump may land in any of four places (bench/results/planted_bump.md).
+    The bend leaves it none, as anatomy has none."""
+    X = np.asarray(S, float) * np.array([2.0, 1.3, 0.9])
+    if bend:
+        x2 = S[:, 0] ** 2
+        X = X + bend * np.stack([np.zeros(len(S)), x2, 0.6 * x2 - 0.3 * S[:, 1] ** 2], axis=1)
+    return X
+
+
+def smooth_fields(S, rng, n, scale):
+    """n random smooth vector fields (n, P, 3) at unit vectors S: each coordinate a random
+    polynomial of degree <= 3 in x, y, z (12 terms, coefficients N(0, scale^2))."""
+    x, y, z = np.asarray(S, float).T
+    basis = np.stack([x, y, z, x * y, y * z, z * x, x * x - y * y, 3 * z * z - 1,
+                      x * y * z, x ** 3, y ** 3, z ** 3], axis=1)
+    coef = rng.normal(scale=scale, size=(n, basis.shape[1], 3))
+    return np.einsum("pj,njd->npd", basis, coef)
+
+
+def cap_angle(S, centre):
+    """Angle (P,) between unit vectors S and the unit vector centre."""
+    return np.arccos(np.clip(np.asarray(S) @ centre, -1, 1))
+
+
+def bump(S, centre, radius):
+    """Plateau of height 1 inside the cap `radius` around centre, cosine taper to 0 at
+    1.3 radius."""
+    x = np.clip((cap_angle(S, centre) - radius) / (0.3 * radius), 0, 1)
+    return 0.5 * (1 + np.cos(np.pi * x))
+
+
+BUMP_CENTRE = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
+
+
+class PlantedCohort:
+    """What planted_bump_cohort wrote: manifest, the icosphere (V, F) the subjects were
+    generated on, each subject's generated vertices X (V's order), vertex order (new
+    vertex i is generated vertex order[i]), group, and the bump's centre and radius."""
+
+    def __init__(self, manifest, V, F, X, orders, rotations, groups, centre, radius):
+        self.manifest, self.V, self.F, self.X, self.orders = manifest, V, F, X, orders
+        self.rotations, self.groups = rotations, np.asarray(groups)
+        self.centre, self.radius = centre, radius
+
+    def truth(self, study, template_index=0):
+        """For the sampling points of a study whose template is subject template_index:
+        the distance of each template point to the template's mesh (P,), the generating
+        sphere point of its nearest vertex (P, 3) and every subject's true correspondent
+        there (n, P, 3)."""
+        from scipy.spatial import cKDTree
+        frame = study.template()
+        points = study.points()[list(study.done).index(f"s{template_index:02d}")]
+        order = self.orders[template_index]
+        mesh = self.X[template_index][order] @ self.rotations[template_index].T
+        mesh = (mesh - np.asarray(frame["frame_center"])) @ np.asarray(frame["frame_rotation"]).T
+        d, k = cKDTree(mesh).query(points)
+        j = order[k]
+        return d, self.V[j], np.stack([X[j] for X in self.X])
+
+
+def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3,
+                        radius=0.35, level=4, seed=16):
+    """Two groups of n_per_group subjects on the icosphere of the given level: the base
+    shape (ellipsoid(bend)) plus smooth_fields(noise), group b also the bump of `height`
+    along the base's normals (cap of `radius` around BUMP_CENTRE); each subject rotated at
+    random and its vertices shuffled. Writes s00.ply... and cohort.csv (id, mesh, group)
+    into folder; returns a PlantedCohort."""
+    from scipy.spatial.transform import Rotation
+
+    from .statistics import vertex_normals
+    rng = np.random.default_rng(seed)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    V, F = (np.asarray(a) for a in sp.icosphere(level))
+    base = ellipsoid(V, bend)
+    normals = vertex_normals(base, F)
+    rows, Xs, orders, rotations, groups = ["id,mesh,group"], [], [], [], []
+    for i in range(2 * n_per_group):
+        grp = "a" if i < n_per_group else "b"
+        X = base + smooth_fields(V, rng, 1, noise)[0]
+        if grp == "b":
+            X = X + height * bump(V, BUMP_CENTRE, radius)[:, None] * normals
+        order = rng.permutation(len(V))
+        R = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+        sp.save_mesh(str(folder / f"s{i:02d}.ply"), X[order] @ R.T,
+                     np.argsort(order)[F].astype(np.int32))
+        rows.append(f"s{i:02d},s{i:02d}.ply,{grp}")
+        Xs.append(X)
+        orders.append(order)
+        rotations.append(R)
+        groups.append(grp)
+    manifest = folder / "cohort.csv"
+    manifest.write_text("\n".join(rows) + "\n")
+    return PlantedCohort(manifest, V, F, Xs, orders, rotations, groups, BUMP_CENTRE, radius)
