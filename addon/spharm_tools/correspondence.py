@@ -134,6 +134,31 @@ def _huber_weights(r, c):
     return np.where(a <= c, 1.0, c / np.maximum(a, 1e-300))
 
 
+def _normal_equations(D, M, rig, a, r):
+    """J^T diag(a) J and J^T diag(a) r for the residuals' Jacobian J_p = [D_p M_p | rig_p]:
+    D (two (P, 3): dX along the tangent frame), M (two (P, K): the frame coordinates of the
+    warp fields), rig (P, 3, 6) or None. J_p's warp block has rank 2, so the warp block of
+    J^T J is N^T N with N (2P x K) = the rows M_p scaled by the Cholesky factor of
+    a_p D_p^T D_p (2 x 2), a third of the work of the (3P x K) Jacobian's Gram matrix."""
+    K = M[0].shape[1]
+    n = K + (0 if rig is None else rig.shape[2])
+    A, g = np.empty((n, n)), np.empty(n)
+    g00, g01, g11 = (a * np.einsum("pi,pi->p", D[e], D[f]) for e, f in ((0, 0), (0, 1), (1, 1)))
+    l11 = np.sqrt(g00)
+    l21 = np.divide(g01, l11, out=np.zeros_like(g01), where=l11 > 0)
+    l22 = np.sqrt(np.maximum(g11 - l21 ** 2, 0))
+    N = np.concatenate([l11[:, None] * M[0] + l21[:, None] * M[1], l22[:, None] * M[1]])
+    A[:K, :K] = N.T @ N
+    Maw = [M[e] * a[:, None] for e in range(2)]
+    g[:K] = Maw[0].T @ np.einsum("pi,pi->p", D[0], r) + Maw[1].T @ np.einsum("pi,pi->p", D[1], r)
+    if rig is not None:
+        ra = rig * a[:, None, None]
+        A[:K, K:] = sum(Maw[e].T @ np.einsum("pi,pij->pj", D[e], rig) for e in range(2))
+        A[K:, :K] = A[:K, K:].T
+        A[K:, K:] = np.einsum("pij,pik->jk", ra, rig)
+        g[K:] = np.einsum("pij,pi->j", ra, r)
+    return A, g
+
 def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothness=1e-6, robust=True,
                           rigid=True, max_iter=40, tol=1e-3, coeffs_degree=None):
     """Warp the subject's sphere so that its sampled surface matches the template's points.
@@ -218,30 +243,27 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
         # tangent part of each basis field at W (the derivative of the normalisation).
         e1, e2 = _tangent_frame(W)
         nz = np.linalg.norm(Z, axis=1)
-        J = np.zeros((len(S), 3, K))
+        D, M = [], []
         for e in (e1, e2):
             Xp = reconstruct(C, (W + h * e) / np.linalg.norm(W + h * e, axis=1, keepdims=True))
             Xm = reconstruct(C, (W - h * e) / np.linalg.norm(W - h * e, axis=1, keepdims=True))
-            dX = ((Xp - Xm) / (2 * h)) @ Ro.T                     # (P, 3)
-            ce = np.einsum("pj,pjk->pk", e, B) / nz[:, None]      # (P, K)
-            J += dX[:, :, None] * ce[:, None, :]
+            D.append(((Xp - Xm) / (2 * h)) @ Ro.T)                  # dX/de (P, 3)
+            M.append(np.einsum("pj,pjk->pk", e, B) / nz[:, None])   # de/dalpha (P, K)
+        rig = None
         if rigid:
             # The rigid fit is re-solved exactly (Kabsch) for each trial warp, so the step
             # is that of the joint problem in (warp, small rotation, translation) with the
             # rigid part dropped (variable projection): without the coupling the warp and
             # the rigid fit zig-zag and Gauss-Newton converges only linearly.
             Xr = X @ Ro.T
-            skew = np.zeros((len(S), 3, 3))
-            skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = Xr[:, 2], -Xr[:, 1], Xr[:, 0]
-            skew -= np.swapaxes(skew, 1, 2)                       # d(w x Xr)/dw = -[Xr]x
-            J = np.concatenate([J, skew, np.broadcast_to(np.eye(3), (len(S), 3, 3))], axis=2)
-        n_par = J.shape[2]
+            rig = np.zeros((len(S), 3, 6))
+            rig[:, 0, 1], rig[:, 0, 2], rig[:, 1, 2] = Xr[:, 2], -Xr[:, 1], Xr[:, 0]
+            rig[:, :, :3] -= np.swapaxes(rig[:, :, :3], 1, 2)     # d(w x Xr)/dw = -[Xr]x
+            rig[:, :, 3:] = np.eye(3)
         a = area * weights / np.sum(area * weights)
-        Jw = J * np.sqrt(a)[:, None, None]
-        Jf = Jw.reshape(-1, n_par)
-        lam = np.concatenate([Lam, np.zeros(n_par - K)])
-        A = Jf.T @ Jf + np.diag(lam)
-        g = Jf.T @ (r * np.sqrt(a)[:, None]).reshape(-1) + lam * np.concatenate([alpha, np.zeros(n_par - K)])
+        A, g = _normal_equations(D, M, rig, a, r)
+        A[:K, :K] += np.diag(Lam)
+        g[:K] += Lam * alpha
         step = -np.linalg.solve(A, g)[:K]
         accepted = folded = False
         for _ in range(12):
