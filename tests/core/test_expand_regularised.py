@@ -52,8 +52,9 @@ def test_density_gap_gets_numpys_penalised_least_squares():
     # It really needed the penalty: the exact least squares is numerically singular here.
     s = np.linalg.svd(Y, compute_uv=False)
     assert s[-1] / s[0] < 1e-7
-    # auto ends in the same fit.
-    assert np.abs(sp.expand(V, S, L) - got).max() < 1e-9
+    # auto ends in the same fit (to the solve's rounding: the two runs' OpenMP sums may
+    # add in another order, and the condition ~1e7 magnifies that; 1.2e-9 seen under load).
+    assert np.abs(sp.expand(V, S, L) - got).max() < 1e-8 * np.abs(got).max()
 
 
 def test_a_well_spread_sampling_gets_the_exact_answer():
