@@ -13,9 +13,9 @@ over the sphere; the degree-1 curls are the rotations). Its coefficients minimis
     E = sum_i a_i rho(|Ro X(w(s_i)) + t - Y(s_i)|) / sum_i a_i
         + smoothness * R^2 * sum_k (l_k (l_k + 1) / 2)^2 alpha_k^2
 (a_i the spherical areas of the sample points, Y the template, R^2 its mean squared radius
-so that `smoothness` has no unit, rho Huber's loss so that a local difference such as a
-bump is an outlier the warp does not chase), by Gauss-Newton with iteratively re-weighted
-residuals; each step also refits the object rotation and translation (Ro, t) by weighted
+so that `smoothness` has no unit, rho Tukey's biweight (or Huber's loss) so that a local
+difference such as a bump is an outlier the warp does not chase), by Gauss-Newton with
+iteratively re-weighted residuals; each step also refits the object rotation and translation (Ro, t) by weighted
 Kabsch when rigid=True. A step is taken only if it lowers E and keeps the warped sampling
 mesh bijective (parameterization_quality of the sampling mesh and its warped copy: no face
 flipped, signed areas summing to 4 pi), so the result is certified fold-free.
@@ -129,9 +129,18 @@ def _kabsch(X, Y, w):
     return Ro, my - Ro @ mx
 
 
-def _huber_weights(r, c):
+ROBUST = {"tukey": 4.685, "huber": 1.345}   # tuning constants: 95% efficiency at the normal
+
+
+def _robust_weights(r, how, scale):
+    """IRLS weights of the residual norms r (P, 3) for the loss `how` at tuning * scale. A
+    rejected point keeps a weight of 1e-6, so that no sample drops out of the solve."""
     a = np.linalg.norm(r, axis=1)
-    return np.where(a <= c, 1.0, c / np.maximum(a, 1e-300))
+    c = ROBUST[how] * scale
+    if how == "huber":
+        return np.where(a <= c, 1.0, c / np.maximum(a, 1e-300))
+    u = a / c
+    return np.where(u < 1, (1 - u * u) ** 2, 1e-6)
 
 
 def _normal_equations(D, M, rig, a, r):
@@ -159,7 +168,7 @@ def _normal_equations(D, M, rig, a, r):
         g[K:] = np.einsum("pij,pi->j", ra, r)
     return A, g
 
-def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothness=1e-6, robust=True,
+def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothness=1e-6, robust="tukey",
                           rigid=True, max_iter=40, tol=1e-3, coeffs_degree=None):
     """Warp the subject's sphere so that its sampled surface matches the template's points.
 
@@ -171,7 +180,12 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
     subjects whose maps a local change distorted most, which a group test then reports as a
     difference far from the change (bench/results/planted_bump.md). Folds are excluded by
     the certification of every step, not by the penalty.
-    robust (True): Huber weights with threshold 1.345 * 1.4826 * median residual. rigid
+    robust ("tukey"): the loss, "tukey" (biweight; a point off by more than 4.685 robust
+    standard deviations, 1.4826 * median residual, stops pulling), "huber" (bounded pull
+    beyond 1.345 of them) or False (least squares); True means "tukey". Tukey's keeps a
+    local difference from pulling the whole warp: on the planted-bump cohorts its normal-t
+    maps have no false positives far from the bump where Huber's had 2-8
+    (bench/results/planted_bump.md). rigid
     (True): refit the object rotation and translation each step. max_iter (40), tol (1e-3):
     Gauss-Newton stopping. coeffs_degree: if given, also re-expand the refined points on S at
     this degree (needs (degree+1)^2 <= P).
@@ -198,6 +212,10 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
         if (coeffs_degree + 1) ** 2 > len(S):
             raise SpharmError(f"coeffs_degree {coeffs_degree} needs at least {(coeffs_degree + 1) ** 2} "
                               f"sample points; the sampling has {len(S)}: lower it or refine the sampling")
+    if robust is True:
+        robust = "tukey"
+    if robust not in (False, None) and (not isinstance(robust, str) or robust not in ROBUST):
+        raise SpharmError(f"robust must be one of {', '.join(map(repr, ROBUST))} or False, got {robust!r}")
     q0 = parameterization_quality(S, F, S)
     if not q0["bijective"]:
         raise SpharmError("the sampling mesh is not a bijective sphere mesh "
@@ -235,8 +253,8 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
     h = 1e-5
     for it in range(1, max_iter + 1):
         if robust:
-            c = 1.345 * 1.4826 * float(np.median(np.linalg.norm(r, axis=1)))
-            weights = _huber_weights(r, max(c, 1e-12 * np.sqrt(R2)))
+            scale = 1.4826 * float(np.median(np.linalg.norm(r, axis=1)))
+            weights = _robust_weights(r, robust, max(scale, 1e-12 * np.sqrt(R2)))
             W, X, Ro, t, r, Z = evaluate(alpha, weights=weights)
         E0 = energy(r, alpha, weights)
         # Jacobian of the residuals: dX/d(tangent) at W by central differences, times the

@@ -139,3 +139,15 @@ def test_refuses_bad_arguments():
         sp.refine_correspondence(Ct, Ct, sampling=(folded, F))
     with pytest.raises(sp.SpharmError, match="smoothness"):
         sp.refine_correspondence(Ct, Ct, sampling=1, smoothness=-1)
+    with pytest.raises(sp.SpharmError, match="robust must be one of 'tukey', 'huber'"):
+        sp.refine_correspondence(Ct, Ct, sampling=1, robust="cauchy")
+
+
+def test_robust_losses_weigh_as_defined():
+    """Tukey's biweight and Huber's weights at their tuning constants, on residual norms
+    0, 1, 3 and 10 robust standard deviations (the IRLS weights, by their formulas)."""
+    from spharm_tools.correspondence import _robust_weights
+    r = np.array([0.0, 1.0, 3.0, 10.0])[:, None] * np.array([[0.6, 0.8, 0.0]])
+    np.testing.assert_allclose(_robust_weights(r, "huber", 1.0), [1, 1, 1.345 / 3, 0.1345])
+    u = np.array([0, 1, 3]) / 4.685
+    np.testing.assert_allclose(_robust_weights(r, "tukey", 1.0), list((1 - u * u) ** 2) + [1e-6])
