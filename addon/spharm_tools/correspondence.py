@@ -182,10 +182,9 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
     the certification of every step, not by the penalty.
     robust ("tukey"): the loss, "tukey" (biweight; a point off by more than 4.685 robust
     standard deviations, 1.4826 * median residual, stops pulling), "huber" (bounded pull
-    beyond 1.345 of them) or False (least squares); True means "tukey". Tukey's keeps a
-    local difference from pulling the whole warp: on the planted-bump cohorts its normal-t
-    maps have no false positives far from the bump where Huber's had 2-8
-    (bench/results/planted_bump.md). rigid
+    beyond 1.345 of them) or False (least squares); True means "tukey". With Huber's, a
+    local difference still pulls the warp, and with it the subject's whole correspondence
+    (BENCHMARKS.md, the planted bump). rigid
     (True): refit the object rotation and translation each step. max_iter (40), tol (1e-3):
     Gauss-Newton stopping. coeffs_degree: if given, also re-expand the refined points on S at
     this degree (needs (degree+1)^2 <= P).
