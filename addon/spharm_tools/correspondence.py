@@ -15,8 +15,8 @@ over the sphere; the degree-1 curls are the rotations). Its coefficients minimis
 (a_i the spherical areas of the sample points, Y the template, R^2 its mean squared radius
 so that `smoothness` has no unit, rho Tukey's biweight (or Huber's loss) so that a local
 difference such as a bump is an outlier the warp does not chase), by Gauss-Newton with
-iteratively re-weighted residuals; each step also refits the object rotation and translation (Ro, t) by weighted
-Kabsch when rigid=True. A step is taken only if it lowers E and keeps the warped sampling
+iteratively re-weighted residuals; each step also refits the object rotation and
+translation (Ro, t) by weighted Kabsch when rigid=True. A step is taken only if it lowers E and keeps the warped sampling
 mesh bijective (parameterization_quality of the sampling mesh and its warped copy: no face
 flipped, signed areas summing to 4 pi), so the result is certified fold-free.
 """
@@ -167,6 +167,7 @@ def _normal_equations(D, M, rig, a, r):
         A[K:, K:] = np.einsum("pij,pik->jk", ra, rig)
         g[K:] = np.einsum("pij,pi->j", ra, r)
     return A, g
+
 
 def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothness=1e-6, robust="tukey",
                           rigid=True, max_iter=40, tol=1e-3, coeffs_degree=None):
