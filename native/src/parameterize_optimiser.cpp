@@ -1,8 +1,12 @@
 // Parameterization optimisers: global L-BFGS steps and vertex-local sweeps.
 #include "parameterize_optimiser.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <iterator>
+
+#include <omp.h>
 #include <numeric>
 #include <stdexcept>
 
@@ -14,6 +18,10 @@ namespace {
 // dynamically for the same reason (results do not depend on the schedule).
 constexpr Eigen::Index kParallelFaces = 16000;
 constexpr int kParallelVertices = 2000;
+// L-BFGS vector operations run over fixed blocks of kBlock vertices (their sums added in
+// block order), in parallel from kParallelVector vertices on.
+constexpr int kBlock = 2048;
+constexpr int kParallelVector = 8000;
 // L-BFGS stops when the mean relative energy decrease of its last kStallSteps steps is
 // under kStall (on horse_48k steps lower it by 4e-5 or more, on igea_134k by ~1e-6), or
 // when one step lowers it by under kNegligibleDecrease.
@@ -35,6 +43,47 @@ void LaplacianSolver::compute(const Eigen::SparseMatrix<double>& K) {
   if (info() == Eigen::Success &&
       !cholmod_change_factor(CHOLMOD_REAL, 1, 0, 1, 1, m_cholmodFactor, &cholmod()))
     throw std::runtime_error("parameterize: factor conversion failed");
+}
+
+LaplacianSolver::~LaplacianSolver() {
+  for (Part& p : part_)
+    if (p.started) {
+      cholmod_free_dense(&p.x, &p.common);
+      cholmod_free_dense(&p.y, &p.common);
+      cholmod_free_dense(&p.e, &p.common);
+      cholmod_finish(&p.common);
+    }
+}
+
+void LaplacianSolver::solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool parallel) {
+  const int n = int(B.rows());
+  X.resize(n, 3);
+  const int tasks = parallel && omp_get_max_threads() > 1 ? 2 : 1;
+  bool ok = true;
+#pragma omp parallel for schedule(static, 1) num_threads(tasks) if (tasks > 1) reduction(&& : ok)
+  for (int k = 0; k < tasks; ++k) {
+    Part& p = part_[k];
+    if (!p.started) {
+      cholmod_start(&p.common);
+      p.started = true;
+    }
+    const int first = k == 0 ? 0 : 2, cols = tasks == 1 ? 3 : (k == 0 ? 2 : 1);
+    cholmod_dense b{};
+    b.nrow = b.d = std::size_t(n);
+    b.ncol = std::size_t(cols);
+    b.nzmax = b.nrow * b.ncol;
+    b.x = const_cast<double*>(B.data()) + std::size_t(first) * n;
+    b.xtype = CHOLMOD_REAL;
+    b.dtype = CHOLMOD_DOUBLE;
+    if (!cholmod_solve2(CHOLMOD_A, m_cholmodFactor, &b, nullptr, &p.x, nullptr, &p.y, &p.e, &p.common)) {
+      ok = false;
+      continue;
+    }
+    const double* x = static_cast<const double*>(p.x->x);
+    for (int c = 0; c < cols; ++c)
+      std::copy(x + std::size_t(c) * p.x->d, x + std::size_t(c) * p.x->d + n, X.data() + std::size_t(first + c) * n);
+  }
+  if (!ok) throw std::runtime_error("parameterize: Laplacian solve failed");
 }
 #endif
 
@@ -70,6 +119,27 @@ GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) 
   for (Eigen::Index f = 0; f < F.rows(); ++f) rest_[f] = rest_of(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
 }
 
+namespace {
+// Dot product of x[i0, i1) and y[i0, i1) (Eigen's vectorised reduction; the block is in
+// cache right after the loop that wrote it).
+inline double dot(const double* x, const double* y, int i0, int i1) {
+  using Seg = Eigen::Map<const Eigen::VectorXd>;
+  return Seg(x + i0, i1 - i0).dot(Seg(y + i0, i1 - i0));
+}
+}  // namespace
+
+template <int N, class Part>
+std::array<double, N> GlobalStepper::blocked_sums(Part&& part) {
+  const int nb = (n_ + kBlock - 1) / kBlock;
+  partial_.assign(std::size_t(N) * nb, 0.0);
+#pragma omp parallel for schedule(dynamic, 1) if (n_ > kParallelVector)
+  for (int b = 0; b < nb; ++b) part(b * kBlock, std::min(n_, (b + 1) * kBlock), &partial_[std::size_t(N) * b]);
+  std::array<double, N> out{};
+  for (int b = 0; b < nb; ++b)
+    for (int j = 0; j < N; ++j) out[j] += partial_[std::size_t(N) * b + j];
+  return out;
+}
+
 double GlobalStepper::energy(const Points& X, const EnergyParams& ep) {
   const Eigen::Index m = F_.rows();
 #pragma omp parallel for schedule(dynamic, 2048) if (m > kParallelFaces)
@@ -83,11 +153,17 @@ double GlobalStepper::energy(const Points& X, const EnergyParams& ep) {
 // Tangent gradient of the whole energy at X (rows: vertices): each face once, its three
 // vertex gradients gathered per vertex in a fixed order (the same for any thread count).
 Eigen::MatrixXd GlobalStepper::gradient(const Points& X, const EnergyParams& ep) {
+  Eigen::MatrixXd G;
+  gradient(X, ep, G);
+  return G;
+}
+
+void GlobalStepper::gradient(const Points& X, const EnergyParams& ep, Eigen::MatrixXd& G) {
   const Eigen::Index m = F_.rows();
 #pragma omp parallel for schedule(dynamic, 2048) if (m > kParallelFaces)
   for (Eigen::Index f = 0; f < m; ++f)
     face_energy<3>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, &fg_[3 * f]);
-  Eigen::MatrixXd G(n_, 3);
+  G.resize(n_, 3);
 #pragma omp parallel for schedule(dynamic, 1024) if (m > kParallelFaces)
   for (int i = 0; i < n_; ++i) {
     Vec3 g = Vec3::Zero();
@@ -95,15 +171,24 @@ Eigen::MatrixXd GlobalStepper::gradient(const Points& X, const EnergyParams& ep)
     const Vec3 p = X.row(i);
     G.row(i) = (g - g.dot(p) * p).transpose();
   }
-  return G;
+}
+
+void GlobalStepper::precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r) {
+#ifdef SPHARM_HAVE_CHOLMOD
+  solver_.solve3(q, r, n_ > kParallelVector);
+#else
+  r = solver_.solve(q);
+#endif
 }
 
 // The smallest t in (0, t_max] where a face folded at t_max by energy() first folds along
 // S + t D (its determinant det[P + t dP, Q + t dQ, R + t dR] is a cubic in t, positive at
 // 0; the normalisation onto the sphere does not change its sign): sampled, then bisected.
 double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, double t_max) const {
-  double t_first = t_max;
-  for (Eigen::Index f = 0; f < F_.rows(); ++f) {
+  double t_first = t_max;  // a minimum: the same for any thread count
+  const Eigen::Index m = F_.rows();
+#pragma omp parallel for schedule(dynamic, 4096) if (m > kParallelFaces) reduction(min : t_first)
+  for (Eigen::Index f = 0; f < m; ++f) {
     if (fe_[f] < kInf) continue;
     const Vec3 A = S.row(F_(f, 0)), B = S.row(F_(f, 1)), C = S.row(F_(f, 2));
     const Vec3 a = D.row(F_(f, 0)), b = D.row(F_(f, 1)), c = D.row(F_(f, 2));
@@ -133,59 +218,121 @@ double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, doub
 // Hessian, each with a backtracking line search that never accepts a fold (the energy is
 // infinite there) or an increase. Positions are kept on the sphere by normalising.
 void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int memory) {
-  std::vector<Eigen::MatrixXd> sv, yv;
-  std::vector<double> rho;
+  const int n = n_;
+  // History: entries 0..k-1, oldest first, in buffers reused for the whole run.
+  std::vector<Eigen::MatrixXd> sv(memory), yv(memory);
+  std::vector<double> rho(memory), alpha(memory);
+  int k = 0;
   double e0 = energy(S, ep);
   double recent[kStallSteps] = {};
-  Eigen::MatrixXd G = gradient(S, ep);
-  Points X(n_, 3);
-  for (int it = 0; it < iterations; ++it) {
-    Eigen::MatrixXd q = G;
-    const int k = int(sv.size());
-    std::vector<double> alpha(k);
-    for (int j = k - 1; j >= 0; --j) {
-      alpha[j] = rho[j] * (sv[j].array() * q.array()).sum();
-      q -= alpha[j] * yv[j];
+  Eigen::MatrixXd G, G1, q(n, 3), r(n, 3), D(n, 3), sk(n, 3), yk(n, 3);
+  gradient(S, ep, G);
+  Points X(n, 3);
+  const Eigen::Index N = n;  // column stride
+  // D = -(r projected on the tangent planes of S); returns D.G.
+  auto project = [&](int j0, int j1, double* out) {
+    for (int i = j0; i < j1; ++i) {
+      const Vec3 p = S.row(i);
+      Vec3 d = -r.row(i).transpose();
+      d -= d.dot(p) * p;
+      D.row(i) = d.transpose();
+      out[0] += d.dot(G.row(i).transpose());
     }
-    Eigen::MatrixXd r = solver_.solve(q);
+  };
+  for (int it = 0; it < iterations; ++it) {
+    // Two-loop recursion, each axpy fused with the next dot product.
+    if (k == 0) {
+      q = G;
+    } else {
+      alpha[k - 1] = rho[k - 1] * blocked_sums<1>([&](int i0, int i1, double* out) {
+        for (int c = 0; c < 3; ++c) {
+          const double *s = sv[k - 1].data() + c * N, *g = G.data() + c * N;
+          out[0] += dot(s, g, i0, i1);
+        }
+      })[0];
+      for (int j = k - 1; j >= 0; --j) {
+        const double a = alpha[j];
+        const double next = blocked_sums<1>([&](int i0, int i1, double* out) {
+          for (int c = 0; c < 3; ++c) {
+            const double* src = (j == k - 1 ? G : q).data() + c * N;
+            const double* y = yv[j].data() + c * N;
+            double* dst = q.data() + c * N;
+            if (j > 0) {
+              const double* s = sv[j - 1].data() + c * N;
+              for (int i = i0; i < i1; ++i) dst[i] = src[i] - a * y[i];
+              out[0] += dot(s, dst, i0, i1);
+            } else {
+              for (int i = i0; i < i1; ++i) dst[i] = src[i] - a * y[i];
+            }
+          }
+        })[0];
+        if (j > 0) alpha[j - 1] = rho[j - 1] * next;
+      }
+    }
+    precondition(q, r);
     if (k > 0) {
       // Initial scale gamma from the secant condition K s = y / gamma (one sparse
-      // product, no second solve).
-      const Eigen::MatrixXd Ks = K_ * sv[k - 1];
-      const double sKs = (sv[k - 1].array() * Ks.array()).sum();
-      if (sKs > 0) r *= sKs * rho[k - 1];
-    }
-    for (int j = 0; j < k; ++j) {
-      const double beta = rho[j] * (yv[j].array() * r.array()).sum();
-      r += (alpha[j] - beta) * sv[j];
-    }
-    Eigen::MatrixXd D = -r;
-    for (int i = 0; i < n_; ++i) {
-      const Vec3 p = S.row(i);
-      Vec3 d = D.row(i);
-      D.row(i) = (d - d.dot(p) * p).transpose();
-    }
-    double slope = (D.array() * G.array()).sum();
-    if (!(slope < 0)) {  // not a descent direction: restart from the preconditioned gradient
-      sv.clear();
-      yv.clear();
-      rho.clear();
-      D = -solver_.solve(G);
-      for (int i = 0; i < n_; ++i) {
-        const Vec3 p = S.row(i);
-        Vec3 d = D.row(i);
-        D.row(i) = (d - d.dot(p) * p).transpose();
+      // product, no second solve): s.K s, by the columns of the symmetric K.
+      const Eigen::MatrixXd& s = sv[k - 1];
+      const double sKs = blocked_sums<1>([&](int i0, int i1, double* out) {
+        const double *s0 = s.data(), *s1 = s0 + N, *s2 = s1 + N;
+        const int* outer = K_.outerIndexPtr();
+        const int* inner = K_.innerIndexPtr();
+        const double* val = K_.valuePtr();
+        double acc = 0;
+        for (int i = i0; i < i1; ++i) {
+          double v0 = 0, v1 = 0, v2 = 0;
+          for (int e = outer[i]; e < outer[i + 1]; ++e) {
+            const int j = inner[e];
+            v0 += val[e] * s0[j];
+            v1 += val[e] * s1[j];
+            v2 += val[e] * s2[j];
+          }
+          acc += s0[i] * v0 + s1[i] * v1 + s2[i] * v2;
+        }
+        out[0] += acc;
+      })[0];
+      const double gamma = sKs > 0 ? sKs * rho[k - 1] : 1.0;
+      double beta = rho[0] * blocked_sums<1>([&](int i0, int i1, double* out) {
+        for (int c = 0; c < 3; ++c) {
+          double* x = r.data() + c * N;
+          const double* y = yv[0].data() + c * N;
+          for (int i = i0; i < i1; ++i) x[i] *= gamma;
+          out[0] += dot(y, x, i0, i1);
+        }
+      })[0];
+      for (int j = 0; j < k; ++j) {
+        const double w = alpha[j] - beta;
+        const double next = blocked_sums<1>([&](int i0, int i1, double* out) {
+          for (int c = 0; c < 3; ++c) {
+            double* x = r.data() + c * N;
+            const double* sj = sv[j].data() + c * N;
+            if (j + 1 < k) {
+              const double* y = yv[j + 1].data() + c * N;
+              for (int i = i0; i < i1; ++i) x[i] += w * sj[i];
+              out[0] += dot(y, x, i0, i1);
+            } else {
+              for (int i = i0; i < i1; ++i) x[i] += w * sj[i];
+            }
+          }
+        })[0];
+        if (j + 1 < k) beta = rho[j + 1] * next;
       }
-      slope = (D.array() * G.array()).sum();
+    }
+    double slope = blocked_sums<1>(project)[0];
+    if (!(slope < 0)) {  // not a descent direction: restart from the preconditioned gradient
+      k = 0;
+      precondition(G, r);
+      slope = blocked_sums<1>(project)[0];
       if (!(slope < 0)) return;
     }
     // With memory the natural step is 1; without, reuse the last accepted scale.
-    double t = sv.empty() ? t_ : 1.0;
+    double t = k == 0 ? t_ : 1.0;
     bool accepted = false;
     double e1 = e0;
     for (int tries = 0; tries < kLineSearchTries; ++tries) {
-#pragma omp parallel for schedule(dynamic, 1024) if (n_ > kParallelFaces / 2)
-      for (int i = 0; i < n_; ++i) X.row(i) = (S.row(i) + t * D.row(i)).normalized();
+#pragma omp parallel for schedule(dynamic, 1024) if (n > kParallelVector)
+      for (int i = 0; i < n; ++i) X.row(i) = (S.row(i) + t * D.row(i)).normalized();
       e1 = energy(X, ep);
       if (e1 <= e0 + kArmijo * t * slope) {
         accepted = true;
@@ -196,22 +343,39 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
       t = e1 < kInf ? 0.5 * t : 0.5 * first_fold(S, D, t);
     }
     if (!accepted) return;
-    if (sv.empty()) t_ = 2 * t;
-    const Eigen::MatrixXd G1 = gradient(X, ep);
-    Eigen::MatrixXd sk = X - S, yk = G1 - G;
-    const double sy = (sk.array() * yk.array()).sum();
-    if (sy > kCurvature * sk.squaredNorm()) {
-      if (int(sv.size()) == memory) {
-        sv.erase(sv.begin());
-        yv.erase(yv.begin());
-        rho.erase(rho.begin());
+    if (k == 0) t_ = 2 * t;
+    gradient(X, ep, G1);
+    const std::array<double, 2> sy_ss = blocked_sums<2>([&](int i0, int i1, double* out) {
+      for (int c = 0; c < 3; ++c) {
+        const double *x = X.data() + c * N, *s0 = S.data() + c * N, *g1 = G1.data() + c * N,
+                     *g0 = G.data() + c * N;
+        double *ds = sk.data() + c * N, *dy = yk.data() + c * N;
+        for (int i = i0; i < i1; ++i) {
+          ds[i] = x[i] - s0[i];
+          dy[i] = g1[i] - g0[i];
+        }
+        out[0] += dot(ds, dy, i0, i1);
+        out[1] += dot(ds, ds, i0, i1);
       }
-      sv.push_back(std::move(sk));
-      yv.push_back(std::move(yk));
-      rho.push_back(1 / sy);
+    });
+    const double sy = sy_ss[0];
+    if (sy > kCurvature * sy_ss[1]) {
+      if (k == memory) {
+        std::rotate(sv.begin(), sv.begin() + 1, sv.end());
+        std::rotate(yv.begin(), yv.begin() + 1, yv.end());
+        std::rotate(rho.begin(), rho.begin() + 1, rho.end());
+        --k;
+      }
+      sv[k].swap(sk);
+      yv[k].swap(yk);
+      if (sk.rows() != n) {
+        sk.resize(n, 3);
+        yk.resize(n, 3);
+      }
+      rho[k++] = 1 / sy;
     }
-    S = X;
-    G = G1;
+    S.swap(X);
+    G.swap(G1);
     const double de = e0 - e1;
     e0 = e1;
     if (de <= kNegligibleDecrease * std::abs(e0)) return;

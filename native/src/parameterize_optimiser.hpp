@@ -6,6 +6,7 @@
 #include <Eigen/Dense>
 #include <Eigen/Sparse>
 #include <Eigen/SparseCholesky>
+#include <array>
 #include <vector>
 #ifdef SPHARM_HAVE_CHOLMOD
 #include <Eigen/CholmodSupport>
@@ -197,7 +198,20 @@ class Relaxer {
 // threads competing with OpenMP's).
 class LaplacianSolver : public Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> {
  public:
+  ~LaplacianSolver();
   void compute(const Eigen::SparseMatrix<double>& K);
+  // X = K^-1 B for the three columns of B. With two or more OpenMP threads and `parallel`,
+  // as two tasks (columns 0-1 and column 2, each with its own CHOLMOD workspace, the factor
+  // shared read-only); otherwise in one pass over the factor.
+  void solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool parallel);
+
+ private:
+  struct Part {
+    cholmod_common common;
+    cholmod_dense *x = nullptr, *y = nullptr, *e = nullptr;
+    bool started = false;
+  };
+  Part part_[2];
 };
 #endif
 
@@ -214,6 +228,7 @@ class GlobalStepper {
   // Tangent gradient of the whole energy at X (rows: vertices): each face once, its three
   // vertex gradients gathered per vertex in a fixed order (the same for any thread count).
   Eigen::MatrixXd gradient(const Points& X, const EnergyParams& ep);
+  void gradient(const Points& X, const EnergyParams& ep, Eigen::MatrixXd& G);
 
   // The smallest t in (0, t_max] where a face folded at t_max by energy() first folds along
   // S + t D (its determinant det[P + t dP, Q + t dQ, R + t dR] is a cubic in t, positive at
@@ -226,6 +241,14 @@ class GlobalStepper {
   void run(Points& S, const EnergyParams& ep, int iterations, int memory = kLbfgsMemory);
 
  private:
+  // r = K^-1 q (three columns).
+  void precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r);
+  // N sums over fixed blocks of vertices: part(begin, end, sums) adds its block's terms to
+  // sums[0..N), the blocks run in parallel and their sums are added in block order: the same
+  // answer for any thread count.
+  template <int N, class Part>
+  std::array<double, N> blocked_sums(Part&& part);
+
   const Faces& F_;
   int n_;
   std::vector<int> offset_;
@@ -234,6 +257,7 @@ class GlobalStepper {
   std::vector<Vec3> fg_;    // per face, the gradients of its three vertices
   std::vector<Rest> rest_;  // per face
   Eigen::SparseMatrix<double> K_;
+  std::vector<double> partial_;  // blocked_sum's per-block sums
   double t_ = 1;
 #ifdef SPHARM_HAVE_CHOLMOD
   LaplacianSolver solver_;
