@@ -18,8 +18,12 @@ namespace {
 // dynamically for the same reason (results do not depend on the schedule).
 constexpr Eigen::Index kParallelFaces = 16000;
 constexpr int kParallelVertices = 2000;
-// L-BFGS vector operations run over fixed blocks of kBlock vertices (their sums added in
-// block order), in parallel from kParallelVector vertices on.
+// L-BFGS vector operations run over blocks of kBlock vertices, one pass per axpy and the
+// dot product after it (the block still in cache). They stay on one thread: each dot product
+// is a synchronisation, and with 2m + 1 of them per step the waits for a descheduled thread
+// on a shared machine cost more than the memory-bound passes (measured: horse_48k, 2
+// threads beside another process, 20 s -> 64 s in parallel). The Laplacian solves run as two
+// tasks from kParallelVector vertices on (one synchronisation per step).
 constexpr int kBlock = 2048;
 constexpr int kParallelVector = 8000;
 // L-BFGS stops when the mean relative energy decrease of its last kStallSteps steps is
@@ -88,35 +92,53 @@ void LaplacianSolver::solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool 
 #endif
 
 GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) : F_(F), n_(int(V.rows())) {
-  // Vertex -> (face, slot) lists in CSR form, for a deterministic parallel gradient.
-  std::vector<int> count(n_ + 1, 0);
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) ++count[F(f, k) + 1];
-  for (int i = 0; i < n_; ++i) count[i + 1] += count[i];
-  offset_ = count;
-  slots_.resize(3 * F.rows());
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) slots_[count[F(f, k)]++] = {int(f), k};
-  std::vector<Eigen::Triplet<double>> trip;
-  trip.reserve(7 * F.rows());
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) {
-      const int a = F(f, k), b = F(f, (k + 1) % 3);
-      // Each interior edge is seen by two faces: weight 1/2 each.
-      trip.emplace_back(a, b, -0.5);
-      trip.emplace_back(b, a, -0.5);
-      trip.emplace_back(a, a, 0.5);
-      trip.emplace_back(b, b, 0.5);
+  const Eigen::Index m = F.rows();
+  bool factorised = true;
+  // Two independent halves, side by side on two threads: the Laplacian and its
+  // factorisation; the vertex -> (face, slot) lists and the rest data.
+#pragma omp parallel sections num_threads(std::min(2, omp_get_max_threads())) if (m > kParallelFaces)
+  {
+#pragma omp section
+    {
+      std::vector<Eigen::Triplet<double>> trip;
+      trip.reserve(12 * m + n_);
+      for (Eigen::Index f = 0; f < m; ++f)
+        for (int k = 0; k < 3; ++k) {
+          const int a = F(f, k), b = F(f, (k + 1) % 3);
+          // Each interior edge is seen by two faces: weight 1/2 each.
+          trip.emplace_back(a, b, -0.5);
+          trip.emplace_back(b, a, -0.5);
+          trip.emplace_back(a, a, 0.5);
+          trip.emplace_back(b, b, 0.5);
+        }
+      for (int i = 0; i < n_; ++i) trip.emplace_back(i, i, kLaplacianShift);
+      K_.resize(n_, n_);
+      K_.setFromTriplets(trip.begin(), trip.end());
+      try {  // nothing may leave an OpenMP section
+        solver_.compute(K_);
+        factorised = solver_.info() == Eigen::Success;
+      } catch (...) {
+        factorised = false;
+      }
     }
-  for (int i = 0; i < n_; ++i) trip.emplace_back(i, i, kLaplacianShift);
-  K_.resize(n_, n_);
-  K_.setFromTriplets(trip.begin(), trip.end());
-  solver_.compute(K_);
-  if (solver_.info() != Eigen::Success) throw std::runtime_error("parameterize: factorisation failed");
-  fe_.resize(F.rows());
-  fg_.resize(3 * F.rows());
-  rest_.resize(F.rows());
-  for (Eigen::Index f = 0; f < F.rows(); ++f) rest_[f] = rest_of(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
+#pragma omp section
+    {
+      // Vertex -> (face, slot) lists in CSR form, for a deterministic parallel gradient.
+      std::vector<int> count(n_ + 1, 0);
+      for (Eigen::Index f = 0; f < m; ++f)
+        for (int k = 0; k < 3; ++k) ++count[F(f, k) + 1];
+      for (int i = 0; i < n_; ++i) count[i + 1] += count[i];
+      offset_ = count;
+      slots_.resize(3 * m);
+      for (Eigen::Index f = 0; f < m; ++f)
+        for (int k = 0; k < 3; ++k) slots_[count[F(f, k)]++] = {int(f), k};
+      fe_.resize(m);
+      fg_.resize(3 * m);
+      rest_.resize(m);
+      for (Eigen::Index f = 0; f < m; ++f) rest_[f] = rest_of(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
+    }
+  }
+  if (!factorised) throw std::runtime_error("parameterize: factorisation failed");
 }
 
 namespace {
@@ -132,7 +154,6 @@ template <int N, class Part>
 std::array<double, N> GlobalStepper::blocked_sums(Part&& part) {
   const int nb = (n_ + kBlock - 1) / kBlock;
   partial_.assign(std::size_t(N) * nb, 0.0);
-#pragma omp parallel for schedule(dynamic, 1) if (n_ > kParallelVector)
   for (int b = 0; b < nb; ++b) part(b * kBlock, std::min(n_, (b + 1) * kBlock), &partial_[std::size_t(N) * b]);
   std::array<double, N> out{};
   for (int b = 0; b < nb; ++b)

@@ -244,8 +244,8 @@ class GlobalStepper {
   // r = K^-1 q (three columns).
   void precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r);
   // N sums over fixed blocks of vertices: part(begin, end, sums) adds its block's terms to
-  // sums[0..N), the blocks run in parallel and their sums are added in block order: the same
-  // answer for any thread count.
+  // sums[0..N) (one pass doing a block's axpy and dot products while it is in cache), the
+  // block sums added in block order.
   template <int N, class Part>
   std::array<double, N> blocked_sums(Part&& part);
 
