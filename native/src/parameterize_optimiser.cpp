@@ -16,16 +16,21 @@ namespace {
 // Loops shorter than these run on one thread: OpenMP's start-up and, on a machine shared
 // with other work, waiting for a descheduled thread cost more. Chunks are handed out
 // dynamically for the same reason (results do not depend on the schedule).
-constexpr Eigen::Index kParallelFaces = 16000;
-constexpr int kParallelVertices = 2000;
-// L-BFGS vector operations run over blocks of kBlock vertices, one pass per axpy and the
-// dot product after it (the block still in cache). They stay on one thread: each dot product
-// is a synchronisation, and with 2m + 1 of them per step the waits for a descheduled thread
-// on a shared machine cost more than the memory-bound passes (measured: horse_48k, 2
-// threads beside another process, 20 s -> 64 s in parallel). The Laplacian solves run as two
-// tasks from kParallelVector vertices on (one synchronisation per step).
+constexpr Eigen::Index kParallelFaces = 8000;
+constexpr int kParallelVertices = 1000;
+// L-BFGS vector operations run over fixed blocks of kBlock vertices, one pass per axpy and
+// the dot product after it (the block still in cache), the block sums added in block order:
+// the same answer on one thread or many, in parallel from kParallelVector vertices on.
 constexpr int kBlock = 2048;
 constexpr int kParallelVector = 8000;
+// The team is used only while an empty parallel region costs under kResponsive seconds (the
+// least of kProbes, probed at most every kProbeInterval seconds per calling thread): beside
+// another process a synchronisation can wait a whole time slice for a descheduled thread,
+// and there 2 threads were slower than 1 (horse_48k: 20-32 s against 12 s; with the L-BFGS
+// vector passes in parallel, 64 s). No result depends on it: every parallel loop gives the
+// same answer on one thread.
+constexpr double kResponsive = 30e-6, kProbeInterval = 0.25;
+constexpr int kProbes = 3;
 // L-BFGS stops when the mean relative energy decrease of its last kStallSteps steps is
 // under kStall (on horse_48k steps lower it by 4e-5 or more, on igea_134k by ~1e-6), or
 // when one step lowers it by under kNegligibleDecrease.
@@ -40,6 +45,25 @@ constexpr int kSamples = 8, kBisections = 40;
 // polish_worst: sweeps over the neighbourhood of the worst faces.
 constexpr int kPolishRounds = 3;
 }  // namespace
+
+bool team_ready() {
+  thread_local double last = -1e300;
+  thread_local bool ready = false;
+  if (omp_get_max_threads() < 2 || omp_in_parallel()) return false;
+  const double now = omp_get_wtime();
+  if (now - last < kProbeInterval) return ready;
+  double best = 1e300;
+  for (int k = 0; k < kProbes && best >= kResponsive; ++k) {
+    const double t0 = omp_get_wtime();
+#pragma omp parallel
+    {
+    }
+    best = std::min(best, omp_get_wtime() - t0);
+  }
+  ready = best < kResponsive;
+  last = omp_get_wtime();
+  return ready;
+}
 
 #ifdef SPHARM_HAVE_CHOLMOD
 void LaplacianSolver::compute(const Eigen::SparseMatrix<double>& K) {
@@ -59,12 +83,13 @@ LaplacianSolver::~LaplacianSolver() {
     }
 }
 
-void LaplacianSolver::solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool parallel) {
+void LaplacianSolver::solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool split, bool parallel) {
   const int n = int(B.rows());
   X.resize(n, 3);
-  const int tasks = parallel && omp_get_max_threads() > 1 ? 2 : 1;
+  // Two tasks if split and there are two threads, on the team or not: the same answer.
+  const int tasks = split && omp_get_max_threads() > 1 ? 2 : 1;
   bool ok = true;
-#pragma omp parallel for schedule(static, 1) num_threads(tasks) if (tasks > 1) reduction(&& : ok)
+#pragma omp parallel for schedule(static, 1) num_threads(tasks) if (tasks > 1 && parallel) reduction(&& : ok)
   for (int k = 0; k < tasks; ++k) {
     Part& p = part_[k];
     if (!p.started) {
@@ -96,7 +121,7 @@ GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) 
   bool factorised = true;
   // Two independent halves, side by side on two threads: the Laplacian and its
   // factorisation; the vertex -> (face, slot) lists and the rest data.
-#pragma omp parallel sections num_threads(std::min(2, omp_get_max_threads())) if (m > kParallelFaces)
+#pragma omp parallel sections num_threads(std::min(2, omp_get_max_threads())) if (m > kParallelFaces && team_ready())
   {
 #pragma omp section
     {
@@ -154,6 +179,7 @@ template <int N, class Part>
 std::array<double, N> GlobalStepper::blocked_sums(Part&& part) {
   const int nb = (n_ + kBlock - 1) / kBlock;
   partial_.assign(std::size_t(N) * nb, 0.0);
+#pragma omp parallel for schedule(static) if (parallel_)
   for (int b = 0; b < nb; ++b) part(b * kBlock, std::min(n_, (b + 1) * kBlock), &partial_[std::size_t(N) * b]);
   std::array<double, N> out{};
   for (int b = 0; b < nb; ++b)
@@ -163,7 +189,8 @@ std::array<double, N> GlobalStepper::blocked_sums(Part&& part) {
 
 double GlobalStepper::energy(const Points& X, const EnergyParams& ep) {
   const Eigen::Index m = F_.rows();
-#pragma omp parallel for schedule(dynamic, 2048) if (m > kParallelFaces)
+  const bool team = m > kParallelFaces && team_ready();
+#pragma omp parallel for schedule(dynamic, 2048) if (team)
   for (Eigen::Index f = 0; f < m; ++f)
     fe_[f] = face_energy<0>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, nullptr);
   double e = 0;  // summed in face order: the same answer for any thread count
@@ -181,11 +208,12 @@ Eigen::MatrixXd GlobalStepper::gradient(const Points& X, const EnergyParams& ep)
 
 void GlobalStepper::gradient(const Points& X, const EnergyParams& ep, Eigen::MatrixXd& G) {
   const Eigen::Index m = F_.rows();
-#pragma omp parallel for schedule(dynamic, 2048) if (m > kParallelFaces)
+  const bool team = m > kParallelFaces && team_ready();
+#pragma omp parallel for schedule(dynamic, 2048) if (team)
   for (Eigen::Index f = 0; f < m; ++f)
     face_energy<3>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, &fg_[3 * f]);
   G.resize(n_, 3);
-#pragma omp parallel for schedule(dynamic, 1024) if (m > kParallelFaces)
+#pragma omp parallel for schedule(dynamic, 1024) if (team)
   for (int i = 0; i < n_; ++i) {
     Vec3 g = Vec3::Zero();
     for (int s = offset_[i]; s < offset_[i + 1]; ++s) g += fg_[3 * slots_[s].first + slots_[s].second];
@@ -196,7 +224,7 @@ void GlobalStepper::gradient(const Points& X, const EnergyParams& ep, Eigen::Mat
 
 void GlobalStepper::precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r) {
 #ifdef SPHARM_HAVE_CHOLMOD
-  solver_.solve3(q, r, n_ > kParallelVector);
+  solver_.solve3(q, r, n_ > kParallelVector, team_ready());
 #else
   r = solver_.solve(q);
 #endif
@@ -208,7 +236,7 @@ void GlobalStepper::precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r) {
 double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, double t_max) const {
   double t_first = t_max;  // a minimum: the same for any thread count
   const Eigen::Index m = F_.rows();
-#pragma omp parallel for schedule(dynamic, 4096) if (m > kParallelFaces) reduction(min : t_first)
+#pragma omp parallel for schedule(dynamic, 4096) if (m > kParallelFaces && team_ready()) reduction(min : t_first)
   for (Eigen::Index f = 0; f < m; ++f) {
     if (fe_[f] < kInf) continue;
     const Vec3 A = S.row(F_(f, 0)), B = S.row(F_(f, 1)), C = S.row(F_(f, 2));
@@ -261,6 +289,7 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
     }
   };
   for (int it = 0; it < iterations; ++it) {
+    parallel_ = n > kParallelVector && team_ready();
     // Two-loop recursion, each axpy fused with the next dot product.
     if (k == 0) {
       q = G;
@@ -352,7 +381,7 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
     bool accepted = false;
     double e1 = e0;
     for (int tries = 0; tries < kLineSearchTries; ++tries) {
-#pragma omp parallel for schedule(dynamic, 1024) if (n > kParallelVector)
+#pragma omp parallel for schedule(dynamic, 1024) if (parallel_)
       for (int i = 0; i < n; ++i) X.row(i) = (S.row(i) + t * D.row(i)).normalized();
       e1 = energy(X, ep);
       if (e1 <= e0 + kArmijo * t * slope) {
@@ -467,9 +496,10 @@ Classes colour_alive(ProgressiveMesh& pm, int n) {
 // One Gauss-Seidel pass, class by class (`iterations` descent steps per vertex; 0: the
 // relaxer's default). Relaxing a vertex touches only its own position, step and star.
 void sweep(Relaxer& rx, const Classes& classes, int iterations) {
+  const bool team = team_ready();
   for (const std::vector<int>& c : classes) {
     const int m = int(c.size());
-#pragma omp parallel for schedule(dynamic, 64) if (m > kParallelVertices)
+#pragma omp parallel for schedule(dynamic, 64) if (team && m > kParallelVertices)
     for (int j = 0; j < m; ++j) {
       if (iterations > 0) {
         rx.relax(c[j], iterations);

@@ -17,6 +17,11 @@
 
 namespace spharm::param {
 
+// Whether to run parallel loops on the OpenMP team now: more than one thread, and an empty
+// parallel region answers quickly (re-probed at most every quarter second). No result
+// depends on it.
+bool team_ready();
+
 // Vertex-local descent: a step is taken only if it lowers the star's energy; a failed
 // step is retried up to kRelaxTries times, shrunk towards the parabola's minimiser by a
 // factor in [kShrinkMin, kShrinkMax]; an accepted step is stretched to the parabola's
@@ -200,10 +205,10 @@ class LaplacianSolver : public Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<d
  public:
   ~LaplacianSolver();
   void compute(const Eigen::SparseMatrix<double>& K);
-  // X = K^-1 B for the three columns of B. With two or more OpenMP threads and `parallel`,
-  // as two tasks (columns 0-1 and column 2, each with its own CHOLMOD workspace, the factor
-  // shared read-only); otherwise in one pass over the factor.
-  void solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool parallel);
+  // X = K^-1 B for the three columns of B. With two or more OpenMP threads and `split`, as
+  // two tasks (columns 0-1 and column 2, each with its own CHOLMOD workspace, the factor
+  // shared read-only), side by side if `parallel`; otherwise in one pass over the factor.
+  void solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool split, bool parallel);
 
  private:
   struct Part {
@@ -245,7 +250,8 @@ class GlobalStepper {
   void precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r);
   // N sums over fixed blocks of vertices: part(begin, end, sums) adds its block's terms to
   // sums[0..N) (one pass doing a block's axpy and dot products while it is in cache), the
-  // block sums added in block order.
+  // blocks in parallel if parallel_, their sums added in block order: the same answer on any
+  // number of threads.
   template <int N, class Part>
   std::array<double, N> blocked_sums(Part&& part);
 
@@ -257,7 +263,8 @@ class GlobalStepper {
   std::vector<Vec3> fg_;    // per face, the gradients of its three vertices
   std::vector<Rest> rest_;  // per face
   Eigen::SparseMatrix<double> K_;
-  std::vector<double> partial_;  // blocked_sum's per-block sums
+  std::vector<double> partial_;  // blocked_sums' per-block sums
+  bool parallel_ = false;         // blocked_sums' blocks in parallel
   double t_ = 1;
 #ifdef SPHARM_HAVE_CHOLMOD
   LaplacianSolver solver_;
