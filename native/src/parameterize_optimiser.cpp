@@ -18,16 +18,14 @@ namespace {
 // dynamically for the same reason (results do not depend on the schedule).
 constexpr Eigen::Index kParallelFaces = 8000;
 constexpr int kParallelVertices = 1000;
-// L-BFGS vector operations run over fixed blocks of kBlock vertices, one pass per axpy and
-// the dot product after it (the block still in cache), the block sums added in block order:
-// the same answer on one thread or many, in parallel from kParallelVector vertices on.
-constexpr int kBlock = 2048;
+// The L-BFGS row-wise passes (projection, trial points) and the Laplacian solves run in
+// parallel from kParallelVector vertices on.
 constexpr int kParallelVector = 8000;
 // The team is used only while an empty parallel region costs under kResponsive seconds (the
 // least of kProbes, probed at most every kProbeInterval seconds per calling thread): beside
 // another process a synchronisation can wait a whole time slice for a descheduled thread,
 // and there 2 threads were slower than 1 (horse_48k: 20-32 s against 12 s; with the L-BFGS
-// vector passes in parallel, 64 s). No result depends on it: every parallel loop gives the
+// dot products in parallel too, 2m + 1 synchronisations per step, 64 s). No result depends on it: every parallel loop gives the
 // same answer on one thread.
 constexpr double kResponsive = 30e-6, kProbeInterval = 0.25;
 constexpr int kProbes = 3;
@@ -166,27 +164,6 @@ GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) 
   if (!factorised) throw std::runtime_error("parameterize: factorisation failed");
 }
 
-namespace {
-// Dot product of x[i0, i1) and y[i0, i1) (Eigen's vectorised reduction; the block is in
-// cache right after the loop that wrote it).
-inline double dot(const double* x, const double* y, int i0, int i1) {
-  using Seg = Eigen::Map<const Eigen::VectorXd>;
-  return Seg(x + i0, i1 - i0).dot(Seg(y + i0, i1 - i0));
-}
-}  // namespace
-
-template <int N, class Part>
-std::array<double, N> GlobalStepper::blocked_sums(Part&& part) {
-  const int nb = (n_ + kBlock - 1) / kBlock;
-  partial_.assign(std::size_t(N) * nb, 0.0);
-#pragma omp parallel for schedule(static) if (parallel_)
-  for (int b = 0; b < nb; ++b) part(b * kBlock, std::min(n_, (b + 1) * kBlock), &partial_[std::size_t(N) * b]);
-  std::array<double, N> out{};
-  for (int b = 0; b < nb; ++b)
-    for (int j = 0; j < N; ++j) out[j] += partial_[std::size_t(N) * b + j];
-  return out;
-}
-
 double GlobalStepper::energy(const Points& X, const EnergyParams& ep) {
   const Eigen::Index m = F_.rows();
   const bool team = m > kParallelFaces && team_ready();
@@ -268,112 +245,52 @@ double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, doub
 // infinite there) or an increase. Positions are kept on the sphere by normalising.
 void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int memory) {
   const int n = n_;
-  // History: entries 0..k-1, oldest first, in buffers reused for the whole run.
+  // History: entries 0..k-1, oldest first, in buffers reused for the whole run. The
+  // reductions are Eigen's whole-array sums, as before: a blocked or parallel order changes
+  // the last bits, and the map's worst faces follow them (worst ADC of horse_48k 6.7-8.2
+  // under such changes alone).
   std::vector<Eigen::MatrixXd> sv(memory), yv(memory);
   std::vector<double> rho(memory), alpha(memory);
   int k = 0;
   double e0 = energy(S, ep);
   double recent[kStallSteps] = {};
-  Eigen::MatrixXd G, G1, q(n, 3), r(n, 3), D(n, 3), sk(n, 3), yk(n, 3);
+  Eigen::MatrixXd G, G1, q(n, 3), r(n, 3), D(n, 3), Ks(n, 3), sk(n, 3), yk(n, 3);
   gradient(S, ep, G);
   Points X(n, 3);
-  const Eigen::Index N = n;  // column stride
-  // D = -(r projected on the tangent planes of S); returns D.G.
-  auto project = [&](int j0, int j1, double* out) {
-    for (int i = j0; i < j1; ++i) {
+  // D = -r projected on the tangent planes of S (rows independent: parallel when the team is).
+  auto project = [&]() {
+#pragma omp parallel for schedule(static) if (parallel_)
+    for (int i = 0; i < n; ++i) {
       const Vec3 p = S.row(i);
       Vec3 d = -r.row(i).transpose();
-      d -= d.dot(p) * p;
-      D.row(i) = d.transpose();
-      out[0] += d.dot(G.row(i).transpose());
+      D.row(i) = (d - d.dot(p) * p).transpose();
     }
+    return (D.array() * G.array()).sum();
   };
   for (int it = 0; it < iterations; ++it) {
     parallel_ = n > kParallelVector && team_ready();
-    // Two-loop recursion, each axpy fused with the next dot product.
-    if (k == 0) {
-      q = G;
-    } else {
-      alpha[k - 1] = rho[k - 1] * blocked_sums<1>([&](int i0, int i1, double* out) {
-        for (int c = 0; c < 3; ++c) {
-          const double *s = sv[k - 1].data() + c * N, *g = G.data() + c * N;
-          out[0] += dot(s, g, i0, i1);
-        }
-      })[0];
-      for (int j = k - 1; j >= 0; --j) {
-        const double a = alpha[j];
-        const double next = blocked_sums<1>([&](int i0, int i1, double* out) {
-          for (int c = 0; c < 3; ++c) {
-            const double* src = (j == k - 1 ? G : q).data() + c * N;
-            const double* y = yv[j].data() + c * N;
-            double* dst = q.data() + c * N;
-            if (j > 0) {
-              const double* s = sv[j - 1].data() + c * N;
-              for (int i = i0; i < i1; ++i) dst[i] = src[i] - a * y[i];
-              out[0] += dot(s, dst, i0, i1);
-            } else {
-              for (int i = i0; i < i1; ++i) dst[i] = src[i] - a * y[i];
-            }
-          }
-        })[0];
-        if (j > 0) alpha[j - 1] = rho[j - 1] * next;
-      }
+    q = G;
+    for (int j = k - 1; j >= 0; --j) {
+      alpha[j] = rho[j] * (sv[j].array() * q.array()).sum();
+      q -= alpha[j] * yv[j];
     }
     precondition(q, r);
     if (k > 0) {
       // Initial scale gamma from the secant condition K s = y / gamma (one sparse
-      // product, no second solve): s.K s, by the columns of the symmetric K.
-      const Eigen::MatrixXd& s = sv[k - 1];
-      const double sKs = blocked_sums<1>([&](int i0, int i1, double* out) {
-        const double *s0 = s.data(), *s1 = s0 + N, *s2 = s1 + N;
-        const int* outer = K_.outerIndexPtr();
-        const int* inner = K_.innerIndexPtr();
-        const double* val = K_.valuePtr();
-        double acc = 0;
-        for (int i = i0; i < i1; ++i) {
-          double v0 = 0, v1 = 0, v2 = 0;
-          for (int e = outer[i]; e < outer[i + 1]; ++e) {
-            const int j = inner[e];
-            v0 += val[e] * s0[j];
-            v1 += val[e] * s1[j];
-            v2 += val[e] * s2[j];
-          }
-          acc += s0[i] * v0 + s1[i] * v1 + s2[i] * v2;
-        }
-        out[0] += acc;
-      })[0];
-      const double gamma = sKs > 0 ? sKs * rho[k - 1] : 1.0;
-      double beta = rho[0] * blocked_sums<1>([&](int i0, int i1, double* out) {
-        for (int c = 0; c < 3; ++c) {
-          double* x = r.data() + c * N;
-          const double* y = yv[0].data() + c * N;
-          for (int i = i0; i < i1; ++i) x[i] *= gamma;
-          out[0] += dot(y, x, i0, i1);
-        }
-      })[0];
-      for (int j = 0; j < k; ++j) {
-        const double w = alpha[j] - beta;
-        const double next = blocked_sums<1>([&](int i0, int i1, double* out) {
-          for (int c = 0; c < 3; ++c) {
-            double* x = r.data() + c * N;
-            const double* sj = sv[j].data() + c * N;
-            if (j + 1 < k) {
-              const double* y = yv[j + 1].data() + c * N;
-              for (int i = i0; i < i1; ++i) x[i] += w * sj[i];
-              out[0] += dot(y, x, i0, i1);
-            } else {
-              for (int i = i0; i < i1; ++i) x[i] += w * sj[i];
-            }
-          }
-        })[0];
-        if (j + 1 < k) beta = rho[j + 1] * next;
-      }
+      // product, no second solve).
+      Ks.noalias() = K_ * sv[k - 1];
+      const double sKs = (sv[k - 1].array() * Ks.array()).sum();
+      if (sKs > 0) r *= sKs * rho[k - 1];
     }
-    double slope = blocked_sums<1>(project)[0];
+    for (int j = 0; j < k; ++j) {
+      const double beta = rho[j] * (yv[j].array() * r.array()).sum();
+      r += (alpha[j] - beta) * sv[j];
+    }
+    double slope = project();
     if (!(slope < 0)) {  // not a descent direction: restart from the preconditioned gradient
       k = 0;
       precondition(G, r);
-      slope = blocked_sums<1>(project)[0];
+      slope = project();
       if (!(slope < 0)) return;
     }
     // With memory the natural step is 1; without, reuse the last accepted scale.
@@ -395,21 +312,10 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
     if (!accepted) return;
     if (k == 0) t_ = 2 * t;
     gradient(X, ep, G1);
-    const std::array<double, 2> sy_ss = blocked_sums<2>([&](int i0, int i1, double* out) {
-      for (int c = 0; c < 3; ++c) {
-        const double *x = X.data() + c * N, *s0 = S.data() + c * N, *g1 = G1.data() + c * N,
-                     *g0 = G.data() + c * N;
-        double *ds = sk.data() + c * N, *dy = yk.data() + c * N;
-        for (int i = i0; i < i1; ++i) {
-          ds[i] = x[i] - s0[i];
-          dy[i] = g1[i] - g0[i];
-        }
-        out[0] += dot(ds, dy, i0, i1);
-        out[1] += dot(ds, ds, i0, i1);
-      }
-    });
-    const double sy = sy_ss[0];
-    if (sy > kCurvature * sy_ss[1]) {
+    sk = X - S;
+    yk = G1 - G;
+    const double sy = (sk.array() * yk.array()).sum();
+    if (sy > kCurvature * sk.squaredNorm()) {
       if (k == memory) {
         std::rotate(sv.begin(), sv.begin() + 1, sv.end());
         std::rotate(yv.begin(), yv.begin() + 1, yv.end());
@@ -418,10 +324,6 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
       }
       sv[k].swap(sk);
       yv[k].swap(yk);
-      if (sk.rows() != n) {
-        sk.resize(n, 3);
-        yk.resize(n, 3);
-      }
       rho[k++] = 1 / sy;
     }
     S.swap(X);

@@ -248,12 +248,6 @@ class GlobalStepper {
  private:
   // r = K^-1 q (three columns).
   void precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r);
-  // N sums over fixed blocks of vertices: part(begin, end, sums) adds its block's terms to
-  // sums[0..N) (one pass doing a block's axpy and dot products while it is in cache), the
-  // blocks in parallel if parallel_, their sums added in block order: the same answer on any
-  // number of threads.
-  template <int N, class Part>
-  std::array<double, N> blocked_sums(Part&& part);
 
   const Faces& F_;
   int n_;
@@ -263,8 +257,7 @@ class GlobalStepper {
   std::vector<Vec3> fg_;    // per face, the gradients of its three vertices
   std::vector<Rest> rest_;  // per face
   Eigen::SparseMatrix<double> K_;
-  std::vector<double> partial_;  // blocked_sums' per-block sums
-  bool parallel_ = false;         // blocked_sums' blocks in parallel
+  bool parallel_ = false;  // run()'s row-wise passes on the team
   double t_ = 1;
 #ifdef SPHARM_HAVE_CHOLMOD
   LaplacianSolver solver_;
