@@ -12,7 +12,7 @@ a fixed thread count), with the load average before and after.
 --quality: one run per build of every shared mesh (or --meshes), smallest first, and a table
 of flips, ADC avg / worst and E_a at degree --degree (RMS reconstruction error of an exact
 least-squares fit, vertices in the unit box as sp.reconstruction_error measures it) side by
-side (1 thread is enough: OMP_NUM_THREADS=1).
+side, and whether the builds gave bit-identical maps (1 thread is enough: OMP_NUM_THREADS=1).
 """
 import argparse
 import json
@@ -106,7 +106,7 @@ def quality(a):
     builds = [b.split("=", 1) for b in a.build]
     names = [n for n, _ in builds]
     head = ["mesh", "V"] + [f"{c} {n}" for c in ("flipped", "ADC avg", "ADC worst", f"E_a L={a.degree}", "wall s")
-                            for n in names]
+                            for n in names] + ["same map"]
     lines = [f"load average before: {load()}", "", "| " + " | ".join(head) + " |",
              "|" + "---|" * len(head)]
     res = {}
@@ -126,6 +126,8 @@ def quality(a):
             for name in names:
                 v = res[mesh, name].get(key)
                 cells.append("error" if "error" in res[mesh, name] else ("-" if v is None else format(v, spec)))
+        hashes = {res[mesh, name].get("hash") for name in names}
+        cells.append("yes" if len(hashes) == 1 and None not in hashes else "no")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(f"load average after: {load()}")
