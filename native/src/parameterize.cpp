@@ -115,7 +115,9 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
           rx.renormalise(kCoarseFloor);
         }
         const Classes classes = colour_alive(pm, n);
+        rx.freeze();
         for (int s = 0; s < o.level_sweeps; ++s) sweep(rx, classes);
+        rx.thaw();
         next_level = pm.alive_vertices() * o.level_growth;
         report(progress, 0.1 + 0.4 * double(K - k) / K);
       }
@@ -126,6 +128,7 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
   GlobalStepper global(V, F);
   const Classes classes = colour_alive(pm, n);
   rx.renormalise(kFineFloor);
+  rx.freeze();  // the mesh is whole from here on
   double e_prev = rx.total_energy();
   for (int s = 0; s < o.final_sweeps; ++s) {
     global.run(S, rx.params(), o.global_steps);

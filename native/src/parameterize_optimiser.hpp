@@ -78,8 +78,36 @@ class Relaxer {
     return e;
   }
 
+  // Caches the stars of all alive vertices (per face: the other two vertices in order and
+  // the rest data rotated to the vertex, in the order star() gives them) for sweeps over an
+  // unchanging mesh: star_energy then reads the cache (the same numbers in the same order:
+  // the same results) until thaw(). The mesh must not change meanwhile.
+  void freeze() {
+    const int n = int(V_.rows());
+    star_begin_.assign(n + 1, 0);
+    corners_.clear();
+    for (int v = 0; v < n; ++v) {
+      star_begin_[v] = int(corners_.size());
+      if (!pm_.vertex_alive(v)) continue;
+      for (int f : pm_.star(v)) {
+        const Tri& t = pm_.face(f);
+        const int k = t[0] == v ? 0 : (t[1] == v ? 1 : 2), k1 = (k + 1) % 3, k2 = (k + 2) % 3;
+        const Rest& r0 = rest(f);
+        corners_.push_back({t[k1], t[k2], Rest{r0.area2, {r0.cot[k], r0.cot[k1], r0.cot[k2]}}});
+      }
+    }
+    star_begin_[n] = int(corners_.size());
+    frozen_ = true;
+  }
+  void thaw() {
+    frozen_ = false;
+    corners_ = {};
+    star_begin_ = {};
+  }
+
   // Energy of the star of vertex i with i at p (gradient optional).
   double star_energy(int i, const Vec3& p, Vec3* grad) {
+    if (frozen_) return frozen_star_energy(i, p, grad);
     double e = 0;
     if (grad) grad->setZero();
     Vec3 g;
@@ -176,6 +204,25 @@ class Relaxer {
   }
 
  private:
+  struct Corner {
+    int q, r;   // the face's other vertices, in its order after the star's vertex
+    Rest rest;  // rotated to start at the star's vertex
+  };
+
+  double frozen_star_energy(int i, const Vec3& p, Vec3* grad) const {
+    double e = 0;
+    if (grad) grad->setZero();
+    Vec3 g;
+    for (int c = star_begin_[i]; c < star_begin_[i + 1]; ++c) {
+      const Corner& k = corners_[c];
+      const Vec3 Q = S_.row(k.q), R = S_.row(k.r);
+      e += grad ? face_energy<1>(p, Q, R, k.rest, ep_, &g) : face_energy<0>(p, Q, R, k.rest, ep_, nullptr);
+      if (!(e < kInf)) return kInf;
+      if (grad) *grad += g;
+    }
+    return e;
+  }
+
   // Rest data of an alive face, computed when first needed after it last changed.
   const Rest& rest(int f) {
     if (!rest_ok_[f]) {
@@ -194,6 +241,9 @@ class Relaxer {
   std::vector<char> rest_ok_;
   EnergyParams ep_;
   int iterations_;
+  bool frozen_ = false;
+  std::vector<int> star_begin_;  // freeze(): vertex i's corners are [star_begin_[i], star_begin_[i + 1])
+  std::vector<Corner> corners_;
 };
 
 #ifdef SPHARM_HAVE_CHOLMOD
