@@ -15,20 +15,16 @@ namespace spharm::param {
 namespace {
 // Loops shorter than these run on one thread: OpenMP's start-up and, on a machine shared
 // with other work, waiting for a descheduled thread cost more. Chunks are handed out
-// dynamically for the same reason (results do not depend on the schedule).
-constexpr Eigen::Index kParallelFaces = 8000;
-constexpr int kParallelVertices = 1000;
-// The L-BFGS row-wise passes (projection, trial points) and the Laplacian solves run in
-// parallel from kParallelVector vertices on.
+// dynamically for the same reason (results do not depend on the schedule). Synchronisations
+// are kept few: on this 2-core machine beside another process, a probe that used the team
+// only while an empty parallel region answered quickly (with lower thresholds) made
+// horse_48k slower there (29-33 s against 24-26 s), as did the L-BFGS dot products in
+// parallel (2m + 1 synchronisations per step: 20 s -> 64 s).
+constexpr Eigen::Index kParallelFaces = 16000;
+constexpr int kParallelVertices = 2000;
+// The L-BFGS trial points and the Laplacian solves (two tasks) run in parallel from
+// kParallelVector vertices on.
 constexpr int kParallelVector = 8000;
-// The team is used only while an empty parallel region costs under kResponsive seconds (the
-// least of kProbes, probed at most every kProbeInterval seconds per calling thread): beside
-// another process a synchronisation can wait a whole time slice for a descheduled thread,
-// and there 2 threads were slower than 1 (horse_48k: 20-32 s against 12 s; with the L-BFGS
-// dot products in parallel too, 2m + 1 synchronisations per step, 64 s). No result depends on it: every parallel loop gives the
-// same answer on one thread.
-constexpr double kResponsive = 30e-6, kProbeInterval = 0.25;
-constexpr int kProbes = 3;
 // L-BFGS stops when the mean relative energy decrease of its last kStallSteps steps is
 // under kStall (on horse_48k steps lower it by 4e-5 or more, on igea_134k by ~1e-6), or
 // when one step lowers it by under kNegligibleDecrease.
@@ -43,25 +39,6 @@ constexpr int kSamples = 8, kBisections = 40;
 // polish_worst: sweeps over the neighbourhood of the worst faces.
 constexpr int kPolishRounds = 3;
 }  // namespace
-
-bool team_ready() {
-  thread_local double last = -1e300;
-  thread_local bool ready = false;
-  if (omp_get_max_threads() < 2 || omp_in_parallel()) return false;
-  const double now = omp_get_wtime();
-  if (now - last < kProbeInterval) return ready;
-  double best = 1e300;
-  for (int k = 0; k < kProbes && best >= kResponsive; ++k) {
-    const double t0 = omp_get_wtime();
-#pragma omp parallel
-    {
-    }
-    best = std::min(best, omp_get_wtime() - t0);
-  }
-  ready = best < kResponsive;
-  last = omp_get_wtime();
-  return ready;
-}
 
 #ifdef SPHARM_HAVE_CHOLMOD
 void LaplacianSolver::compute(const Eigen::SparseMatrix<double>& K) {
@@ -119,7 +96,7 @@ GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) 
   bool factorised = true;
   // Two independent halves, side by side on two threads: the Laplacian and its
   // factorisation; the vertex -> (face, slot) lists and the rest data.
-#pragma omp parallel sections num_threads(std::min(2, omp_get_max_threads())) if (m > kParallelFaces && team_ready())
+#pragma omp parallel sections num_threads(std::min(2, omp_get_max_threads())) if (m > kParallelFaces)
   {
 #pragma omp section
     {
@@ -166,7 +143,7 @@ GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) 
 
 double GlobalStepper::energy(const Points& X, const EnergyParams& ep) {
   const Eigen::Index m = F_.rows();
-  const bool team = m > kParallelFaces && team_ready();
+  const bool team = m > kParallelFaces;
 #pragma omp parallel for schedule(dynamic, 2048) if (team)
   for (Eigen::Index f = 0; f < m; ++f)
     fe_[f] = face_energy<0>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, nullptr);
@@ -185,7 +162,7 @@ Eigen::MatrixXd GlobalStepper::gradient(const Points& X, const EnergyParams& ep)
 
 void GlobalStepper::gradient(const Points& X, const EnergyParams& ep, Eigen::MatrixXd& G) {
   const Eigen::Index m = F_.rows();
-  const bool team = m > kParallelFaces && team_ready();
+  const bool team = m > kParallelFaces;
 #pragma omp parallel for schedule(dynamic, 2048) if (team)
   for (Eigen::Index f = 0; f < m; ++f)
     face_energy<3>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, &fg_[3 * f]);
@@ -201,7 +178,7 @@ void GlobalStepper::gradient(const Points& X, const EnergyParams& ep, Eigen::Mat
 
 void GlobalStepper::precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r) {
 #ifdef SPHARM_HAVE_CHOLMOD
-  solver_.solve3(q, r, n_ > kParallelVector, team_ready());
+  solver_.solve3(q, r, n_ > kParallelVector, true);
 #else
   r = solver_.solve(q);
 #endif
@@ -213,7 +190,7 @@ void GlobalStepper::precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r) {
 double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, double t_max) const {
   double t_first = t_max;  // a minimum: the same for any thread count
   const Eigen::Index m = F_.rows();
-#pragma omp parallel for schedule(dynamic, 4096) if (m > kParallelFaces && team_ready()) reduction(min : t_first)
+#pragma omp parallel for schedule(dynamic, 4096) if (m > kParallelFaces) reduction(min : t_first)
   for (Eigen::Index f = 0; f < m; ++f) {
     if (fe_[f] < kInf) continue;
     const Vec3 A = S.row(F_(f, 0)), B = S.row(F_(f, 1)), C = S.row(F_(f, 2));
@@ -257,9 +234,8 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
   Eigen::MatrixXd G, G1, q(n, 3), r(n, 3), D(n, 3), Ks(n, 3), sk(n, 3), yk(n, 3);
   gradient(S, ep, G);
   Points X(n, 3);
-  // D = -r projected on the tangent planes of S (rows independent: parallel when the team is).
+  // D = -r projected on the tangent planes of S.
   auto project = [&]() {
-#pragma omp parallel for schedule(static) if (parallel_)
     for (int i = 0; i < n; ++i) {
       const Vec3 p = S.row(i);
       Vec3 d = -r.row(i).transpose();
@@ -268,7 +244,6 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
     return (D.array() * G.array()).sum();
   };
   for (int it = 0; it < iterations; ++it) {
-    parallel_ = n > kParallelVector && team_ready();
     q = G;
     for (int j = k - 1; j >= 0; --j) {
       alpha[j] = rho[j] * (sv[j].array() * q.array()).sum();
@@ -298,7 +273,7 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
     bool accepted = false;
     double e1 = e0;
     for (int tries = 0; tries < kLineSearchTries; ++tries) {
-#pragma omp parallel for schedule(dynamic, 1024) if (parallel_)
+#pragma omp parallel for schedule(dynamic, 1024) if (n > kParallelVector)
       for (int i = 0; i < n; ++i) X.row(i) = (S.row(i) + t * D.row(i)).normalized();
       e1 = energy(X, ep);
       if (e1 <= e0 + kArmijo * t * slope) {
@@ -398,10 +373,9 @@ Classes colour_alive(ProgressiveMesh& pm, int n) {
 // One Gauss-Seidel pass, class by class (`iterations` descent steps per vertex; 0: the
 // relaxer's default). Relaxing a vertex touches only its own position, step and star.
 void sweep(Relaxer& rx, const Classes& classes, int iterations) {
-  const bool team = team_ready();
   for (const std::vector<int>& c : classes) {
     const int m = int(c.size());
-#pragma omp parallel for schedule(dynamic, 64) if (team && m > kParallelVertices)
+#pragma omp parallel for schedule(dynamic, 64) if (m > kParallelVertices)
     for (int j = 0; j < m; ++j) {
       if (iterations > 0) {
         rx.relax(c[j], iterations);

@@ -17,11 +17,6 @@
 
 namespace spharm::param {
 
-// Whether to run parallel loops on the OpenMP team now: more than one thread, and an empty
-// parallel region answers quickly (re-probed at most every quarter second). No result
-// depends on it.
-bool team_ready();
-
 // Vertex-local descent: a step is taken only if it lowers the star's energy; a failed
 // step is retried up to kRelaxTries times, shrunk towards the parabola's minimiser by a
 // factor in [kShrinkMin, kShrinkMax]; an accepted step is stretched to the parabola's
@@ -307,7 +302,6 @@ class GlobalStepper {
   std::vector<Vec3> fg_;    // per face, the gradients of its three vertices
   std::vector<Rest> rest_;  // per face
   Eigen::SparseMatrix<double> K_;
-  bool parallel_ = false;  // run()'s row-wise passes on the team
   double t_ = 1;
 #ifdef SPHARM_HAVE_CHOLMOD
   LaplacianSolver solver_;
