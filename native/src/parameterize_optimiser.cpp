@@ -96,9 +96,8 @@ GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) 
   bool factorised = true;
   // Two independent halves, side by side on two threads: the Laplacian and its
   // factorisation; the vertex -> (face, slot) lists and the rest data.
-#pragma omp parallel sections num_threads(std::min(2, omp_get_max_threads())) if (m > kParallelFaces)
+  // (sequential: inside an OpenMP sections region one thread was 2x slower)
   {
-#pragma omp section
     {
       std::vector<Eigen::Triplet<double>> trip;
       trip.reserve(12 * m + n_);
@@ -121,7 +120,6 @@ GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) 
         factorised = false;
       }
     }
-#pragma omp section
     {
       // Vertex -> (face, slot) lists in CSR form, for a deterministic parallel gradient.
       std::vector<int> count(n_ + 1, 0);
