@@ -1,8 +1,12 @@
 // Parameterization optimisers: global L-BFGS steps and vertex-local sweeps.
 #include "parameterize_optimiser.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <iterator>
+
+#include <omp.h>
 #include <numeric>
 #include <stdexcept>
 
@@ -11,9 +15,16 @@ namespace spharm::param {
 namespace {
 // Loops shorter than these run on one thread: OpenMP's start-up and, on a machine shared
 // with other work, waiting for a descheduled thread cost more. Chunks are handed out
-// dynamically for the same reason (results do not depend on the schedule).
+// dynamically for the same reason (results do not depend on the schedule). Synchronisations
+// are kept few: on this 2-core machine beside another process, a probe that used the team
+// only while an empty parallel region answered quickly (with lower thresholds) made
+// horse_48k slower there (29-33 s against 24-26 s), as did the L-BFGS dot products in
+// parallel (2m + 1 synchronisations per step: 20 s -> 64 s).
 constexpr Eigen::Index kParallelFaces = 16000;
 constexpr int kParallelVertices = 2000;
+// The L-BFGS trial points and the Laplacian solves (two tasks) run in parallel from
+// kParallelVector vertices on.
+constexpr int kParallelVector = 8000;
 // L-BFGS stops when the mean relative energy decrease of its last kStallSteps steps is
 // under kStall (on horse_48k steps lower it by 4e-5 or more, on igea_134k by ~1e-6), or
 // when one step lowers it by under kNegligibleDecrease.
@@ -36,43 +47,102 @@ void LaplacianSolver::compute(const Eigen::SparseMatrix<double>& K) {
       !cholmod_change_factor(CHOLMOD_REAL, 1, 0, 1, 1, m_cholmodFactor, &cholmod()))
     throw std::runtime_error("parameterize: factor conversion failed");
 }
+
+LaplacianSolver::~LaplacianSolver() {
+  for (Part& p : part_)
+    if (p.started) {
+      cholmod_free_dense(&p.x, &p.common);
+      cholmod_free_dense(&p.y, &p.common);
+      cholmod_free_dense(&p.e, &p.common);
+      cholmod_finish(&p.common);
+    }
+}
+
+void LaplacianSolver::solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool split, bool parallel) {
+  const int n = int(B.rows());
+  X.resize(n, 3);
+  // Two tasks if split and there are two threads, on the team or not: the same answer.
+  const int tasks = split && omp_get_max_threads() > 1 ? 2 : 1;
+  bool ok = true;
+#pragma omp parallel for schedule(static, 1) num_threads(tasks) if (tasks > 1 && parallel) reduction(&& : ok)
+  for (int k = 0; k < tasks; ++k) {
+    Part& p = part_[k];
+    if (!p.started) {
+      cholmod_start(&p.common);
+      p.started = true;
+    }
+    const int first = k == 0 ? 0 : 2, cols = tasks == 1 ? 3 : (k == 0 ? 2 : 1);
+    cholmod_dense b{};
+    b.nrow = b.d = std::size_t(n);
+    b.ncol = std::size_t(cols);
+    b.nzmax = b.nrow * b.ncol;
+    b.x = const_cast<double*>(B.data()) + std::size_t(first) * n;
+    b.xtype = CHOLMOD_REAL;
+    b.dtype = CHOLMOD_DOUBLE;
+    if (!cholmod_solve2(CHOLMOD_A, m_cholmodFactor, &b, nullptr, &p.x, nullptr, &p.y, &p.e, &p.common)) {
+      ok = false;
+      continue;
+    }
+    const double* x = static_cast<const double*>(p.x->x);
+    for (int c = 0; c < cols; ++c)
+      std::copy(x + std::size_t(c) * p.x->d, x + std::size_t(c) * p.x->d + n, X.data() + std::size_t(first + c) * n);
+  }
+  if (!ok) throw std::runtime_error("parameterize: Laplacian solve failed");
+}
 #endif
 
 GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) : F_(F), n_(int(V.rows())) {
-  // Vertex -> (face, slot) lists in CSR form, for a deterministic parallel gradient.
-  std::vector<int> count(n_ + 1, 0);
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) ++count[F(f, k) + 1];
-  for (int i = 0; i < n_; ++i) count[i + 1] += count[i];
-  offset_ = count;
-  slots_.resize(3 * F.rows());
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) slots_[count[F(f, k)]++] = {int(f), k};
-  std::vector<Eigen::Triplet<double>> trip;
-  trip.reserve(7 * F.rows());
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) {
-      const int a = F(f, k), b = F(f, (k + 1) % 3);
-      // Each interior edge is seen by two faces: weight 1/2 each.
-      trip.emplace_back(a, b, -0.5);
-      trip.emplace_back(b, a, -0.5);
-      trip.emplace_back(a, a, 0.5);
-      trip.emplace_back(b, b, 0.5);
+  const Eigen::Index m = F.rows();
+  bool factorised = true;
+  // Two independent halves, side by side on two threads: the Laplacian and its
+  // factorisation; the vertex -> (face, slot) lists and the rest data.
+  // (sequential: inside an OpenMP sections region one thread was 2x slower)
+  {
+    {
+      std::vector<Eigen::Triplet<double>> trip;
+      trip.reserve(12 * m + n_);
+      for (Eigen::Index f = 0; f < m; ++f)
+        for (int k = 0; k < 3; ++k) {
+          const int a = F(f, k), b = F(f, (k + 1) % 3);
+          // Each interior edge is seen by two faces: weight 1/2 each.
+          trip.emplace_back(a, b, -0.5);
+          trip.emplace_back(b, a, -0.5);
+          trip.emplace_back(a, a, 0.5);
+          trip.emplace_back(b, b, 0.5);
+        }
+      for (int i = 0; i < n_; ++i) trip.emplace_back(i, i, kLaplacianShift);
+      K_.resize(n_, n_);
+      K_.setFromTriplets(trip.begin(), trip.end());
+      try {  // nothing may leave an OpenMP section
+        solver_.compute(K_);
+        factorised = solver_.info() == Eigen::Success;
+      } catch (...) {
+        factorised = false;
+      }
     }
-  for (int i = 0; i < n_; ++i) trip.emplace_back(i, i, kLaplacianShift);
-  K_.resize(n_, n_);
-  K_.setFromTriplets(trip.begin(), trip.end());
-  solver_.compute(K_);
-  if (solver_.info() != Eigen::Success) throw std::runtime_error("parameterize: factorisation failed");
-  fe_.resize(F.rows());
-  fg_.resize(3 * F.rows());
-  rest_.resize(F.rows());
-  for (Eigen::Index f = 0; f < F.rows(); ++f) rest_[f] = rest_of(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
+    {
+      // Vertex -> (face, slot) lists in CSR form, for a deterministic parallel gradient.
+      std::vector<int> count(n_ + 1, 0);
+      for (Eigen::Index f = 0; f < m; ++f)
+        for (int k = 0; k < 3; ++k) ++count[F(f, k) + 1];
+      for (int i = 0; i < n_; ++i) count[i + 1] += count[i];
+      offset_ = count;
+      slots_.resize(3 * m);
+      for (Eigen::Index f = 0; f < m; ++f)
+        for (int k = 0; k < 3; ++k) slots_[count[F(f, k)]++] = {int(f), k};
+      fe_.resize(m);
+      fg_.resize(3 * m);
+      rest_.resize(m);
+      for (Eigen::Index f = 0; f < m; ++f) rest_[f] = rest_of(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
+    }
+  }
+  if (!factorised) throw std::runtime_error("parameterize: factorisation failed");
 }
 
 double GlobalStepper::energy(const Points& X, const EnergyParams& ep) {
   const Eigen::Index m = F_.rows();
-#pragma omp parallel for schedule(dynamic, 2048) if (m > kParallelFaces)
+  const bool team = m > kParallelFaces;
+#pragma omp parallel for schedule(dynamic, 2048) if (team)
   for (Eigen::Index f = 0; f < m; ++f)
     fe_[f] = face_energy<0>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, nullptr);
   double e = 0;  // summed in face order: the same answer for any thread count
@@ -83,27 +153,43 @@ double GlobalStepper::energy(const Points& X, const EnergyParams& ep) {
 // Tangent gradient of the whole energy at X (rows: vertices): each face once, its three
 // vertex gradients gathered per vertex in a fixed order (the same for any thread count).
 Eigen::MatrixXd GlobalStepper::gradient(const Points& X, const EnergyParams& ep) {
+  Eigen::MatrixXd G;
+  gradient(X, ep, G);
+  return G;
+}
+
+void GlobalStepper::gradient(const Points& X, const EnergyParams& ep, Eigen::MatrixXd& G) {
   const Eigen::Index m = F_.rows();
-#pragma omp parallel for schedule(dynamic, 2048) if (m > kParallelFaces)
+  const bool team = m > kParallelFaces;
+#pragma omp parallel for schedule(dynamic, 2048) if (team)
   for (Eigen::Index f = 0; f < m; ++f)
     face_energy<3>(X.row(F_(f, 0)), X.row(F_(f, 1)), X.row(F_(f, 2)), rest_[f], ep, &fg_[3 * f]);
-  Eigen::MatrixXd G(n_, 3);
-#pragma omp parallel for schedule(dynamic, 1024) if (m > kParallelFaces)
+  G.resize(n_, 3);
+#pragma omp parallel for schedule(dynamic, 1024) if (team)
   for (int i = 0; i < n_; ++i) {
     Vec3 g = Vec3::Zero();
     for (int s = offset_[i]; s < offset_[i + 1]; ++s) g += fg_[3 * slots_[s].first + slots_[s].second];
     const Vec3 p = X.row(i);
     G.row(i) = (g - g.dot(p) * p).transpose();
   }
-  return G;
+}
+
+void GlobalStepper::precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r) {
+#ifdef SPHARM_HAVE_CHOLMOD
+  solver_.solve3(q, r, n_ > kParallelVector, true);
+#else
+  r = solver_.solve(q);
+#endif
 }
 
 // The smallest t in (0, t_max] where a face folded at t_max by energy() first folds along
 // S + t D (its determinant det[P + t dP, Q + t dQ, R + t dR] is a cubic in t, positive at
 // 0; the normalisation onto the sphere does not change its sign): sampled, then bisected.
 double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, double t_max) const {
-  double t_first = t_max;
-  for (Eigen::Index f = 0; f < F_.rows(); ++f) {
+  double t_first = t_max;  // a minimum: the same for any thread count
+  const Eigen::Index m = F_.rows();
+#pragma omp parallel for schedule(dynamic, 4096) if (m > kParallelFaces) reduction(min : t_first)
+  for (Eigen::Index f = 0; f < m; ++f) {
     if (fe_[f] < kInf) continue;
     const Vec3 A = S.row(F_(f, 0)), B = S.row(F_(f, 1)), C = S.row(F_(f, 2));
     const Vec3 a = D.row(F_(f, 0)), b = D.row(F_(f, 1)), c = D.row(F_(f, 2));
@@ -133,25 +219,39 @@ double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, doub
 // Hessian, each with a backtracking line search that never accepts a fold (the energy is
 // infinite there) or an increase. Positions are kept on the sphere by normalising.
 void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int memory) {
-  std::vector<Eigen::MatrixXd> sv, yv;
-  std::vector<double> rho;
+  const int n = n_;
+  // History: entries 0..k-1, oldest first, in buffers reused for the whole run. The
+  // reductions are Eigen's whole-array sums, as before: a blocked or parallel order changes
+  // the last bits, and the map's worst faces follow them (worst ADC of horse_48k 6.7-8.2
+  // under such changes alone).
+  std::vector<Eigen::MatrixXd> sv(memory), yv(memory);
+  std::vector<double> rho(memory), alpha(memory);
+  int k = 0;
   double e0 = energy(S, ep);
   double recent[kStallSteps] = {};
-  Eigen::MatrixXd G = gradient(S, ep);
-  Points X(n_, 3);
+  Eigen::MatrixXd G, G1, q(n, 3), r(n, 3), D(n, 3), Ks(n, 3), sk(n, 3), yk(n, 3);
+  gradient(S, ep, G);
+  Points X(n, 3);
+  // D = -r projected on the tangent planes of S.
+  auto project = [&]() {
+    for (int i = 0; i < n; ++i) {
+      const Vec3 p = S.row(i);
+      Vec3 d = -r.row(i).transpose();
+      D.row(i) = (d - d.dot(p) * p).transpose();
+    }
+    return (D.array() * G.array()).sum();
+  };
   for (int it = 0; it < iterations; ++it) {
-    Eigen::MatrixXd q = G;
-    const int k = int(sv.size());
-    std::vector<double> alpha(k);
+    q = G;
     for (int j = k - 1; j >= 0; --j) {
       alpha[j] = rho[j] * (sv[j].array() * q.array()).sum();
       q -= alpha[j] * yv[j];
     }
-    Eigen::MatrixXd r = solver_.solve(q);
+    precondition(q, r);
     if (k > 0) {
       // Initial scale gamma from the secant condition K s = y / gamma (one sparse
       // product, no second solve).
-      const Eigen::MatrixXd Ks = K_ * sv[k - 1];
+      Ks.noalias() = K_ * sv[k - 1];
       const double sKs = (sv[k - 1].array() * Ks.array()).sum();
       if (sKs > 0) r *= sKs * rho[k - 1];
     }
@@ -159,33 +259,20 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
       const double beta = rho[j] * (yv[j].array() * r.array()).sum();
       r += (alpha[j] - beta) * sv[j];
     }
-    Eigen::MatrixXd D = -r;
-    for (int i = 0; i < n_; ++i) {
-      const Vec3 p = S.row(i);
-      Vec3 d = D.row(i);
-      D.row(i) = (d - d.dot(p) * p).transpose();
-    }
-    double slope = (D.array() * G.array()).sum();
+    double slope = project();
     if (!(slope < 0)) {  // not a descent direction: restart from the preconditioned gradient
-      sv.clear();
-      yv.clear();
-      rho.clear();
-      D = -solver_.solve(G);
-      for (int i = 0; i < n_; ++i) {
-        const Vec3 p = S.row(i);
-        Vec3 d = D.row(i);
-        D.row(i) = (d - d.dot(p) * p).transpose();
-      }
-      slope = (D.array() * G.array()).sum();
+      k = 0;
+      precondition(G, r);
+      slope = project();
       if (!(slope < 0)) return;
     }
     // With memory the natural step is 1; without, reuse the last accepted scale.
-    double t = sv.empty() ? t_ : 1.0;
+    double t = k == 0 ? t_ : 1.0;
     bool accepted = false;
     double e1 = e0;
     for (int tries = 0; tries < kLineSearchTries; ++tries) {
-#pragma omp parallel for schedule(dynamic, 1024) if (n_ > kParallelFaces / 2)
-      for (int i = 0; i < n_; ++i) X.row(i) = (S.row(i) + t * D.row(i)).normalized();
+#pragma omp parallel for schedule(dynamic, 1024) if (n > kParallelVector)
+      for (int i = 0; i < n; ++i) X.row(i) = (S.row(i) + t * D.row(i)).normalized();
       e1 = energy(X, ep);
       if (e1 <= e0 + kArmijo * t * slope) {
         accepted = true;
@@ -196,22 +283,24 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
       t = e1 < kInf ? 0.5 * t : 0.5 * first_fold(S, D, t);
     }
     if (!accepted) return;
-    if (sv.empty()) t_ = 2 * t;
-    const Eigen::MatrixXd G1 = gradient(X, ep);
-    Eigen::MatrixXd sk = X - S, yk = G1 - G;
+    if (k == 0) t_ = 2 * t;
+    gradient(X, ep, G1);
+    sk = X - S;
+    yk = G1 - G;
     const double sy = (sk.array() * yk.array()).sum();
     if (sy > kCurvature * sk.squaredNorm()) {
-      if (int(sv.size()) == memory) {
-        sv.erase(sv.begin());
-        yv.erase(yv.begin());
-        rho.erase(rho.begin());
+      if (k == memory) {
+        std::rotate(sv.begin(), sv.begin() + 1, sv.end());
+        std::rotate(yv.begin(), yv.begin() + 1, yv.end());
+        std::rotate(rho.begin(), rho.begin() + 1, rho.end());
+        --k;
       }
-      sv.push_back(std::move(sk));
-      yv.push_back(std::move(yk));
-      rho.push_back(1 / sy);
+      sv[k].swap(sk);
+      yv[k].swap(yk);
+      rho[k++] = 1 / sy;
     }
-    S = X;
-    G = G1;
+    S.swap(X);
+    G.swap(G1);
     const double de = e0 - e1;
     e0 = e1;
     if (de <= kNegligibleDecrease * std::abs(e0)) return;
