@@ -23,11 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
 import spharm_tools.core as sp  # noqa: E402
 from spharm_tools.population import statistics as st  # noqa: E402
-from spharm_tools.population.synthetic import bump, cap_angle, planted_bump_cohort  # noqa: E402
-
-
-def dice(a, b):
-    return 2 * np.sum(a & b) / max(np.sum(a) + np.sum(b), 1)
+from spharm_tools.population.synthetic import planted_bump_cohort  # noqa: E402
 
 
 def one(seed, noise, bend, n, perms):
@@ -37,20 +33,17 @@ def one(seed, noise, bend, n, perms):
                       level=3, workers=0, progress=False)
         study = sp.Study(str(Path(tmp) / "study"))
         _, where, true_points = coh.truth(study)
-        planted = bump(where, coh.centre, coh.radius) >= 0.5
-        far = cap_angle(where, coh.centre) > 2 * coh.radius
         cells = {}
 
         def score(name, res):
-            f = res.p_fwe < 0.05
-            cells[name] = (int(f.sum()), dice(f, planted), int(np.sum(f & far)))
+            cells[name] = coh.score(where, res.p_fwe < 0.05)
 
         score("oracle", st.group_test(true_points, coh.groups, "a", "b", n_perm=perms))
         for stat in ("hotelling", "normal_t"):
             for pr in ("none", "rigid"):
                 score(f"{stat}/{pr}", study.group_test("group", "a", "b", stat, n_perm=perms,
                                                        procrustes=pr))
-        return int(planted.sum()), cells
+        return int(coh.regions(where)[0].sum()), cells
 
 
 def main():

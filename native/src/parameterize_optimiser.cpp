@@ -1,12 +1,11 @@
 // Parameterization optimisers: global L-BFGS steps and vertex-local sweeps.
 #include "parameterize_optimiser.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <iterator>
-
-#include <omp.h>
 #include <numeric>
 #include <stdexcept>
 
@@ -16,10 +15,8 @@ namespace {
 // Loops shorter than these run on one thread: OpenMP's start-up and, on a machine shared
 // with other work, waiting for a descheduled thread cost more. Chunks are handed out
 // dynamically for the same reason (results do not depend on the schedule). Synchronisations
-// are kept few: on this 2-core machine beside another process, a probe that used the team
-// only while an empty parallel region answered quickly (with lower thresholds) made
-// horse_48k slower there (29-33 s against 24-26 s), as did the L-BFGS dot products in
-// parallel (2m + 1 synchronisations per step: 20 s -> 64 s).
+// are kept few: beside another process each one waits for a descheduled thread
+// (bench/results/parameterize_speed.md).
 constexpr Eigen::Index kParallelFaces = 16000;
 constexpr int kParallelVertices = 2000;
 // The L-BFGS trial points and the Laplacian solves (two tasks) run in parallel from
@@ -58,13 +55,13 @@ LaplacianSolver::~LaplacianSolver() {
     }
 }
 
-void LaplacianSolver::solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool split, bool parallel) {
+void LaplacianSolver::solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool split) {
   const int n = int(B.rows());
   X.resize(n, 3);
-  // Two tasks if split and there are two threads, on the team or not: the same answer.
+  // Two tasks if split and there are two threads: the same answer as one pass.
   const int tasks = split && omp_get_max_threads() > 1 ? 2 : 1;
   bool ok = true;
-#pragma omp parallel for schedule(static, 1) num_threads(tasks) if (tasks > 1 && parallel) reduction(&& : ok)
+#pragma omp parallel for schedule(static, 1) num_threads(tasks) if (tasks > 1) reduction(&& : ok)
   for (int k = 0; k < tasks; ++k) {
     Part& p = part_[k];
     if (!p.started) {
@@ -92,51 +89,38 @@ void LaplacianSolver::solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool 
 #endif
 
 GlobalStepper::GlobalStepper(const Eigen::Ref<const Points>& V, const Faces& F) : F_(F), n_(int(V.rows())) {
+  // Set up serially: inside an OpenMP region CHOLMOD's factorisation ran slowly, even on one
+  // thread (bench/results/parameterize_speed.md).
   const Eigen::Index m = F.rows();
-  bool factorised = true;
-  // Two independent halves, side by side on two threads: the Laplacian and its
-  // factorisation; the vertex -> (face, slot) lists and the rest data.
-  // (sequential: inside an OpenMP sections region one thread was 2x slower)
-  {
-    {
-      std::vector<Eigen::Triplet<double>> trip;
-      trip.reserve(12 * m + n_);
-      for (Eigen::Index f = 0; f < m; ++f)
-        for (int k = 0; k < 3; ++k) {
-          const int a = F(f, k), b = F(f, (k + 1) % 3);
-          // Each interior edge is seen by two faces: weight 1/2 each.
-          trip.emplace_back(a, b, -0.5);
-          trip.emplace_back(b, a, -0.5);
-          trip.emplace_back(a, a, 0.5);
-          trip.emplace_back(b, b, 0.5);
-        }
-      for (int i = 0; i < n_; ++i) trip.emplace_back(i, i, kLaplacianShift);
-      K_.resize(n_, n_);
-      K_.setFromTriplets(trip.begin(), trip.end());
-      try {  // nothing may leave an OpenMP section
-        solver_.compute(K_);
-        factorised = solver_.info() == Eigen::Success;
-      } catch (...) {
-        factorised = false;
-      }
+  std::vector<Eigen::Triplet<double>> trip;
+  trip.reserve(12 * m + n_);
+  for (Eigen::Index f = 0; f < m; ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int a = F(f, k), b = F(f, (k + 1) % 3);
+      // Each interior edge is seen by two faces: weight 1/2 each.
+      trip.emplace_back(a, b, -0.5);
+      trip.emplace_back(b, a, -0.5);
+      trip.emplace_back(a, a, 0.5);
+      trip.emplace_back(b, b, 0.5);
     }
-    {
-      // Vertex -> (face, slot) lists in CSR form, for a deterministic parallel gradient.
-      std::vector<int> count(n_ + 1, 0);
-      for (Eigen::Index f = 0; f < m; ++f)
-        for (int k = 0; k < 3; ++k) ++count[F(f, k) + 1];
-      for (int i = 0; i < n_; ++i) count[i + 1] += count[i];
-      offset_ = count;
-      slots_.resize(3 * m);
-      for (Eigen::Index f = 0; f < m; ++f)
-        for (int k = 0; k < 3; ++k) slots_[count[F(f, k)]++] = {int(f), k};
-      fe_.resize(m);
-      fg_.resize(3 * m);
-      rest_.resize(m);
-      for (Eigen::Index f = 0; f < m; ++f) rest_[f] = rest_of(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
-    }
-  }
-  if (!factorised) throw std::runtime_error("parameterize: factorisation failed");
+  for (int i = 0; i < n_; ++i) trip.emplace_back(i, i, kLaplacianShift);
+  K_.resize(n_, n_);
+  K_.setFromTriplets(trip.begin(), trip.end());
+  solver_.compute(K_);
+  if (solver_.info() != Eigen::Success) throw std::runtime_error("parameterize: factorisation failed");
+  // Vertex -> (face, slot) lists in CSR form, for a deterministic parallel gradient.
+  std::vector<int> count(n_ + 1, 0);
+  for (Eigen::Index f = 0; f < m; ++f)
+    for (int k = 0; k < 3; ++k) ++count[F(f, k) + 1];
+  for (int i = 0; i < n_; ++i) count[i + 1] += count[i];
+  offset_ = count;
+  slots_.resize(3 * m);
+  for (Eigen::Index f = 0; f < m; ++f)
+    for (int k = 0; k < 3; ++k) slots_[count[F(f, k)]++] = {int(f), k};
+  fe_.resize(m);
+  fg_.resize(3 * m);
+  rest_.resize(m);
+  for (Eigen::Index f = 0; f < m; ++f) rest_[f] = rest_of(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
 }
 
 double GlobalStepper::energy(const Points& X, const EnergyParams& ep) {
@@ -152,12 +136,6 @@ double GlobalStepper::energy(const Points& X, const EnergyParams& ep) {
 
 // Tangent gradient of the whole energy at X (rows: vertices): each face once, its three
 // vertex gradients gathered per vertex in a fixed order (the same for any thread count).
-Eigen::MatrixXd GlobalStepper::gradient(const Points& X, const EnergyParams& ep) {
-  Eigen::MatrixXd G;
-  gradient(X, ep, G);
-  return G;
-}
-
 void GlobalStepper::gradient(const Points& X, const EnergyParams& ep, Eigen::MatrixXd& G) {
   const Eigen::Index m = F_.rows();
   const bool team = m > kParallelFaces;
@@ -176,7 +154,7 @@ void GlobalStepper::gradient(const Points& X, const EnergyParams& ep, Eigen::Mat
 
 void GlobalStepper::precondition(const Eigen::MatrixXd& q, Eigen::MatrixXd& r) {
 #ifdef SPHARM_HAVE_CHOLMOD
-  solver_.solve3(q, r, n_ > kParallelVector, true);
+  solver_.solve3(q, r, n_ > kParallelVector);
 #else
   r = solver_.solve(q);
 #endif
@@ -221,9 +199,8 @@ double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, doub
 void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int memory) {
   const int n = n_;
   // History: entries 0..k-1, oldest first, in buffers reused for the whole run. The
-  // reductions are Eigen's whole-array sums, as before: a blocked or parallel order changes
-  // the last bits, and the map's worst faces follow them (worst ADC of horse_48k 6.7-8.2
-  // under such changes alone).
+  // reductions are Eigen's whole-array sums: a blocked or parallel order changes the last
+  // bits, and the map's worst faces follow them (bench/results/parameterize_speed.md).
   std::vector<Eigen::MatrixXd> sv(memory), yv(memory);
   std::vector<double> rho(memory), alpha(memory);
   int k = 0;

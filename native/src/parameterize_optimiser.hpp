@@ -6,7 +6,6 @@
 #include <Eigen/Dense>
 #include <Eigen/Sparse>
 #include <Eigen/SparseCholesky>
-#include <array>
 #include <vector>
 #ifdef SPHARM_HAVE_CHOLMOD
 #include <Eigen/CholmodSupport>
@@ -251,9 +250,9 @@ class LaplacianSolver : public Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<d
   ~LaplacianSolver();
   void compute(const Eigen::SparseMatrix<double>& K);
   // X = K^-1 B for the three columns of B. With two or more OpenMP threads and `split`, as
-  // two tasks (columns 0-1 and column 2, each with its own CHOLMOD workspace, the factor
-  // shared read-only), side by side if `parallel`; otherwise in one pass over the factor.
-  void solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool split, bool parallel);
+  // two tasks side by side (columns 0-1 and column 2, each with its own CHOLMOD workspace,
+  // the factor shared read-only); otherwise in one pass over the factor.
+  void solve3(const Eigen::MatrixXd& B, Eigen::MatrixXd& X, bool split);
 
  private:
   struct Part {
@@ -277,7 +276,6 @@ class GlobalStepper {
 
   // Tangent gradient of the whole energy at X (rows: vertices): each face once, its three
   // vertex gradients gathered per vertex in a fixed order (the same for any thread count).
-  Eigen::MatrixXd gradient(const Points& X, const EnergyParams& ep);
   void gradient(const Points& X, const EnergyParams& ep, Eigen::MatrixXd& G);
 
   // The smallest t in (0, t_max] where a face folded at t_max by energy() first folds along

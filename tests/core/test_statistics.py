@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 import spharm_tools.core as sp
 from spharm_tools.errors import SpharmError
 from spharm_tools.population import statistics as st
-from spharm_tools.population.synthetic import bump, cap_angle, ellipsoid, planted_bump_cohort, smooth_fields
+from spharm_tools.population.synthetic import bump, cap_angle, dice, ellipsoid, planted_bump_cohort, smooth_fields
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -53,10 +53,6 @@ def direct_mancova(Y, g, Z):
 def sampling():
     V, F = sp.icosphere(3)                    # 642 points
     return np.asarray(V), np.asarray(F)
-
-
-def dice(a, b):
-    return 2 * np.sum(a & b) / (np.sum(a) + np.sum(b))
 
 
 # ----------------------------------------------------------------------------- Procrustes
@@ -470,15 +466,15 @@ def test_through_the_pipeline(tmp_path):
     # into the study's frame, is a known vertex of the generating shape.
     distance, where, true_points = cohort.truth(study)
     assert np.median(distance) < 0.05
-    planted = bump(where, cohort.centre, cohort.radius) >= 0.5
+    planted, _ = cohort.regions(where)
     # The oracle: the same test on the true correspondents (the generating vertices) finds
     # the bump, so the cohort is one where a correct correspondence must find it too.
     truth = st.group_test(true_points, cohort.groups, "a", "b", n_perm=1000)
     assert dice(truth.p_fwe < 0.05, planted) >= 0.9
     found = res.p_fwe < 0.05
-    far = int(np.sum(found & (cap_angle(where, cohort.centre) > 2 * cohort.radius)))
-    facts = (f"{found.sum()} points significant, {planted.sum()} planted, Dice "
-             f"{dice(found, planted):.2f}, {far} significant far from the bump")
+    n_found, overlap, far = cohort.score(where, found)
+    facts = (f"{n_found} points significant, {planted.sum()} planted, Dice "
+             f"{overlap:.2f}, {far} significant far from the bump")
     steps = study.settings["landmark_free"]
     # NOTES section 10: without refining each map against the template, an equal-area map
     # spreads the bump's area and the group difference shows up far from it; the refinement
@@ -486,4 +482,4 @@ def test_through_the_pipeline(tmp_path):
     # not always (bench/results/planted_bump.md): known, open.
     assert "refine" in steps.split("+"), f"this build's landmark-free steps: {steps!r}"
     assert far == 0, facts
-    assert dice(found, planted) >= 0.7, facts
+    assert overlap >= 0.7, facts

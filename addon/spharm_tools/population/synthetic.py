@@ -256,13 +256,29 @@ class PlantedCohort:
         there (n, P, 3)."""
         from scipy.spatial import cKDTree
         frame = study.template()
-        points = study.points()[list(study.done).index(f"s{template_index:02d}")]
         order = self.orders[template_index]
         mesh = self.X[template_index][order] @ self.rotations[template_index].T
         mesh = (mesh - np.asarray(frame["frame_center"])) @ np.asarray(frame["frame_rotation"]).T
-        d, k = cKDTree(mesh).query(points)
+        d, k = cKDTree(mesh).query(study.template_points())
         j = order[k]
         return d, self.V[j], np.stack([X[j] for X in self.X])
+
+    def regions(self, where):
+        """Masks at generating sphere points where: the planted region (bump >= 0.5) and the
+        points far (over 2 radii) from the bump."""
+        return (bump(where, self.centre, self.radius) >= 0.5,
+                cap_angle(where, self.centre) > 2 * self.radius)
+
+    def score(self, where, significant):
+        """(points significant, Dice with the planted region, points significant far from
+        the bump) for the boolean mask significant at generating sphere points where."""
+        planted, far = self.regions(where)
+        return int(significant.sum()), dice(significant, planted), int(np.sum(significant & far))
+
+
+def dice(a, b):
+    """Dice overlap of two boolean masks (0 when both are empty)."""
+    return 2 * np.sum(a & b) / max(np.sum(a) + np.sum(b), 1)
 
 
 def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3,
