@@ -120,7 +120,12 @@ def test_cached_warp_basis_is_the_basis_read_only_per_sampling():
     S3, _ = sp.icosphere(3)
     S2, _ = sp.icosphere(2)
     B3, d3 = cached_warp_basis(2, S3)
-    assert np.array_equal(B3, warp_basis(2, S3)[0]) and np.array_equal(d3, warp_basis(2, S3)[1])
+    # The same basis to its finite-difference precision (h = 1e-5 turns a last-bit
+    # difference of numpy's SIMD arctan2, which depends on the buffers' alignment, into
+    # ~1e-11); bitwise equality failed after other tests had run.
+    B, d = warp_basis(2, S3)
+    np.testing.assert_allclose(B3, B, rtol=0, atol=1e-9)
+    assert np.array_equal(d3, d)
     assert cached_warp_basis(2, S3)[0] is B3                 # reused for the same (L, S)
     assert cached_warp_basis(2, S2)[0].shape[0] == len(S2)   # another sampling, another basis
     assert cached_warp_basis(3, S3)[0].shape[2] == 2 * 15    # another degree, another basis
