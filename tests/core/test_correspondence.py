@@ -120,9 +120,10 @@ def test_cached_warp_basis_is_the_basis_read_only_per_sampling():
     S3, _ = sp.icosphere(3)
     S2, _ = sp.icosphere(2)
     B3, d3 = cached_warp_basis(2, S3)
-    # The same basis to its finite-difference precision (h = 1e-5 turns a last-bit
-    # difference of numpy's SIMD arctan2, which depends on the buffers' alignment, into
-    # ~1e-11); bitwise equality failed after other tests had run.
+    # The same basis to its finite-difference precision: h = 1e-5 turns a last-bit
+    # difference of the two evaluations into ~1e-11. Bitwise equality failed in the full
+    # suite, after the icosphere property test (1.1e-11); the cause of the last-bit
+    # difference is not pinned down (not thread count, not the angles' alignment).
     B, d = warp_basis(2, S3)
     np.testing.assert_allclose(B3, B, rtol=0, atol=1e-9)
     assert np.array_equal(d3, d)
