@@ -34,8 +34,12 @@ def parameterize(V, F, method=None, progress=None, *, initial=None, **options):
                 it must be bijective; it is only improved (the energy never increases).
     Options (keywords; their defaults, the native ParameterizeOptions', work on every shared
     mesh: {options}):
-      length_weight       weight of the symmetric Dirichlet (length distortion) term
-                          against the area term; negative or None = the method's default.
+      length_weight       weight of the length distortion term against the area term;
+                          negative or None = the method's default.
+      length_term         "symmetric": |J|^2 + |J^-1|^2 (symmetric Dirichlet: lengths neither
+                          stretched nor squeezed on the sphere); "stretch": |J^-1|^2 alone
+                          (the L2 stretch Praun and Hoppe minimise: only surface lengths
+                          squeezed on the sphere cost).
       area_power          p of the area term a (r^p + r^-p) / p (r = sphere / surface area
                           fraction); p > 1 weighs the worst faces more.
       level_growth        relax the whole map each time the vertex count grows by this

@@ -11,6 +11,9 @@ SPHARM_BIND(parameterize) {
           "method", [](const O& o) { return spharm::to_string(o.method); },
           [](O& o, const std::string& s) { o.method = spharm::parse_parameterize_method(s); })
       .def_readwrite("length_weight", &O::length_weight)
+      .def_property(
+          "length_term", [](const O& o) { return spharm::to_string(o.length_term); },
+          [](O& o, const std::string& s) { o.length_term = spharm::parse_length_term(s); })
       .def_readwrite("area_power", &O::area_power)
       .def_readwrite("level_growth", &O::level_growth)
       .def_readwrite("level_sweeps", &O::level_sweeps)

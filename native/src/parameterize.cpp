@@ -64,6 +64,14 @@ std::string to_string(ParameterizeMethod m) {
   return m == ParameterizeMethod::EqualArea ? "equal_area" : "low_stretch";
 }
 
+LengthTerm parse_length_term(const std::string& name) {
+  if (name == "symmetric") return LengthTerm::Symmetric;
+  if (name == "stretch") return LengthTerm::Stretch;
+  throw std::invalid_argument("unknown length term '" + name + "' (choose symmetric or stretch)");
+}
+
+std::string to_string(LengthTerm t) { return t == LengthTerm::Symmetric ? "symmetric" : "stretch"; }
+
 Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F0,
                     const ParameterizeOptions& o, const Progress& progress,
                     const Eigen::Ref<const Points>& initial) {
@@ -77,7 +85,8 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
                                              : (o.method == ParameterizeMethod::EqualArea ? 0.3 : 1.0);
   ProgressiveMesh pm(F, n);
   Points S(n, 3);
-  Relaxer rx(V, pm, S, lambda, o.area_power, o.vertex_iterations);
+  Relaxer rx(V, pm, S, lambda, o.length_term == LengthTerm::Symmetric ? 1.0 : 0.0, o.area_power,
+             o.vertex_iterations);
   const bool has_initial = initial.rows() > 0;
   if (has_initial) {
     if (initial.rows() != n) throw std::invalid_argument("the initial sphere must have one point per vertex");

@@ -1,5 +1,6 @@
 // Energy of the parameterization (parameterize.hpp, "Energy per face"): area distortion
-// with its fold barrier plus the symmetric Dirichlet length term, per face with the
+// with its fold barrier plus the length term (symmetric Dirichlet, or its inverse half:
+// the L2 stretch), per face with the
 // gradients of its vertices. Internal to parameterize*.cpp.
 #pragma once
 #include <Eigen/Dense>
@@ -17,8 +18,10 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // its three vertices. inv_a, inv_b normalise surface and sphere areas to total 1; a_min is
 // the floor of the surface area fraction (degenerate faces).
 
+// forward: weight of |J|^2 beside |J^-1|^2 in the length term (1 symmetric Dirichlet, 0 the
+// L2 stretch of the sphere-to-surface map alone).
 struct EnergyParams {
-  double inv_a = 1, inv_b = 1, a_min = 0, lambda = 0, power = 1;
+  double inv_a = 1, inv_b = 1, a_min = 0, lambda = 0, power = 1, forward = 1;
 };
 
 // What the energy needs of a surface triangle: twice its area and the cotangents of its
@@ -73,15 +76,15 @@ double face_energy(const Vec3& P0, const Vec3& P1, const Vec3& P2, const Rest& r
     }
   }
   if (ep.lambda > 0 && a0 > ep.a_min) {
-    // Symmetric Dirichlet with lengths normalised like the areas: D = |J|^2 (a0 = a here).
+    // Lengths normalised like the areas: D = |J|^2 (a0 = a here), and |J^-1|^2 = D / r^2.
     const Vec3 E[3] = {P1 - P2, P2 - P0, P0 - P1};  // edge opposite vertex k
     const double c = hb * ia;
     const double D = c * (rest.cot[0] * E[0].squaredNorm() + rest.cot[1] * E[1].squaredNorm() +
                           rest.cot[2] * E[2].squaredNorm());
     const double ir2 = ir * ir, w = 0.5 * ep.lambda * a;
-    e += w * D * (1 + ir2);
+    e += w * D * (ep.forward + ir2);
     if constexpr (kGrads > 0) {
-      const double cd = 2 * c * (1 + ir2), cr = 2 * D * ir2 * ir * ia;
+      const double cd = 2 * c * (ep.forward + ir2), cr = 2 * D * ir2 * ir * ia;
       for (int k = 0; k < kGrads; ++k) {
         const int k1 = (k + 1) % 3, k2 = (k + 2) % 3;
         // Vertex k ends the edges opposite k1 (to k2) and opposite k2 (to k1).

@@ -32,11 +32,12 @@ constexpr double kLaplacianShift = 1e-2;
 
 class Relaxer {
  public:
-  Relaxer(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, double lambda, double power,
-          int iterations)
+  Relaxer(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, double lambda, double forward,
+          double power, int iterations)
       : V_(V), pm_(pm), S_(S), step_(V.rows(), 0.0), rest_(pm.face_count()), rest_ok_(pm.face_count(), 0),
         iterations_(iterations) {
     ep_.lambda = lambda;
+    ep_.forward = forward;
     ep_.power = power;
   }
 

@@ -1,5 +1,6 @@
 // Units for the spherical parameterization: certified maps of generated closed meshes,
-// the certificate itself, refusal of unusable meshes, cancellation, determinism.
+// the certificate itself, refusal of unusable meshes, cancellation, determinism, and the
+// per-face energy's gradients against finite differences.
 #include <gtest/gtest.h>
 
 #include <omp.h>
@@ -12,6 +13,7 @@
 #include "spharm/mesh_check.hpp"
 #include "spharm/parameterize.hpp"
 #include "spharm/sampling.hpp"
+#include "../src/parameterize_energy.hpp"
 
 namespace {
 
@@ -172,4 +174,55 @@ TEST(Parameterize, OptionsOutOfRangeAreRefusedByName) {
       EXPECT_NE(std::string(e.what()).find(b.name), std::string::npos) << e.what();
     }
   }
+}
+
+// The analytic gradients of every vertex against central differences of the energy, for
+// both length terms and both area exponents, on a face of a fine sphere map of a sheared
+// surface triangle; and the forward half of the length term alone is lambda a |J|^2 / 2 > 0.
+TEST(ParameterizeEnergy, GradientsMatchFiniteDifferences) {
+  using spharm::param::Vec3;
+  const Vec3 X0(0, 0, 0), X1(1.0, 0.1, 0), X2(0.3, 0.7, 0.2);
+  const spharm::param::Rest rest = spharm::param::rest_of(X0, X1, X2);
+  const Vec3 P[3] = {Vec3(0.02, 0.01, 1).normalized(), Vec3(0.12, 0.03, 1).normalized(),
+                     Vec3(0.05, 0.09, 1).normalized()};
+  for (double forward : {1.0, 0.0})
+    for (double power : {1.0, 2.0}) {
+      spharm::param::EnergyParams ep;
+      ep.inv_a = 1 / (0.5 * rest.area2);
+      ep.inv_b = 200;
+      ep.lambda = 0.7;
+      ep.power = power;
+      ep.forward = forward;
+      Vec3 g[3];
+      const double e = spharm::param::face_energy<3>(P[0], P[1], P[2], rest, ep, g);
+      ASSERT_TRUE(std::isfinite(e));
+      EXPECT_EQ(e, (spharm::param::face_energy<0>(P[0], P[1], P[2], rest, ep, nullptr)));
+      for (int k = 0; k < 3; ++k)
+        for (int d = 0; d < 3; ++d) {
+          const double h = 1e-7;
+          Vec3 Q[3] = {P[0], P[1], P[2]};
+          Q[k][d] += h;
+          const double ep1 = spharm::param::face_energy<0>(Q[0], Q[1], Q[2], rest, ep, nullptr);
+          Q[k][d] -= 2 * h;
+          const double em1 = spharm::param::face_energy<0>(Q[0], Q[1], Q[2], rest, ep, nullptr);
+          EXPECT_NEAR(g[k][d], (ep1 - em1) / (2 * h), 1e-6 * (1 + std::abs(g[k][d])))
+              << "forward " << forward << " power " << power << " vertex " << k << " axis " << d;
+        }
+    }
+  spharm::param::EnergyParams ep;
+  ep.inv_a = 1 / (0.5 * rest.area2);
+  ep.inv_b = 200;
+  ep.lambda = 0.7;
+  const double e1 = spharm::param::face_energy<0>(P[0], P[1], P[2], rest, ep, nullptr);
+  ep.forward = 0;
+  const double e0 = spharm::param::face_energy<0>(P[0], P[1], P[2], rest, ep, nullptr);
+  // |J|^2 of the linear map X_k -> P_k, from its matrix, with surface lengths scaled by
+  // sqrt(inv_a) and sphere lengths by sqrt(inv_b) (both areas as fractions of the total).
+  Eigen::Matrix<double, 3, 2> A, B;
+  A << (X1 - X0), (X2 - X0);
+  B << (P[1] - P[0]), (P[2] - P[0]);
+  const Eigen::Matrix2d G = ep.inv_a * A.transpose() * A;  // surface metric
+  const Eigen::Matrix2d H = ep.inv_b * B.transpose() * B;  // sphere metric
+  const double a = 0.5 * rest.area2 * ep.inv_a;
+  EXPECT_NEAR(e1 - e0, 0.5 * ep.lambda * a * (G.inverse() * H).trace(), 1e-9 * e1);
 }

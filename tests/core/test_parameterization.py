@@ -120,6 +120,39 @@ def test_low_stretch_trades_area_for_length():
     assert ql["ldc_avg"] < qa["ldc_avg"]
 
 
+def l2_stretch(V, F, S):
+    """Sander et al.'s L2 stretch of the sphere-to-surface map (chord triangles to surface
+    triangles, both scaled to total area 1): sqrt(sum_T A_T (G^2 + g^2) / 2), A_T the surface
+    area fraction, G and g the singular values of the map's Jacobian on T."""
+    def frames(X):
+        e1, e2 = X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]]
+        return e1, e2, 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    q1, q2, A = frames(V)
+    p1, p2, B = frames(S)
+    q1, q2, p1, p2 = q1 / np.sqrt(A.sum()), q2 / np.sqrt(A.sum()), p1 / np.sqrt(B.sum()), p2 / np.sqrt(B.sum())
+    u = p1 / np.linalg.norm(p1, axis=1, keepdims=True)
+    w = p2 - np.sum(p2 * u, 1)[:, None] * u
+    v = w / np.linalg.norm(w, axis=1, keepdims=True)
+    P = np.stack([np.stack([np.sum(p1 * u, 1), np.sum(p2 * u, 1)], 1),
+                  np.stack([np.zeros(len(F)), np.sum(p2 * v, 1)], 1)], 1)  # (M, 2, 2) sphere edges
+    J = np.stack([q1, q2], 2) @ np.linalg.inv(P)  # (M, 3, 2): sphere -> surface
+    return np.sqrt(np.sum(A / A.sum() * np.sum(J ** 2, axis=(1, 2)) / 2))
+
+
+def test_stretch_length_term_squeezes_less():
+    # The stretch term prices only surface lengths squeezed on the sphere (the symmetric one
+    # also prices stretched ones, so at about twice its weight it weighs the same at equal
+    # area): on a needle, whose ends the map squeezes, its map has the lower L2 stretch.
+    V, F = ellipsoid(3, (1.0, 1.0, 10.0))
+    Ss = sp.parameterize(V, F, method="low_stretch")
+    St = sp.parameterize(V, F, method="low_stretch", length_term="stretch", length_weight=2.0)
+    assert_bijective(V, F, Ss)
+    assert_bijective(V, F, St)
+    assert l2_stretch(V, F, St) < 0.97 * l2_stretch(V, F, Ss)
+    with pytest.raises(SpharmError, match="symmetric or stretch"):
+        sp.parameterize(V, F, length_term="sander")
+
+
 def test_initial_sphere_is_only_improved(shared_data):
     V, F = load(shared_data, "meshes", "fsaverage5_white_lh")
     S0, _ = load(shared_data, "spheres", "fsaverage5_sphere_lh")  # FreeSurfer's, radius 100

@@ -28,7 +28,9 @@
 //     a_f (r^p + r_d^-p) / p                            area distortion (and fold barrier)
 //   + length_weight * a_f |J_f|^2 (1 + 1/r_d^2) / 2    symmetric Dirichlet (length distortion)
 // with J_f the Jacobian of the linear map of the surface triangle to the sphere chord
-// triangle, both normalised to total area 1 (a_f |J_f|^2 evaluated by the cotangent formula,
+// triangle (length_term "stretch" drops the 1: a_f |J_f^-1|^2 / 2, the L2 stretch of the
+// sphere-to-surface map that Praun and Hoppe minimise, penalising only surface lengths
+// squeezed on the sphere), both normalised to total area 1 (a_f |J_f|^2 evaluated by the cotangent formula,
 // each face once for the gradients of its three vertices). Surface areas are floored (5% of the mean face
 // on coarse levels, 1e-4 at full resolution) so degenerate faces keep room on the sphere.
 #pragma once
@@ -45,11 +47,16 @@ enum class ParameterizeMethod {
   LowStretch,  // area and length distortion balanced (length_weight 1)
 };
 
+enum class LengthTerm {
+  Symmetric,  // |J|^2 + |J^-1|^2: lengths neither stretched nor squeezed on the sphere
+  Stretch,    // |J^-1|^2 only: surface lengths not squeezed (detail keeps room on the sphere)
+};
+
 struct ParameterizeOptions {
   ParameterizeMethod method = ParameterizeMethod::EqualArea;
-  // Weight of the symmetric Dirichlet (length distortion) term; negative means the
-  // method's default.
+  // Weight of the length distortion term; negative means the method's default.
   double length_weight = -1;
+  LengthTerm length_term = LengthTerm::Symmetric;
   // Exponent p of the area term a (r^p + r^-p) / p: above 1 it weighs the worst faces more.
   double area_power = 1;
   // Relax every vertex whenever the vertex count has grown by this factor (> 1).
@@ -97,5 +104,7 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
 
 ParameterizeMethod parse_parameterize_method(const std::string& name);
 std::string to_string(ParameterizeMethod m);
+LengthTerm parse_length_term(const std::string& name);
+std::string to_string(LengthTerm t);
 
 }  // namespace spharm
