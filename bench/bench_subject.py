@@ -91,8 +91,8 @@ def main():
     text = "\n".join(lines)
     print(text)
     if a.out:
-        a.out.write_text("# One cohort subject end to end (issue 15)\n\nCommand: `" + " ".join(sys.argv) + "`\n\n"
-                         + text + "\n")
+        cmd = f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '')} python3 " + " ".join(sys.argv)
+        a.out.write_text(f"# One cohort subject end to end (issue 15)\n\nCommand: `{cmd}`\n\n{text}\n")
 
 
 if __name__ == "__main__":

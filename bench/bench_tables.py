@@ -151,7 +151,7 @@ def write(sp, args, degrees, rows, load0, load1):
     L = ["# Tables 1 and 2 (paper section 5.1): reconstruction error and compression", "",
          f"Command: `{cmd}`. Load average (1 min) on the 2-core "
          f"machine {load0[0]:.1f} at the start, {load1[0]:.1f} at the end (times below are "
-         "indicative only; speed is in bench/results/scaling.md).", "",
+         "indicative only; speed is in BENCHMARKS.md, Speed and scale).", "",
          "E_a = RMS and E_m = max vertex distance between the surface and its reconstruction at "
          "the same sphere points, the surface scaled so its bounding box fits [0, 1]^3. "
          "**exact** = `sp.expand` default (exact least squares); **IRF x1** = the paper's IRF as "

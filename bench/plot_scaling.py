@@ -1,6 +1,6 @@
-"""Plot bench/results/scaling.json and scaling_degrees.json (written by bench/bench_scaling.py;
-each series is taken from the file that has it): stage time and peak memory against vertex
-count and against degree, ours next to pyshtools' SHExpandLSQ.
+"""Plot bench/results/scaling_quiet_vertices.json and scaling_pyshtools.json (written by
+bench/bench_scaling.py; each series is taken from the file that has it): stage time and peak
+memory against vertex count and against degree, ours next to pyshtools' SHExpandLSQ.
 
     python3 bench/plot_scaling.py        # writes bench/figures/out/scaling.png
 """
@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SRC = ROOT / "bench" / "results" / "scaling.json"
-SRC_DEGREES = ROOT / "bench" / "results" / "scaling_degrees.json"
+SRC = ROOT / "bench" / "results" / "scaling_quiet_vertices.json"
+SRC_DEGREES = ROOT / "bench" / "results" / "scaling_pyshtools.json"
 OUT = ROOT / "bench" / "figures" / "out" / "scaling.png"
 STYLE = {"parameterize": ("tab:purple", "s"), "auto": ("tab:blue", "o"), "lsf": ("tab:green", "^"),
          "irf x1": ("tab:orange", "v"), "irf": ("tab:brown", "<"), "reconstruct": ("tab:gray", "x"),
