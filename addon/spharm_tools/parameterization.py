@@ -17,6 +17,7 @@ from .errors import SpharmError
 from .mesh_check import check_mesh
 
 METHODS = ("equal_area", "low_stretch")  # the names the native parser takes
+LENGTH_TERMS = ("symmetric", "stretch")  # ParameterizeOptions.length_term's names
 
 
 def parameterize(V, F, method=None, progress=None, *, initial=None, **options):

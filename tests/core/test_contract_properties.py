@@ -137,7 +137,7 @@ def test_distortion_costs(A, B, F):
 
 param_options = st.dictionaries(
     st.sampled_from(_validate.option_names(_native.ParameterizeOptions) + ["bogus"]),
-    st.one_of(scalars, st.integers(0, 4), st.floats(0.5, 3), st.sampled_from(["equal_area", "low_stretch"])),
+    st.one_of(scalars, st.integers(0, 4), st.floats(0.5, 3), st.sampled_from(["equal_area", "low_stretch", "symmetric", "stretch"])),
     max_size=3)
 
 

@@ -139,6 +139,15 @@ def l2_stretch(V, F, S):
     return np.sqrt(np.sum(A / A.sum() * np.sum(J ** 2, axis=(1, 2)) / 2))
 
 
+def test_length_term_names_are_the_native_ones():
+    from spharm_tools.parameterization import LENGTH_TERMS
+    o = _native.ParameterizeOptions()
+    assert o.length_term == LENGTH_TERMS[0]
+    for name in LENGTH_TERMS:
+        o.length_term = name
+        assert o.length_term == name
+
+
 def test_stretch_length_term_squeezes_less():
     # The stretch term prices only surface lengths squeezed on the sphere (the symmetric one
     # also prices stretched ones, so at about twice its weight it weighs the same at equal

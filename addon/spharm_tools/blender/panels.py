@@ -89,6 +89,7 @@ class SPHARM_PT_map_options(_Panel, bpy.types.Panel):
         sub = col.column()
         sub.active = s.param_custom_length
         sub.prop(s, "param_length_weight")
+        col.prop(s, "param_length_term")
         for k in properties.PARAM_OPTION_HELP:
             col.prop(s, "param_" + k)
 

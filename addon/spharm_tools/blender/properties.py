@@ -21,6 +21,11 @@ _param_items = [
     ("low_stretch", "Low Stretch", "Area and length distortion balanced"),
 ]
 assert [m for m, _, _ in _param_items] == list(parameterization.METHODS)
+_length_term_items = [
+    ("symmetric", "Symmetric", "Lengths neither stretched nor squeezed on the sphere (symmetric Dirichlet)"),
+    ("stretch", "Stretch", "Only surface lengths squeezed on the sphere cost (L2 stretch, as Praun-Hoppe)"),
+]
+assert [t for t, _, _ in _length_term_items] == list(parameterization.LENGTH_TERMS)
 
 # Tooltips of the core's parameterize options (defaults: the native ParameterizeOptions).
 PARAM_OPTION_HELP = {
@@ -93,6 +98,7 @@ def _overlay_update(self, context):
 def param_options(s):
     """{option: value} of the core's parameterize set in the panel."""
     out = {k: getattr(s, "param_" + k) for k in PARAM_OPTION_HELP}
+    out["length_term"] = s.param_length_term
     if s.param_custom_length:
         out["length_weight"] = s.param_length_weight
     return out
@@ -111,6 +117,9 @@ class SPHARM_Settings(bpy.types.PropertyGroup):
                                                   "(off: the method's own, 0.3 equal-area, 1 low-stretch)")
     param_length_weight: FloatProperty(name="Weight", default=0.3, min=0.0,
                                        description="Weight of the length-distortion term against the area term")
+    param_length_term: EnumProperty(name="Length Term", items=_length_term_items,
+                                    default=_validate.option_defaults(_native.ParameterizeOptions)["length_term"],
+                                    description="What the length-distortion term prices")
     sphere_source: PointerProperty(name="Sphere Object", type=bpy.types.Object, poll=detached(_is_mesh),
                                    description="A mesh with the same vertices on a sphere (e.g. an "
                                                "imported reference sphere) to use as the map")
