@@ -6,8 +6,9 @@ rotations, shuffled vertices), run by sp.run_cohort (degree 15, sampling level 3
 default landmark-free chain). For each: points significant (p_fwe < 0.05), Dice with the
 planted region (bump >= 0.5) and points significant far (over 2 radii) from the bump, for
 Hotelling's T^2 and the normal t with the study's default alignment ("none": the pipeline
-registered the subjects) and with a rigid least-squares re-alignment, and the oracle (the
-same Hotelling test on the known correspondents).
+registered the subjects, and Hotelling's covariance shrinkage 0.1) and with a rigid
+least-squares re-alignment, Hotelling without shrinkage ("/none, no shrinkage"), and the
+oracle (the same Hotelling test on the known correspondents).
 
     PYTHONPATH=addon python3 bench/bench_planted.py --out bench/results/planted_bump.md
 """
@@ -43,6 +44,8 @@ def one(seed, noise, bend, n, perms):
             for pr in ("none", "rigid"):
                 score(f"{stat}/{pr}", study.group_test("group", "a", "b", stat, n_perm=perms,
                                                        procrustes=pr))
+        score("hotelling/none, no shrinkage", study.group_test("group", "a", "b", n_perm=perms,
+                                                               procrustes="none", shrinkage=0))
         return int(coh.regions(where)[0].sum()), cells
 
 
@@ -58,7 +61,8 @@ def main():
     args = ap.parse_args()
     runs = [(s, z, 0.5) for z in args.noise for s in args.seeds]
     runs += [(s, 0.04, 0.0) for s in args.symmetric_seeds]
-    cols = ["oracle", "hotelling/none", "normal_t/none", "hotelling/rigid", "normal_t/rigid"]
+    cols = ["oracle", "hotelling/none", "normal_t/none", "hotelling/none, no shrinkage", "hotelling/rigid",
+            "normal_t/rigid"]
     lines = ["| base | noise | seed | planted | " + " | ".join(cols) + " |",
              "|---|---|---|---|" + "---|" * len(cols)]
     t0 = time.time()

@@ -245,6 +245,45 @@ def test_hotelling_matches_direct_formula():
     assert res.dof == 12 and (res.n_a, res.n_b) == (6, 8) and not res.exact
 
 
+def test_shrunk_hotelling_matches_direct_formula_and_exact_enumeration():
+    # The shrunk statistic by hand: total residual scatter M (about the grand mean), shrunk
+    # toward its mean variance, s = u^T M_l^-1 u with u the group contrast, T = dof s / (1 - s);
+    # its exact p-values are those of the same formula over all 252 relabelings.
+    X, labels = small_data(9)
+    lam, n = 0.3, len(X)
+
+    def direct(mask):
+        g = mask - mask.mean()
+        out = []
+        for p in range(X.shape[1]):
+            Y = X[:, p] - X[:, p].mean(0)
+            M = Y.T @ Y
+            M = (1 - lam) * M + lam * np.trace(M) / 3 * np.eye(3)
+            u = g @ Y / np.sqrt(g @ g)
+            q = u @ np.linalg.solve(M, u)
+            out.append((n - 2) * q / (1 - q))
+        return np.array(out)
+
+    T = direct((labels == "a").astype(float))
+    res = st.group_test(X, labels, "a", "b", n_perm=10000, procrustes="none", shrinkage=lam)
+    np.testing.assert_allclose(res.statistic, T, rtol=1e-10)
+    assert res.shrinkage == lam and res.exact
+    count = np.zeros(X.shape[1])
+    for combo in itertools.combinations(range(n), 5):
+        count += direct(np.isin(np.arange(n), combo).astype(float)) >= T * (1 - 1e-9)
+    np.testing.assert_allclose(res.p, count / 252, atol=1e-12)
+    # lambda = 0 is the textbook T^2; the normal t is unaffected; out-of-range refused
+    plain = st.group_test(X, labels, "a", "b", n_perm=50, procrustes="none", shrinkage=0)
+    np.testing.assert_allclose(plain.statistic, direct_hotelling(X, labels == "a"), rtol=1e-10)
+    normals = np.tile([0.0, 0.0, 1.0], (X.shape[1], 1))
+    nt = [st.group_test(X, labels, "a", "b", "normal_t", n_perm=50, normals=normals, procrustes="none",
+                        shrinkage=lam_).statistic for lam_ in (0, lam)]
+    np.testing.assert_array_equal(nt[0], nt[1])
+    for bad in (-0.1, 1.5, "0.1", True):
+        with pytest.raises(SpharmError, match="shrinkage"):
+            st.group_test(X, labels, "a", "b", n_perm=50, shrinkage=bad)
+
+
 def test_covariates_match_direct_mancova_and_t():
     rng = np.random.default_rng(8)
     X, labels = small_data(8, 7, 8, 5)
@@ -461,6 +500,7 @@ def test_through_the_pipeline(tmp_path):
                   level=3, workers=0, progress=False)
     study = sp.Study(str(tmp_path / "study"))
     assert study.test_procrustes() == "none"          # registered: no least-squares re-fit
+    assert study.test_shrinkage() == st.REGISTERED_SHRINKAGE  # ... and tangential variance ~0
     res = study.group_test("group", "a", "b", n_perm=1000)
     # Ground truth at each sampling point: the nearest vertex of the template's mesh, moved
     # into the study's frame, is a known vertex of the generating shape.

@@ -251,7 +251,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     summary = {
         "subjects": int(len(labels)), "groups": {str(a): test.n_a, str(b): test.n_b},
         "column": column, "a": str(a), "b": str(b),
-        "procrustes": procrustes, "test_procrustes": test_procrustes,
+        "procrustes": procrustes, "test_procrustes": test_procrustes, "shrinkage": test.shrinkage,
         "statistic": statistic, "n_perm": test.n_perm, "exact": test.exact,
         "covariates": list(test.covariates), "seed": seed, "alpha": alpha, "dof": test.dof,
         "modes": [{"mode": j + 1, "variance": float(pca.variance[j]),
@@ -293,7 +293,9 @@ def _html(s, figures, found, notes, study_path):
         f"<p>{s['subjects']} subjects; groups {esc(s['a'])} ({s['groups'][s['a']]}) and "
         f"{esc(s['b'])} ({s['groups'][s['b']]}) of column <code>{esc(s['column'])}</code>. "
         f"Mean and modes after {esc(s['procrustes'])} Procrustes; the test after "
-        f"{esc(s['test_procrustes'])} Procrustes.</p>",
+        f"{esc(s['test_procrustes'])} Procrustes"
+        + (f", Hotelling's covariance shrunk by {s['shrinkage']:g} toward its mean variance" if s["shrinkage"] else "")
+        + ".</p>",
     ]
     parts += [f"<p class='note'>{esc(n)}</p>" for n in notes]
     parts += [

@@ -26,7 +26,15 @@ Group test (``group_test``), per sampling point p, for subjects of group a again
     #{...} / C(n, n_a), the identity included); two-sided for "normal_t" (on |t|);
   * p_fwe: family-wise over the surface by the maximum statistic (Nichols & Holmes 2002);
   * p_fdr: Benjamini-Hochberg, scipy.stats.false_discovery_control on p;
-  * effect: beta for the 3-D points, the (covariate-adjusted) mean difference a - b.
+  * effect: beta for the 3-D points, the (covariate-adjusted) mean difference a - b;
+  * shrinkage lambda (Hotelling only; 0, the textbook T^2, by default): the residual
+    covariance M_p of each point is replaced by (1 - lambda) M_p + lambda tr(M_p) / 3 I. On
+    registered points the 3 x 3 covariance is nearly singular along the surface (the
+    registration puts every subject's point where the template's is, so tangential
+    variance is a few thousandths of the normal one), and T^2 then flags tangential
+    differences of that size, registration responses rather than shape (measured in
+    bench/results/planted_bump.md). The permutation p-values stay exact for any lambda:
+    every relabeling is scored by the same statistic.
 
 Computation: the residuals of each point are whitened once (their 3 x 3 Gram matrix to the
 identity), after which a permutation's statistic at every point is a function of rows of one
@@ -49,6 +57,10 @@ SPACES = ("points", "coefficients")
 # because size differences (atrophy, growth) are often the finding.
 SHAPE_PROCRUSTES = "similarity"
 TEST_PROCRUSTES = "rigid"
+TEST_SHRINKAGE = 0.0
+# ... and on points a study registered (Study.test_shrinkage): the flat middle of the range
+# measured on the planted bump, 0.02 to 0.2 (bench/results/planted_bump.md).
+REGISTERED_SHRINKAGE = 0.1
 N_PERM = 10000
 CHUNK_BYTES = 64 << 20
 # Statistics within this (on the scale [0, 1] of the whitened statistic) count as ties, so
@@ -335,7 +347,8 @@ class GroupTest:
     a - b; max_null (n_perm,): the permutation distribution of the maximum over the surface
     of T^2 (or of |t|). Settings: test, a, b, n_a, n_b, n_perm (relabelings used), exact
     (every relabeling enumerated), covariates (names), seed, procrustes, dof (residual
-    degrees of freedom), permutation (the scheme), normals (P, 3) for "normal_t".
+    degrees of freedom), permutation (the scheme), normals (P, 3) for "normal_t", shrinkage
+    (Hotelling's covariance shrinkage).
     """
     statistic: np.ndarray
     p: np.ndarray
@@ -356,6 +369,7 @@ class GroupTest:
     dof: int
     permutation: str = "freedman-lane"
     normals: np.ndarray = field(default=None, repr=False)
+    shrinkage: float = 0.0
 
     def significant(self, alpha=0.05, correction="fwe"):
         """Boolean mask (P,) of the points with p_fwe (correction="fwe"), p_fdr ("fdr") or
@@ -393,11 +407,15 @@ def _design(covariates, n, names, keep):
     return Z, names
 
 
-def _whiten(R, d):
-    """R (n, P, d) residuals -> R_p M_p^(-1/2) with M_p = R_p^T R_p; directions without
-    variance (relative 1e-12) map to zero."""
+def _whiten(R, d, shrinkage=0.0):
+    """R (n, P, d) residuals -> R_p M_p^(-1/2) with M_p = R_p^T R_p, shrunk toward its mean
+    variance by `shrinkage` (module docstring); directions without variance (relative 1e-12)
+    map to zero."""
     Rt = np.ascontiguousarray(np.swapaxes(R, 0, 1))         # (P, n, d)
     M = np.matmul(np.swapaxes(Rt, 1, 2), Rt)
+    if shrinkage:
+        mean_var = np.trace(M, axis1=1, axis2=2) / d
+        M = (1 - shrinkage) * M + shrinkage * mean_var[:, None, None] * np.eye(d)
     vals, vecs = np.linalg.eigh(M)
     floor = 1e-12 * max(vals.max(), np.finfo(float).tiny)
     inv = np.divide(1.0, np.sqrt(np.maximum(vals, floor)), out=np.zeros_like(vals),
@@ -463,7 +481,7 @@ def _exact_rows(n, n_a, order):
 
 def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates=None,
                seed=0, normals=None, client=None, *, faces=None, covariate_names=None,
-               procrustes=TEST_PROCRUSTES, chunk_bytes=CHUNK_BYTES):
+               procrustes=TEST_PROCRUSTES, shrinkage=TEST_SHRINKAGE, chunk_bytes=CHUNK_BYTES):
     """Per-point two-group test with permutation inference (see the module docstring).
 
     X (n, P, 3) corresponding points; labels (n,) group labels; a, b the two groups compared
@@ -475,7 +493,8 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
     regressed out with the intercept (names in covariate_names). seed: the permutations'
     random seed (the same seed gives the same p-values with or without a client). client: a
     dask.distributed Client to run the permutation chunks on. procrustes: the alignment of
-    the tested subjects first ("rigid" by default, "similarity", or "none").
+    the tested subjects first ("rigid" by default, "similarity", or "none"). shrinkage: in
+    [0, 1], Hotelling's covariance shrinkage (module docstring; no effect on "normal_t").
     Returns a `GroupTest`.
     """
     from scipy.stats import false_discovery_control
@@ -484,6 +503,9 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
     n_all, P, _ = X.shape
     _choice(statistic, STATISTICS, "statistic")
     _choice(procrustes, PROCRUSTES_MODES, "procrustes")
+    if isinstance(shrinkage, (bool, np.bool_)) or not isinstance(shrinkage, (int, float, np.integer, np.floating)) \
+            or not 0 <= shrinkage <= 1:
+        raise SpharmError(f"shrinkage must be a number in [0, 1], got {shrinkage!r}")
     if not isinstance(n_perm, (int, np.integer)) or isinstance(n_perm, bool) or n_perm < 1:
         raise SpharmError(f"n_perm must be a positive integer, got {n_perm!r}")
     labels = np.asarray(labels)
@@ -537,7 +559,8 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
         R = np.einsum("npi,pi->np", R3, normals)[..., None]
     else:
         R = R3
-    Z = np.ascontiguousarray(_whiten(R, d))
+    shrinkage = float(shrinkage) if d == 3 else 0.0
+    Z = np.ascontiguousarray(_whiten(R, d, shrinkage))
     V = np.column_stack([rg / math.sqrt(c), Q[:, 1:]])
 
     # The observed statistic by the same arithmetic as the permuted ones.
@@ -585,7 +608,7 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
         value, max_null = t2, to_stat(maxima)
     return GroupTest(value, p, p_fwe, false_discovery_control(p, method="bh"), effect,
                      max_null, statistic, a, b, n_a, n_b, total, exact, names, seed,
-                     procrustes, dof, normals=normals if d == 1 else None)
+                     procrustes, dof, normals=normals if d == 1 else None, shrinkage=shrinkage)
 
 
 
@@ -662,14 +685,21 @@ class StatisticsMixin:
         class knows its points are already in one frame."""
         return TEST_PROCRUSTES
 
+    def test_shrinkage(self):
+        """Hotelling's covariance shrinkage group_test uses when none is given:
+        TEST_SHRINKAGE, unless the class knows its points are registered."""
+        return TEST_SHRINKAGE
+
     def group_test(self, column, a, b, statistic="hotelling", n_perm=N_PERM, covariates=(),
-                   seed=0, client=None, *, procrustes=None):
+                   seed=0, client=None, *, procrustes=None, shrinkage=None):
         """`group_test` of groups a and b of the table's `column`, per sampling point;
         covariates name numeric table columns (others are coded by level indicators); for
         statistic="normal_t" the normals are those of the aligned mean on the sampling mesh.
-        procrustes: None for `test_procrustes()`."""
+        procrustes: None for `test_procrustes()`; shrinkage: None for `test_shrinkage()`."""
         if procrustes is None:
             procrustes = self.test_procrustes()
+        if shrinkage is None:
+            shrinkage = self.test_shrinkage()
         X = self.points()
         n = len(X)
         table = self.table()
@@ -677,4 +707,4 @@ class StatisticsMixin:
         Z, names = _covariate_matrix(table, covariates, n)
         faces = self.sampling[1] if statistic == "normal_t" else None
         return group_test(X, labels, a, b, statistic, n_perm, Z, seed, None, client,
-                          faces=faces, covariate_names=names, procrustes=procrustes)
+                          faces=faces, covariate_names=names, procrustes=procrustes, shrinkage=shrinkage)

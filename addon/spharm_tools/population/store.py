@@ -49,7 +49,7 @@ from ..errors import SpharmError
 from .manifest import column_values, read_manifest
 
 try:  # the statistics layer (issue 11) adds mean(), pca(), group_test()
-    from .statistics import StatisticsMixin
+    from .statistics import REGISTERED_SHRINKAGE, StatisticsMixin
 except ImportError:  # pragma: no cover - until it lands
     class StatisticsMixin:
         pass
@@ -200,6 +200,12 @@ class Study(StatisticsMixin):
         subjects would spread a local group difference over the whole surface and show it
         as significant far from where it is (bench/results/planted_bump.md)."""
         return "none" if self.settings.get("register", "none") != "none" else super().test_procrustes()
+
+    def test_shrinkage(self):
+        """REGISTERED_SHRINKAGE when the pipeline registered the subjects (their points'
+        tangential variance is then nearly zero, see statistics), else the statistics
+        default."""
+        return REGISTERED_SHRINKAGE if self.settings.get("register", "none") != "none" else super().test_shrinkage()
 
     def __init__(self, path):
         self.path = str(path)
