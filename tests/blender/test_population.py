@@ -295,6 +295,24 @@ def test_batch_study_writes_blend_and_renders(ctx, study, tmp_path, capsys):
     assert len(bpy.data.collections["hippo subjects"].objects) == 9
 
 
+def test_report_renders_from_the_reports_own_test_settings(ctx, study, tmp_path, capsys):
+    # The report's Blender command line carries every setting of its group test, so the
+    # rendered significance map is the page's test, not the defaults.
+    from types import SimpleNamespace
+    from spharm_tools.population import report
+    population.open_study(study)
+    test = SimpleNamespace(test="normal_t", n_perm=252, seed=7, procrustes="similarity", shrinkage=0.25)
+    cmd = report.blender_command("blender", study.path, "group", "a", "b", test, ("age", "site"), 0.01,
+                                 tmp_path / "renders")
+    argv = cmd[cmd.index("--") + 1:]
+    argv = argv[:argv.index("--renders")] + ["--output", str(tmp_path / "r.blend"), "--modes", "1"]
+    assert batch.main(argv) == 0
+    assert study.calls == [("group", "a", "b", {"statistic": "normal_t", "n_perm": 252,
+                                                "covariates": ("age", "site"), "seed": 7,
+                                                "procrustes": "similarity", "shrinkage": 0.25})]
+    assert "at p_fwe < 0.01" in capsys.readouterr().out
+
+
 def test_batch_study_refuses_a_bad_stats_spec(ctx, study, tmp_path, capsys):
     population.open_study(study)
     assert batch.main(["--study", study.path, "--stats", "group:a", "--output", str(tmp_path / "x.blend")]) == 1

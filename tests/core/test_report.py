@@ -90,7 +90,8 @@ def test_report_runs_blender_headless_with_the_documented_command(tmp_path):
     argv = json.loads(log.read_text())
     assert argv == ["-b", "--python-exit-code", "1", "--python", str(report.BATCH), "--",
                     "--study", str(tmp_path / "study"), "--stats", "group:ctl:pat",
-                    "--n-perm", "100", "--renders", str(out / "renders")]
+                    "--statistic", "hotelling", "--n-perm", "100", "--seed", "0", "--alpha", "0.05",
+                    "--test-procrustes", "rigid", "--shrinkage", "0.0", "--renders", str(out / "renders")]
     assert report.BATCH.name == "batch.py" and report.BATCH.is_file()
     page = res["html"].read_text()
     names = report.render_names()
@@ -132,9 +133,9 @@ def test_cli_forwards_the_report_options(monkeypatch):
 
     monkeypatch.setattr(report, "make_report", record)
     assert cli.main(["report", "S", "--out", "D", "--column", "dx", "--a", "ctl",
-                     "--n-perm", "99", "--covariates", "age,sex", "--no-renders"]) == 0
+                     "--n-perm", "99", "--covariates", "age,sex", "--shrinkage", "0", "--no-renders"]) == 0
     assert seen == {"study": "S", "out": "D",
-                    "options": {"column": "dx", "a": "ctl", "n_perm": 99,
+                    "options": {"column": "dx", "a": "ctl", "n_perm": 99, "shrinkage": 0.0,
                                 "covariates": ("age", "sex"), "renders": False}}
     assert cli.main(["report", "S", "--out", "D"]) == 0
     assert seen["options"] == {}

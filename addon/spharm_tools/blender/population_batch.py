@@ -44,6 +44,10 @@ def parse_args(argv):
     p.add_argument("--n-perm", type=int, default=None, help="permutations (default: the "
                    "statistics layer's)")
     p.add_argument("--covariates", default="", help="comma-separated columns regressed out")
+    p.add_argument("--test-procrustes", default=None, help="alignment before the group test "
+                   "(default: the study's)")
+    p.add_argument("--shrinkage", type=float, default=None, help="Hotelling's covariance "
+                   "shrinkage (default: the study's)")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--alpha", type=float, default=population.view.ALPHA,
                    help="significance level marked on the maps (default %(default)s)")
@@ -92,7 +96,8 @@ def run(args):
     if stats:
         covariates = tuple(c.strip() for c in args.covariates.split(",") if c.strip())
         population.group_test(mean, *stats, alpha=args.alpha, show=None, **_given(
-            statistic=args.statistic, n_perm=args.n_perm, covariates=covariates, seed=args.seed))
+            statistic=args.statistic, n_perm=args.n_perm, covariates=covariates, seed=args.seed,
+            procrustes=args.test_procrustes, shrinkage=args.shrinkage))
         t = mean[population.TEST_KEY]
         say("stats", f"{stats[0]} {stats[1]} ({t.get('n_a', '?')}) vs {stats[2]} ({t.get('n_b', '?')}): "
                      f"{t['significant_fwe']} of {len(mean.data.vertices)} points at p_fwe < {args.alpha:g} "

@@ -56,13 +56,15 @@ def _parser():
     r.add_argument("--n-perm", type=int, help="permutations of the group test")
     r.add_argument("--covariates", help="comma-separated columns regressed out first")
     r.add_argument("--seed", type=int)
+    r.add_argument("--shrinkage", type=float, help="Hotelling's covariance shrinkage (default: "
+                   "the study's, 0.1 on registered points; 0: the textbook T^2)")
     r.add_argument("--blender", help="the Blender executable for the renders")
     r.add_argument("--no-renders", dest="renders", action="store_false", default=None,
                    help="plots and page only, no Blender renders")
     return p
 
 
-REPORT_OPTIONS = ("column", "a", "b", "statistic", "n_perm", "seed", "blender", "renders")
+REPORT_OPTIONS = ("column", "a", "b", "statistic", "n_perm", "seed", "shrinkage", "blender", "renders")
 
 
 def _report(args):

@@ -35,12 +35,18 @@ def render_names(n_modes=RENDER_MODES):
     return names + ["significance.png", "significance_legend.png"]
 
 
-def blender_command(blender, study_path, column, a, b, n_perm, render_dir):
-    """The headless Blender command line that renders a study's figures (its significance
-    map from the same number of relabelings as the report's test)."""
-    return [blender, "-b", "--python-exit-code", "1", "--python", str(BATCH), "--",
-            "--study", str(study_path), "--stats", f"{column}:{a}:{b}",
-            "--n-perm", str(n_perm), "--renders", str(render_dir)]
+def blender_command(blender, study_path, column, a, b, test, covariates, alpha, render_dir):
+    """The headless Blender command line that renders a study's figures, its significance
+    map from the same group test as the report's: `test` (the report's GroupTest) gives the
+    statistic, relabelings, seed, alignment and shrinkage; covariates (table columns) and
+    alpha are the report's."""
+    cmd = [blender, "-b", "--python-exit-code", "1", "--python", str(BATCH), "--",
+           "--study", str(study_path), "--stats", f"{column}:{a}:{b}", "--statistic", test.test,
+           "--n-perm", str(test.n_perm), "--seed", str(test.seed), "--alpha", repr(float(alpha)),
+           "--test-procrustes", test.procrustes, "--shrinkage", repr(float(test.shrinkage))]
+    if covariates:
+        cmd += ["--covariates", ",".join(covariates)]
+    return cmd + ["--renders", str(render_dir)]
 
 
 def _open_study(study):
@@ -172,7 +178,7 @@ def _significance_map(mean, faces, test, alpha, path, plt):
     plt.close(fig)
 
 
-def _render(blender, study_path, column, a, b, n_perm, render_dir, timeout):
+def _render(blender, study_path, column, a, b, test, covariates, alpha, render_dir, timeout):
     """Runs Blender; returns (files found, note or None)."""
     if study_path is None:
         return [], "no renders: the study was given as an object, not a folder Blender can open"
@@ -180,7 +186,7 @@ def _render(blender, study_path, column, a, b, n_perm, render_dir, timeout):
     if exe is None:
         return [], f"no renders: Blender ({blender!r}) is not on this machine"
     render_dir.mkdir(parents=True, exist_ok=True)
-    cmd = blender_command(exe, study_path, column, a, b, n_perm, render_dir)
+    cmd = blender_command(exe, study_path, column, a, b, test, covariates, alpha, render_dir)
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -197,16 +203,17 @@ def _render(blender, study_path, column, a, b, n_perm, render_dir, timeout):
 
 def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RENDER_MODES,
                 procrustes=SHAPE_PROCRUSTES, statistic="hotelling", n_perm=N_PERM,
-                covariates=(), seed=0, alpha=0.05, test_procrustes=None,
+                covariates=(), seed=0, alpha=0.05, test_procrustes=None, shrinkage=None,
                 client=None, blender="blender", renders=True, timeout=3600):
     """Writes the statistics report of a study into out_dir and returns its facts.
 
     study_path: a study folder (opened with spharm_tools.core.Study), or an object with the
     Study interface. column, a, b: the grouping column and the two groups compared (default:
     the column's two values, sorted). modes: how many modes the page tabulates. procrustes:
-    alignment of mean and PCA; statistic, n_perm, covariates, seed, test_procrustes, client:
-    the group test's settings (see statistics.group_test; test_procrustes None: the
-    study's test_procrustes()); alpha: the significance level
+    alignment of mean and PCA; statistic, n_perm, covariates, seed, test_procrustes,
+    shrinkage, client: the group test's settings (see statistics.group_test; test_procrustes
+    and shrinkage None: the study's test_procrustes() and test_shrinkage()); the renders'
+    significance map comes from the same settings; alpha: the significance level
     shown. blender: the Blender executable for the renders (renders=False skips them).
     Writes scree.png, scores.png, null_max.png, significance_map.png, renders/*.png (from
     Blender), report.json and index.html. Returns a dict: html (path), figures, renders,
@@ -227,7 +234,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
         test_procrustes = study.test_procrustes()
     test = study.group_test(column, a, b, statistic=statistic, n_perm=n_perm,
                             covariates=covariates, seed=seed, client=client,
-                            procrustes=test_procrustes)
+                            procrustes=test_procrustes, shrinkage=shrinkage)
     mean = study.mean(procrustes=test_procrustes)
     faces = np.asarray(study.sampling[1])
     out = Path(out_dir)
@@ -241,7 +248,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
 
     notes, found = [], []
     if renders:
-        found, note = _render(blender, path, column, a, b, n_perm, out / "renders", timeout)
+        found, note = _render(blender, path, column, a, b, test, covariates, alpha, out / "renders", timeout)
         if note:
             notes.append(note)
     else:
