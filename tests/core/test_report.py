@@ -4,6 +4,8 @@ arguments), and what the page says when Blender is missing or fails."""
 import base64
 import json
 import os
+import shutil
+import subprocess
 import sys
 
 import numpy as np
@@ -139,3 +141,16 @@ def test_cli_forwards_the_report_options(monkeypatch):
                                 "covariates": ("age", "sex"), "renders": False}}
     assert cli.main(["report", "S", "--out", "D"]) == 0
     assert seen["options"] == {}
+
+
+def test_blender_child_keeps_its_own_python(tmp_path):
+    """Launched from this interpreter (pyenv's in CI), Debian's Blender must still find its
+    own Python's packages: the report's renders run in it (batch.py imports numpy)."""
+    exe = shutil.which("blender")
+    if exe is None:
+        pytest.skip("no blender on PATH")
+    run = subprocess.run([exe, "-b", "--factory-startup", "--python-exit-code", "1", "--python-expr",
+                          "import numpy, sys; print('numpy from', numpy.__file__)"],
+                         capture_output=True, text=True, timeout=300, env=report.blender_env())
+    assert run.returncode == 0, run.stdout[-600:] + run.stderr[-600:]
+    assert "numpy from" in run.stdout

@@ -246,8 +246,8 @@ def test_hotelling_matches_direct_formula():
 
 
 def test_shrunk_hotelling_matches_direct_formula_and_exact_enumeration():
-    # The shrunk statistic by hand: total residual scatter M (about the grand mean), shrunk
-    # toward its mean variance, s = u^T M_l^-1 u with u the group contrast, T = dof s / (1 - s);
+    # The shrunk statistic by hand: total residual scatter M (about the grand mean) plus a
+    # ridge of its mean variance, s = u^T M_l^-1 u with u the group contrast, T = dof s / (1 - s);
     # its exact p-values are those of the same formula over all 252 relabelings.
     X, labels = small_data(9)
     lam, n = 0.3, len(X)
@@ -258,7 +258,7 @@ def test_shrunk_hotelling_matches_direct_formula_and_exact_enumeration():
         for p in range(X.shape[1]):
             Y = X[:, p] - X[:, p].mean(0)
             M = Y.T @ Y
-            M = (1 - lam) * M + lam * np.trace(M) / 3 * np.eye(3)
+            M = M + lam * np.trace(M) / 3 * np.eye(3)
             u = g @ Y / np.sqrt(g @ g)
             q = u @ np.linalg.solve(M, u)
             out.append((n - 2) * q / (1 - q))
@@ -279,6 +279,11 @@ def test_shrunk_hotelling_matches_direct_formula_and_exact_enumeration():
     nt = [st.group_test(X, labels, "a", "b", "normal_t", n_perm=50, normals=normals, procrustes="none",
                         shrinkage=lam_).statistic for lam_ in (0, lam)]
     np.testing.assert_array_equal(nt[0], nt[1])
+    # groups far apart (the contrast is most of the scatter): T^2 and its null stay finite
+    Y = X.copy()
+    Y[labels == "a"] += 50.0
+    sep = st.group_test(Y, labels, "a", "b", n_perm=10000, procrustes="none", shrinkage=0.5)
+    assert np.isfinite(sep.statistic).all() and np.isfinite(sep.max_null).all()
     for bad in (-0.1, 1.5, "0.1", True):
         with pytest.raises(SpharmError, match="shrinkage"):
             st.group_test(X, labels, "a", "b", n_perm=50, shrinkage=bad)

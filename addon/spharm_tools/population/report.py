@@ -14,8 +14,10 @@ lacks the option) the page says so and carries everything else.
 """
 import html
 import json
+import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +49,19 @@ def blender_command(blender, study_path, column, a, b, test, covariates, alpha, 
     if covariates:
         cmd += ["--covariates", ",".join(covariates)]
     return cmd + ["--renders", str(render_dir)]
+
+
+def blender_env():
+    """The environment for a Blender child: this one without the running interpreter's
+    folder on PATH. Blender's embedded Python looks for its home along PATH, so launched
+    from a pyenv or other non-system Python it took that Python's standard library and lost
+    its own site-packages (numpy)."""
+    env = dict(os.environ)
+    here = os.path.dirname(os.path.realpath(sys.executable))
+    keep = [d for d in env.get("PATH", "").split(os.pathsep)
+            if d and os.path.realpath(d) != here and Path(d, "python3").resolve().parent != Path(here)]
+    env["PATH"] = os.pathsep.join(keep)
+    return env
 
 
 def _open_study(study):
@@ -188,7 +203,7 @@ def _render(blender, study_path, column, a, b, test, covariates, alpha, render_d
     render_dir.mkdir(parents=True, exist_ok=True)
     cmd = blender_command(exe, study_path, column, a, b, test, covariates, alpha, render_dir)
     try:
-        run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=blender_env())
     except subprocess.TimeoutExpired:
         return [], f"no renders: Blender took longer than {timeout} s"
     found = [name for name in render_names() if (render_dir / name).is_file()]
@@ -301,7 +316,7 @@ def _html(s, figures, found, notes, study_path):
         f"{esc(s['b'])} ({s['groups'][s['b']]}) of column <code>{esc(s['column'])}</code>. "
         f"Mean and modes after {esc(s['procrustes'])} Procrustes; the test after "
         f"{esc(s['test_procrustes'])} Procrustes"
-        + (f", Hotelling's covariance shrunk by {s['shrinkage']:g} toward its mean variance" if s["shrinkage"] else "")
+        + (f", Hotelling's covariance with a ridge of {s['shrinkage']:g} times its mean variance" if s["shrinkage"] else "")
         + ".</p>",
     ]
     parts += [f"<p class='note'>{esc(n)}</p>" for n in notes]

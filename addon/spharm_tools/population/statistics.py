@@ -28,7 +28,9 @@ Group test (``group_test``), per sampling point p, for subjects of group a again
   * p_fdr: Benjamini-Hochberg, scipy.stats.false_discovery_control on p;
   * effect: beta for the 3-D points, the (covariate-adjusted) mean difference a - b;
   * shrinkage lambda (Hotelling only; 0, the textbook T^2, by default): the residual
-    covariance M_p of each point is replaced by (1 - lambda) M_p + lambda tr(M_p) / 3 I. On
+    covariance M_p of each point gets a ridge of lambda times its mean variance,
+    M_p + lambda tr(M_p) / 3 I (a ridge, not a convex blend, so that the whitened statistic
+    stays below its bound of 1 and T^2 finite). On
     registered points the 3 x 3 covariance is nearly singular along the surface (the
     registration puts every subject's point where the template's is, so tangential
     variance is a few thousandths of the normal one), and T^2 then flags tangential
@@ -408,14 +410,14 @@ def _design(covariates, n, names, keep):
 
 
 def _whiten(R, d, shrinkage=0.0):
-    """R (n, P, d) residuals -> R_p M_p^(-1/2) with M_p = R_p^T R_p, shrunk toward its mean
-    variance by `shrinkage` (module docstring); directions without variance (relative 1e-12)
-    map to zero."""
+    """R (n, P, d) residuals -> R_p M_p^(-1/2) with M_p = R_p^T R_p plus `shrinkage` times
+    its mean variance (module docstring); directions without variance (relative 1e-12) map
+    to zero."""
     Rt = np.ascontiguousarray(np.swapaxes(R, 0, 1))         # (P, n, d)
     M = np.matmul(np.swapaxes(Rt, 1, 2), Rt)
     if shrinkage:
         mean_var = np.trace(M, axis1=1, axis2=2) / d
-        M = (1 - shrinkage) * M + shrinkage * mean_var[:, None, None] * np.eye(d)
+        M = M + shrinkage * mean_var[:, None, None] * np.eye(d)
     vals, vecs = np.linalg.eigh(M)
     floor = 1e-12 * max(vals.max(), np.finfo(float).tiny)
     inv = np.divide(1.0, np.sqrt(np.maximum(vals, floor)), out=np.zeros_like(vals),
@@ -494,7 +496,7 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
     random seed (the same seed gives the same p-values with or without a client). client: a
     dask.distributed Client to run the permutation chunks on. procrustes: the alignment of
     the tested subjects first ("rigid" by default, "similarity", or "none"). shrinkage: in
-    [0, 1], Hotelling's covariance shrinkage (module docstring; no effect on "normal_t").
+    [0, 1], Hotelling's covariance ridge (module docstring; no effect on "normal_t").
     Returns a `GroupTest`.
     """
     from scipy.stats import false_discovery_control
