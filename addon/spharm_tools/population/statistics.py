@@ -30,13 +30,12 @@ Group test (``group_test``), per sampling point p, for subjects of group a again
   * shrinkage lambda (Hotelling only; 0, the textbook T^2, by default): the residual
     covariance M_p of each point gets a ridge of lambda times its mean variance,
     M_p + lambda tr(M_p) / 3 I (a ridge, not a convex blend, so that the whitened statistic
-    stays below its bound of 1 and T^2 finite). On
-    registered points the 3 x 3 covariance is nearly singular along the surface (the
-    registration puts every subject's point where the template's is, so tangential
-    variance is a few thousandths of the normal one), and T^2 then flags tangential
-    differences of that size, registration responses rather than shape (measured in
-    bench/results/planted_bump.md). The permutation p-values stay exact for any lambda:
-    every relabeling is scored by the same statistic.
+    stays below its bound of 1 and T^2 finite). On registered points the 3 x 3 covariance
+    is nearly singular along the surface (the registration puts every subject's point
+    where the template's is, so tangential variance is a few thousandths of the normal
+    one), and T^2 then flags tangential differences of that size, registration responses
+    rather than shape (measured in bench/results/planted_bump.md). The permutation
+    p-values stay exact for any lambda: every relabeling is scored by the same statistic.
 
 Computation: the residuals of each point are whitened once (their 3 x 3 Gram matrix to the
 identity), after which a permutation's statistic at every point is a function of rows of one
@@ -59,9 +58,10 @@ SPACES = ("points", "coefficients")
 # because size differences (atrophy, growth) are often the finding.
 SHAPE_PROCRUSTES = "similarity"
 TEST_PROCRUSTES = "rigid"
+# Hotelling's covariance ridge: none (the textbook T^2) on points from anywhere; on points a
+# study registered (Study.test_shrinkage), the middle of the flat range measured on the
+# planted bump, 0.02 to 0.2 (bench/results/planted_bump.md).
 TEST_SHRINKAGE = 0.0
-# ... and on points a study registered (Study.test_shrinkage): the flat middle of the range
-# measured on the planted bump, 0.02 to 0.2 (bench/results/planted_bump.md).
 REGISTERED_SHRINKAGE = 0.1
 N_PERM = 10000
 CHUNK_BYTES = 64 << 20
