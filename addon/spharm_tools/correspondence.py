@@ -16,8 +16,8 @@ over the sphere; the degree-1 curls are the rotations). Its coefficients minimis
 so that `smoothness` has no unit, rho Tukey's biweight (or Huber's loss) so that a local
 difference such as a bump is an outlier the warp does not chase), by Gauss-Newton with
 iteratively re-weighted residuals; each step also refits the object rotation and
-translation (Ro, t) by weighted Kabsch when rigid=True. A step is taken only if it lowers E and keeps the warped sampling
-mesh bijective (parameterization_quality of the sampling mesh and its warped copy: no face
+translation (Ro, t) by weighted Kabsch when rigid=True. A step is taken only if it lowers
+E and keeps the warped sampling mesh bijective (parameterization_quality of the sampling mesh and its warped copy: no face
 flipped, signed areas summing to 4 pi), so the result is certified fold-free.
 """
 from dataclasses import dataclass

@@ -81,12 +81,13 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
   // Work with outward faces; the map's orientation then follows the surface's own.
   Faces F = F0;
   if (surface_orientation(V, F0) < 0) F.col(1).swap(F.col(2));
-  const double lambda = o.length_weight >= 0 ? o.length_weight
-                                             : (o.method == ParameterizeMethod::EqualArea ? 0.3 : 1.0);
+  EnergyParams terms;  // the options' weights; the normalisation is the relaxer's
+  terms.lambda = o.length_weight >= 0 ? o.length_weight : (o.method == ParameterizeMethod::EqualArea ? 0.3 : 1.0);
+  terms.forward = o.length_term == LengthTerm::Symmetric ? 1.0 : 0.0;
+  terms.power = o.area_power;
   ProgressiveMesh pm(F, n);
   Points S(n, 3);
-  Relaxer rx(V, pm, S, lambda, o.length_term == LengthTerm::Symmetric ? 1.0 : 0.0, o.area_power,
-             o.vertex_iterations);
+  Relaxer rx(V, pm, S, terms, o.vertex_iterations);
   const bool has_initial = initial.rows() > 0;
   if (has_initial) {
     if (initial.rows() != n) throw std::invalid_argument("the initial sphere must have one point per vertex");

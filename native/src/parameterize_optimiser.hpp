@@ -32,14 +32,11 @@ constexpr double kLaplacianShift = 1e-2;
 
 class Relaxer {
  public:
-  Relaxer(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, double lambda, double forward,
-          double power, int iterations)
+  // terms: the energy's weights (lambda, forward, power); renormalise() sets the rest.
+  Relaxer(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, const EnergyParams& terms,
+          int iterations)
       : V_(V), pm_(pm), S_(S), step_(V.rows(), 0.0), rest_(pm.face_count()), rest_ok_(pm.face_count(), 0),
-        iterations_(iterations) {
-    ep_.lambda = lambda;
-    ep_.forward = forward;
-    ep_.power = power;
-  }
+        ep_(terms), iterations_(iterations) {}
 
   // A split changed these faces' vertices: their cached rest data is stale.
   void faces_changed(const Collapse& rec) {

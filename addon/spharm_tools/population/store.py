@@ -48,11 +48,7 @@ import numpy as np
 from ..errors import SpharmError
 from .manifest import column_values, read_manifest
 
-try:  # the statistics layer (issue 11) adds mean(), pca(), group_test()
-    from .statistics import REGISTERED_SHRINKAGE, StatisticsMixin
-except ImportError:  # pragma: no cover - until it lands
-    class StatisticsMixin:
-        pass
+from .statistics import REGISTERED_SHRINKAGE, StatisticsMixin
 
 FORMAT = "spharm-tools study"
 FORMAT_VERSION = 1
@@ -194,18 +190,21 @@ def _figure(v):
 class Study(StatisticsMixin):
     """Read-only view of a study folder (module docstring)."""
 
+    def _registered(self):
+        """Whether the pipeline registered every subject into the template's frame."""
+        return self.settings.get("register", "none") != "none"
+
     def test_procrustes(self):
-        """"none" when the pipeline registered every subject into the template's frame (a
-        robust rigid fit), else the statistics default. A least-squares re-alignment of all
-        subjects would spread a local group difference over the whole surface and show it
-        as significant far from where it is (bench/results/planted_bump.md)."""
-        return "none" if self.settings.get("register", "none") != "none" else super().test_procrustes()
+        """"none" for registered subjects (a robust rigid fit put them in one frame), else
+        the statistics default. A least-squares re-alignment of all subjects would spread a
+        local group difference over the whole surface and show it as significant far from
+        where it is (bench/results/planted_bump.md)."""
+        return "none" if self._registered() else super().test_procrustes()
 
     def test_shrinkage(self):
-        """REGISTERED_SHRINKAGE when the pipeline registered the subjects (their points'
-        tangential variance is then nearly zero, see statistics), else the statistics
-        default."""
-        return REGISTERED_SHRINKAGE if self.settings.get("register", "none") != "none" else super().test_shrinkage()
+        """REGISTERED_SHRINKAGE for registered subjects (their points' tangential variance
+        is then nearly zero, see statistics), else the statistics default."""
+        return REGISTERED_SHRINKAGE if self._registered() else super().test_shrinkage()
 
     def __init__(self, path):
         self.path = str(path)
