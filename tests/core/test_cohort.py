@@ -81,9 +81,10 @@ def test_correspondence_recovers_known_deformation(serial, cohort):
                          register="none", **SETTINGS)
     slide0, _, _ = _errors(sp.Study(none["path"]), cohort)
     assert np.median(slide0) > 3 * np.median(slide), (slide0, slide)
-    if "refine" not in st.settings["landmark_free"]:
-        pytest.skip("first-order-ellipsoid alignment alone leaves the map shifts (NOTES section 10); "
-                    "recovering the deformation needs this build's correspondence refinement")
+    # issue 27: a build without the refinement is a regression here, not a reason to skip
+    # (first-order-ellipsoid alignment alone leaves the map shifts, NOTES section 10)
+    assert "refine" in st.settings["landmark_free"], \
+        f"this build lacks the correspondence refinement: landmark-free chain {st.settings['landmark_free']}"
     # the deformation is recovered: the points slide on the surface by well under the
     # deformation itself, and lie on the subject's true surface to its expansion's accuracy
     assert np.median(slide / size) < RECOVERY, (slide, size)

@@ -9,10 +9,29 @@ Exit status: 0 when every subject of the study is done, 1 when any failed (or is
 2 for bad input (the message names the manifest row and column).
 """
 import argparse
+import errno
 import sys
 
 from ..errors import SpharmError
 from . import pipeline
+
+
+# The permutation maxima are kept (8 bytes each) and their seeds made up front: a bound
+# that keeps a mistyped --n-perm from filling memory before the first permutation.
+MAX_PERM = 10_000_000
+
+
+def _count(low, high=None):
+    """argparse type: an integer in [low, high], else a usage error (exit 2) saying so."""
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if v < low or (high is not None and v > high):
+            raise argparse.ArgumentTypeError(f"{v} is outside {low}..{high if high else 'any'}")
+        return v
+    return parse
 
 
 def _parser():
@@ -27,9 +46,9 @@ def _parser():
                    "the candidate nearest the mean of the FOE-aligned shapes)")
     c.add_argument("--degree", type=int, default=d["degree"], help="SPHARM degree L (default %(default)s)")
     c.add_argument("--level", type=int, default=d["level"], help="sampling icosphere level (default %(default)s)")
-    c.add_argument("--workers", type=int, default=None, help="local worker processes (default: one "
+    c.add_argument("--workers", type=_count(0), default=None, help="local worker processes (default: one "
                    "per core; 0 runs in this process)")
-    c.add_argument("--threads", type=int, default=None, help="native threads per local worker "
+    c.add_argument("--threads", type=_count(1), default=None, help="native threads per local worker "
                    "(default: cores // workers)")
     c.add_argument("--scheduler", help="tcp://HOST:PORT of an existing dask scheduler")
     c.add_argument("--retry-failed", action="store_true", help="run the failed subjects again")
@@ -53,9 +72,10 @@ def _parser():
     r.add_argument("--a", help="the first group (default: the column's first value)")
     r.add_argument("--b", help="the second group (default: the column's second value)")
     r.add_argument("--statistic", choices=("hotelling", "normal_t"))
-    r.add_argument("--n-perm", type=int, help="permutations of the group test")
+    r.add_argument("--n-perm", type=_count(1, MAX_PERM), help="permutations of the group test "
+                   f"(at most {MAX_PERM})")
     r.add_argument("--covariates", help="comma-separated columns regressed out first")
-    r.add_argument("--seed", type=int)
+    r.add_argument("--seed", type=_count(0), help="seed of the permutations (an integer >= 0)")
     r.add_argument("--shrinkage", type=float, help="Hotelling's covariance shrinkage (default: "
                    "the study's, 0.1 on registered points; 0: the textbook T^2)")
     r.add_argument("--blender", help="the Blender executable for the renders")
@@ -91,5 +111,10 @@ def main(argv=None):
                           param_method=args.param_method, expand_method=args.expand_method)
     except SpharmError as e:
         print(f"spharm-tools {args.command}: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # a folder that cannot be written (full, read-only, a file)
+        why = {errno.ENOSPC: "the disk is full", errno.EROFS: "the filesystem is read-only"}.get(
+            e.errno, e.strerror or str(e))
+        print(f"spharm-tools {args.command}: cannot write {e.filename or args.out}: {why}", file=sys.stderr)
         return 2
     return 1 if (summ["failed"] or summ["pending"]) else 0

@@ -22,6 +22,7 @@ mean shape.
 import hashlib
 import json
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -31,9 +32,14 @@ import numpy as np
 from ..errors import SpharmError
 from . import pipeline
 from .manifest import Subject, read_manifest
-from .store import StudyWriter
+from .store import StudyWriter, inputs_of
 
 TEMPLATE_CANDIDATES = 16
+# Seconds to reach a --scheduler, and for a cluster to have a worker (at the start, and
+# again whenever every worker is gone mid-run) before the run stops with a message.
+CONNECT_TIMEOUT = 30
+WORKER_TIMEOUT = 60
+ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc)://[^\s/:]+(:\d+)?$")
 
 
 def fingerprint(settings):
@@ -113,6 +119,25 @@ class _Serial:
         pass
 
 
+def _no_processes(why):
+    """The SpharmError for a run whose worker processes cannot start."""
+    return SpharmError(
+        f"the Dask worker processes could not start ({why}). Each worker process imports the "
+        "calling script again: a script that calls run_cohort must do it under "
+        "`if __name__ == \"__main__\":` (see the README's example). Where processes cannot be "
+        "started at all (Blender's Python, some notebooks or sandboxes), pass workers=0 "
+        "(--workers 0) to run in this process, or scheduler=\"tcp://HOST:PORT\" (--scheduler) "
+        "for a cluster started with `dask scheduler` and `dask worker`")
+
+
+def _spawned_import():
+    """Whether this is a new process importing the calling script while it starts
+    (multiprocessing's spawn sets _inheriting then; a guarded script never calls run_cohort
+    there). The same test multiprocessing makes before refusing to start a process."""
+    import multiprocessing
+    return bool(getattr(multiprocessing.current_process(), "_inheriting", False))
+
+
 class _Dask:
     def __init__(self, workers, scheduler, threads, log):
         try:
@@ -122,45 +147,130 @@ class _Dask:
             raise SpharmError("parallel runs need dask[distributed]: pip install 'dask[distributed]' "
                               "(or pass --workers 0 to run in this process)") from None
         self.cluster = None
-        # A subject whose worker dies (out of memory) is retried once, then reported failed.
+        self.client = None
+        # A subject whose worker dies (killed, over its memory limit) is retried once on
+        # another worker, then reported failed.
         dask.config.set({"distributed.scheduler.allowed-failures": 1})
         if scheduler:
-            self.client = Client(scheduler)
+            try:
+                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+            except (OSError, TimeoutError) as e:
+                raise SpharmError(f"no Dask scheduler answers at --scheduler {scheduler} within "
+                                  f"{CONNECT_TIMEOUT} s ({type(e).__name__}); start it with "
+                                  "`dask scheduler` (README) or check the address") from None
             self.threads = None
         else:
             self.threads = threads or max(1, _cores() // workers)
-            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                        host="127.0.0.1", dashboard_address=":0",
-                                        env={"OMP_NUM_THREADS": str(self.threads)},
-                                        silence_logs=40)
+            try:
+                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                            host="127.0.0.1", dashboard_address=":0",
+                                            env={"OMP_NUM_THREADS": str(self.threads)},
+                                            silence_logs=50)
+            except Exception as e:  # Nanny failed to start, or a process could not be made
+                raise _no_processes(f"{type(e).__name__}: {e}") from None
             self.client = Client(self.cluster)
+        self._wait_for_workers(scheduler)
         n = len(self.client.scheduler_info()["workers"])
         log(f"cohort: dask {self.client.scheduler.address}, {n} workers"
             + (f" x {self.threads} native threads" if self.threads else ""))
+
+    def _wait_for_workers(self, scheduler):
+        try:
+            self.client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+        except TimeoutError:
+            self.close()
+            raise SpharmError(f"the Dask scheduler {scheduler or 'of this run'} has no worker after "
+                              f"{WORKER_TIMEOUT} s: start workers with `dask worker {scheduler or 'ADDRESS'} "
+                              "--nthreads 1` (README), or run without --scheduler") from None
+
+    def _lost(self, e):
+        """The SpharmError when the scheduler is gone (nothing is recorded as failed)."""
+        return SpharmError(f"lost the Dask scheduler {self.client.scheduler.address} "
+                           f"({type(e).__name__}: {e}); every subject stored so far is kept: restart "
+                           "the scheduler and its workers and run the same command again to resume")
 
     def map_(self, fn, items, *args):
         futs = [self.client.submit(fn, x, *args, pure=False) for x in items]
         return self.client.gather(futs)
 
     def run(self, fn, items, *args):
-        from distributed import as_completed
-        # the template and the sampling go to every worker once (a list: scatter maps dicts)
-        big = [self.client.scatter([a], broadcast=True)[0] if isinstance(a, (dict, np.ndarray)) else a
+        from distributed import wait
+        from distributed.scheduler import KilledWorker
+        # The template and the sampling reach the workers as the result of a task (not
+        # scattered data): a worker killed while holding them makes the scheduler compute
+        # them again elsewhere, where scattered data would be lost with it.
+        big = [self.client.submit(_identity, a, pure=False) if isinstance(a, (dict, np.ndarray)) else a
                for a in args]
         futs = {self.client.submit(fn, x, *big, pure=False, key=f"subject-{k}-{x.id}"): x
                 for k, x in enumerate(items)}
-        for fut in as_completed(futs):
-            x = futs[fut]
+        pending, idle_since = set(futs), None
+        while pending:
             try:
-                yield x, fut.result()
-            except Exception as e:  # the worker died (killed, out of memory): this subject fails
-                yield x, dict(status=f"failed: manifest row {x.row} (id {x.id!r}): worker lost "
-                                     f"({type(e).__name__}: {e}); out of memory?", figures={})
+                done, pending = wait(pending, timeout=5, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            if self.client.status not in ("running", "connecting"):
+                raise self._lost(RuntimeError(f"client {self.client.status}"))
+            if not done:
+                n = len(self.client.scheduler_info().get("workers", {}))
+                idle_since = None if n else (idle_since or time.monotonic())
+                if idle_since and time.monotonic() - idle_since > WORKER_TIMEOUT:
+                    raise SpharmError(f"every Dask worker is gone for {WORKER_TIMEOUT} s; "
+                                      f"{len(pending)} subjects not run (kept pending): start "
+                                      "workers again and run the same command to resume")
+                continue
+            for fut in done:
+                x = futs[fut]
+                try:
+                    yield x, fut.result()
+                except KilledWorker as e:  # its workers died running it: this subject fails
+                    yield x, dict(status=f"failed: manifest row {x.row} (id {x.id!r}): the worker "
+                                         "process died twice while running this subject (killed, "
+                                         "or over its memory limit: see the workers' logs) "
+                                         f"({type(e).__name__})", figures={})
+                except Exception as e:
+                    if self.client.status != "running" or fut.status == "cancelled":
+                        raise self._lost(e) from None
+                    raise
 
     def close(self):
-        self.client.close()
+        if self.client is not None:
+            self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+
+
+def _identity(x):
+    return x
+
+
+def _process(subject, *args):
+    """pipeline.process_subject, plus the records of the input files it read."""
+    res = pipeline.process_subject(subject, *args)
+    try:
+        res["inputs"] = inputs_of(subject)
+    except OSError:  # the file went away: nothing to compare with later, it runs again
+        res["inputs"] = {}
+    return res
+
+
+def _check_execution(workers, scheduler, threads):
+    for name, v, low in (("workers", workers, 0), ("threads", threads, 1)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low):
+            raise SpharmError(f"--{name} must be an integer >= {low}, got {v!r}")
+    if scheduler is not None and not ADDRESS.match(str(scheduler)):
+        raise SpharmError(f"--scheduler {scheduler!r} is not a Dask scheduler address: give "
+                          "tcp://HOST:PORT (as `dask scheduler` prints it)")
+
+
+def _check_methods(s):
+    """Method names, checked before the study is made (a bad one would fail every subject)."""
+    from ..expansion import METHODS as EXPAND
+    from ..parameterization import METHODS as PARAM
+    for k, allowed in (("expand_method", EXPAND), ("param_method", PARAM)):
+        if s[k] is not None and s[k] not in allowed:
+            raise SpharmError(f"--{k.replace('_', '-')} {s[k]!r} is not a method: choose one of "
+                              f"{', '.join(allowed)}")
 
 
 def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=False, threads=None,
@@ -182,17 +292,39 @@ def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=Fals
     (ids already done), pending, seconds. Raises SpharmError for bad input (the manifest
     row and column named) or a study made with other settings; nothing stored is lost.
     """
+    if _spawned_import():
+        # a worker process importing an unguarded script: one line here, the full message
+        # in the calling process (_no_processes)
+        raise SystemExit("spharm-tools: run_cohort called while a worker process imports the "
+                         "script: put the call under `if __name__ == \"__main__\":`")
     t0 = time.perf_counter()
     log = log or (lambda s: print(s, flush=True))
+    _check_execution(workers, scheduler, threads)
     m = read_manifest(manifest)
     s = pipeline.resolve_settings(**settings)
+    _check_methods(s)
     s["template"] = _template_setting(s["template"], m)
     writer = StudyWriter(out, s, fingerprint(s))
+    try:
+        return _run(writer, m, s, workers, scheduler, retry_failed, threads, progress, log, t0)
+    except BaseException:
+        writer.discard()
+        raise
+    finally:
+        writer.close()
+
+
+def _run(writer, m, s, workers, scheduler, retry_failed, threads, progress, log, t0):
     writer.write_manifest(m)
+    for k, why in writer.damaged.items():
+        log(f"cohort: {k}: stored result damaged ({why}), it runs again")
     status = {x.id: writer.status(x.id) for x in m.subjects}
-    todo = [x for x in m.subjects if status[x.id] == "pending"
+    changed = {x.id for x in m.subjects if status[x.id] != "pending" and writer.changed(x)}
+    for k in changed:
+        log(f"cohort: {k}: its input files changed since it ran, it runs again")
+    todo = [x for x in m.subjects if status[x.id] == "pending" or x.id in changed
             or (retry_failed and status[x.id].startswith("failed"))]
-    skipped = [x.id for x in m.subjects if status[x.id] == "done"]
+    skipped = [x.id for x in m.subjects if status[x.id] == "done" and x.id not in changed]
     if workers is None:
         workers = _cores()
     if not todo:
@@ -215,8 +347,8 @@ def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=Fals
         template = _read_template(Study(writer.path))
         computed = []
         bar = _bar(len(todo), progress)
-        for x, res in ex.run(pipeline.process_subject, todo, template, s, Vs, Fs):
-            writer.write_subject(x.id, res)
+        for x, res in ex.run(_process, todo, template, s, Vs, Fs):
+            writer.write_subject(x.id, res, res.get("inputs"))
             computed.append(x.id)
             f = res.get("figures", {})
             line = (f"cohort: {x.id}: {res['status']}" +

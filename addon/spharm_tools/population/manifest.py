@@ -13,9 +13,12 @@ Empty cells of optional columns mean "not given". Rows are numbered as in a spre
 header is row 1, the first subject row 2; every error names that row and the column.
 """
 import csv
+import io
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import quote
 
 import numpy as np
 
@@ -24,6 +27,14 @@ from ..errors import SpharmError
 REQUIRED = ("id", "mesh")
 FILE_COLUMNS = ("mesh", "sphere", "landmarks")
 LANDMARK_PREFIX = "LM_"
+# A subject's folder name (its id, percent-encoded) must leave room, within a file name's 255
+# bytes, for the temporary prefix and suffix a write adds (store.py).
+MAX_KEY = 200
+
+
+def subject_key(sid):
+    """The folder name of a subject: its id, percent-encoded (no '/', '.' or '%' left)."""
+    return quote(sid, safe="-_").replace(".", "%2E") or "%00"
 
 
 @dataclass
@@ -74,7 +85,16 @@ def read_manifest(path, base=None, check_files=True):
     p = Path(path)
     if not p.is_file():
         raise SpharmError(f"no such manifest file: {str(p)!r}")
-    with open(p, newline="") as fh:
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise SpharmError(f"{p}: the manifest is not UTF-8 text (byte {e.start}: {e.reason}); "
+                          "save it as UTF-8 (a spreadsheet's 'CSV UTF-8')") from None
+    except OSError as e:
+        raise SpharmError(f"{p}: the manifest cannot be read ({e.strerror})") from None
+    # a spreadsheet's UTF-8 export starts with a byte-order mark: not part of the first column
+    text = text[1:] if text.startswith("\ufeff") else text
+    with io.StringIO(text, newline="") as fh:
         reader = csv.DictReader(fh)
         columns = [c.strip() for c in (reader.fieldnames or [])]
         missing = [c for c in REQUIRED if c not in columns]
@@ -104,6 +124,11 @@ def read_manifest(path, base=None, check_files=True):
             raise SpharmError(f"{p}: manifest row {row}, column id: duplicate id {sid!r} "
                               f"(first at row {seen[sid]}); ids must be unique")
         seen[sid] = row
+        if len(subject_key(sid)) > MAX_KEY:
+            raise SpharmError(f"{p}: manifest row {row}, column id: the id {sid[:40]!r}... is too long "
+                              f"({len(subject_key(sid))} characters as a folder name, at most {MAX_KEY}; "
+                              "ASCII letters, digits, - and _ take 1 each, other characters 3 to 12): "
+                              "use a shorter id")
         files = {}
         for col in FILE_COLUMNS:
             cell = r.get(col, "")
@@ -118,6 +143,10 @@ def read_manifest(path, base=None, check_files=True):
                 raise SpharmError(f"{p}: manifest row {row}, column {col} (id {sid!r}): "
                                   f"no such file {cell!r} (paths are relative to the manifest's folder)")
             files[col] = str(f)
+        if files.get("sphere") and check_files and os.path.samefile(files["sphere"], files["mesh"]):
+            raise SpharmError(f"{p}: manifest row {row}, column sphere (id {sid!r}): names the mesh "
+                              f"itself ({r['sphere']!r}); the sphere cell is the mesh's map, a file with "
+                              "the same vertices on a sphere (leave it empty to compute the map)")
         cov = {c: r[c] for c in columns if c not in REQUIRED + FILE_COLUMNS + ("group",)}
         subjects.append(Subject(id=sid, row=row, group=r.get("group", ""), covariates=cov, **files))
     return Manifest(path=str(p), columns=columns, rows=rows, subjects=subjects)

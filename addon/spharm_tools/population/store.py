@@ -36,22 +36,27 @@ Reader API (others code against it):
   .template_points()          (P, 3) the template on the sampling mesh, or None
   .done                       ids of the done subjects, in manifest order
 """
+import errno
+import fcntl
+import hashlib
 import json
 import os
 import shutil
 import uuid
 from pathlib import Path
-from urllib.parse import quote
 
 import numpy as np
 
 from ..errors import SpharmError
-from .manifest import column_values, read_manifest
+from .manifest import column_values, read_manifest, subject_key  # noqa: F401 (subject_key: API)
 
 from .statistics import REGISTERED_SHRINKAGE, StatisticsMixin
 
 FORMAT = "spharm-tools study"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2          # 2: crc32c chunks, checksummed inputs, index.jsonl
+INDEX = "index.jsonl"
+LOCK = ".lock"
+SUBJECT_ARRAYS = ("coefficients", "registered", "points")
 
 
 def _zarr():
@@ -62,31 +67,139 @@ def _zarr():
     return zarr
 
 
-def subject_key(sid):
-    """The folder name of a subject: its id, percent-encoded (no '/', '.' or '%' left)."""
-    return quote(sid, safe="-_").replace(".", "%2E") or "%00"
-
-
 def version():
     from .. import bl_info
     return ".".join(map(str, bl_info["version"]))
 
 
 def _group(path, mode):
-    return _zarr().open_group(str(path), mode=mode, zarr_format=3)
+    try:
+        return _zarr().open_group(str(path), mode=mode, zarr_format=3)
+    except (ValueError, KeyError, TypeError) as e:  # a zarr.json that is not zarr v3 JSON
+        raise SpharmError(f"{path}: the study's metadata (zarr.json) is damaged ({type(e).__name__}: "
+                          f"{e}); it cannot be read: restore it or start a new --out folder") from None
 
 
 def _put(group, name, array):
+    """One array, one chunk, compressed, with a crc32c checksum of its stored bytes (a
+    flipped byte fails the read instead of reading as a wrong number)."""
+    from zarr.codecs import Crc32cCodec, ZstdCodec
     a = np.ascontiguousarray(array)
-    group.create_array(name, data=a, chunks=a.shape or None, overwrite=True)
+    group.create_array(name, data=a, chunks=a.shape or None,
+                       compressors=[ZstdCodec(level=0), Crc32cCodec()])
+
+
+def _chunk_file(group_dir, name, ndim):
+    return Path(group_dir, name, "c", *(["0"] * ndim))
+
+
+def _chunk_damage(group_dir, arrays):
+    """None when every array's one chunk file is there and its crc32c trailer matches, else
+    what is wrong (a deleted or altered chunk)."""
+    import google_crc32c
+    for name, ndim in arrays.items():
+        f = _chunk_file(group_dir, name, ndim)
+        try:
+            data = f.read_bytes()
+        except OSError:
+            return f"{name}: chunk file missing"
+        if len(data) < 4 or google_crc32c.value(data[:-4]) != int.from_bytes(data[-4:], "little"):
+            return f"{name}: checksum mismatch"
+    return None
+
+
+def file_record(path):
+    """What a result depends on of an input file: its path, size, mtime and sha256."""
+    p = Path(path)
+    st = p.stat()
+    return {"path": str(p.resolve()), "size": st.st_size, "mtime_ns": st.st_mtime_ns,
+            "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+
+
+def inputs_of(subject):
+    """{column: file_record} of a manifest.Subject's files (mesh, sphere, landmarks)."""
+    from .manifest import FILE_COLUMNS
+    return {c: file_record(getattr(subject, c)) for c in FILE_COLUMNS if getattr(subject, c)}
+
+
+def inputs_changed(stored, subject):
+    """Whether a subject's files differ from the stored records: another path, or other
+    contents (hashed again only when size or mtime differ)."""
+    from .manifest import FILE_COLUMNS
+    now = {c: getattr(subject, c) for c in FILE_COLUMNS if getattr(subject, c)}
+    if set(now) != set(stored):
+        return True
+    for c, f in now.items():
+        rec = stored[c]
+        p = Path(f)
+        try:
+            st = p.stat()
+            if str(p.resolve()) != rec["path"]:
+                return True
+            if (st.st_size, st.st_mtime_ns) != (rec["size"], rec["mtime_ns"]) and \
+                    hashlib.sha256(p.read_bytes()).hexdigest() != rec["sha256"]:
+                return True
+        except OSError:
+            return True
+    return False
+
+
+def _os_error(e, path):
+    """A SpharmError for a write the filesystem refused (full, read-only, no permission)."""
+    why = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is exceeded",
+           errno.EROFS: "the filesystem is read-only", errno.EACCES: "permission denied",
+           errno.EPERM: "permission denied"}.get(e.errno, e.strerror or str(e))
+    return SpharmError(f"cannot write the study {path}: {why} ({e.filename or path}); every subject "
+                       "stored so far is kept: free space or fix the folder's permissions, then run "
+                       "the same command again to resume")
+
+
+def _read_index(path):
+    """{id: record} from index.jsonl (the last line of an id wins; a line cut by a kill is
+    skipped), or None when there is no index."""
+    f = Path(path) / INDEX
+    if not f.is_file():
+        return None
+    out = {}
+    for line in f.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+            out[rec["id"]] = rec
+        except (ValueError, KeyError, TypeError):
+            continue
+    return out
 
 
 class StudyWriter:
     """Creates or reopens a study folder; the only code that writes to it (the client side
-    of a run). Settings are compared by fingerprint; other settings are refused."""
+    of a run), holding an exclusive lock on it until close(). Settings are compared by
+    fingerprint; other settings are refused. On reopening, every subject group is checked
+    (chunk files present, crc32c trailers) and a damaged one is removed, to run again."""
 
-    def __init__(self, path, settings, fingerprint):
+    def __init__(self, path, settings, fingerprint, log=None):
         self.path = Path(path)
+        self.created = False
+        self.damaged = {}
+        if self.path.exists() and not self.path.is_dir():
+            raise SpharmError(f"--out {self.path} is a file, not a folder: choose a new or empty folder")
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            self._lock = open(self.path / LOCK, "a+")
+        except OSError as e:
+            raise _os_error(e, self.path) from None
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock.close()
+            raise SpharmError(f"another run is writing the study {self.path} (it holds {self.path / LOCK}); "
+                              "wait for it to finish or pass another --out folder") from None
+        try:
+            self._open(settings, fingerprint)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, settings, fingerprint):
         root = self.path / "zarr.json"
         if root.is_file():
             attrs = _group(self.path, "r").attrs.asdict()
@@ -100,28 +213,86 @@ class StudyWriter:
                 raise SpharmError(f"the study {self.path} was made with other settings ({diff or 'fingerprint differs'}); "
                                   "a study keeps one set of settings: pass a new --out folder to start "
                                   "another study, or rerun with the stored settings")
-        elif self.path.exists() and any(self.path.iterdir()):
+            if attrs.get("format_version", 1) < FORMAT_VERSION:
+                raise SpharmError(f"the study {self.path} has format {attrs.get('format_version', 1)} "
+                                  f"(this version writes {FORMAT_VERSION}): Study() reads it; to add "
+                                  "subjects, run it into a new --out folder")
+        elif any(p.name != LOCK for p in self.path.iterdir()):
             raise SpharmError(f"--out {self.path} exists and is not a study: choose a new or empty folder")
         else:
-            self.path.mkdir(parents=True, exist_ok=True)
-            g = _group(self.path, "w")
-            g.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, spharm_tools_version=version(),
-                           settings=settings, fingerprint=fingerprint)
-            g.create_group("subjects")
+            try:   # "a", never "w" (which deletes): the folder holds only our lock, checked above
+                g = _group(self.path, "a")
+                g.attrs.update(format=FORMAT, format_version=FORMAT_VERSION,
+                               spharm_tools_version=version(), settings=settings,
+                               fingerprint=fingerprint)
+                g.create_group("subjects")
+            except OSError as e:
+                raise _os_error(e, self.path) from None
+            self.created = True
         self._clean()
+        self._records = self._scan()
+
+    def close(self):
+        """Release the lock (the lock file stays: removing it would race another run)."""
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+    def discard(self):
+        """Remove a study this writer created (a run that failed before any subject was
+        stored must not bind the folder to its settings)."""
+        if self.created and not self._records:
+            shutil.rmtree(self.path, ignore_errors=True)
 
     def _clean(self):
         """Remove what an interrupted write left behind (temporary and replaced groups)."""
-        for d in (self.path / "subjects").glob(".*"):
-            shutil.rmtree(d, ignore_errors=True)
+        for d in list((self.path / "subjects").glob(".*")) + list(self.path.glob(".manifest-*")):
+            shutil.rmtree(d, ignore_errors=True) if d.is_dir() else d.unlink(missing_ok=True)
+
+    def _scan(self):
+        """{id: record} of every subject group (read from the groups, the truth; the index is
+        rewritten from them). A done group with a missing or altered chunk is removed."""
+        records = {}
+        for d in (self.path / "subjects").iterdir():
+            if d.name.startswith(".") or not (d / "zarr.json").is_file():
+                continue
+            try:
+                attrs = json.loads((d / "zarr.json").read_text())["attributes"]
+                rec = {k: attrs[k] for k in ("id", "status", "figures")}
+                rec.update(key=d.name, inputs=attrs.get("inputs", {}), arrays=attrs.get("arrays", {}))
+            except (ValueError, KeyError, TypeError):
+                self.damaged[d.name] = "zarr.json damaged"
+                shutil.rmtree(d, ignore_errors=True)
+                continue
+            bad = _chunk_damage(d, rec["arrays"]) if rec["status"] == "done" else None
+            if bad:
+                self.damaged[rec["id"]] = bad
+                shutil.rmtree(d, ignore_errors=True)
+                continue
+            records[rec["id"]] = rec
+        self._write_index(records)
+        return records
+
+    def _write_index(self, records):
+        tmp = self.path / f".index-{uuid.uuid4().hex}"
+        try:
+            tmp.write_text("".join(json.dumps(_index_line(r)) + "\n" for r in records.values()))
+            os.replace(tmp, self.path / INDEX)
+        except OSError as e:
+            tmp.unlink(missing_ok=True)
+            raise _os_error(e, self.path) from None
 
     def write_manifest(self, manifest):
         """A copy of the manifest (atomic replace) and, in the root attributes, the folder
         its relative paths are relative to."""
         tmp = self.path / f".manifest-{uuid.uuid4().hex}.csv"
-        tmp.write_text(manifest.text())
-        os.replace(tmp, self.path / "manifest.csv")
-        _group(self.path, "r+").attrs["manifest_folder"] = str(Path(manifest.path).resolve().parent)
+        try:
+            tmp.write_text(manifest.text())
+            os.replace(tmp, self.path / "manifest.csv")
+            _group(self.path, "r+").attrs["manifest_folder"] = str(Path(manifest.path).resolve().parent)
+        except OSError as e:
+            tmp.unlink(missing_ok=True)
+            raise _os_error(e, self.path) from None
 
     def has_template(self):
         return (self.path / "template" / "zarr.json").is_file()
@@ -141,31 +312,52 @@ class StudyWriter:
             self._atomic(self.path / name, arrays, attrs)
 
     def status(self, sid):
-        p = self.path / "subjects" / subject_key(sid) / "zarr.json"
-        if not p.is_file():
-            return "pending"
-        return json.loads(p.read_text())["attributes"]["status"]
+        rec = self._records.get(sid)
+        return "pending" if rec is None else rec["status"]
 
-    def write_subject(self, sid, result):
-        """result: {"status": "done"|"failed: ...", "figures": {...}, arrays...}."""
-        arrays = {k: result[k] for k in ("coefficients", "registered", "points") if result.get(k) is not None}
-        attrs = {"id": sid, "status": result["status"], "figures": _jsonable(result.get("figures", {}))}
-        self._atomic(self.path / "subjects" / subject_key(sid), arrays, attrs)
+    def changed(self, subject):
+        """Whether a stored subject's input files changed since it ran (it runs again)."""
+        rec = self._records.get(subject.id)
+        return rec is not None and inputs_changed(rec["inputs"], subject)
+
+    def write_subject(self, sid, result, inputs=None):
+        """result: {"status": "done"|"failed: ...", "figures": {...}, arrays...}; inputs:
+        the file records it was computed from (inputs_of)."""
+        arrays = {k: result[k] for k in SUBJECT_ARRAYS if result.get(k) is not None}
+        rec = {"id": sid, "status": result["status"], "figures": _jsonable(result.get("figures", {})),
+               "inputs": inputs or {}, "arrays": {k: np.ndim(a) for k, a in arrays.items()}}
+        key = subject_key(sid)
+        self._atomic(self.path / "subjects" / key, arrays, rec)
+        rec["key"] = key
+        self._records[sid] = rec
+        try:
+            with open(self.path / INDEX, "a") as fh:   # one line, appended: a kill cuts at most it
+                fh.write(json.dumps(_index_line(rec)) + "\n")
+        except OSError as e:
+            raise _os_error(e, self.path) from None
 
     def _atomic(self, final, arrays, attrs):
         """Write a group under a temporary sibling name, then rename it into place."""
         tmp = final.parent / f".tmp-{final.name}-{uuid.uuid4().hex}"
-        g = _group(tmp, "w")
-        for k, a in arrays.items():
-            _put(g, k, a)
-        g.attrs.update(attrs)
-        if final.exists():  # a retried subject: move the old group aside, then swap
-            old = final.parent / f".old-{final.name}-{uuid.uuid4().hex}"
-            os.rename(final, old)
-            os.rename(tmp, final)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, final)
+        try:
+            g = _group(tmp, "w-")
+            for k, a in arrays.items():
+                _put(g, k, a)
+            g.attrs.update(attrs)
+            if final.exists():  # a retried subject: move the old group aside, then swap
+                old = final.parent / f".old-{final.name}-{uuid.uuid4().hex}"
+                os.rename(final, old)
+                os.rename(tmp, final)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.rename(tmp, final)
+        except OSError as e:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise _os_error(e, self.path) from None
+
+
+def _index_line(rec):
+    return {k: rec[k] for k in ("id", "key", "status", "figures", "arrays")}
 
 
 def _jsonable(d):
@@ -224,6 +416,9 @@ class Study(StatisticsMixin):
                           if (p / "manifest.csv").is_file() else None)
         self.subjects = self._manifest.ids if self._manifest else []
         self._groups = {}
+        # one file read gives every subject's status and figures (format 2); format 1 reads
+        # each subject's group
+        self._index = _read_index(p)
 
     def __repr__(self):
         st = list(self.status().values())
@@ -236,23 +431,62 @@ class Study(StatisticsMixin):
             self._groups[sid] = _group(d, "r") if (d / "zarr.json").is_file() else None
         return self._groups[sid]
 
+    def _record(self, sid):
+        """{status, figures} of a subject, from the index (or its group in format 1)."""
+        if self._index is not None:
+            return self._index.get(sid)
+        g = self._subject(sid)
+        return None if g is None else {"status": g.attrs["status"],
+                                       "figures": dict(g.attrs.get("figures", {}))}
+
     def status(self):
         """{id: "done" | "failed: reason" | "pending"} in manifest order."""
         out = {}
         for sid in self.subjects:
-            g = self._subject(sid)
-            out[sid] = "pending" if g is None else g.attrs["status"]
+            r = self._record(sid)
+            out[sid] = "pending" if r is None else r["status"]
         return out
+
+    def array(self, sid, name):
+        """One stored array of a done subject (coefficients, registered or points). Raises
+        SpharmError when its chunk is missing or fails its checksum."""
+        g = self._subject(sid)
+        if g is None or name not in g:
+            raise SpharmError(f"{self.path}: subject {sid!r} has no stored {name} (status "
+                              f"{self.status().get(sid, 'not in the study')!r})")
+        a = g[name]
+        d = Path(self.path) / "subjects" / subject_key(sid)
+        what = f"{self.path}: the stored {name} of subject {sid!r} is damaged"
+        todo = ("; run the same cohort command again: it finds damaged subjects and computes "
+                "them again")
+        if not _chunk_file(d, name, a.ndim).is_file():
+            raise SpharmError(f"{what} (its chunk file is missing){todo}")
+        try:
+            return a[...]
+        except ValueError as e:  # the crc32c codec: "Stored and computed checksum do not match"
+            raise SpharmError(f"{what} ({e}){todo}") from None
 
     @property
     def done(self):
         return [sid for sid, s in self.status().items() if s == "done"]
 
-    def _stack(self, name, shape_tail, dtype):
-        ids = self.done
+    def _stack(self, name, shape_tail, dtype, ids=None):
+        ids = self.done if ids is None else ids
         if not ids:
             return np.empty((0,) + shape_tail, dtype)
-        return np.stack([self._subject(sid)[name][...] for sid in ids])
+        return np.stack([self.array(sid, name) for sid in ids])
+
+    def points_dask(self, chunk=256):
+        """The points of points() as a dask array (n_done, P, 3), chunk subjects per block,
+        read from the store block by block when computed (statistics that stream over
+        subjects take it; memory: one block, chunk x P x 3 x 8 bytes, per task)."""
+        import dask
+        import dask.array as da
+        ids, P = self.done, len(self.sampling[0])
+        blocks = [da.from_delayed(dask.delayed(self._stack)("points", (P, 3), np.float64, ids[i:i + chunk]),
+                                  shape=(len(ids[i:i + chunk]), P, 3), dtype=np.float64)
+                  for i in range(0, len(ids), chunk)]
+        return da.concatenate(blocks) if blocks else da.zeros((0, P, 3), chunks=(1, P, 3))
 
     def coefficients(self, registered=True):
         """(n_done, (L+1)^2, 3) complex128, done subjects in manifest order."""
@@ -280,8 +514,8 @@ class Study(StatisticsMixin):
         return self._root["template"].attrs.asdict() if "template" in self._root else None
 
     def figures(self, sid):
-        g = self._subject(sid)
-        return {} if g is None else dict(g.attrs.get("figures", {}))
+        r = self._record(sid)
+        return {} if r is None else dict(r.get("figures") or {})
 
     def table(self):
         """Dict of numpy arrays, one row per done subject (manifest order): the manifest's
