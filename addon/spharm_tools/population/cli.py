@@ -10,6 +10,7 @@ Exit status: 0 when every subject of the study is done, 1 when any failed (or is
 """
 import argparse
 import errno
+import logging
 import sys
 
 from ..errors import SpharmError
@@ -95,8 +96,22 @@ def _report(args):
     make_report(args.study, args.out, **options)
 
 
+def _quiet_dask():
+    """Dask's client logs each lost connection with its traceback; the command reports what
+    happened and what to do in one message instead. (distributed sets its loggers' levels
+    when imported, hence the import first.)"""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return
+    for name in ("distributed", "distributed.client", "distributed.comm", "distributed.core"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
 def main(argv=None):
     args = _parser().parse_args(argv)
+    if args.command == "cohort" and (args.workers != 0 or args.scheduler):
+        _quiet_dask()
     try:
         if args.command == "report":
             _report(args)

@@ -185,15 +185,27 @@ class _Dask:
 
     def _lost(self, e):
         """The SpharmError when the scheduler is gone (nothing is recorded as failed)."""
+        why = str(e).splitlines()[0] if str(e) else ""
         return SpharmError(f"lost the Dask scheduler {self.client.scheduler.address} "
-                           f"({type(e).__name__}: {e}); every subject stored so far is kept: restart "
+                           f"({type(e).__name__}: {why}); every subject stored so far is kept: restart "
                            "the scheduler and its workers and run the same command again to resume")
 
     def map_(self, fn, items, *args):
         futs = [self.client.submit(fn, x, *args, pure=False) for x in items]
         return self.client.gather(futs)
 
+    def _memory_limit(self):
+        try:
+            limits = {w.get("memory_limit") for w in self.client.scheduler_info()["workers"].values()}
+        except Exception:  # the scheduler is gone as well: say what we know
+            limits = set()
+        limits = sorted(v for v in limits if v)
+        return (f"the workers' memory limit ({', '.join(f'{v / 2 ** 20:.0f} MiB' for v in limits)})"
+                if limits else "its memory")
+
     def run(self, fn, items, *args):
+        from concurrent.futures import CancelledError
+
         from distributed import wait
         from distributed.scheduler import KilledWorker
         # The template and the sampling reach the workers as the result of a task (not
@@ -209,6 +221,8 @@ class _Dask:
                 done, pending = wait(pending, timeout=5, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 done = set()
+            except CancelledError as e:   # FuturesCancelledError: scheduler-connection-lost
+                raise self._lost(e) from None
             if self.client.status not in ("running", "connecting"):
                 raise self._lost(RuntimeError(f"client {self.client.status}"))
             if not done:
@@ -225,8 +239,8 @@ class _Dask:
                     yield x, fut.result()
                 except KilledWorker as e:  # its workers died running it: this subject fails
                     yield x, dict(status=f"failed: manifest row {x.row} (id {x.id!r}): the worker "
-                                         "process died twice while running this subject (killed, "
-                                         "or over its memory limit: see the workers' logs) "
+                                         "processes running this subject died each time (killed, "
+                                         f"or over {self._memory_limit()}: see the workers' logs) "
                                          f"({type(e).__name__})", figures={})
                 except Exception as e:
                     if self.client.status != "running" or fut.status == "cancelled":
