@@ -267,3 +267,23 @@ def test_points_dask_equals_points(clean):
     X = st.points_dask(chunk=3)
     assert X.chunks[0] == (3, 1)
     np.testing.assert_array_equal(X.compute(), st.points())
+
+
+def test_report_counts_failed_subjects_and_shows_no_stale_renders(tmp_path):
+    from spharm_tools.population.report import make_report, render_names
+    c = tc.make(tmp_path / "c", 8)
+    V, F = tc.blob()
+    sp.save_mesh(tmp_path / "c" / "hole.ply", V, F[2:])
+    with open(c.manifest, "a") as fh:
+        fh.write("hole,hole.ply,a,30\n")
+    summ = sp.run_cohort(c.manifest, tmp_path / "study", workers=0, **tc.SETTINGS)
+    assert list(summ["failed"]) == ["hole"]
+    out = tmp_path / "report"
+    (out / "renders").mkdir(parents=True)
+    stale = out / "renders" / render_names()[0]
+    stale.write_bytes(b"an earlier run's render")
+    rep = make_report(tmp_path / "study", out, n_perm=20, blender=shutil.which("false"))
+    assert rep["subjects"] == 8 and rep["not_done"] == 1
+    assert any("1 of 9 subjects of the study are not in this report: 1 failed" in n for n in rep["notes"])
+    assert rep["renders"] == [] and not stale.exists()
+    assert "1 failed" in (out / "index.html").read_text()

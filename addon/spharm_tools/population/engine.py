@@ -11,6 +11,13 @@ Execution (Dask distributed; no scheduler of our own):
   * workers=0: in this process, no Dask (debugging; the same results).
 Workers compute and return the arrays; this process (the client) alone writes the store, so
 no shared filesystem is needed and each subject's write is one atomic rename (store.py).
+Faults: a worker that dies while running a subject makes the scheduler run it elsewhere (the
+template reaches workers as a task result, recomputed if lost); a subject whose workers die
+each time (allowed-failures, 1 on a local cluster) fails alone; a lost scheduler stops the run
+with a SpharmError and nothing recorded as failed; a scheduler that cannot be reached in
+CONNECT_TIMEOUT s, or with no worker for WORKER_TIMEOUT s, stops it too. A script that calls
+run_cohort without the `if __name__ == "__main__":` guard, or a Python that cannot start
+processes, gets a SpharmError saying so (and what to pass instead).
 
 The template is prepared once (and stored) before the subjects; rerunning skips done
 subjects, `retry_failed` runs failed ones again, other settings are refused (store.py).
@@ -303,8 +310,11 @@ def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=Fals
     retry_failed: run the failed subjects again; progress: show a tqdm bar (default: when
     stderr is a terminal); log: callable(str) for the per-subject lines (default print).
     Returns a summary dict: done, failed ({id: reason}), computed (ids run now), skipped
-    (ids already done), pending, seconds. Raises SpharmError for bad input (the manifest
-    row and column named) or a study made with other settings; nothing stored is lost.
+    (ids already done), pending, seconds. Subjects whose input files changed, or whose
+    stored chunks are damaged, run again. Raises SpharmError for bad input (the manifest
+    row and column named), a study made with other settings or being written by another
+    run, a full or read-only disk, a lost or unreachable scheduler, or worker processes
+    that cannot start; nothing stored is lost.
     """
     if _spawned_import():
         # a worker process importing an unguarded script: one line here, the full message

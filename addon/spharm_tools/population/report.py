@@ -201,6 +201,8 @@ def _render(blender, study_path, column, a, b, test, covariates, alpha, render_d
     if exe is None:
         return [], f"no renders: Blender ({blender!r}) is not on this machine"
     render_dir.mkdir(parents=True, exist_ok=True)
+    for name in render_names():  # an earlier run's renders must not pass for this run's
+        (render_dir / name).unlink(missing_ok=True)
     cmd = blender_command(exe, study_path, column, a, b, test, covariates, alpha, render_dir)
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=blender_env())
@@ -262,6 +264,12 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     _significance_map(mean, faces, test, alpha, out / figures["map"], plt)
 
     notes, found = [], []
+    status = list(study.status().values()) if hasattr(study, "status") else []
+    left = [v for v in status if v != "done"]
+    if left:
+        failed = sum(v.startswith("failed") for v in left)
+        notes.append(f"{len(left)} of {len(status)} subjects of the study are not in this report: "
+                     f"{failed} failed, {len(left) - failed} pending (Study.status() says why)")
     if renders:
         found, note = _render(blender, path, column, a, b, test, covariates, alpha, out / "renders", timeout)
         if note:
@@ -271,7 +279,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
 
     k = min(modes, len(pca.variance))
     summary = {
-        "subjects": int(len(labels)), "groups": {str(a): test.n_a, str(b): test.n_b},
+        "subjects": int(len(labels)), "not_done": len(left), "groups": {str(a): test.n_a, str(b): test.n_b},
         "column": column, "a": str(a), "b": str(b),
         "procrustes": procrustes, "test_procrustes": test_procrustes, "shrinkage": test.shrinkage,
         "statistic": statistic, "n_perm": test.n_perm, "exact": test.exact,

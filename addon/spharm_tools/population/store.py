@@ -15,8 +15,15 @@ Layout of STUDY/ (every group is a zarr v3 group; arrays are small, one chunk ea
                    arrays (done only): coefficients (on the subject's own map, object frame
                    as loaded), registered (on the registered map, in the template's frame),
                    points (P, 3) = registered reconstructed on the sampling mesh
+  index.jsonl      one JSON line per stored subject (id, key, status, figures, arrays): what
+                   status() and table() read, without opening the groups; rewritten from the
+                   groups (the truth) each time a run opens the study, appended per subject
+  .lock            held (flock) by the one run writing the study
 A subject group is written under a temporary name and renamed into place, so a crash or a
-kill leaves each subject either complete or absent (absent = "pending", run again).
+kill leaves each subject either complete or absent (absent = "pending", run again). Every
+array is one chunk with a crc32c checksum (zarr's codec); a subject's attributes also record
+its input files (path, size, mtime_ns, sha256) so that a run recomputes a subject whose
+files changed, and the shapes of its arrays so that a run finds a missing chunk.
 
 Reader API (others code against it):
   Study(path)                 open a study folder (read-only)
@@ -35,6 +42,9 @@ Reader API (others code against it):
   .degree                     the expansion degree L
   .template_points()          (P, 3) the template on the sampling mesh, or None
   .done                       ids of the done subjects, in manifest order
+  .array(id, name)            one subject's stored array (checked: SpharmError if damaged)
+  .points_dask(chunk=256)     points() as a dask array read from the store chunk subjects a
+                              block (for statistics that stream over subjects)
 """
 import errno
 import fcntl
