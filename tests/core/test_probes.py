@@ -287,3 +287,9 @@ def test_report_counts_failed_subjects_and_shows_no_stale_renders(tmp_path):
     assert any("1 of 9 subjects of the study are not in this report: 1 failed" in n for n in rep["notes"])
     assert rep["renders"] == [] and not stale.exists()
     assert "1 failed" in (out / "index.html").read_text()
+
+
+def test_native_thread_count_recorded_per_subject(clean):
+    from spharm_tools import _native
+    t = sp.Study(clean).table()
+    np.testing.assert_array_equal(t["native_threads"], [_native.num_threads()] * 4)

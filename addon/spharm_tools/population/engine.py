@@ -267,7 +267,10 @@ def _identity(x):
 
 def _process(subject, *args):
     """pipeline.process_subject, plus the records of the input files it read."""
+    from .. import _native
     res = pipeline.process_subject(subject, *args)
+    # the one setting the results depend on beyond the study's (README: reproducibility)
+    res.setdefault("figures", {})["native_threads"] = _native.num_threads()
     try:
         res["inputs"] = inputs_of(subject)
     except OSError:  # the file went away: nothing to compare with later, it runs again

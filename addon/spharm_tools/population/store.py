@@ -90,13 +90,24 @@ def _group(path, mode):
                           f"{e}); it cannot be read: restore it or start a new --out folder") from None
 
 
-def _put(group, name, array):
-    """One array, one chunk, compressed, with a crc32c checksum of its stored bytes (a
-    flipped byte fails the read instead of reading as a wrong number)."""
+def _write_group(path, arrays, attrs):
+    """A new group (never over an existing one) with its attributes and arrays, each array
+    one chunk, compressed, with a crc32c checksum of its stored bytes (a flipped byte fails
+    the read instead of reading as a wrong number). One call into zarr's event loop for the
+    whole group: per call, the hop to that loop's thread costs as much as the writes."""
+    import asyncio
+
+    import zarr.api.asynchronous as za
     from zarr.codecs import Crc32cCodec, ZstdCodec
-    a = np.ascontiguousarray(array)
-    group.create_array(name, data=a, chunks=a.shape or None,
-                       compressors=[ZstdCodec(level=0), Crc32cCodec()])
+    from zarr.core.sync import sync
+
+    async def write():
+        g = await za.create_group(store=str(path), attributes=attrs, zarr_format=3, overwrite=False)
+        await asyncio.gather(*(g.create_array(k, data=a, chunks=a.shape or None,
+                                              compressors=[ZstdCodec(level=0), Crc32cCodec()])
+                               for k, a in ((k, np.ascontiguousarray(a)) for k, a in arrays.items())))
+    _zarr()
+    sync(write())
 
 
 def _chunk_file(group_dir, name, ndim):
@@ -350,10 +361,7 @@ class StudyWriter:
         """Write a group under a temporary sibling name, then rename it into place."""
         tmp = final.parent / f".tmp-{final.name}-{uuid.uuid4().hex}"
         try:
-            g = _group(tmp, "w-")
-            for k, a in arrays.items():
-                _put(g, k, a)
-            g.attrs.update(attrs)
+            _write_group(tmp, arrays, attrs)
             if final.exists():  # a retried subject: move the old group aside, then swap
                 old = final.parent / f".old-{final.name}-{uuid.uuid4().hex}"
                 os.rename(final, old)
@@ -460,12 +468,11 @@ class Study(StatisticsMixin):
     def array(self, sid, name):
         """One stored array of a done subject (coefficients, registered or points). Raises
         SpharmError when its chunk is missing or fails its checksum."""
-        g = self._subject(sid)
-        if g is None or name not in g:
+        d = Path(self.path) / "subjects" / subject_key(sid)
+        if not (d / name / "zarr.json").is_file():
             raise SpharmError(f"{self.path}: subject {sid!r} has no stored {name} (status "
                               f"{self.status().get(sid, 'not in the study')!r})")
-        a = g[name]
-        d = Path(self.path) / "subjects" / subject_key(sid)
+        a = _zarr().open_array(str(d / name), mode="r", zarr_format=3)   # not via its group: one read
         what = f"{self.path}: the stored {name} of subject {sid!r} is damaged"
         todo = ("; run the same cohort command again: it finds damaged subjects and computes "
                 "them again")
