@@ -1,0 +1,168 @@
+"""Study scale (issue 25): wall time, throughput, memory and read costs from 10 to 20,000
+subjects through run_cohort on a local Dask cluster.
+
+    python3 bench/bench_scale.py [--n 10 100 1000 2000] [--vertices 642] [--degree 8]
+                                 [--workers 2] [--stats-max 2000] [--out bench/results/scale.md]
+
+Subjects: a smooth blob on the icosphere of ~--vertices vertices, each deformed by random
+smooth radial bumps, rotated and shifted, written as binary PLY with its map given (the
+`sphere` column: the icosphere itself, the same vertex order), so the per-subject work is
+load, check, expansion to --degree, first-order-ellipsoid alignment (--landmark-free foe),
+reconstruction on the sampling icosphere of the same level and the store's writes: what
+the engine and the store cost per subject, without the map and the refinement (their cost
+per subject is in bench/results/cohort_subject.md). Each N runs in a fresh process (its peak
+memory is its own). Reported per N: wall time of run_cohort (cluster start included),
+subjects per minute, peak resident memory of the client (this process, ru_maxrss) and of
+each worker, the store's size on disk, and the times of Study(path), status(), table(),
+one subject's points, points() (numpy, all subjects) and points_dask().sum() (streamed in
+blocks of 256 subjects), then, up to --stats-max subjects, pca() and a 5,000-permutation
+Hotelling group test.
+"""
+import argparse
+import json
+import os
+import platform
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
+import spharm_tools.core as sp  # noqa: E402
+
+
+def _maxrss_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def make_subjects(folder, n, vertices, seed=0):
+    """n subjects (mesh + shared sphere) and manifest.csv in folder; returns the manifest."""
+    level = int(round(np.log((vertices - 2) / 10) / np.log(4)))
+    S, F = sp.icosphere(level)
+    sp.save_mesh(folder / "sphere.ply", S, F)
+    rng = np.random.default_rng(seed)
+    base = np.array([2.0, 1.0, 0.7])
+    lines = ["id,mesh,sphere,group,age"]
+    for k in range(n):
+        c = rng.normal(size=(4, 3))
+        c /= np.linalg.norm(c, axis=1, keepdims=True)
+        r = 1 + 0.3 * S[:, 2] ** 2 + 0.1 * np.exp(3 * (S @ c.T - 1)) @ rng.uniform(0.5, 1.5, 4)
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        X = (S * r[:, None] * base) @ q.T + rng.normal(size=3)
+        sid = f"s{k:05d}"
+        sp.save_mesh(folder / f"{sid}.ply", X, F)
+        lines.append(f"{sid},{sid}.ply,sphere.ply,{'ab'[k % 2]},{20 + k % 50}")
+    (folder / "manifest.csv").write_text("\n".join(lines) + "\n")
+    return folder / "manifest.csv"
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+def one(n, vertices, degree, workers, stats_max, work):
+    """One N in this process: returns a dict of figures."""
+    from distributed import Client, LocalCluster
+    folder = Path(work) / f"n{n}"
+    folder.mkdir(parents=True)
+    t_gen, manifest = _timed(lambda: make_subjects(folder, n, vertices))
+    level = int(round(np.log((vertices - 2) / 10) / np.log(4)))
+    out = folder / "study"
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=":0", env={"OMP_NUM_THREADS": "1"}, silence_logs=50) as cl, \
+            Client(cl) as client:
+        wall, summ = _timed(lambda: sp.run_cohort(
+            manifest, out, scheduler=cl.scheduler_address, template="s00000", degree=degree,
+            level=level, register="landmark-free", landmark_free="foe", progress=False,
+            log=lambda s: None))
+        peaks = client.run(_maxrss_mb)
+    client_run = _maxrss_mb()
+    size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    files = sum(1 for f in out.rglob("*") if f.is_file())
+    t_open, st = _timed(lambda: sp.Study(out))
+    t_status, status = _timed(st.status)
+    t_table, _ = _timed(st.table)
+    t_one, _ = _timed(lambda: st.array(st.done[n // 2], "points"))
+    t_points, X = _timed(st.points)
+    del X
+    t_dask, _ = _timed(lambda: float(st.points_dask().sum().compute(scheduler="threads")))
+    fig = dict(n=n, vertices=vertices, degree=degree, workers=workers, done=len(summ["done"]),
+               failed=len(summ["failed"]), gen_s=t_gen, wall_s=wall, per_min=60 * n / wall,
+               client_mb=client_run, worker_mb=sorted(peaks.values()), store_mb=size / 2 ** 20,
+               files=files, open_s=t_open, status_s=t_status, table_s=t_table, one_s=t_one,
+               points_s=t_points, points_dask_s=t_dask)
+    if n <= stats_max:
+        fig["pca_s"], _ = _timed(lambda: st.pca())
+        fig["perm5000_s"], _ = _timed(lambda: st.group_test("group", "a", "b", n_perm=5000))
+    fig["client_mb_end"] = _maxrss_mb()
+    shutil.rmtree(folder)
+    return fig
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[10, 100, 1000, 2000])
+    ap.add_argument("--vertices", type=int, default=642)
+    ap.add_argument("--degree", type=int, default=8)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--stats-max", type=int, default=2000)
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--work", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.one:
+        print(json.dumps(one(a.one, a.vertices, a.degree, a.workers, a.stats_max, a.work)))
+        return
+    rows = []
+    work = tempfile.mkdtemp(prefix="bench_scale_")
+    try:
+        for n in a.n:
+            cmd = [sys.executable, __file__, "--one", str(n), "--work", work, "--vertices", str(a.vertices),
+                   "--degree", str(a.degree), "--workers", str(a.workers), "--stats-max", str(a.stats_max)]
+            load = os.getloadavg()[0]
+            r = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
+            if r.returncode:
+                sys.exit(r.stderr)
+            rows.append(dict(json.loads(r.stdout.strip().splitlines()[-1]), load=load))
+            print(rows[-1], flush=True)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    text = table(rows, " ".join(sys.argv))
+    print(text)
+    if a.out:
+        Path(a.out).write_text(text)
+
+
+def table(rows, command):
+    """The markdown table of the rows (one dict per N, as one() returns plus load)."""
+    f = lambda v: "" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+    lines = [f"# Study scale: `{command}`", "",
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {platform.node()}, "
+             f"{os.cpu_count()} cores (shared with other sessions: the 1-minute load average before "
+             "each N is in the table)", "",
+             "| N | load | wall s | subjects/min | client MB: run / after reads | worker MB (each) | store MB | files "
+             "| Study() s | status() s | table() s | one subject s | points() s | points_dask().sum() s "
+             "| pca() s | 5,000-perm test s |",
+             "|" + "---|" * 16]
+    for r in rows:
+        lines.append("| " + " | ".join([str(r["n"]), f(r["load"]), f(r["wall_s"]), f(r["per_min"]),
+                                          f"{r['client_mb']:.0f} / {r['client_mb_end']:.0f}", ", ".join(f"{v:.0f}" for v in r["worker_mb"]),
+                                          f(r["store_mb"]), str(r["files"]), f(r["open_s"]), f(r["status_s"]),
+                                          f(r["table_s"]), f(r["one_s"]), f(r["points_s"]), f(r["points_dask_s"]),
+                                          f(r.get("pca_s")), f(r.get("perm5000_s"))]) + " |")
+    lines += ["", f"Subjects: {rows[0]['vertices']} vertices, degree {rows[0]['degree']}, map given, "
+              f"FOE alignment; {rows[0]['workers']} worker processes x 1 native thread; every run: "
+              "all subjects done, none failed" if all(r["failed"] == 0 and r["done"] == r["n"] for r in rows)
+              else "SOME SUBJECTS FAILED: see the rows", ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
