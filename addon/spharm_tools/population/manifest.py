@@ -142,11 +142,11 @@ def read_manifest(path, base=None, check_files=True):
             if check_files and not f.is_file():
                 raise SpharmError(f"{p}: manifest row {row}, column {col} (id {sid!r}): "
                                   f"no such file {cell!r} (paths are relative to the manifest's folder)")
+            if col == "sphere" and check_files and os.path.samefile(f, files["mesh"]):
+                raise SpharmError(f"{p}: manifest row {row}, column sphere (id {sid!r}): names the mesh "
+                                  f"itself ({cell!r}); the sphere cell is the mesh's map, a file with "
+                                  "the same vertices on a sphere (leave it empty to compute the map)")
             files[col] = str(f)
-        if files.get("sphere") and check_files and os.path.samefile(files["sphere"], files["mesh"]):
-            raise SpharmError(f"{p}: manifest row {row}, column sphere (id {sid!r}): names the mesh "
-                              f"itself ({r['sphere']!r}); the sphere cell is the mesh's map, a file with "
-                              "the same vertices on a sphere (leave it empty to compute the map)")
         cov = {c: r[c] for c in columns if c not in REQUIRED + FILE_COLUMNS + ("group",)}
         subjects.append(Subject(id=sid, row=row, group=r.get("group", ""), covariates=cov, **files))
     return Manifest(path=str(p), columns=columns, rows=rows, subjects=subjects)
