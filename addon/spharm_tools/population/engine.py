@@ -241,7 +241,7 @@ class _Dask:
                                       "workers again and run the same command to resume")
                 continue
             for fut in done:
-                x = futs[fut]
+                x = futs.pop(fut)   # the last reference: the worker then frees the result
                 try:
                     yield x, fut.result()
                 except KilledWorker as e:  # its workers died running it: this subject fails
