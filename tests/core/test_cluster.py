@@ -16,6 +16,7 @@ import spharm_tools.core as sp
 import tiny_cohort as tc
 
 distributed = pytest.importorskip("distributed")
+pytestmark = pytest.mark.slow  # several Dask processes and subprocess runs (README: development loop)
 N = 10
 WAIT = 120          # seconds any one step may take before the test fails
 

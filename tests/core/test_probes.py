@@ -42,6 +42,7 @@ def _chunk(study, sid="s02", name="points"):
     return Path(study) / "subjects" / subject_key(sid) / name / "c" / "0" / "0"
 
 
+@pytest.mark.slow  # Dask processes or a whole report
 def test_unguarded_script_gets_one_clear_message(cohort, tmp_path):
     """The README's example saved as a script without the __main__ guard: worker processes
     re-import it (spawn); the run stops with the SpharmError naming the guard."""
@@ -166,6 +167,7 @@ def test_failed_template_does_not_bind_the_folder(cohort, tmp_path):
     assert len(summ["done"]) == 4
 
 
+@pytest.mark.slow  # Dask processes or a whole report
 def test_scheduler_without_workers_times_out(cohort, tmp_path, monkeypatch):
     port = _free_port()
     sched = subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
@@ -269,6 +271,7 @@ def test_points_dask_equals_points(clean):
     np.testing.assert_array_equal(X.compute(), st.points())
 
 
+@pytest.mark.slow  # Dask processes or a whole report
 def test_report_counts_failed_subjects_and_shows_no_stale_renders(tmp_path):
     from spharm_tools.population.report import make_report, render_names
     c = tc.make(tmp_path / "c", 8)
