@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import spharm_tools.core as sp
-from spharm_tools import errors, mesh_io
+from spharm_tools import errors, formats
 from spharm_tools.registration import RegistrationFoldError
 
 
@@ -378,4 +378,4 @@ def test_unknown_and_mistyped_options_name_the_option():
 
 
 def test_loader_module_keeps_one_dispatch():
-    assert set(mesh_io.READ_FORMATS) == {".ply", ".obj", ".off", ".stl"}
+    assert {"ply", "obj", "off", "stl"} <= set(formats.MESH_FORMATS)

@@ -2,6 +2,9 @@
 
 One module per family of formats, each imported on first use (its library may be missing,
 in Blender in particular):
+  ply, obj, off PLY (ascii, binary), Wavefront OBJ and OFF meshes, parsed here (_mesh: what
+                the parsers share); vertices kept exactly as listed, in order
+  stl           STL meshes, binary or ascii (read only): corners welded by exact position
   spharmmat     SPHARM-MAT .mat files (scipy.io): _obj/_prm/_des/_reg meshes, maps and fvec;
                 _bim/_fix binary images
   spharmpdm     SPHARM-PDM .coef coefficient files (text)
@@ -26,12 +29,21 @@ from ..errors import SpharmError
 
 # name: (module, extensions). Meshes: read_mesh(path) / write_mesh(path, V, F).
 MESH_FORMATS = {
+    "ply": ("ply", (".ply",)),
+    "obj": ("obj", (".obj",)),
+    "off": ("off", (".off",)),
+    "stl": ("stl", (".stl",)),
     "gifti": ("neuroimaging", (".gii",)),
     "freesurfer": ("neuroimaging", ()),
     "meta": ("metaio", (".meta",)),
     "vtk": ("vtkio", (".vtk", ".vtu", ".vtp")),
     "spharm-mat": ("spharmmat", (".mat",)),
 }
+# Mesh formats without a writer.
+READ_ONLY_MESH_FORMATS = ("stl",)
+# The formats parsed here: their readers finish (V, F) themselves (checked_mesh would refuse
+# non-finite coordinates at load time, which check_mesh names later for these).
+_PARSED_MESH_FORMATS = ("ply", "obj", "off", "stl")
 # Coefficients: read_coefficients(path) -> (C, info) / write_coefficients(path, C, **extra).
 COEFFICIENT_FORMATS = {
     "spharm-mat": ("spharmmat", (".mat",)),
@@ -59,26 +71,23 @@ def _module(name):
     return importlib.import_module(f"{__name__}.{name}")
 
 
-def _lookup(table, kind, path, format, verb, builtin=()):
-    """The module handling `path` in `table`, or None when the extension is in `builtin`
-    (the formats spharm_tools.mesh_io reads itself) and no format is forced."""
+def _lookup(table, kind, path, format, verb):
+    """The module handling `path` in `table` (or the forced `format`)."""
     if format is not None:
         if format not in table:
             raise SpharmError(f"unknown {kind} format {format!r}: expected one of "
                               f"{', '.join(table)}")
         return _module(table[format][0])
     ext = _suffix(path)
-    if ext in builtin:
-        return None
     for mod, exts in table.values():
         if ext in exts:
             return _module(mod)
     p = Path(path)
-    if table is MESH_FORMATS and (_FREESURFER_NAME.match(p.name) or _sniff_freesurfer(p, verb)):
+    if kind == "mesh" and (_FREESURFER_NAME.match(p.name) or _sniff_freesurfer(p, verb)):
         return _module("neuroimaging")
-    known = sorted({e for _, exts in table.values() for e in exts} | set(builtin))
+    known = sorted({e for _, exts in table.values() for e in exts})
     extra = " or FreeSurfer names such as lh.white (format='freesurfer')" \
-        if table is MESH_FORMATS else ""
+        if kind == "mesh" else ""
     raise SpharmError(f"cannot {verb} {str(path)!r}: unknown {kind} format "
                       f"{ext or '(none)'!r}, expected one of {', '.join(known)}{extra}")
 
@@ -90,10 +99,12 @@ def _sniff_freesurfer(p, verb):
         return fh.read(3) == _FREESURFER_MAGIC
 
 
-def mesh_module(path, format=None, verb="read", builtin=()):
-    """Registry lookup for load_mesh/save_mesh (None: a format mesh_io handles itself)."""
-    mod = _lookup(MESH_FORMATS, "mesh", path, format, verb, builtin)
-    if mod is not None and verb == "read":
+def mesh_module(path, format=None, verb="read"):
+    """Registry lookup for load_mesh/save_mesh: the module of the format."""
+    table = MESH_FORMATS if verb == "read" else \
+        {k: v for k, v in MESH_FORMATS.items() if k not in READ_ONLY_MESH_FORMATS}
+    mod = _lookup(table, "mesh", path, format, verb)
+    if verb == "read":
         _need_file(path, "mesh")
     return mod
 
@@ -123,15 +134,40 @@ def checked_mesh(path, V, F):
     return V, _validate.faces(F, len(V), f"{path}: faces")
 
 
-def read_mesh(path, format=None):
-    """Read a mesh in one of MESH_FORMATS (see spharm_tools.mesh_io.load_mesh)."""
-    mod = mesh_module(path, format, "read")
-    V, F = mod.read_mesh(Path(path))
+def load_mesh(path, format=None):
+    """Read a triangle mesh.
+
+    Inputs:
+      path    str or PathLike to a .ply (ascii or binary), .obj, .off or .stl file, or another
+              of MESH_FORMATS: .gii, FreeSurfer geometry (lh.white, ...), .meta,
+              .vtk/.vtu/.vtp, SPHARM-MAT .mat (vertices, faces)
+      format  a name from MESH_FORMATS to override the extension (e.g. "freesurfer")
+    Returns (V, F):
+      V  (N, 3) float64 vertex positions, in file order (STL: welded, first-seen order)
+      F  (M, 3) int32 triangles (polygons split into fans), in file order
+    Raises SpharmError for a missing file, an unknown extension, an unreadable file or one
+    without faces. The mesh itself is not checked: call check_mesh(V, F).
+    """
+    p = Path(path)
+    mod = mesh_module(p, format, "read")
+    V, F = mod.read_mesh(p)
+    if mod.__name__.rpartition(".")[2] in _PARSED_MESH_FORMATS:
+        return V, F
     return checked_mesh(path, V, F)
 
 
-def write_mesh(path, V, F, format=None):
-    """Write a mesh in one of MESH_FORMATS (see spharm_tools.mesh_io.save_mesh)."""
+def save_mesh(path, V, F, format=None):
+    """Write a triangle mesh as .ply (binary, via meshio), .obj or .off (ascii, 17 significant
+    digits: a round trip through load_mesh is exact), vertices in the given order, or in
+    another of MESH_FORMATS but STL (see docs/formats.md for their precision).
+
+    Inputs:
+      path    str or PathLike; the extension picks the format (FreeSurfer: a name such as
+              lh.white or format="freesurfer")
+      V     (N, 3) finite vertex positions (written as float64)
+      F     (M, 3) integer triangle indices into V
+    Raises SpharmError for an unknown extension, a missing folder or invalid V, F.
+    """
     mod = mesh_module(path, format, "write")
     _need_folder(path)
     Va = _validate.points(V, "V")
@@ -152,10 +188,9 @@ def load_sphere(path, V=None, format=None):
     Raises SpharmError when the file holds no map, a point sits at the centre, the points are
       not on one sphere (radii spread over 1%), or the count differs from V's.
     """
-    from ..mesh_io import READ_FORMATS, load_mesh
     p = Path(path)
-    mod = mesh_module(p, format, "read", builtin=READ_FORMATS)
-    if mod is not None and hasattr(mod, "read_sphere"):
+    mod = mesh_module(p, format, "read")
+    if hasattr(mod, "read_sphere"):
         P = np.asarray(mod.read_sphere(p), dtype=np.float64)
     else:
         P = load_mesh(p, format=format)[0]

@@ -10,7 +10,7 @@ Writing: .vtk and .vtu through meshio (float64 points, exact round trip), .vtp t
 import numpy as np
 
 from ..errors import SpharmError
-from ..mesh_io import _fan, meshio_module  # _fan: the polygon -> triangle fan rule of every mesh reader
+from ._mesh import fan, fans, meshio_module  # fan: the polygon -> triangle fan rule of every mesh reader
 
 
 def _vtk(path):
@@ -104,8 +104,7 @@ def _read_polydata(path, raw):
             raise SpharmError(f"unexpected section {t[0]!r}")
     if V is None:
         raise SpharmError("no POINTS section")
-    from ..mesh_io import _fans
-    blocks = _fans([list(c) for c in polys])
+    blocks = fans([list(c) for c in polys])
     return V, np.concatenate(blocks) if blocks else np.empty((0, 3), np.int64)
 
 
@@ -128,7 +127,7 @@ def read_mesh(path):
     V = np.asarray(m.points, dtype=np.float64)
     if V.ndim != 2 or V.shape[1] != 3:
         raise SpharmError(f"{path} has points of shape {V.shape}, expected (N, 3)")
-    blocks = [_fan(c.data) for c in m.cells if c.type in ("triangle", "quad", "polygon")
+    blocks = [fan(c.data) for c in m.cells if c.type in ("triangle", "quad", "polygon")
               and c.data.ndim == 2]
     return V, np.concatenate(blocks) if blocks else np.empty((0, 3), np.int64)
 
@@ -156,7 +155,7 @@ def _read_vtp(path):
     off = ns.vtk_to_numpy(polys.GetOffsetsArray()).astype(np.int64)
     conn = ns.vtk_to_numpy(polys.GetConnectivityArray()).astype(np.int64)
     sizes = np.diff(off)
-    blocks = [_fan(conn[np.add.outer(off[:-1][sizes == s], np.arange(s))])
+    blocks = [fan(conn[np.add.outer(off[:-1][sizes == s], np.arange(s))])
               for s in np.unique(sizes) if s >= 3]
     return V, np.concatenate(blocks) if blocks else np.empty((0, 3), np.int64)
 
