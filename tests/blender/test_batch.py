@@ -16,6 +16,8 @@ from spharm_tools.blender import morph, storage
 from conftest import ROOT
 from helpers import blender_env
 
+pytestmark = pytest.mark.slow  # see the development loop in README
+
 LANDMARKS = [0, 1500, 3000, 4500, 6000, 7500, 9000, 10000]  # shared vertex numbering
 
 

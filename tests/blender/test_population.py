@@ -360,6 +360,7 @@ def test_a_written_render_gets_its_legend(ctx, study, tmp_path):
     assert (tmp_path / "plain.png").is_file() and not (tmp_path / "plain_legend.png").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("blender") is None, reason="needs Debian's blender")
 @pytest.mark.skipif(bool(bpy.app.binary_path), reason="run from the bpy-module session only")
 def test_batch_study_in_debian_blender_on_a_real_study(tmp_path):

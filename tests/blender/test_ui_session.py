@@ -12,6 +12,7 @@ from conftest import ROOT
 from helpers import blender_env
 
 pytestmark = [
+    pytest.mark.slow,  # see the development loop in README
     pytest.mark.skipif(shutil.which("blender") is None or shutil.which("xvfb-run") is None,
                        reason="needs Debian's blender and xvfb-run"),
     pytest.mark.skipif(bool(bpy.app.binary_path), reason="run from the bpy-module session only"),

@@ -24,6 +24,7 @@ def random_sphere(n, seed):
     return X / np.linalg.norm(X, axis=1, keepdims=True)
 
 
+@pytest.mark.slow
 def test_matches_scipy_to_1e10_relative_up_to_degree_85():
     S = random_sphere(300, 1)
     theta, phi = sp.sphere_angles(S)
@@ -44,6 +45,7 @@ def test_poles_and_date_line():
     assert np.allclose(Y, ref, atol=1e-12, rtol=0)
 
 
+@pytest.mark.slow
 def test_orthonormal_and_finite_at_degree_500_by_gauss_legendre_quadrature():
     L = 500
     n_lat, n_lon = L + 1, 2 * L + 2  # exact for products of degree <= 2L

@@ -17,6 +17,8 @@ from spharm_tools.errors import SpharmError
 from spharm_tools.population import cli, synthetic
 from spharm_tools.population.store import subject_key
 
+pytestmark = pytest.mark.slow  # see the development loop in README
+
 ROOT = Path(__file__).resolve().parents[2]
 SETTINGS = dict(degree=10, level=3)
 N = 8

@@ -10,6 +10,8 @@ import spharm_tools.core as sp
 from test_basis import random_sphere
 from test_parameterization import mapped  # noqa: F401  (fixture)
 
+pytestmark = pytest.mark.slow  # see the development loop in README
+
 
 def penalised_lstsq(V, S, L, weight):
     """Oracle: argmin ||Y c - V||^2 + mu sum l(l+1)/(L(L+1)) |c_lm|^2 by numpy's lstsq of the

@@ -23,6 +23,7 @@ def band_limited(L, S, seed):
     return C, (Y @ C).real
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["lsf", "irf", "cg", "auto"])
 def test_recovers_band_limited_coefficients_from_scattered_points(method):
     L = 18
@@ -74,6 +75,7 @@ def test_lsf_is_exact_on_very_uneven_samplings():
         assert np.abs(got - ref).max() < 1e-9, (method, info)
 
 
+@pytest.mark.slow
 def test_auto_hands_over_from_cg_to_lsf_on_uneven_samplings():
     # Degree 60 on 6500 points: the direct solve costs a dozen CG passes, so auto starts CG;
     # 1500 of the points crowd a 5% cap, where CG converges too slowly (20 passes leave it
@@ -178,6 +180,7 @@ def test_progress_reports_and_cancels():
         sp.expand(S, S, 30, "lsf", progress=lambda f: False)
 
 
+@pytest.mark.slow
 def test_degree_200_on_50k_points_fits_in_memory():
     # The reach target: L = 200 on 50K points. Only a few CG passes here (the
     # benchmark runs it to convergence); the point is that it runs in bounded memory.
@@ -201,6 +204,7 @@ def load_pair(shared_data, surface, sphere):
     ("spot_2930", "spot_2930_sphere_praunhoppe"),
     ("bunny_closed_37k", "bunny_closed_37k_sphere_praunhoppe"),
 ])
+@pytest.mark.slow
 def test_irf_reaches_lsf_error_on_reference_spheres(shared_data, surface, sphere):
     V, F, S = load_pair(shared_data, surface, sphere)
     L = 40 if len(V) > 5000 else 20
@@ -219,6 +223,7 @@ def test_bunny_matches_the_independent_measurement(shared_data):
     assert sp.reconstruction_error(V, sp.reconstruct(C, S))[1] == pytest.approx(1.49e-3, rel=0.01)
 
 
+@pytest.mark.slow
 def test_long_calls_release_the_gil():
     # Another Python thread keeps running while the native expansion works.
     import threading

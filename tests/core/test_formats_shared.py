@@ -25,6 +25,7 @@ def _scipy_basis(S, L):
                      for l in range(L + 1) for m in range(-l, l + 1)], axis=1)
 
 
+@pytest.mark.slow
 def test_spharmmat_fvec_is_the_least_squares_fit_at_its_own_map(cohort):
     """On all 10 des/ subjects: fvec read as C satisfies the least-squares normal equations of
     its own surface at its own sph_verts in scipy's basis (B^H (V - B C) = 0 to 1e-12 of

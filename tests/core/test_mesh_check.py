@@ -38,6 +38,7 @@ def edge_counts(F):
     return np.unique(E, axis=0, return_counts=True)
 
 
+@pytest.mark.slow
 def test_every_shared_mesh_passes_with_the_oracles_facts(shared_data, oracle):
     paths = sorted((shared_data / "meshes").glob("*.ply")) + sorted((shared_data / "spheres").glob("*.ply"))
     assert len(paths) >= 59

@@ -59,6 +59,7 @@ REFERENCES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(REFERENCES))
 def test_beats_reference_spheres(name, shared_data, mapped):
     V, F, S = mapped(name)
@@ -148,6 +149,7 @@ def test_length_term_names_are_the_native_ones():
         assert o.length_term == name
 
 
+@pytest.mark.slow
 def test_stretch_length_term_squeezes_less():
     # The stretch term prices only surface lengths squeezed on the sphere (the symmetric one
     # also prices stretched ones, so at about twice its weight it weighs the same at equal
@@ -162,6 +164,7 @@ def test_stretch_length_term_squeezes_less():
         sp.parameterize(V, F, length_term="sander")
 
 
+@pytest.mark.slow
 def test_initial_sphere_is_only_improved(shared_data):
     V, F = load(shared_data, "meshes", "fsaverage5_white_lh")
     S0, _ = load(shared_data, "spheres", "fsaverage5_sphere_lh")  # FreeSurfer's, radius 100
@@ -281,6 +284,7 @@ def test_good_for_spharm_low_degree(shared_data, mapped):
         assert ours < 1.15 * ref, (L, ours, ref)
 
 
+@pytest.mark.slow
 def test_every_degree_the_points_support_is_fitted_on_a_certified_map(shared_data, mapped):
     """Issue 15: lsf used to refuse degree 53 on spot_2930's certified map (2930 points for
     2916 coefficients) as a "rank-deficient sampling". The Gram matrix there is too

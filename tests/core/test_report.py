@@ -15,6 +15,8 @@ import spharm_tools.core as sp
 from spharm_tools.errors import SpharmError
 from spharm_tools.population import report, statistics as st
 
+pytestmark = pytest.mark.slow  # see the development loop in README
+
 # a 1 x 1 PNG, written by the stand-in Blender
 PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8/5+hHgAHggJ/"
                        "PchI7wAAAABJRU5ErkJggg==")

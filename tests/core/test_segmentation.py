@@ -154,6 +154,7 @@ def cohort(shared_data):
     return shared_data / COHORT
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stage", ["bim", "fix"])
 def test_shared_segmentations_map_without_flips(cohort, stage):
     """All 20 SPHARM-MAT segmentations: closed genus-0 surfaces that sp.parameterize maps
@@ -186,6 +187,7 @@ def test_surface_matches_spharmmat_vertices(cohort):
         assert {tuple(v) for v in np.round(V, 9)} == {tuple(v) for v in Vd}, f.name
 
 
+@pytest.mark.slow
 def test_cohort_from_segmentation_to_coefficients_and_back_out(cohort, tmp_path):
     """The issue's path for one subject: SPHARM-MAT bim -> surface -> map -> degree-15
     coefficients -> SPHARM-MAT _des.mat, SPHARM-PDM .coef and _surf/_para.meta, each read back

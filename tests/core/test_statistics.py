@@ -391,6 +391,7 @@ def test_planted_bump_found_where_it_is(sampling):
     assert np.all(nt.statistic[inside] < 0)
 
 
+@pytest.mark.slow
 def test_null_cohorts_keep_the_family_wise_rate():
     S = np.asarray(sp.icosphere(2)[0])
     rng = np.random.default_rng(12)
@@ -492,14 +493,13 @@ def test_study_mixin():
 PIPELINE_GROUP = 12  # subjects per group: with 8 even the true correspondence finds the bump only in part
 
 
+@pytest.mark.slow
 def test_through_the_pipeline(tmp_path):
     """The planted bump through the whole chain: vertex orders shuffled and shapes rotated at
     random, then parameterization, expansion, alignment to the template and correspondence
     by the cohort runner; the significant region must still be the planted one. The base is
     bent (synthetic.ellipsoid): on the plain ellipsoid, a subject aligned to a template
     without the bump may have its bump at any of the ellipsoid's four symmetric places."""
-    if not hasattr(sp, "run_cohort") or not hasattr(sp, "Study"):
-        pytest.skip("sp.run_cohort / sp.Study (the cohort issue) are not in this tree yet")
     cohort = planted_bump_cohort(tmp_path, PIPELINE_GROUP)
     sp.run_cohort(str(cohort.manifest), str(tmp_path / "study"), template="s00", degree=15,
                   level=3, workers=0, progress=False)
