@@ -3,10 +3,11 @@
 Every error a user can cause is a ``SpharmError`` (a ``ValueError``) whose message says what
 to change and names the argument, file or row at fault. The class is defined by the native
 module, whose single exception translator turns the core's ``std::invalid_argument`` into it,
-so a failure inside C++ and a refusal in Python are the same type.
+so a failure inside C++ and a refusal in Python are the same type; so is ``MeshError``, from
+the core's ``spharm::MeshError`` (the mesh check of a step that runs it inside C++).
 """
 try:
-    from ._native import Cancelled, SpharmError
+    from ._native import Cancelled, MeshError, SpharmError
 except ImportError:  # pragma: no cover - only while the module is not built
 
     class SpharmError(ValueError):
@@ -15,21 +16,28 @@ except ImportError:  # pragma: no cover - only while the module is not built
     class Cancelled(RuntimeError):
         """A progress callback returned False."""
 
+    class MeshError(SpharmError):
+        pass
+
 SpharmError.__doc__ = "A user-fixable problem with the input of a spharm-tools call."
 SpharmError.__module__ = __name__
 
 
-class MeshError(SpharmError):
-    """The mesh cannot be used (not closed, not manifold, several components, genus > 0...).
+def _mesh_error_init(self, message, defect=None, elements=None):
+    SpharmError.__init__(self, message)
+    self.defect = defect
+    self.elements = elements if elements is not None else []
+
+
+# The native class, raised from C++ and from Python alike: MeshError(message, defect=...,
+# elements=...) here; the translator sets both attributes on what the core threw.
+MeshError.__init__ = _mesh_error_init
+MeshError.__doc__ = """The mesh cannot be used (not closed, not manifold, several components, genus > 0...).
 
     ``defect`` names the defect (e.g. ``"open_boundary"``), ``elements`` holds the offending
     vertex or face indices where that helps to find it.
     """
-
-    def __init__(self, message, defect=None, elements=None):
-        super().__init__(message)
-        self.defect = defect
-        self.elements = elements if elements is not None else []
+MeshError.__module__ = __name__
 
 
 class RegistrationFoldError(SpharmError):

@@ -14,7 +14,6 @@ import numpy as np
 from . import _native, _validate
 from .distortion import distortion_costs
 from .errors import SpharmError
-from .mesh_check import check_mesh
 
 METHODS = ("equal_area", "low_stretch")  # the names the native parser takes
 LENGTH_TERMS = ("symmetric", "stretch")  # ParameterizeOptions.length_term's names
@@ -66,7 +65,7 @@ def parameterize(V, F, method=None, progress=None, *, initial=None, **options):
     V = _validate.points(V, "V")
     F = _validate.faces(F, len(V))
     o = _validate.options(_native.ParameterizeOptions, "parameterize", dict(options, method=method))
-    check_mesh(V, F)  # the shared mesh check: a MeshError naming the defect, before any work
+    # The mesh is checked once, by the core, before any work: its spharm::MeshError is MeshError.
     if initial is None:
         S0 = np.zeros((0, 3))
     else:

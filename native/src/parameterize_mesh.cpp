@@ -15,7 +15,7 @@ void require_genus0(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
   // The one validity rule: whatever check_mesh names (zero-area faces included) is refused,
   // so the C++ API and Python's check_mesh accept exactly the same meshes.
   const MeshCheck c = check_mesh(V, F);
-  if (c.defect != MeshDefect::none) throw std::invalid_argument(c.message);
+  if (c.defect != MeshDefect::none) throw MeshError(c);
 }
 
 Certificate certify_sphere_map(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F,

@@ -258,3 +258,30 @@ def test_any_integer_or_real_dtype_and_lists_are_accepted():
         r = sp.check_mesh(Vx, Fx)
         assert (r["n_vertices"], r["n_edges"], r["genus"]) == (162, 480, 0)
     assert sp.check_mesh((V * 1e4).astype(int), F)["n_edges"] == expected["n_edges"]
+
+
+def test_parameterize_checks_the_mesh_once_inside_the_core(monkeypatch):
+    """parameterize's one mesh check is the core's: with the Python-side check disabled, a
+    valid mesh still maps, and a defective one raises, from C++, the MeshError (message,
+    defect, vertices) that check_mesh raises for it."""
+    from spharm_tools import _native
+    V, F = sp.icosphere(2)
+    cases = [F[:-1], np.vstack([F, F[:1]]), np.vstack([F, [[0, 0, 1]]])]  # open, duplicate, repeated
+    wanted = []
+    for G in cases:
+        with pytest.raises(sp.MeshError) as e:
+            sp.check_mesh(V, G)
+        wanted.append(e.value)
+
+    def python_side_check(*args):
+        raise AssertionError("the Python-side mesh check ran")
+
+    monkeypatch.setattr(_native, "check_mesh", python_side_check)
+    assert sp.parameterization_quality(V, F, sp.parameterize(V, F))["bijective"]
+    for G, want in zip(cases, wanted):
+        with pytest.raises(sp.MeshError) as e:
+            sp.parameterize(V, G)
+        got = e.value
+        assert type(got) is sp.MeshError and isinstance(got, sp.SpharmError) and isinstance(got, ValueError)
+        assert (str(got), got.defect) == (str(want), want.defect) and want.defect != "none"
+        assert np.array_equal(got.elements, want.elements) and len(got.elements) > 0

@@ -30,6 +30,7 @@
 #pragma once
 #include <Eigen/Dense>
 
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -115,5 +116,16 @@ struct MeshCheck {
 //               surface is not orientable); unreferenced_vertices: those vertices;
 //               empty, index_out_of_range, genus: none (the message names the faces).
 MeshCheck check_mesh(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Faces>& F);
+
+// A mesh check_mesh refuses, thrown by the steps that take only valid meshes (parameterize):
+// its message, defect and vertices to select, as MeshCheck has them. An invalid_argument, so
+// every caller that handles user errors handles it; the bindings give Python
+// spharm_tools.errors.MeshError with .defect (the name) and .elements.
+struct MeshError : std::invalid_argument {
+  explicit MeshError(const MeshCheck& c)
+      : std::invalid_argument(c.message), defect(c.defect), elements(c.elements) {}
+  MeshDefect defect;
+  std::vector<int> elements;
+};
 
 }  // namespace spharm
