@@ -34,6 +34,7 @@ def test_recovers_band_limited_coefficients_from_scattered_points(method):
     assert np.abs(got - C).max() < 1e-8
 
 
+@pytest.mark.slow
 def test_cg_recovers_at_high_degree():
     L = 40
     S = random_sphere(6000, 5)

@@ -104,6 +104,7 @@ def test_half_spectrum_reg_file_equals_the_coef(cohort):
     np.testing.assert_allclose(Ch, C, rtol=0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_para_meta_is_the_map_of_its_surf(cohort):
     """Each _para.meta loads as unit vectors for its _surf.meta (same count, same triangles)
     and covers the sphere once (signed areas sum to 4 pi). SPHARM-PDM's maps are not all

@@ -227,6 +227,7 @@ def _mutate(rng, raw, text):
     return b.tobytes()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ext", [".ply", ".ply-ascii", ".obj", ".off", ".stl"])
 def test_mutated_files_are_refused_or_agree_with_their_header(tmp_path, shared_data, ext):
     """0 crashes (nothing but SpharmError is raised), 0 accepted files whose header disagrees

@@ -74,6 +74,7 @@ def test_beats_reference_spheres(name, shared_data, mapped):
     assert q["ldc_avg"] < 2.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["triceratops_2832", "cow_2904", "screwdriver_3k", "hand_1197"])
 def test_hard_meshes_are_bijective(name, shared_data):
     """Slivers under 0.001 degrees, coincident vertices, sharp CAD edges, thin fingers."""

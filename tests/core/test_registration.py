@@ -86,6 +86,7 @@ def test_costs_of_a_known_stretch():
     assert abs(c["ldc_avg"] - np.sqrt(2)) < 1e-12 and abs(c["ldc_worst"] - np.sqrt(2)) < 1e-12
 
 
+@pytest.mark.slow
 def test_costs_match_independent_oracle_on_a_warp():
     S, F = sp.icosphere(3)
     after = smooth_warp(S, 0.3)
