@@ -23,7 +23,7 @@ fi
 # The pip Python: build tools, test tools, and the bpy module for in-process Blender tests.
 py=${PYTHON:-python3}
 req="$(dirname "$0")/requirements-dev.txt"
-if ! "$py" -c "import numpy, scipy, pytest, pybind11, meshio, bpy, nibabel, nrrd, dask, distributed, zarr, tqdm, hypothesis, matplotlib, auditwheel, vtk" >/dev/null 2>&1; then
+if ! "$py" -c "import numpy, scipy, pytest, pybind11, meshio, bpy, nibabel, nrrd, dask, distributed, zarr, tqdm, hypothesis, matplotlib, auditwheel, vtk, igl" >/dev/null 2>&1; then
   "$py" -m pip install -q -r "$req"
 fi
 
@@ -32,4 +32,9 @@ fi
 # numpy stays below 2 so Debian's compiled modules (matplotlib) keep working.
 if [ -x /usr/bin/python3 ] && ! /usr/bin/python3 -c "import zarr, scipy.stats; scipy.stats.false_discovery_control" >/dev/null 2>&1; then
   /usr/bin/python3 -m pip install -q --break-system-packages "numpy>=1.26,<2" "scipy>=1.11,<1.14" "zarr>=3"
+fi
+# The genus-0 proxy (spharm_tools.proxy) in Debian's Blender: libigl (its wheel needs only
+# numpy and scipy, which the line above provides).
+if [ -x /usr/bin/python3 ] && ! /usr/bin/python3 -c "import igl" >/dev/null 2>&1; then
+  /usr/bin/python3 -m pip install -q --break-system-packages --no-deps "libigl>=2.5,<3"
 fi

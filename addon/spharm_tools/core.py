@@ -28,6 +28,7 @@ from .sh_rotation import euler_zyz, rotate_coefficients, wigner_real
 from .shrec import ShrecAlignment, align_shrec
 from .correspondence import Correspondence, refine_correspondence
 from .population import Study, run_cohort
+from .proxy import Proxy, genus0_proxy, sphere_map, transfer_map
 
 __all__ = [
     "Cancelled", "MeshError", "SpharmError",
@@ -45,4 +46,5 @@ __all__ = [
     "rotate_coefficients", "euler_zyz", "wigner_real", "align_shrec", "ShrecAlignment",
     "morph", "Morph", "landmark_points",
     "refine_correspondence", "Correspondence",
+    "genus0_proxy", "transfer_map", "sphere_map", "Proxy",
 ]

@@ -301,9 +301,11 @@ def _fix_handles(M, g):
     """Lower the genus with the fewest voxel changes found: first single voxels at edge-only
     contacts (filling or clearing one), then 26-connected clusters of the voxels a
     morphological opening would clear or a closing would fill (6-cross, then 3x3x3 cube),
-    smallest first. Returns (M, genus, changed voxel count)."""
+    smallest first. Returns (M, genus, changed voxel count, sites): sites holds, for each
+    genus lowered, the mean voxel index of the change that lowered it."""
     nd = _ndimage()
     changed = 0
+    sites = []
     one = np.ones((1, 1, 1), bool)
 
     def singles(M):
@@ -322,10 +324,12 @@ def _fix_handles(M, g):
             for change, sl, fill in source(M):
                 r = _try(M, g, sl, change, fill)
                 if r is not None:
-                    changed += int((r[0] != M).sum())
+                    diff = np.argwhere(r[0] != M)
+                    changed += len(diff)
+                    sites += [diff.mean(axis=0)] * (g - r[1])
                     (M, g), progress = r, True
                     break
-    return M, g, changed
+    return M, g, changed, sites
 
 
 def _handle_sites(V, F):
@@ -357,6 +361,18 @@ def _handle_sites(V, F):
     return mid[::2]
 
 
+def genus0_volume(P):
+    """Steps 1-3 of the module docstring on a boolean volume P padded with 2 background
+    voxels all round. Returns (P fixed, its genus (0 unless handles were left), sites): sites
+    the voxel indices (of P) of the handles cut, one a genus lowered."""
+    P = _clean(P)
+    g = genus(P)
+    sites = []
+    if g > 0:
+        P, g, _, sites = _fix_handles(P, g)
+    return P, g, sites
+
+
 def segmentation_to_mesh(mask, affine=None, smooth=0):
     """A closed genus-0 triangle surface of a binary segmentation (see the module docstring).
 
@@ -382,10 +398,7 @@ def segmentation_to_mesh(mask, affine=None, smooth=0):
     P = np.pad(M != 0, 2)  # room for the closing and a background border all round
     if not P.any():
         raise SpharmError("the segmentation is empty: no voxel of the chosen label")
-    P = _clean(P)
-    g = genus(P)
-    if g > 0:
-        P, g, _ = _fix_handles(P, g)
+    P, g, _ = genus0_volume(P)
     V, F = voxel_surface(P)
     # corner lattice -> voxel index space (corner c sits at c - 1/2, minus the padding of 2)
     V = V - 2.5
