@@ -15,12 +15,12 @@ import sys
 from pathlib import Path
 
 if __package__:
-    from . import core as sp, expansion
+    from . import core as sp, expansion, proxy
     from .blender import api, mesh_io, population_batch, storage
 else:  # run as a script by blender --python
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     import spharm_tools.core as sp
-    from spharm_tools import expansion
+    from spharm_tools import expansion, proxy
     from spharm_tools.blender import api, mesh_io, population_batch, storage
 
 import bpy
@@ -39,12 +39,21 @@ def parse_args(argv):
         p.add_argument(f"--{who}-landmarks", help=f"JSON file of the {who}'s landmark vertices")
     p.add_argument("--landmark-prefix", default=api.DEFAULT_PREFIX, help="default %(default)s")
     p.add_argument("--param-method", default=None, help="core parameterization method (default: core's)")
+    p.add_argument("--proxy", default="auto", choices=proxy.PROXY_MODES,
+                   help="map through a genus-0 proxy: auto (meshes that fail the check or are very "
+                        "large), always, never (default %(default)s)")
+    p.add_argument("--proxy-resolution", type=int, default=None,
+                   help="the proxy's voxels along the longest side (default: the core's)")
     p.add_argument("--reparameterize", action="store_true",
                    help="parameterize even objects that already carry a sphere map")
     p.add_argument("--degree", type=int, default=15, help="expansion degree (default %(default)s)")
     p.add_argument("--expand-method", default="auto", choices=expansion.METHODS)
-    p.add_argument("--register", default="r-hstps", choices=api.REGISTRATION_METHODS + ("none",),
+    p.add_argument("--register", default="r-hstps",
+                   choices=api.REGISTRATION_METHODS + ("landmark-free", "auto", "none"),
                    help="registration after object-space alignment (default %(default)s)")
+    p.add_argument("--on-template", action="store_true",
+                   help="write the morph's shape keys on a copy of the template's own mesh "
+                        "(default: on the sampling mesh)")
     p.add_argument("--sampling", default="icosphere", choices=api.SAMPLINGS)
     p.add_argument("--level", type=int, default=4, help="icosphere level (default %(default)s)")
     p.add_argument("--n-theta", type=int, default=64)
@@ -119,12 +128,24 @@ def prepare(obj, args):
     """check, parameterize (unless the object has a map and not --reparameterize), expand:
     one line each."""
     V = len(obj.data.vertices)
-    api.check(obj)
-    say("check", f"{obj.name}: closed genus-0 mesh ({V} vertices)")
+    try:
+        api.check(obj)
+        say("check", f"{obj.name}: closed genus-0 mesh ({V} vertices)")
+    except sp.MeshError as e:
+        if args.proxy == "never":
+            raise
+        say("check", f"{obj.name}: {e}: mapped through a genus-0 proxy (--proxy {args.proxy})")
     if args.reparameterize or storage.load_sphere(obj.data) is None:
         S, q = api.parameterize(obj, args.param_method,
-                                progress=progress_printer("parameterize", args.progress))
+                                progress=progress_printer("parameterize", args.progress),
+                                proxy=args.proxy, resolution=args.proxy_resolution)
         say("parameterize", f"{obj.name}: flipped {q.get('flipped')}, ADC avg {q.get('adc_avg', 0):.4g}")
+        r = storage.load_dict(obj.data, storage.PROXY)
+        if r:
+            say("proxy", f"{obj.name}: {r['reason']}; proxy of {r['vertices']} vertices, "
+                         f"{r['holes_closed']} holes closed, {r['parts_joined']} parts joined, "
+                         f"{r['handles_cut']} handles cut, distance mean {r['distance_mean']:.3g} "
+                         f"max {r['distance_max']:.3g}, {r['transfer_folded']} faces folded")
     else:
         q = storage.load_dict(obj.data, storage.QUALITY)
         say("parameterize", f"{obj.name}: stored sphere map (flipped {q.get('flipped')}, "
@@ -140,9 +161,17 @@ def register_step(ind, tpl, args):
     if args.register == "none":
         say("register", "skipped (--register none): morph on the unregistered maps")
         return
-    info = api.register(ind, tpl, args.register, args.landmark_prefix, degree=args.degree,
+    lm = api.landmarks(ind, args.landmark_prefix) and api.landmarks(tpl, args.landmark_prefix)
+    if args.register == "landmark-free" or (args.register == "auto" and not lm):
+        job = api.LandmarkFreeJob(ind, tpl, args.degree, args.expand_method)
+        info = job.finish(job.run(progress_printer("register", args.progress)))
+        say("register", f"{ind.name} -> {tpl.name} landmark-free ({info['method']}): RMS to the "
+                        f"template {info.get('rms_shrec', info.get('rms_foe', float('nan'))):.3g}")
+        return
+    method = "r-hstps" if args.register == "auto" else args.register
+    info = api.register(ind, tpl, method, args.landmark_prefix, degree=args.degree,
                         progress=progress_printer("register", args.progress))
-    text = (f"{ind.name} -> {tpl.name} by {args.register}: {info['landmarks']} landmarks, "
+    text = (f"{ind.name} -> {tpl.name} by {method}: {info['landmarks']} landmarks, "
             f"object-space RMS {info['object_landmark_rms']:.3g}")
     if "cost_adc_avg" in info:
         text += (f", landmark error {info['landmark_error_deg']:.2g} deg, ADC avg {info['cost_adc_avg']:.4g}"
@@ -253,7 +282,8 @@ def run(args):
         say("reconstruct", f"{rec.name}: degree {d}, {len(rec.data.vertices)} vertices")
     stages = api.int_list(args.stages, "--stages")
     m = api.morph(tpl, ind, args.degree, args.sampling, args.level, args.n_theta, args.n_phi,
-                  args.frames[0], args.frames[1], stages, collection=results)
+                  args.frames[0], args.frames[1], stages, collection=results,
+                  on_template=args.on_template)
     keys = [k.name for k in m.data.shape_keys.key_blocks[1:]]
     say("morph", f"{m.name}: {len(m.data.vertices)} vertices, shape keys {', '.join(keys)}, "
                  f"frames {args.frames[0]}-{args.frames[1]}" + ("" if registered else " (unregistered)"))

@@ -55,7 +55,8 @@ def test_batch_on_mesh_files_writes_morph_and_render(ctx, data, tmp_path, capsys
 
 def test_batch_refuses_an_invalid_mesh(ctx, data, tmp_path, capsys):
     argv = fsaverage_args(data, tmp_path)[:6] + [
-        "--individual", str(data / "invalid" / "neg_eight_genus2.ply"), "--output", str(tmp_path / "x.blend")]
+        "--individual", str(data / "invalid" / "neg_eight_genus2.ply"), "--proxy", "never",
+        "--output", str(tmp_path / "x.blend")]
     assert batch.main(argv) == 1
     assert "genus" in capsys.readouterr().err
     assert not (tmp_path / "x.blend").exists()

@@ -33,9 +33,9 @@ def test_check_refuses_invalid_mesh(ctx, data, name, words, selects):
         selected = np.zeros(len(obj.data.vertices), dtype=bool)
         obj.data.vertices.foreach_get("select", selected)
         assert selected.any() and not selected.all()
-    # the later steps refuse it too, and add nothing to it
+    # the later steps refuse it too without a proxy (Proxy: Never), and add nothing to it
     with pytest.raises(RuntimeError):
-        bpy.ops.spharm.parameterize()
+        bpy.ops.spharm.parameterize(proxy="never")
     assert storage.SPHERE not in obj.data.attributes
     assert np.array_equal(coords(obj), before)
 

@@ -90,29 +90,89 @@ def map_quality(V, F, S):
     return dict(sp.parameterization_quality(V, F, S))
 
 
+def proxy_report(report):
+    """A proxy report as flat numbers and strings (positions as counts and text), for storage."""
+    out = {k: v for k, v in report.items() if not isinstance(v, list)}
+    for k in ("handles_cut", "parts_dropped"):
+        pts = report.get(k, [])
+        out[k] = len(pts)
+        out[k + "_at"] = "; ".join("(" + ", ".join(f"{x:.3g}" for x in p) + ")" for p in pts[:10])
+    return out
+
+
 class ParameterizeJob:
-    def __init__(self, obj, method=None, **options):
-        self.obj, self.method, self.options = obj, method, options
+    """The sphere map of obj by sp.sphere_map: its own certified map, or (proxy "auto" on a mesh
+    that fails the check or is very large, or "always") a genus-0 proxy's map carried to its
+    vertices; the proxy's report is stored with the map."""
+
+    def __init__(self, obj, method=None, proxy="auto", resolution=None, **options):
+        self.obj, self.method, self.proxy, self.options = obj, method, proxy, options
+        self.resolution = resolution or None
         self.V, self.F, _ = _mesh(obj)
 
     def run(self, progress=None):
         kwargs = dict(self.options)
         if self.method:
             kwargs["method"] = self.method
-        S = np.asarray(sp.parameterize(self.V, self.F, progress=progress, **kwargs))  # checks the mesh
-        return S, map_quality(self.V, self.F, S)
+        S, p = sp.sphere_map(self.V, self.F, proxy=self.proxy, progress=progress,
+                             resolution=self.resolution, **kwargs)
+        if p is None:
+            return np.asarray(S), map_quality(self.V, self.F, S), None
+        quality = map_quality(p.V, p.F, p.S)  # the proxy's own map is the certified one
+        quality.update(proxy=1, transfer_folded=p.report["transfer_folded"])
+        return np.asarray(S), quality, proxy_report(p.report)
 
     def finish(self, result):
-        S, quality = result
+        S, quality, report = result
         set_sphere(self.obj, S, quality=quality)
+        if report is not None:
+            storage.save_dict(self.obj.data, storage.PROXY, report)
+        else:
+            self.obj.data.pop(storage.PROXY, None)
         return S, quality
 
 
-def parameterize(obj, method=None, progress=None, **options):
-    """Spherical parameterization of obj by the core; stores it and its quality figures.
+def parameterize(obj, method=None, progress=None, proxy="auto", resolution=None, **options):
+    """Spherical parameterization of obj (sp.sphere_map with `proxy` and the proxy's
+    `resolution`); stores it, its quality figures and, for a proxy's map, the proxy's report.
     Returns (S, quality dict)."""
-    job = ParameterizeJob(obj, method, **options)
+    job = ParameterizeJob(obj, method, proxy, resolution, **options)
     return job.finish(job.run(progress))
+
+
+class ProxyJob:
+    """The genus-0 proxy of obj (sp.genus0_proxy) as a new wire object over it."""
+
+    def __init__(self, obj, resolution=None):
+        self.obj, self.resolution = obj, resolution
+        self.V, self.F, _ = _mesh(obj)
+
+    def run(self, progress=None):
+        return sp.genus0_proxy(self.V, self.F, self.resolution, progress=progress)
+
+    def finish(self, p):
+        return proxy_object(self.obj, p)
+
+
+def proxy_object(obj, p, collection=None):
+    """A wire object of the proxy p over obj (same transform, drawn in front), carrying the
+    report; obj records the report too. An earlier proxy object of obj is replaced."""
+    import bpy
+
+    name = obj.name + "_proxy"
+    old = bpy.data.objects.get(name)
+    if old is not None and old.get("spharm_proxy_of") == obj.name:
+        bpy.data.objects.remove(old)
+    out = mesh_io.new_mesh_object(name, p.V, p.F, collection)
+    out.matrix_world = obj.matrix_world.copy()
+    out.display_type = 'WIRE'
+    out.show_in_front = True
+    out.hide_select = True
+    out["spharm_proxy_of"] = obj.name
+    report = proxy_report(p.report)
+    storage.save_dict(out.data, storage.PROXY, report)
+    storage.save_dict(obj.data, storage.PROXY, report)
+    return out
 
 
 def set_sphere(obj, S, quality=None):
@@ -158,6 +218,18 @@ def sphere_object(obj, registered=False, collection=None):
     mesh_io.set_coords(me, S)
     out = _new_object(me.name, me, collection)
     out.location = obj.matrix_world.translation
+    return out
+
+
+def _template_copy(tpl, name, collection=None):
+    """A copy of the template object with a copy of its mesh (everything on it kept)."""
+    out = tpl.copy()
+    out.data = tpl.data.copy()
+    out.name = out.data.name = name
+    out.animation_data_clear()
+    import bpy
+
+    (collection or bpy.context.collection).objects.link(out)
     return out
 
 
@@ -333,6 +405,59 @@ class RegisterJob:
         return storage.load_dict(me, storage.REGISTRATION)
 
 
+class _Where:
+    """Stands in for a manifest row in the cohort pipeline's messages: names the object."""
+
+    def __init__(self, name):
+        self.name = name
+
+    def where(self, column):
+        return f"{self.name} ({column})"
+
+
+class LandmarkFreeJob:
+    """Landmark-free registration of ind to tpl, the cohort pipeline's chain reused
+    (population.pipeline.align with register="landmark-free": FOE, then SHREC and the
+    correspondence refinement where this build has them) in the template's first-order-
+    ellipsoid frame; the result is carried back to the template's own frame and map, so the
+    registered coefficients pair with tpl's own (stored like RegisterJob's)."""
+
+    def __init__(self, ind, tpl, degree=None, expand_method="auto"):
+        _check_template(tpl, ind)
+        self.ind, self.tpl, self.expand_method = ind, tpl, expand_method
+        self.V, self.F, _ = _mesh(ind)
+        self.S = _sphere(ind)
+        Ct, meta = coefficients(tpl)
+        self.degree = int(meta["degree"]) if degree is None else int(degree)
+        if len(Ct) < (self.degree + 1) ** 2:
+            raise SpharmError(f"{tpl.name} is expanded to degree {meta['degree']}, below {self.degree}: "
+                              "expand it again")
+        self.Vt, self.St, self.Ct = _mesh(tpl)[0], _sphere(tpl), Ct[: (self.degree + 1) ** 2]
+
+    def run(self, progress=None):
+        from ..population import pipeline
+        from ..sh_rotation import rotate_coefficients
+
+        L = self.degree
+        settings = pipeline.resolve_settings(register="landmark-free", degree=L,
+                                             expand_method=self.expand_method)
+        tst = dict(V=self.Vt, S=self.St, C=self.Ct, figures={}, landmarks=None)
+        template = dict(coefficients=pipeline._foe(tst, L))
+        C = sp.expand(self.V, self.S, L, self.expand_method, progress=progress)
+        st = dict(V=self.V, S=self.S, C=C, figures={}, landmarks=None)
+        Vs, Fs = pipeline.sampling_mesh(settings["level"])
+        Creg = pipeline.align(st, _Where(self.ind.name), template, settings, Vs, Fs)
+        # template frame: x' = R (x - c), s' = Q s; back: x = x' R + c (rows), s = s' Q
+        R, Q, c = (np.asarray(tst["foe"][k]) for k in ("R", "Q", "center"))
+        Creg = rotate_coefficients(Creg, Q.T) @ R
+        Creg[0] += c * np.sqrt(4 * np.pi)
+        info = {"template": self.tpl.name, "method": settings["landmark_free"], "landmarks": 0}
+        info.update({k: v for k, v in st["figures"].items() if np.isscalar(v)})
+        return st["S"] @ Q, Creg, info, self.expand_method
+
+    finish = RegisterJob.finish
+
+
 def register(ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None, progress=None):
     """Register individual `ind` to template `tpl` by their landmark vertex groups (same names
     on both, see `landmarks`). Stores ind's registered map, registered coefficients (degree:
@@ -346,30 +471,47 @@ def register(ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None, pro
 
 def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_phi=128,
           frame_start=1, frame_end=60, intermediate_degrees=(), name=None, collection=None,
-          set_scene_range=True, prefix=DEFAULT_PREFIX):
+          set_scene_range=True, prefix=DEFAULT_PREFIX, on_template=False):
     """One new object morphing tpl into ind: its Basis is the template and ind's registered
-    coefficients (its plain ones if it was not registered) are blended in, on one sampling
-    mesh. Shape keys "L<d>" for each intermediate degree d and for `degree` (default: the
-    lower expansion degree): key L<d> is the template with its degrees 0..d replaced by the
-    individual's, so the keys, animated one after another from frame_start to frame_end,
-    morph coarse shape first, detail last. The template's landmark groups are carried over.
-    Returns the object."""
+    coefficients (its plain ones if it was not registered) are blended in. Shape keys "L<d>"
+    for each intermediate degree d and for `degree` (default: the lower expansion degree):
+    key L<d> is the template with its degrees 0..d replaced by the individual's, so the keys,
+    animated one after another from frame_start to frame_end, morph coarse shape first,
+    detail last.
+    on_template=False: on one sampling mesh (the template's landmark groups carried over);
+    on_template=True: on a copy of the template object itself (its own vertices, faces, UVs,
+    vertex groups, modifiers and materials), the Basis its own surface and each key the
+    template's vertices on their own map with degrees 0..d replaced (the template's detail
+    above the morph degree rides along). Returns the object."""
     _check_template(tpl, ind)
     Ct, mt = coefficients(tpl)
     registered = storage.COEFFS_REGISTERED in ind.data
     Ci, _ = coefficients(ind, registered)
-    S2, F2 = sampling_mesh(sampling, level, n_theta, n_phi)
+    if on_template:
+        if tpl.data.shape_keys is not None:
+            raise SpharmError(f"{tpl.name} has shape keys: morph a template without them")
+        S2, F2 = _sphere(tpl), None
+    else:
+        S2, F2 = sampling_mesh(sampling, level, n_theta, n_phi)
     m = sp.morph(Ct, Ci, S2, degree, intermediate_degrees)
     if frame_end - frame_start < len(m.degrees):
         raise SpharmError(f"frames {frame_start}..{frame_end} are too few for {len(m.degrees)} keys")
     K = (m.degrees[-1] + 1) ** 2
-    keys = [(f"L{d}", V) for d, V in zip(m.degrees, m.stages)]
-    out = _morph.build(name or f"morph_{tpl.name}_{ind.name}", m.basis, F2, keys, frame_start,
-                       frame_end, collection)
-    out.matrix_world = tpl.matrix_world.copy()
+    name = name or f"morph_{tpl.name}_{ind.name}"
+    if on_template:
+        residual = _mesh(tpl)[0] - m.basis  # the template less its expansion
+        keys = [(f"L{d}", V + residual) for d, V in zip(m.degrees, m.stages)]
+        out = _template_copy(tpl, name, collection)
+        _morph.add_keys(out, keys, frame_start, frame_end)
+    else:
+        keys = [(f"L{d}", V) for d, V in zip(m.degrees, m.stages)]
+        out = _morph.build(name, m.basis, F2, keys, frame_start, frame_end, collection)
+        out.matrix_world = tpl.matrix_world.copy()
     _store_result(out, S2, Ct[:K], mt, source=tpl.name)
-    _transfer_landmarks(tpl, _sphere(tpl), out, S2, prefix)
+    if not on_template:
+        _transfer_landmarks(tpl, _sphere(tpl), out, S2, prefix)
     out["spharm_morph"] = {"template": tpl.name, "individual": ind.name, "registered": registered,
+                           "on_template": bool(on_template),
                            "degrees": m.degrees,
                            "frames": _morph.stage_frames(frame_start, frame_end, len(m.degrees))}
     if set_scene_range:

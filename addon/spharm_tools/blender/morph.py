@@ -18,6 +18,12 @@ def build(name, basis, F, keys, frame_start, frame_end, collection=None):
     """A new mesh object with vertices `basis`, a "Basis" shape key and keys [(name, V)],
     keyframed on key_blocks[name].value. Returns the object."""
     obj = mesh_io.new_mesh_object(name, basis, F, collection)
+    return add_keys(obj, keys, frame_start, frame_end)
+
+
+def add_keys(obj, keys, frame_start, frame_end):
+    """A "Basis" shape key (obj's vertices) and keys [(name, V)] on obj, keyframed one after
+    another over the frames (see the module docstring). Returns obj."""
     obj.shape_key_add(name="Basis", from_mix=False)
     b = stage_frames(frame_start, frame_end, len(keys))
     for k, (key_name, V) in enumerate(keys):

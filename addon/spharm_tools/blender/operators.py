@@ -235,7 +235,7 @@ class SPHARM_OT_check_mesh(_Step, bpy.types.Operator):
             verts = api.defect_elements(obj, e)
             if len(verts):
                 api.mesh_io.select_elements(obj, verts)
-            self.report({'ERROR'}, f"{obj.name}: {e}")
+            self.report({'ERROR'}, f"{obj.name}: {e} (Use a Genus-0 Proxy maps it anyway)")
             return {'FINISHED'}  # the verdict is stored on the mesh and the selection made
         except USER_ERRORS as e:
             return self.fail(e)
@@ -251,16 +251,37 @@ def _prop_like(name):
     return deferred.function(**kw)
 
 
+class SPHARM_OT_proxy(_JobOperator, bpy.types.Operator):
+    """Build a closed genus-0 proxy of the active mesh (any mesh: open, in parts, non-manifold,
+    with handles) and show it as a wire overlay with its report; maps made with Proxy Auto or
+    Always go through such a proxy and are carried back to the mesh's own vertices"""
+    bl_idname = "spharm.proxy"
+    bl_label = "Use a Genus-0 Proxy"
+    from_settings = ("proxy_resolution",)
+    proxy_resolution: _prop_like("proxy_resolution")
+
+    def make_job(self, context):
+        return api.ProxyJob(_active_mesh(context), self.proxy_resolution or None)
+
+    def message(self, out):
+        r = storage.load_dict(out.data, storage.PROXY)
+        return (f"added {out.name}: {r['vertices']} vertices, {r['holes_closed']} holes closed, "
+                f"{r['parts_joined']} parts joined, {r['handles_cut']} handles cut, distance "
+                f"mean {r['distance_mean']:.3g} / max {r['distance_max']:.3g}")
+
+
 class SPHARM_OT_parameterize(_JobOperator, bpy.types.Operator):
     """Map the active mesh onto the unit sphere (stored as the spharm_sphere attribute)"""
     bl_idname = "spharm.parameterize"
     bl_label = "Parameterize"
-    from_settings = ("param_method",)
+    from_settings = ("param_method", "proxy")
     param_method: _prop_like("param_method")
+    proxy: _prop_like("proxy")
 
     def make_job(self, context):
-        return api.ParameterizeJob(_active_mesh(context), self.param_method,
-                                   **properties.param_options(_settings(context)))
+        s = _settings(context)
+        return api.ParameterizeJob(_active_mesh(context), self.param_method, self.proxy,
+                                   s.proxy_resolution, **properties.param_options(s))
 
     def message(self, result):
         return "sphere map: " + _figures(result[1])
@@ -346,10 +367,11 @@ class SPHARM_OT_register(_JobOperator, bpy.types.Operator):
 _MORPH_SETTINGS = ("sampling", "ico_level", "n_theta", "n_phi", "frame_start", "frame_end", "morph_degrees")
 
 
-def _morph_object(context, op, tpl, ind):
+def _morph_object(context, op, tpl, ind, on_template=False):
     s = _settings(context)
     out = api.morph(tpl, ind, None, op.sampling, op.ico_level, op.n_theta, op.n_phi, op.frame_start,
-                    op.frame_end, api.int_list(op.morph_degrees, "Stages"), prefix=s.landmark_prefix)
+                    op.frame_end, api.int_list(op.morph_degrees, "Stages"), prefix=s.landmark_prefix,
+                    on_template=on_template)
     _make_active(context, out)
     return out
 
@@ -389,19 +411,22 @@ class _MorphJob:
         return None
 
     def finish(self, _):
-        return _morph_object(self.context, self.op, self.tpl, self.ind)
+        return _morph_object(self.context, self.op, self.tpl, self.ind, on_template=True)
 
 
 class SPHARM_OT_morph_selected(_MorphOptions, _JobOperator, bpy.types.Operator):
     """Morph the active mesh (template) into the other selected mesh (individual) in one go:
-    check both, map them (unless they carry a map), expand both, register the individual,
-    create the morph, with the panel's settings. Esc cancels; undone as one step"""
+    map both (unless they carry a map; any mesh, through a genus-0 proxy where needed), expand
+    both, register the individual (by landmarks when both have them, else landmark-free),
+    and write the morph as shape keys on a copy of the template's own mesh, with the panel's
+    settings. Esc cancels; undone as one step"""
     bl_idname = "spharm.morph_selected"
     bl_label = "Morph Selected"
-    from_settings = ("degree", "expand_method", "reg_method") + _MORPH_SETTINGS
+    from_settings = ("degree", "expand_method", "reg_method", "proxy") + _MORPH_SETTINGS
     degree: _prop_like("degree")
     expand_method: _prop_like("expand_method")
     reg_method: _prop_like("reg_method")
+    proxy: _prop_like("proxy")
     remap: bpy.props.BoolProperty(name="Map Again", default=False,
                                   description="Parameterize both meshes even if they carry a sphere map")
 
@@ -417,14 +442,19 @@ class SPHARM_OT_morph_selected(_MorphOptions, _JobOperator, bpy.types.Operator):
         self._snapshots = [(o.data, storage.snapshot(o.data)) for o in (tpl, ind)]
         out = []
         for obj in (tpl, ind):
-            api.check(obj)  # quick: a mesh that cannot be used stops it before any work
+            if self.proxy == "never":
+                api.check(obj)  # quick: a mesh that cannot be used stops it before any work
             if self.remap or storage.load_sphere(obj.data) is None:
                 out.append((f"Map {obj.name}", lambda obj=obj: api.ParameterizeJob(
-                    obj, s.param_method, **properties.param_options(s))))
+                    obj, s.param_method, self.proxy, s.proxy_resolution, **properties.param_options(s))))
         out.append((f"Expand {tpl.name}", lambda: api.ExpandJob(
             tpl, self.degree, self.expand_method, **properties.expand_options(s, self.expand_method))))
-        out.append((f"Register {ind.name}", lambda: api.RegisterJob(
-            ind, tpl, self.reg_method, s.landmark_prefix, self.degree, self.expand_method)))
+        if api.landmarks(tpl, s.landmark_prefix) and api.landmarks(ind, s.landmark_prefix):
+            out.append((f"Register {ind.name}", lambda: api.RegisterJob(
+                ind, tpl, self.reg_method, s.landmark_prefix, self.degree, self.expand_method)))
+        else:  # as the cohort pipeline does without landmarks
+            out.append((f"Align {ind.name}", lambda: api.LandmarkFreeJob(
+                ind, tpl, self.degree, self.expand_method)))
         out.append(("Morph", lambda: _MorphJob(self, context, tpl, ind)))
         return out
 
@@ -453,6 +483,6 @@ def _figures(d):
     return ", ".join(f"{k} {d[k]:.4g}" for k in keys if isinstance(d.get(k), (int, float))) or "done"
 
 
-classes = (SPHARM_OT_check_mesh, SPHARM_OT_parameterize, SPHARM_OT_sphere_from_object,
+classes = (SPHARM_OT_check_mesh, SPHARM_OT_proxy, SPHARM_OT_parameterize, SPHARM_OT_sphere_from_object,
            SPHARM_OT_sphere_object, SPHARM_OT_expand, SPHARM_OT_reconstruct, SPHARM_OT_register,
            SPHARM_OT_morph, SPHARM_OT_morph_selected)

@@ -2,6 +2,7 @@
 what the active object already carries (see `storage`)."""
 import bpy
 
+from .. import proxy
 from . import properties, storage
 
 
@@ -49,6 +50,26 @@ class SPHARM_PT_main(_Panel, bpy.types.Panel):
             for line in _wrap(verdict, 38):
                 col.label(text=line, icon='ERROR')
         layout.operator("spharm.check_mesh", icon='VIEWZOOM')
+        if verdict not in (None, "ok") or len(me.vertices) > proxy.DEFAULTS["large"]:
+            layout.operator("spharm.proxy", icon='MOD_REMESH')
+        report = storage.load_dict(me, storage.PROXY)
+        if report:
+            _proxy_report(layout.box().column(align=True), report)
+
+
+def _proxy_report(col, r):
+    col.label(text=f"Genus-0 proxy: {r.get('vertices', 0)} vertices", icon='MOD_REMESH')
+    for key, label in (("holes_closed", "Holes closed"), ("parts_joined", "Parts joined"),
+                       ("handles_cut", "Handles cut"), ("parts_dropped", "Parts left out")):
+        col.label(text=f"{label}: {int(r.get(key, 0))}")
+        if r.get(key + "_at"):
+            for line in _wrap("at " + r[key + "_at"], 38):
+                col.label(text=line)
+    col.label(text=f"Distance mean {r.get('distance_mean', 0):.3g}, p95 {r.get('distance_p95', 0):.3g}")
+    col.label(text=f"Distance max {r.get('distance_max', 0):.3g}")
+    if "reason" in r:
+        for line in _wrap("Mapped through it: " + str(r["reason"]), 38):
+            col.label(text=line, icon='INFO')
 
 
 def _split(layout):
@@ -67,6 +88,8 @@ class SPHARM_PT_map(_StepPanel, bpy.types.Panel):
         layout, s, me = self.layout, context.scene.spharm, context.active_object.data
         col = _split(layout)
         col.prop(s, "param_method")
+        col.prop(s, "proxy")
+        col.prop(s, "proxy_resolution")
         layout.operator("spharm.parameterize", icon='SPHERE')
         col = _split(layout)
         col.prop(s, "sphere_source", text="Sphere")  # "Sphere Object" is cut at the default width

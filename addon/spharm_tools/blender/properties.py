@@ -120,6 +120,16 @@ class SPHARM_Settings(bpy.types.PropertyGroup):
     param_length_term: EnumProperty(name="Length Term", items=_length_term_items,
                                     default=_validate.option_defaults(_native.ParameterizeOptions)["length_term"],
                                     description="What the length-distortion term prices")
+    proxy: EnumProperty(name="Proxy", default="auto", items=[
+        ("auto", "Auto", "A mesh that fails the check, or a very large one, is mapped through a "
+                         "genus-0 proxy; a clean genus-0 mesh gets its own certified map"),
+        ("always", "Always", "Always map a genus-0 proxy and carry its map to the mesh's vertices"),
+        ("never", "Never", "Only the mesh's own certified map (a mesh that fails the check stops)")],
+        description="Map any mesh (open, in parts, non-manifold, with handles, very large) through a "
+                    "closed genus-0 proxy; the map is carried back to the mesh's own vertices")
+    proxy_resolution: IntProperty(name="Proxy Voxels", default=0, min=0, max=1024,
+                                  description="The genus-0 proxy's voxels along the mesh's longest "
+                                              "side (0: the core's default); raise it for thin parts")
     sphere_source: PointerProperty(name="Sphere Object", type=bpy.types.Object, poll=detached(_is_mesh),
                                    description="A mesh with the same vertices on a sphere (e.g. an "
                                                "imported reference sphere) to use as the map")

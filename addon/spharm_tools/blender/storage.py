@@ -25,6 +25,7 @@ COEFFS_REGISTERED = "spharm_coeffs_registered"
 QUALITY = "spharm_quality"
 REGISTRATION = "spharm_registration"
 CHECK = "spharm_check"
+PROXY = "spharm_proxy"  # the genus-0 proxy's report, when the map came through one
 
 
 def save_coefficients(mesh, C, key=COEFFS, **meta):
@@ -74,7 +75,7 @@ def load_dict(mesh, key):
     return {} if group is None else group.to_dict()
 
 
-_PROPS = (COEFFS, COEFFS_REGISTERED, QUALITY, REGISTRATION, CHECK)
+_PROPS = (COEFFS, COEFFS_REGISTERED, QUALITY, REGISTRATION, CHECK, PROXY)
 _ATTRS = (SPHERE, SPHERE_REGISTERED)
 
 

@@ -1,0 +1,100 @@
+"""Any mesh in the add-on (issue 23): Check Mesh's proxy offer and overlay, maps through a
+genus-0 proxy, and the one-click morph of Suzanne (4 holes, 3 parts, no landmarks) written as
+shape keys on Suzanne's own vertices."""
+import numpy as np
+import pytest
+
+import bpy
+from spharm_tools.blender import api, storage
+
+from helpers import activate, blob, coords
+
+pytest.importorskip("igl", reason="the genus-0 proxy needs the libigl package (install_deps.sh)")
+
+
+def suzanne():
+    bpy.ops.mesh.primitive_monkey_add()
+    obj = bpy.context.active_object
+    obj.name = "Suzanne"
+    return obj
+
+
+def test_check_offers_a_proxy_and_shows_it(ctx):
+    obj = suzanne()
+    with pytest.raises(RuntimeError, match="mesh is open: 4 holes.*Use a Genus-0 Proxy"):
+        bpy.ops.spharm.check_mesh()
+    assert obj.data[storage.CHECK] != "ok"
+    assert bpy.ops.spharm.proxy.poll()
+    assert bpy.ops.spharm.proxy(proxy_resolution=48) == {'FINISHED'}
+    wire = bpy.data.objects["Suzanne_proxy"]
+    assert wire.display_type == 'WIRE' and wire["spharm_proxy_of"] == "Suzanne"
+    r = storage.load_dict(obj.data, storage.PROXY)
+    assert r["holes_closed"] == 4 and r["parts_joined"] == 2
+    V, F, _ = api.mesh_io.mesh_arrays(wire)
+    assert api.sp.check_mesh(V, F)["genus"] == 0
+    assert len(obj.data.vertices) == 507  # Suzanne herself unchanged
+
+
+def test_morph_selected_suzanne_into_a_blob_on_her_own_vertices(ctx):
+    """No landmarks anywhere: landmark-free alignment; the keys live on a copy of Suzanne
+    (507 vertices, her faces and UVs), the last one her surface with its degrees 0..L
+    replaced by the individual's."""
+    ind = blob("ind", level=3, a=0.3)
+    ind.scale = (1.0, 1.0, 1.0)
+    tpl = suzanne()
+    ctx.view_layer.update()
+    for o in ctx.view_layer.objects:
+        o.select_set(o in (tpl, ind))
+    ctx.view_layer.objects.active = tpl
+    s = ctx.scene.spharm
+    s.degree, s.frame_end, s.proxy_resolution = 6, 30, 48
+    before = coords(tpl)
+    assert bpy.ops.spharm.morph_selected() == {'FINISHED'}
+    m = ctx.active_object
+    assert m.name == "morph_Suzanne_ind" and m["spharm_morph"]["on_template"] == 1
+    assert len(m.data.vertices) == 507 and len(m.data.polygons) == len(tpl.data.polygons)
+    assert len(m.data.uv_layers) == len(tpl.data.uv_layers)
+    keys = m.data.shape_keys.key_blocks
+    assert [k.name for k in keys] == ["Basis", "L6"]
+    basis = np.array([v.co[:] for v in keys["Basis"].data])
+    assert np.allclose(basis, before, atol=1e-6)  # the Basis is Suzanne herself
+    info = storage.load_dict(ind.data, storage.REGISTRATION)
+    assert info["landmarks"] == 0 and info["method"].startswith("foe")
+    assert storage.load_dict(tpl.data, storage.PROXY)["holes_closed"] == 4
+    # the last key: Suzanne less her degree-6 expansion, plus the individual's (registered)
+    Ct, _ = api.coefficients(tpl)
+    Ci, _ = api.coefficients(ind, registered=True)
+    St = storage.load_sphere(tpl.data)
+    want = before - api.sp.reconstruct(Ct, St) + api.sp.reconstruct(Ci[: len(Ct)], St)
+    last = np.array([v.co[:] for v in keys["L6"].data])
+    assert np.allclose(last, want, atol=1e-4)
+    # ... which is the blob's shape (now in Suzanne's frame): the principal moments of the
+    # registered individual on a uniform sampling are the blob's, to 10%, and not Suzanne's
+    U, _ = api.sp.icosphere(4)
+
+    def moments(X):
+        return np.linalg.eigvalsh(np.cov(X.T))
+
+    mi, mb = moments(api.sp.reconstruct(Ci, U)), moments(coords(ind))
+    assert np.allclose(mi, mb, rtol=0.1)
+    assert not np.allclose(moments(api.sp.reconstruct(Ct, U)), mb, rtol=0.1)
+    assert np.array_equal(coords(tpl), before)  # Suzanne herself unchanged
+
+
+def test_batch_maps_suzanne_through_a_proxy(ctx, data, tmp_path, capsys):
+    from spharm_tools import batch
+
+    tpl = suzanne()
+    path = tmp_path / "suzanne.ply"
+    api.sp.save_mesh(str(path), *api.mesh_io.mesh_arrays(tpl)[:2])
+    out = tmp_path / "out.blend"
+    argv = ["--template", str(path), "--individual", str(data / "meshes" / "knight_502.ply"),
+            "--proxy", "auto", "--proxy-resolution", "48", "--register", "auto", "--on-template",
+            "--degree", "6", "--frames", "1", "20", "--output", str(out)]
+    assert batch.main(argv) == 0
+    text = capsys.readouterr().out
+    assert "mapped through a genus-0 proxy" in text and "proxy: suzanne: mesh is open" in text
+    assert "landmark-free" in text
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    m = bpy.data.objects["morph_suzanne_knight_502"]
+    assert len(m.data.vertices) == 507 and [k.name for k in m.data.shape_keys.key_blocks] == ["Basis", "L6"]
