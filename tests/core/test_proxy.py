@@ -198,3 +198,27 @@ def test_no_volume_is_refused():
     V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
     with pytest.raises(sp.MeshError, match="encloses no volume"):
         sp.genus0_proxy(V, np.array([[0, 1, 2]]), resolution=16)
+
+
+def test_manifest_proxy_column(tmp_path, monkeypatch):
+    """A cohort row with proxy=auto maps its open mesh through a proxy; the same mesh with an
+    empty cell (never) fails in the mesh check, naming its row."""
+    from spharm_tools import proxy
+    from spharm_tools.population import manifest, pipeline
+
+    monkeypatch.setitem(proxy.DEFAULTS, "resolution", 32)  # a small proxy: a quick test
+    monkeypatch.setitem(proxy.DEFAULTS, "min_vertices", 300)
+
+    V, F = _ellipsoid()
+    sp.save_mesh(str(tmp_path / "open.ply"), V, F[:-1])
+    (tmp_path / "m.csv").write_text("id,mesh,proxy\na,open.ply,auto\nb,open.ply,\n")
+    a, b = manifest.read_manifest(tmp_path / "m.csv").subjects
+    assert (a.proxy, b.proxy) == ("auto", "never") and "proxy" not in a.covariates
+    settings = pipeline.resolve_settings(degree=4)
+    st = pipeline._prepare(a, settings, 4)
+    assert st["S"].shape == V.shape and np.allclose(np.linalg.norm(st["S"], axis=1), 1)
+    with pytest.raises(pipeline._Fail, match="row 3, column mesh.*open"):
+        pipeline._prepare(b, settings, 4)
+    (tmp_path / "bad.csv").write_text("id,mesh,proxy\na,open.ply,sometimes\n")
+    with pytest.raises(sp.SpharmError, match="row 2, column proxy"):
+        manifest.read_manifest(tmp_path / "bad.csv")

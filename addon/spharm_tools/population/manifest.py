@@ -7,6 +7,9 @@ Columns (header row required, names case-sensitive):
   landmarks  optional: a landmark JSON file, as batch.py reads it: {"LM_01": vertex, ...}
              or {"landmark_vertices": [v1, v2, ...]} (named LM_01, LM_02, ...)
   group      optional: the subject's group label
+  proxy      optional: auto, always or never (empty: never): map the mesh through a genus-0
+             proxy (sp.sphere_map), so open, multi-part, non-manifold or very large meshes
+             take part; never keeps the certified map of a clean genus-0 mesh only
   any other  kept as a covariate (numeric columns as float, others as str in Study.table())
 
 Empty cells of optional columns mean "not given". Rows are numbered as in a spreadsheet: the
@@ -20,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpharmError
+from ..proxy import PROXY_MODES
 
 REQUIRED = ("id", "mesh")
 FILE_COLUMNS = ("mesh", "sphere", "landmarks")
@@ -38,6 +42,7 @@ class Subject:
     group: str = ""
     covariates: dict = field(default_factory=dict)
     label: str = None   # set for a template given as a file: messages name it instead
+    proxy: str = "never"
 
     def where(self, column):
         """'manifest row R, column C (id X)': the prefix of every message about this row."""
@@ -118,8 +123,13 @@ def read_manifest(path, base=None, check_files=True):
                 raise SpharmError(f"{p}: manifest row {row}, column {col} (id {sid!r}): "
                                   f"no such file {cell!r} (paths are relative to the manifest's folder)")
             files[col] = str(f)
-        cov = {c: r[c] for c in columns if c not in REQUIRED + FILE_COLUMNS + ("group",)}
-        subjects.append(Subject(id=sid, row=row, group=r.get("group", ""), covariates=cov, **files))
+        proxy = r.get("proxy", "") or "never"
+        if proxy not in PROXY_MODES:
+            raise SpharmError(f"{p}: manifest row {row}, column proxy (id {sid!r}): {proxy!r} is not "
+                              f"one of {', '.join(PROXY_MODES)} (empty: never)")
+        cov = {c: r[c] for c in columns if c not in REQUIRED + FILE_COLUMNS + ("group", "proxy")}
+        subjects.append(Subject(id=sid, row=row, group=r.get("group", ""), covariates=cov, proxy=proxy,
+                                **files))
     return Manifest(path=str(p), columns=columns, rows=rows, subjects=subjects)
 
 

@@ -161,7 +161,8 @@ def _prepare(subject, settings, degree):
     """Load, check, map and expand one mesh. Returns a state dict."""
     t0 = time.perf_counter()
     V, F = _step(subject.where("mesh"), sp.load_mesh, subject.mesh)
-    _step(subject.where("mesh"), sp.check_mesh, V, F)
+    if subject.proxy == "never":  # else sphere_map decides (manifest column proxy)
+        _step(subject.where("mesh"), sp.check_mesh, V, F)
     if subject.sphere:
         S, _ = _step(subject.where("sphere"), sp.load_mesh, subject.sphere)
         if S.shape != V.shape:
@@ -170,7 +171,7 @@ def _prepare(subject, settings, degree):
         S = S / np.linalg.norm(S, axis=1, keepdims=True)
     else:
         kw = {"method": settings["param_method"]} if settings["param_method"] else {}
-        S = _step(subject.where("mesh") + " (parameterize)", sp.parameterize, V, F, **kw)
+        S, _ = _step(subject.where("mesh") + " (parameterize)", sp.sphere_map, V, F, subject.proxy, **kw)
     q = sp.parameterization_quality(V, F, S)
     t1 = time.perf_counter()
     C = _step(subject.where("mesh") + " (expand)", sp.expand, V, S, degree, settings["expand_method"])
