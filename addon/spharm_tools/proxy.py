@@ -51,6 +51,9 @@ class Proxy:
     F: np.ndarray
     report: dict = field(default_factory=dict)
     S: np.ndarray = None
+    # each original vertex's closest proxy face and barycentric coordinates there (the
+    # distances' by-product, which sphere_map's transfer reuses)
+    closest: tuple = field(default=None, repr=False)
 
 
 def _igl():
@@ -112,8 +115,8 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
         raise SpharmError(f"target_vertices {n_target} is below a tetrahedron's 4")
     # Coincident vertices weld for the counts (a seam is not a hole); the winding number
     # does not care.
-    Vw, inv = np.unique(V, axis=0, return_inverse=True)
-    Fw = inv.ravel()[F].astype(np.int32)
+    Vw, inv = _weld(V)
+    Fw = inv[F].astype(np.int32)
     facts = mesh_facts(Vw, Fw)["facts"]
     _step(progress, 0.0)
 
@@ -157,7 +160,7 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
         raise RuntimeError(f"the genus-0 proxy failed its own check ({r['message']}): try "
                            "another resolution or target_vertices")
 
-    d2, _, _ = igl.point_mesh_squared_distance(V, Vp, Fp.astype(np.int64))
+    d2, I, B = _closest(igl, V, Vp, Fp)
     d = np.sqrt(d2)
     joined, dropped = _parts(V, F, d, P, origin, h)
     report = dict(
@@ -173,7 +176,8 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
         voxel_size=float(h), resolution=res, vertices=len(Vp), faces=len(Fp),
     )
     _step(progress, 1.0)
-    return Proxy(np.ascontiguousarray(Vp), np.ascontiguousarray(Fp, dtype=np.int32), report)
+    return Proxy(np.ascontiguousarray(Vp), np.ascontiguousarray(Fp, dtype=np.int32), report,
+                 closest=(I, B))
 
 
 genus0_proxy.__doc__ = genus0_proxy.__doc__.format(**DEFAULTS)
@@ -217,6 +221,31 @@ def _cut_wide_handles(P, g, max_share=0.25):
         if not fixed:
             t *= 2
     return P, g, sites
+
+
+def _weld(V):
+    """(unique rows of V, each row's index among them): exact duplicates merged (a lexsort of
+    the columns, quicker than np.unique's row sort on millions of rows)."""
+    order = np.lexsort(V.T[::-1])
+    Vs = V[order]
+    new = np.r_[True, np.any(Vs[1:] != Vs[:-1], axis=1)]
+    inv = np.empty(len(V), np.int64)
+    inv[order] = np.cumsum(new) - 1
+    return Vs[new], inv
+
+
+def _closest(igl, V, pV, pF):
+    """Squared distances of the points V to the mesh (pV, pF), the closest face of each and
+    the barycentric coordinates of the closest point in it (libigl's AABB tree)."""
+    pF = np.asarray(pF, dtype=np.int64)
+    d2, I, C = igl.point_mesh_squared_distance(V, pV, pF)
+    T = pF[I]
+    return d2, I, igl.barycentric_coordinates(C, pV[T[:, 0]], pV[T[:, 1]], pV[T[:, 2]])
+
+
+def _interpolate(pF, pS, I, B):
+    S = np.einsum("nk,nkj->nj", B, pS[np.asarray(pF)[I]])
+    return S / np.linalg.norm(S, axis=1, keepdims=True)
 
 
 def _decimate(igl, V, F, n_target):
@@ -264,11 +293,8 @@ def transfer_map(V, F, proxy_V, proxy_F, proxy_S):
     pS = _validate.unit_vectors(proxy_S, "proxy_S")
     if pS.shape != pV.shape:
         raise SpharmError(f"proxy_S has shape {pS.shape}, proxy_V has {pV.shape}: they must correspond")
-    _, I, C = igl.point_mesh_squared_distance(V, pV, pF)
-    T = pF[I]
-    B = igl.barycentric_coordinates(C, pV[T[:, 0]], pV[T[:, 1]], pV[T[:, 2]])
-    S = np.einsum("nk,nkj->nj", B, pS[T])
-    return S / np.linalg.norm(S, axis=1, keepdims=True)
+    _, I, B = _closest(igl, V, pV, pF)
+    return _interpolate(pF, pS, I, B)
 
 
 def folded_faces(F, S):
@@ -319,7 +345,7 @@ def sphere_map(V, F, proxy="auto", progress=None, *, resolution=None, target_ver
         (lambda a, b: lambda f: progress(a + (b - a) * f))
     p = genus0_proxy(V, F, resolution, target_vertices, progress=part(0.0, 0.3))
     p.S = parameterize(p.V, p.F, progress=part(0.3, 1.0), **options)
-    S = transfer_map(V, F, p.V, p.F, p.S)
+    S = _interpolate(p.F, p.S, *p.closest)  # transfer_map, on the closest points already found
     folded, collapsed = folded_faces(_validate.faces(F, len(S)), S)
     p.report.update(reason=reason, transfer_folded=folded, transfer_collapsed=collapsed)
     log.info("sphere_map: %s; proxy of %d vertices (distance mean %.4g, max %.4g), map "

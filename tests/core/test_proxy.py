@@ -165,6 +165,8 @@ def test_transfer_map_agrees_with_the_direct_map():
     S0 = sp.parameterize(V, F)
     S1, p = sp.sphere_map(V, F, proxy="always", resolution=48, target_vertices=1000)
     assert p is not None and S1.shape == V.shape
+    # the public transfer gives what sphere_map's (on its cached closest points) gave
+    assert np.allclose(sp.transfer_map(V, F, p.V, p.F, p.S), S1, atol=1e-12)
     assert np.allclose(np.linalg.norm(S1, axis=1), 1)
     from scipy.spatial.transform import Rotation
     rot, _ = Rotation.align_vectors(S0, S1)
