@@ -9,7 +9,8 @@ bash scripts/install_deps.sh
 bash scripts/build.sh
 out=${OUT:-out}
 mkdir -p "$out"
-rm -f "$out/example.blend" "$out/morph.blend" "$out/morph.png"
+rm -f "$out/example.blend" "$out/morph.blend" "$out/morph.png" "$out/suzanne.blend" \
+  "$out/suzanne_morph.blend" "$out/suzanne_morph.png"
 # Blender's own chatter (render progress, file messages) goes to the log; step lines are shown.
 run() {
   local log="$out/$1.log"; shift
@@ -23,8 +24,16 @@ run batch --python addon/spharm_tools/batch.py -- \
   --blend "$out/example.blend" --template template --individual individual \
   --reparameterize --degree "${DEGREE:-20}" --stages 2,6,12 --lod 6,12 --frames 1 80 \
   --output "$out/morph.blend" --render "$out/morph.png" "$@"
+# Any mesh: Blender's Suzanne (open, in 3 parts, no landmarks) morphed into the creature, the
+# shape keys on her own vertices (a genus-0 proxy maps her; landmark-free alignment).
+run suzanne_example --python blend_examples/suzanne_example.py -- --output "$out/suzanne.blend"
+run suzanne --python addon/spharm_tools/batch.py -- \
+  --blend "$out/suzanne.blend" --template Suzanne --individual creature --proxy auto \
+  --register auto --on-template --degree 20 --stages 4 --frames 1 60 --render-frames 1,20,40,60 \
+  --engine WORKBENCH --output "$out/suzanne_morph.blend" --render "$out/suzanne_morph.png"
 # Blender exits 0 even when rendering failed: the files are the verdict.
-for f in "$out/example.blend" "$out/morph.blend" "$out/morph.png"; do
+for f in "$out/example.blend" "$out/morph.blend" "$out/morph.png" "$out/suzanne_morph.blend" \
+         "$out/suzanne_morph.png"; do
   [ -s "$f" ] || { echo "demo: $f was not written" >&2; exit 1; }
 done
-echo "demo: wrote $out/morph.blend and $out/morph.png"
+echo "demo: wrote $out/morph.blend, $out/morph.png, $out/suzanne_morph.blend and $out/suzanne_morph.png"

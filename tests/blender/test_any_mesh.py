@@ -37,8 +37,8 @@ def test_check_offers_a_proxy_and_shows_it(ctx):
 
 def test_morph_selected_suzanne_into_a_blob_on_her_own_vertices(ctx):
     """No landmarks anywhere: landmark-free alignment; the keys live on a copy of Suzanne
-    (507 vertices, her faces and UVs), the last one her surface with its degrees 0..L
-    replaced by the individual's."""
+    (507 vertices, her faces and UVs), the Basis her own surface, the last key the
+    individual on her map."""
     ind = blob("ind", level=3, a=0.3)
     ind.scale = (1.0, 1.0, 1.0)
     tpl = suzanne()
@@ -47,7 +47,7 @@ def test_morph_selected_suzanne_into_a_blob_on_her_own_vertices(ctx):
         o.select_set(o in (tpl, ind))
     ctx.view_layer.objects.active = tpl
     s = ctx.scene.spharm
-    s.degree, s.frame_end, s.proxy_resolution = 6, 30, 48
+    s.degree, s.frame_end, s.proxy_resolution, s.morph_degrees = 6, 30, 48, "3"
     before = coords(tpl)
     assert bpy.ops.spharm.morph_selected() == {'FINISHED'}
     m = ctx.active_object
@@ -55,19 +55,18 @@ def test_morph_selected_suzanne_into_a_blob_on_her_own_vertices(ctx):
     assert len(m.data.vertices) == 507 and len(m.data.polygons) == len(tpl.data.polygons)
     assert len(m.data.uv_layers) == len(tpl.data.uv_layers)
     keys = m.data.shape_keys.key_blocks
-    assert [k.name for k in keys] == ["Basis", "L6"]
+    assert [k.name for k in keys] == ["Basis", "L3", "L6"]
     basis = np.array([v.co[:] for v in keys["Basis"].data])
     assert np.allclose(basis, before, atol=1e-6)  # the Basis is Suzanne herself
     info = storage.load_dict(ind.data, storage.REGISTRATION)
     assert info["landmarks"] == 0 and info["method"].startswith("foe")
     assert storage.load_dict(tpl.data, storage.PROXY)["holes_closed"] == 4
-    # the last key: Suzanne less her degree-6 expansion, plus the individual's (registered)
+    # the last key: the individual (registered) on Suzanne's own map, her detail faded out
     Ct, _ = api.coefficients(tpl)
     Ci, _ = api.coefficients(ind, registered=True)
     St = storage.load_sphere(tpl.data)
-    want = before - api.sp.reconstruct(Ct, St) + api.sp.reconstruct(Ci[: len(Ct)], St)
     last = np.array([v.co[:] for v in keys["L6"].data])
-    assert np.allclose(last, want, atol=1e-4)
+    assert np.allclose(last, api.sp.reconstruct(Ci[: len(Ct)], St), atol=1e-4)
     # ... which is the blob's shape (now in Suzanne's frame): the principal moments of the
     # registered individual on a uniform sampling are the blob's, to 10%, and not Suzanne's
     U, _ = api.sp.icosphere(4)
@@ -75,6 +74,12 @@ def test_morph_selected_suzanne_into_a_blob_on_her_own_vertices(ctx):
     def moments(X):
         return np.linalg.eigvalsh(np.cov(X.T))
 
+    # the stage between: degrees 0..3 the individual's, half of Suzanne's detail above 6
+    Cm = Ct.copy()
+    Cm[:16] = Ci[:16]
+    mid = np.array([v.co[:] for v in keys["L3"].data])
+    want = api.sp.reconstruct(Cm, St) + 0.5 * (before - api.sp.reconstruct(Ct, St))
+    assert np.allclose(mid, want, atol=1e-4)
     mi, mb = moments(api.sp.reconstruct(Ci, U)), moments(coords(ind))
     assert np.allclose(mi, mb, rtol=0.1)
     assert not np.allclose(moments(api.sp.reconstruct(Ct, U)), mb, rtol=0.1)

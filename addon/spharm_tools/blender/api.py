@@ -480,9 +480,11 @@ def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_ph
     detail last.
     on_template=False: on one sampling mesh (the template's landmark groups carried over);
     on_template=True: on a copy of the template object itself (its own vertices, faces, UVs,
-    vertex groups, modifiers and materials), the Basis its own surface and each key the
-    template's vertices on their own map with degrees 0..d replaced (the template's detail
-    above the morph degree rides along). Returns the object."""
+    vertex groups, modifiers and materials), the Basis its own surface and key L<d> the
+    template's vertices on their own map with degrees 0..d replaced, plus (1 - d / degree)
+    of the template's detail above the morph degree (what its expansion misses), so the
+    detail fades out over the stages and the last key is the individual itself. Returns the
+    object."""
     _check_template(tpl, ind)
     Ct, mt = coefficients(tpl)
     registered = storage.COEFFS_REGISTERED in ind.data
@@ -500,7 +502,8 @@ def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_ph
     name = name or f"morph_{tpl.name}_{ind.name}"
     if on_template:
         residual = _mesh(tpl)[0] - m.basis  # the template less its expansion
-        keys = [(f"L{d}", V + residual) for d, V in zip(m.degrees, m.stages)]
+        L = m.degrees[-1]
+        keys = [(f"L{d}", V + (1 - d / L) * residual if L else V) for d, V in zip(m.degrees, m.stages)]
         out = _template_copy(tpl, name, collection)
         _morph.add_keys(out, keys, frame_start, frame_end)
     else:
