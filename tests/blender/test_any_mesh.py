@@ -103,3 +103,39 @@ def test_batch_maps_suzanne_through_a_proxy(ctx, data, tmp_path, capsys):
     bpy.ops.wm.open_mainfile(filepath=str(out))
     m = bpy.data.objects["morph_suzanne_knight_502"]
     assert len(m.data.vertices) == 507 and [k.name for k in m.data.shape_keys.key_blocks] == ["Basis", "L6"]
+
+
+def test_landmarks_on_a_proxy_mapped_individual(ctx):
+    """Suzanne as the individual, with landmark groups: her transferred map is not bijective,
+    so the registration warps her proxy's certified map (landmarks carried to it) and carries
+    the warped map back to her vertices."""
+    tpl = blob("tpl", level=3, a=0.3)
+    ind = suzanne()
+    V = coords(ind)
+    tips = [int(np.argmax(V @ d)) for d in np.eye(3)] + [int(np.argmin(V @ d)) for d in np.eye(3)]
+    for k, (o, ix) in enumerate([(ind, i) for i in tips]):
+        o.vertex_groups.new(name=f"LM_{k + 1:02d}").add([ix], 1.0, 'REPLACE')
+    S, _ = api.sp.icosphere(3)
+    at = [int(np.argmax(S @ d)) for d in np.eye(3)] + [int(np.argmin(S @ d)) for d in np.eye(3)]
+    for k, ix in enumerate(at):
+        tpl.vertex_groups.new(name=f"LM_{k + 1:02d}").add([ix], 1.0, 'REPLACE')
+    ctx.view_layer.update()
+    for o in ctx.view_layer.objects:
+        o.select_set(o in (tpl, ind))
+    ctx.view_layer.objects.active = tpl
+    s = ctx.scene.spharm
+    s.degree, s.reg_method, s.frame_end, s.proxy_resolution = 6, "bstps", 30, 48
+    assert bpy.ops.spharm.morph_selected() == {'FINISHED'}
+    info = storage.load_dict(ind.data, storage.REGISTRATION)
+    assert info["landmarks"] == 6 and info["method"] == "bstps"
+    assert info["cost_flipped"] == 0  # the proxy's warped map is fold-free
+    Sreg = storage.load_sphere(ind.data, storage.SPHERE_REGISTERED)
+    assert Sreg.shape == V.shape and np.allclose(np.linalg.norm(Sreg, axis=1), 1, atol=1e-6)
+    # her landmarks land near the template's on the sphere
+    St = storage.load_sphere(tpl.data)
+    err = np.degrees(np.arccos(np.clip(np.sum(Sreg[tips] * St[at], axis=1), -1, 1)))
+    # each landmark sits within the offset of its proxy vertex before the warp, and the
+    # smooth warp about doubles that at most: the proxy vertex meets the template's landmark
+    assert info["landmark_error_deg"] < 0.1
+    assert err.max() < 2 * info["proxy_landmark_offset_deg"] + 1
+    assert len(ctx.active_object.data.vertices) == len(tpl.data.vertices)  # the morph on the template

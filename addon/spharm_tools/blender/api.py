@@ -120,16 +120,25 @@ class ParameterizeJob:
             return np.asarray(S), map_quality(self.V, self.F, S), None
         quality = map_quality(p.V, p.F, p.S)  # the proxy's own map is the certified one
         quality.update(proxy=1, transfer_folded=p.report["transfer_folded"])
-        return np.asarray(S), quality, proxy_report(p.report)
+        return np.asarray(S), quality, p
 
     def finish(self, result):
-        S, quality, report = result
+        S, quality, p = result
         set_sphere(self.obj, S, quality=quality)
-        if report is not None:
-            storage.save_dict(self.obj.data, storage.PROXY, report)
-        else:
-            self.obj.data.pop(storage.PROXY, None)
+        if p is not None:
+            storage.save_dict(self.obj.data, storage.PROXY, proxy_report(p.report))
+            self.obj.data[storage.PROXY_MESH] = {"V": p.V.ravel().tolist(), "F": p.F.ravel().tolist(),
+                                                 "S": p.S.ravel().tolist()}
         return S, quality
+
+
+def _proxy_mesh(obj):
+    """(V, F, S) of the genus-0 proxy obj's map came through, or None."""
+    g = obj.data.get(storage.PROXY_MESH)
+    if g is None:
+        return None
+    return (np.array(g["V"], dtype=np.float64).reshape(-1, 3), np.array(g["F"], dtype=np.int32).reshape(-1, 3),
+            np.array(g["S"], dtype=np.float64).reshape(-1, 3))
 
 
 def parameterize(obj, method=None, progress=None, proxy="auto", resolution=None, **options):
@@ -189,7 +198,8 @@ def set_sphere(obj, S, quality=None):
     me = obj.data
     storage.save_sphere(me, S)
     storage.save_dict(me, storage.QUALITY, quality if quality is not None else map_quality(V, F, S))
-    for key in (storage.COEFFS, storage.COEFFS_REGISTERED, storage.REGISTRATION):
+    for key in (storage.COEFFS, storage.COEFFS_REGISTERED, storage.REGISTRATION, storage.PROXY,
+                storage.PROXY_MESH):
         me.pop(key, None)
     if storage.SPHERE_REGISTERED in me.attributes:
         me.attributes.remove(me.attributes[storage.SPHERE_REGISTERED])
@@ -375,6 +385,7 @@ class RegisterJob:
             _, meta = coefficients(tpl)
             degree = int(meta["degree"])
         self.degree = int(degree)
+        self.proxy = _proxy_mesh(ind)
 
     def run(self, progress=None):
         V_al, T = sp.align_landmarks(self.V, self.lm_ind_xyz, self.lm_tpl_xyz, scale=True)
@@ -382,13 +393,24 @@ class RegisterJob:
         info = {"template": self.tpl.name, "method": self.method, "landmarks": len(self.names),
                 "object_landmark_rms": float(rms), "matrix": np.asarray(T).ravel()}
         S_reg = self.S
-        if self.method != "object":
+        if self.method != "object" and self.proxy is not None:
+            # The map came through a genus-0 proxy (not bijective on ind's own faces): warp the
+            # proxy's certified map, its landmarks at the proxy vertices nearest them on the
+            # sphere, and carry the warped map to ind's vertices as the map was.
+            pV, pF, pS = self.proxy
+            near = np.argmax(self.lm_ind_s @ pS.T, axis=1)
+            reg = sp.register_landmarks(pS, pF, near, self.lm_tpl_s, method=self.method,
+                                        progress=progress)
+            info.update(proxy_landmark_offset_deg=float(np.degrees(np.arccos(np.clip(
+                np.sum(pS[near] * self.lm_ind_s, axis=1), -1, 1)).max())))
+        elif self.method != "object":
             reg = sp.register_landmarks(self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
                                         method=self.method, progress=progress)
+        if self.method != "object":
             info.update({f"cost_{k}": v for k, v in reg.costs.items() if np.isscalar(v)})
             info.update(landmark_error_deg=float(np.degrees(reg.landmark_error)), steps=reg.steps,
                         candidates=reg.candidates)
-            S_reg = reg.sphere
+            S_reg = reg.sphere if self.proxy is None else sp.transfer_map(self.V, self.F, pV, pF, reg.sphere)
         # The aligned individual on the registered map, at the template's degree.
         C, xinfo = sp.expand(V_al, S_reg, self.degree, self.expand_method, progress=progress,
                              return_info=True)

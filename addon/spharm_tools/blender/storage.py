@@ -26,6 +26,7 @@ QUALITY = "spharm_quality"
 REGISTRATION = "spharm_registration"
 CHECK = "spharm_check"
 PROXY = "spharm_proxy"  # the genus-0 proxy's report, when the map came through one
+PROXY_MESH = "spharm_proxy_mesh"  # that proxy's V, F and sphere map (flat), for registration
 
 
 def save_coefficients(mesh, C, key=COEFFS, **meta):
@@ -75,7 +76,7 @@ def load_dict(mesh, key):
     return {} if group is None else group.to_dict()
 
 
-_PROPS = (COEFFS, COEFFS_REGISTERED, QUALITY, REGISTRATION, CHECK, PROXY)
+_PROPS = (COEFFS, COEFFS_REGISTERED, QUALITY, REGISTRATION, CHECK, PROXY, PROXY_MESH)
 _ATTRS = (SPHERE, SPHERE_REGISTERED)
 
 
