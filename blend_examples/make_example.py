@@ -104,10 +104,17 @@ def main(argv):
     args = p.parse_args(argv)
     bpy.ops.wm.read_homefile(use_empty=True)
     tpl, ind = make_pair(radial_maps=not args.no_maps)
-    Path(args.output).resolve().parent.mkdir(parents=True, exist_ok=True)
-    bpy.ops.wm.save_as_mainfile(filepath=str(Path(args.output).resolve()))
+    save_pair(args.output, tpl, ind, "8 landmarks each")
+
+
+def save_pair(output, tpl, ind, note):
+    """Save the open file as `output` and say what the pair is."""
+    import bpy
+
+    Path(output).resolve().parent.mkdir(parents=True, exist_ok=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(Path(output).resolve()))
     print(f"example: {tpl.name} ({len(tpl.data.vertices)} vertices), {ind.name} "
-          f"({len(ind.data.vertices)} vertices), 8 landmarks each -> {args.output}")
+          f"({len(ind.data.vertices)} vertices), {note} -> {output}")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from make_example import ADDON, AXES, BUMPS, creature  # noqa: E402
+from make_example import ADDON, AXES, BUMPS, creature, save_pair  # noqa: E402
 
 
 def main(argv):
@@ -40,10 +40,7 @@ def main(argv):
     V, _ = creature(U, BUMPS, AXES)
     ind = mesh_io.new_mesh_object("creature", V * 0.8, F)  # smooth-shaded
     ind.location.x = 4.0
-    Path(args.output).resolve().parent.mkdir(parents=True, exist_ok=True)
-    bpy.ops.wm.save_as_mainfile(filepath=str(Path(args.output).resolve()))
-    print(f"example: {tpl.name} ({len(tpl.data.vertices)} vertices), {ind.name} "
-          f"({len(ind.data.vertices)} vertices), no landmarks -> {args.output}")
+    save_pair(args.output, tpl, ind, "no landmarks")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import pytest
 import bpy
 from spharm_tools.blender import api, storage
 
-from helpers import activate, blob, coords
+from helpers import blob, coords
 
 pytest.importorskip("igl", reason="the genus-0 proxy needs the libigl package (install_deps.sh)")
 
