@@ -33,6 +33,12 @@ def test_check_offers_a_proxy_and_shows_it(ctx):
     V, F, _ = api.mesh_io.mesh_arrays(wire)
     assert api.sp.check_mesh(V, F)["genus"] == 0
     assert len(obj.data.vertices) == 507  # Suzanne herself unchanged
+    # Parameterize (Proxy: Auto) maps her through a proxy and says so
+    ctx.scene.spharm.proxy_resolution = 48
+    assert bpy.ops.spharm.parameterize() == {'FINISHED'}
+    assert storage.load_dict(obj.data, storage.QUALITY)["proxy"] == 1
+    assert storage.load_sphere(obj.data).shape == (507, 3)
+    assert "mesh is open" in storage.load_dict(obj.data, storage.PROXY)["reason"]
 
 
 def test_morph_selected_suzanne_into_a_blob_on_her_own_vertices(ctx):

@@ -81,6 +81,14 @@ def _status(context, text):
         context.workspace.status_text_set(text)
 
 
+def _object_mode(context):
+    """Leave Edit Mode (where Check Mesh leaves the user to see the defects): a job writes
+    attributes that Edit Mode's mesh does not take."""
+    obj = context.active_object
+    if obj is not None and obj.mode == 'EDIT':
+        bpy.ops.object.mode_set(mode='OBJECT')
+
+
 class _JobOperator(_Step):
     """stages(context) -> [(label, make_job)]: each make_job() returns an api Job, made only
     once the stage before it has finished (it may read what that one stored); message(result)
@@ -91,6 +99,7 @@ class _JobOperator(_Step):
         return [(self.bl_label, lambda: self.make_job(context))]
 
     def execute(self, context):
+        _object_mode(context)
         self.take_settings(context)
         wm = context.window_manager
         try:
@@ -135,6 +144,7 @@ class _JobOperator(_Step):
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
+        _object_mode(context)
         self.take_settings(context)
         try:
             self._stages = list(self.stages(context))
@@ -284,6 +294,9 @@ class SPHARM_OT_parameterize(_JobOperator, bpy.types.Operator):
                                    s.proxy_resolution, **properties.param_options(s))
 
     def message(self, result):
+        if result[1].get("proxy"):
+            return (f"sphere map through a genus-0 proxy (its map: {_figures(result[1])}; "
+                    f"{result[1].get('transfer_folded', 0)} faces folded on the mesh)")
         return "sphere map: " + _figures(result[1])
 
 
