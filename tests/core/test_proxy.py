@@ -224,3 +224,16 @@ def test_manifest_proxy_column(tmp_path, monkeypatch):
     (tmp_path / "bad.csv").write_text("id,mesh,proxy\na,open.ply,sometimes\n")
     with pytest.raises(sp.SpharmError, match="row 2, column proxy"):
         manifest.read_manifest(tmp_path / "bad.csv")
+
+
+def test_sphere_map_auto_maps_a_proxy_of_a_large_clean_mesh(monkeypatch, caplog):
+    from spharm_tools import proxy
+
+    monkeypatch.setitem(proxy.DEFAULTS, "large", 100)  # the ellipsoid's 642 vertices are "large"
+    V, F = _ellipsoid()
+    sp.check_mesh(V, F)
+    with caplog.at_level("INFO", logger="spharm_tools"):
+        S, p = sp.sphere_map(V, F, resolution=32, target_vertices=300)
+    assert p is not None and "642 vertices, above 100" in p.report["reason"]
+    assert "642 vertices, above 100" in caplog.text and len(p.V) == 300
+    assert S.shape == V.shape
