@@ -9,8 +9,9 @@ genus0_proxy:
   1. inside/outside on a voxel grid by the generalized winding number of (V, F) (libigl's fast
      winding number: robust to holes, overlapping parts and inconsistent orientation, so
      |w| > 1/2 is inside);
-  2. the voxel topology fix of segmentation.genus0_volume (largest part kept, cavities filled,
-     handles cut where the fewest voxels change);
+  2. parts apart from the largest joined to it by straight voxel bridges between their
+     nearest points; the voxel topology fix of segmentation.genus0_volume (largest part
+     kept, cavities filled, handles cut where the fewest voxels change);
   3. its voxel-face surface, Taubin-smoothed (the topology cannot change), decimated to the
      target size by libigl's edge-collapse decimation (which keeps a closed manifold closed
      and its genus), and checked by check_mesh.
@@ -96,6 +97,7 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
       parts_joined    parts of the original that the proxy joins to the first (0: one part)
       parts_dropped   positions (centroids) of parts apart from the kept volume, left out
       handles_cut     world positions of the handles cut, one a handle
+      bridges         world positions of the bridges that join parts apart from the largest
       cavities        whether the fix filled closed voids (the kept volume's count)
       non_manifold_edges, duplicate_vertices   of the original
       distance_mean, distance_p95, distance_max   original vertices to the proxy, world units
@@ -140,6 +142,7 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
     _step(progress, 0.3)
 
     P = np.pad(inside, 2)
+    P, bridges = _bridge_parts(P)
     P, g, sites = _seg.genus0_volume(P)
     if g > 0:
         P, g, more = _cut_wide_handles(P, g)
@@ -168,6 +171,7 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
         parts_joined=joined,
         parts_dropped=dropped,
         handles_cut=_positions(origin + h * (np.array(sites).reshape(-1, 3) - 2)),
+        bridges=_positions(origin + h * (np.array(bridges).reshape(-1, 3) - 2)),
         cavities=cavities,
         non_manifold_edges=int(facts["non_manifold_edges"]),
         duplicate_vertices=int(len(V) - len(Vw)),
@@ -181,6 +185,35 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
 
 
 genus0_proxy.__doc__ = genus0_proxy.__doc__.format(**DEFAULTS)
+
+
+def _bridge_parts(P, min_voxels=8):
+    """Join each 6-connected part of P (of at least min_voxels; smaller specks are left to
+    the largest-part rule) to the largest by a straight bridge, 3 voxels thick, between their
+    nearest voxels (one distance transform from the largest part). A bridge from each part
+    to the same part makes a tree: no handle. Returns (P, bridge midpoints in voxel index)."""
+    from scipy import ndimage
+    lab, n = ndimage.label(P, structure=_seg._struct(6))
+    if n <= 1:
+        return P, []
+    sizes = np.bincount(lab.ravel())[1:]
+    big = int(np.argmax(sizes)) + 1
+    d, near = ndimage.distance_transform_edt(lab != big, return_indices=True)
+    flat = d.ravel()
+    line = np.zeros_like(P)
+    mids = []
+    for c in range(1, n + 1):
+        if c == big or sizes[c - 1] < min_voxels:
+            continue
+        vox = np.flatnonzero(lab.ravel() == c)
+        a = np.array(np.unravel_index(vox[np.argmin(flat[vox])], P.shape))
+        b = near[(slice(None),) + tuple(a)]
+        t = np.linspace(0, 1, int(np.ceil(2 * np.linalg.norm(b - a))) + 2)[:, None]
+        pts = np.rint(a + t * (b - a)).astype(int)
+        line[tuple(pts.T)] = True
+        mids.append((a + b) / 2)
+    line = ndimage.binary_dilation(line, structure=_seg._struct(26))
+    return P | line, mids
 
 
 def _ball_closing(M, t):

@@ -237,3 +237,20 @@ def test_sphere_map_auto_maps_a_proxy_of_a_large_clean_mesh(monkeypatch, caplog)
     assert p is not None and "642 vertices, above 100" in p.report["reason"]
     assert "642 vertices, above 100" in caplog.text and len(p.V) == 300
     assert S.shape == V.shape
+
+
+def test_parts_apart_are_bridged():
+    """Two unit spheres 0.6 apart (a gap of 11 voxels): one proxy, joined by one bridge in the
+    gap, with both spheres' points close to it."""
+    S, Fs = sp.icosphere(3)
+    V = np.concatenate([S, S + [2.6, 0, 0]])
+    F = np.concatenate([Fs, Fs + len(S)])
+    p = sp.genus0_proxy(V, F, resolution=64)
+    assert sp.check_mesh(p.V, p.F)["components"] == 1
+    r = p.report
+    assert r["parts_joined"] == 1 and r["parts_dropped"] == []
+    (b,) = r["bridges"]
+    # in the gap, where the spheres come closest: points of a unit sphere within a voxel
+    # (0.056) of its point nearest the other lie within sqrt(2 * 0.056) = 0.33 of the axis
+    assert 1.0 < b[0] < 1.6 and np.hypot(b[1], b[2]) < 0.35
+    assert r["distance_p95"] < 2 * r["voxel_size"]

@@ -93,7 +93,7 @@ def map_quality(V, F, S):
 def proxy_report(report):
     """A proxy report as flat numbers and strings (positions as counts and text), for storage."""
     out = {k: v for k, v in report.items() if not isinstance(v, list)}
-    for k in ("handles_cut", "parts_dropped"):
+    for k in ("handles_cut", "bridges", "parts_dropped"):
         pts = report.get(k, [])
         out[k] = len(pts)
         out[k + "_at"] = "; ".join("(" + ", ".join(f"{x:.3g}" for x in p) + ")" for p in pts[:10])

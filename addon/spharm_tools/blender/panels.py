@@ -60,7 +60,8 @@ class SPHARM_PT_main(_Panel, bpy.types.Panel):
 def _proxy_report(col, r):
     col.label(text=f"Genus-0 proxy: {r.get('vertices', 0)} vertices", icon='MOD_REMESH')
     for key, label in (("holes_closed", "Holes closed"), ("parts_joined", "Parts joined"),
-                       ("handles_cut", "Handles cut"), ("parts_dropped", "Parts left out")):
+                       ("bridges", "Bridges between parts"), ("handles_cut", "Handles cut"),
+                       ("parts_dropped", "Parts left out")):
         col.label(text=f"{label}: {int(r.get(key, 0))}")
         if r.get(key + "_at"):
             for line in _wrap("at " + r[key + "_at"], 38):
