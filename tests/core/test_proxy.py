@@ -159,8 +159,9 @@ def test_duplicated_vertices_are_a_seam_not_holes():
 
 def test_transfer_map_agrees_with_the_direct_map():
     """A clean genus-0 mesh: the map through its proxy and the mesh's own certified map,
-    aligned by the best rotation (a map is fixed up to one), agree to 0.15 rad RMS (the
-    maps differ by the two relaxations' equal-area optima, not only by the transfer)."""
+    aligned by the best rotation (a map is fixed up to one), agree to 0.02 rad RMS and 0.05
+    rad at worst (measured 0.003 and 0.006: the two relaxations' optima differ a little, the
+    proxy lies within a voxel of the mesh)."""
     V, F = _ellipsoid()
     S0 = sp.parameterize(V, F)
     S1, p = sp.sphere_map(V, F, proxy="always", resolution=48, target_vertices=1000)
@@ -171,8 +172,8 @@ def test_transfer_map_agrees_with_the_direct_map():
     from scipy.spatial.transform import Rotation
     rot, _ = Rotation.align_vectors(S0, S1)
     err = np.arccos(np.clip(np.sum(rot.apply(S1) * S0, axis=1), -1, 1))
-    assert np.sqrt(np.mean(err ** 2)) < 0.15
-    assert p.report["transfer_folded"] <= 0.01 * len(F)
+    assert np.sqrt(np.mean(err ** 2)) < 0.02 and err.max() < 0.05
+    assert p.report["transfer_folded"] == 0
 
 
 def _ellipsoid():
