@@ -160,8 +160,8 @@ def test_duplicated_vertices_are_a_seam_not_holes():
 def test_transfer_map_agrees_with_the_direct_map():
     """A clean genus-0 mesh: the map through its proxy and the mesh's own certified map,
     aligned by the best rotation (a map is fixed up to one), agree to 0.02 rad RMS and 0.05
-    rad at worst (measured 0.003 and 0.006: the two relaxations' optima differ a little, the
-    proxy lies within a voxel of the mesh)."""
+    rad at worst (the two relaxations' optima differ a little; the proxy lies within a voxel
+    of the mesh)."""
     V, F = _ellipsoid()
     S0 = sp.parameterize(V, F)
     S1, p = sp.sphere_map(V, F, proxy="always", resolution=48, target_vertices=1000)
