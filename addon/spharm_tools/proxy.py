@@ -7,8 +7,8 @@ mesh's own vertices (open, in parts, non-manifold, with handles, or too large to
 
 genus0_proxy:
   1. inside/outside on a voxel grid by the generalized winding number of (V, F) (libigl's fast
-     winding number: robust to holes, overlapping parts and inconsistent orientation, so
-     |w| > 1/2 is inside);
+     winding number: robust to holes and overlapping parts; faces oriented alike first where
+     their orientation conflicts, by libigl's BFS orientation; |w| > 1/2 is inside);
   2. parts apart from the largest joined to it by straight voxel bridges between their
      nearest points; the voxel topology fix of segmentation.genus0_volume (largest part
      kept, cavities filled, handles cut where the fewest voxels change);
@@ -55,6 +55,8 @@ class Proxy:
     # each original vertex's closest proxy face and barycentric coordinates there (the
     # distances' by-product, which sphere_map's transfer reuses)
     closest: tuple = field(default=None, repr=False)
+    # the original faces turned to orient them alike (None: none turned)
+    turned: np.ndarray = field(default=None, repr=False)
 
 
 def _igl():
@@ -131,7 +133,9 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
     origin = lo + (ext - (n - 1) * h) / 2  # voxel (i, j, k) is centred at origin + h (i, j, k)
     axes = [origin[a] + h * np.arange(n[a]) for a in range(3)]
     Q = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    w = igl.fast_winding_number(V, F.astype(np.int64), Q)
+    Fo = _oriented(igl, Vw, Fw) if facts["orientation_conflicts"] else Fw.astype(np.int64)
+    turned = _turned(Fw, Fo) if facts["orientation_conflicts"] else None
+    w = igl.fast_winding_number(Vw, Fo, Q)
     del Q
     inside = (np.abs(w) > 0.5).reshape(tuple(n))
     del w
@@ -181,7 +185,7 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
     )
     _step(progress, 1.0)
     return Proxy(np.ascontiguousarray(Vp), np.ascontiguousarray(Fp, dtype=np.int32), report,
-                 closest=(I, B))
+                 closest=(I, B), turned=turned)
 
 
 genus0_proxy.__doc__ = genus0_proxy.__doc__.format(**DEFAULTS)
@@ -254,6 +258,23 @@ def _cut_wide_handles(P, g, max_share=0.25):
         if not fixed:
             t *= 2
     return P, g, sites
+
+
+def _oriented(igl, V, F):
+    """F with each orientable patch's faces turned alike (libigl's BFS orientation) and each
+    patch turned outward (positive signed volume), so that patches do not cancel in the
+    winding number."""
+    Fo, patch = igl.bfs_orient(np.asarray(F, dtype=np.int64))
+    vol = np.einsum("ij,ij->i", V[Fo[:, 0]], np.cross(V[Fo[:, 1]], V[Fo[:, 2]]))
+    inward = np.bincount(patch, weights=vol) < 0
+    Fo[inward[patch]] = Fo[inward[patch]][:, ::-1]
+    return np.ascontiguousarray(Fo)
+
+
+def _turned(F, Fo):
+    """Which faces of Fo run the other way round from the same face of F."""
+    k = np.argmax(Fo == F[:, [0]], axis=1)  # where F's first vertex sits in Fo's row
+    return Fo[np.arange(len(F)), (k + 1) % 3] != F[:, 1]
 
 
 def _weld(V):
@@ -379,7 +400,10 @@ def sphere_map(V, F, proxy="auto", progress=None, *, resolution=None, target_ver
     p = genus0_proxy(V, F, resolution, target_vertices, progress=part(0.0, 0.3))
     p.S = parameterize(p.V, p.F, progress=part(0.3, 1.0), **options)
     S = _interpolate(p.F, p.S, *p.closest)  # transfer_map, on the closest points already found
-    folded, collapsed = folded_faces(_validate.faces(F, len(S)), S)
+    F = _validate.faces(F, len(S))
+    if p.turned is not None:  # judged on the faces oriented alike
+        F = np.where(p.turned[:, None], F[:, ::-1], F)
+    folded, collapsed = folded_faces(F, S)
     p.report.update(reason=reason, transfer_folded=folded, transfer_collapsed=collapsed)
     log.info("sphere_map: %s; proxy of %d vertices (distance mean %.4g, max %.4g), map "
              "transferred to %d vertices (%d faces folded)", reason, len(p.V),

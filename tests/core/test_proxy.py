@@ -255,3 +255,20 @@ def test_parts_apart_are_bridged():
     # (0.056) of its point nearest the other lie within sqrt(2 * 0.056) = 0.33 of the axis
     assert 1.0 < b[0] < 1.6 and np.hypot(b[1], b[2]) < 0.35
     assert r["distance_p95"] < 2 * r["voxel_size"]
+
+
+def test_shuffled_orientation_is_mended_first():
+    """An ellipsoid with every other face turned inside out: the winding number of the faces
+    as given would cancel; oriented alike first, the proxy is the ellipsoid (volume within 5%)."""
+    V, F = _ellipsoid()
+    F = F.copy()
+    F[::2] = F[::2, ::-1]
+    assert sp.mesh_facts(V, F)["defect"] == "inconsistent_orientation"
+    S, p = sp.sphere_map(V, F, proxy="always", resolution=48, target_vertices=500)
+    vol = abs(sp.check_mesh(p.V, p.F)["signed_volume"])
+    truth = abs(sp.check_mesh(*_ellipsoid())["signed_volume"])
+    assert abs(vol - truth) < 0.05 * truth
+    # the turned faces are known: folds are judged on the faces oriented alike
+    assert np.array_equal(p.turned, np.arange(len(F)) % 2 == 0) or \
+        np.array_equal(p.turned, np.arange(len(F)) % 2 == 1)
+    assert p.report["transfer_folded"] == 0
