@@ -272,3 +272,19 @@ def test_shuffled_orientation_is_mended_first():
     assert np.array_equal(p.turned, np.arange(len(F)) % 2 == 0) or \
         np.array_equal(p.turned, np.arange(len(F)) % 2 == 1)
     assert p.report["transfer_folded"] == 0
+
+
+@pytest.mark.parametrize("name", ["neg_eight_genus2", "neg_elephant_genus3", "neg_blobby_3cc"])
+def test_shared_invalid_meshes(shared_data, name):
+    """Shared meshes the check refuses: the proxy passes it, cuts as many handles as the mesh's
+    genus (its Euler characteristic says), joins its parts, and stays within two voxels of
+    it at the 95th percentile (four where handles were cut: a tunnel's fill covers its rim)."""
+    V, F = sp.load_mesh(str(shared_data / "invalid" / f"{name}.ply"))
+    facts = sp.mesh_facts(V, F)["facts"]
+    p = sp.genus0_proxy(V, F, resolution=64)
+    sp.check_mesh(p.V, p.F)
+    r = p.report
+    if facts["topology_known"] and len(facts["component_sizes"]) == 1:
+        assert len(r["handles_cut"]) == facts["genus"]
+    assert r["parts_joined"] == len(facts["component_sizes"]) - 1
+    assert r["distance_p95"] < (4 if r["handles_cut"] else 2) * r["voxel_size"]
