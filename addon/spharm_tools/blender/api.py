@@ -2,11 +2,13 @@
 
     import spharm_tools.blender.api as spb
     spb.check(obj)                                   # raises MeshError naming the defect
-    spb.parameterize(obj)                            # or spb.set_sphere(obj, S) / sphere_from_object
+    spb.parameterize(obj)                            # or spb.set_sphere(obj, S) / sphere_from_object;
+                                                     # any mesh: proxy="auto" (a genus-0 proxy's map)
     spb.expand(obj, 15)                              # coefficients stored on obj.data
     rec = spb.reconstruct(obj, 8, sampling="icosphere", level=4)   # a new object
     spb.register(ind, tpl, method="r-hstps", prefix="LM_")
     m = spb.morph(tpl, ind, frame_start=1, frame_end=60, intermediate_degrees=(3, 6))
+    m = spb.morph(tpl, ind, on_template=True)        # shape keys on a copy of tpl's own mesh
 
 Every function leaves the geometry of the objects it is given unchanged: it adds point
 attributes and custom properties (see `storage`) or creates new objects. Errors a user can
