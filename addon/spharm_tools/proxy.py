@@ -100,7 +100,6 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
       parts_dropped   positions (centroids) of parts apart from the kept volume, left out
       handles_cut     world positions of the handles cut, one a handle
       bridges         world positions of the bridges that join parts apart from the largest
-      cavities        whether the fix filled closed voids (the kept volume's count)
       non_manifold_edges, duplicate_vertices   of the original
       distance_mean, distance_p95, distance_max   original vertices to the proxy, world units
       voxel_size, resolution, vertices, faces
@@ -151,7 +150,6 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
     if g > 0:
         P, g, more = _cut_wide_handles(P, g)
         sites += more
-    cavities = int(_seg.fill_cavities(P).sum() - P.sum())  # 0: the fix filled every void
     if g > 0:
         raise MeshError(f"the proxy keeps {g} handle(s) that the voxel fix cannot cut at "
                         f"resolution {res}; try another resolution", defect="genus")
@@ -176,7 +174,6 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
         parts_dropped=dropped,
         handles_cut=_positions(origin + h * (np.array(sites).reshape(-1, 3) - 2)),
         bridges=_positions(origin + h * (np.array(bridges).reshape(-1, 3) - 2)),
-        cavities=cavities,
         non_manifold_edges=int(facts["non_manifold_edges"]),
         duplicate_vertices=int(len(V) - len(Vw)),
         distance_mean=float(d.mean()), distance_p95=float(np.percentile(d, 95)),
