@@ -46,7 +46,9 @@ class Correspondence:
     steps would have lowered E); quality: parameterization_quality of the sampling mesh
     and the warped sampling (its 'bijective' is True by construction); warp: the field's
     coefficients; coeffs: the subject re-expanded on the refined correspondence when
-    coeffs_degree was given (X_refined(s) = points at s).
+    coeffs_degree was given (X_refined(s) = points at s); landmark_residual: with landmarks,
+    the largest angle (rad) between a held landmark's warped position w(p_j) and its
+    target q_j, else None.
     """
     sphere: np.ndarray
     points: np.ndarray
@@ -60,6 +62,7 @@ class Correspondence:
     quality: dict
     warp: np.ndarray
     coeffs: Optional[np.ndarray] = None
+    landmark_residual: Optional[float] = None
 
 
 def _tangent_frame(P):
@@ -129,6 +132,12 @@ def _kabsch(X, Y, w):
     return Ro, my - Ro @ mx
 
 
+# Weight of the held landmarks (refine_correspondence(landmarks=)): a landmark off its target
+# by 0.01 rad costs 0.1 R^2, a hundred times the usual residual energy, so landmarks stay
+# within a few thousandths of a radian (the residual is measured and returned).
+LANDMARK_WEIGHT = 1e3
+
+
 ROBUST = {"tukey": 4.685, "huber": 1.345}   # tuning constants: 95% efficiency at the normal
 
 
@@ -170,7 +179,8 @@ def _normal_equations(D, M, rig, a, r):
 
 
 def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothness=1e-6, robust="tukey",
-                          rigid=True, max_iter=40, tol=1e-3, coeffs_degree=None):
+                          rigid=True, max_iter=40, tol=1e-3, coeffs_degree=None, landmarks=None,
+                          landmark_weight=LANDMARK_WEIGHT):
     """Warp the subject's sphere so that its sampled surface matches the template's points.
 
     C, C_template: ((L+1)^2, 3) complex coefficients, already aligned (object and parameter
@@ -189,6 +199,11 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
     (True): refit the object rotation and translation each step. max_iter (40), tol (1e-3):
     Gauss-Newton stopping. coeffs_degree: if given, also re-expand the refined points on S at
     this degree (needs (degree+1)^2 <= P).
+    landmarks: None, or (p, q), two (J, 3) arrays of unit vectors: hold the warp at the
+    landmarks, w(p_j) = q_j (p_j the template's landmark positions on its sphere, q_j the
+    subject's on its own), by the penalty landmark_weight * R^2 * mean_j |w(p_j) - q_j|^2
+    added to E (LANDMARK_WEIGHT by default). Landmarks add to the shape match, they do not
+    replace it; the largest remaining angle is Correspondence.landmark_residual.
     Returns a Correspondence. The inputs are not modified.
     """
     C, L = _validate.coefficients(C, "C")
@@ -216,6 +231,18 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
         robust = "tukey"
     if robust not in (False, None) and (not isinstance(robust, str) or robust not in ROBUST):
         raise SpharmError(f"robust must be one of {', '.join(map(repr, ROBUST))} or False, got {robust!r}")
+    if landmarks is not None:
+        try:
+            Pl, Ql = landmarks
+        except (TypeError, ValueError):
+            raise SpharmError("landmarks must be a pair (p, q) of (J, 3) unit-vector arrays") from None
+        Pl = _validate.unit_vectors(Pl, "landmarks p")
+        Ql = _validate.unit_vectors(Ql, "landmarks q")
+        if Pl.shape != Ql.shape:
+            raise SpharmError(f"landmarks p and q differ in shape ({Pl.shape} and {Ql.shape}): "
+                              "give one target q_j per landmark p_j")
+        if not np.isfinite(landmark_weight) or landmark_weight <= 0:
+            raise SpharmError(f"landmark_weight must be a finite number > 0, got {landmark_weight!r}")
     q0 = parameterization_quality(S, F, S)
     if not q0["bijective"]:
         raise SpharmError("the sampling mesh is not a bijective sphere mesh "
@@ -228,6 +255,15 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
     B, deg = cached_warp_basis(warp_degree, S)
     K = B.shape[2]
     Lam = smoothness * R2 * (deg * (deg + 1.0) / 2) ** 2
+    if landmarks is not None:
+        Bl, _ = warp_basis(warp_degree, Pl)
+        cl = landmark_weight * R2 / len(Pl)
+
+    def held(alpha):
+        """The warped landmarks w(p_j) and their residuals w(p_j) - q_j."""
+        Zl = Pl + Bl @ alpha
+        Wl = Zl / np.linalg.norm(Zl, axis=1, keepdims=True)
+        return Zl, Wl, Wl - Ql
 
     def evaluate(alpha, Ro=None, t=None, weights=None):
         U = B @ alpha
@@ -243,7 +279,10 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
 
     def energy(r, alpha, weights):
         a = area * weights
-        return float(a @ np.sum(r * r, axis=1) / a.sum() + Lam @ alpha ** 2)
+        e = float(a @ np.sum(r * r, axis=1) / a.sum() + Lam @ alpha ** 2)
+        if landmarks is not None:
+            e += cl * float(np.sum(held(alpha)[2] ** 2))
+        return e
 
     alpha = np.zeros(K)
     W, X, Ro, t, r, Z = evaluate(alpha)
@@ -282,6 +321,13 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
         A, g = _normal_equations(D, M, rig, a, r)
         A[:K, :K] += np.diag(Lam)
         g[:K] += Lam * alpha
+        if landmarks is not None:
+            # d w(p_j) / d alpha = (I - w w^T) B(p_j) / |z|: the normalisation's derivative
+            Zl, Wl, rl = held(alpha)
+            Jl = (Bl - Wl[:, :, None] * np.einsum("pj,pjk->pk", Wl, Bl)[:, None, :]) \
+                / np.linalg.norm(Zl, axis=1)[:, None, None]
+            A[:K, :K] += cl * np.einsum("pjk,pjl->kl", Jl, Jl)
+            g[:K] += cl * np.einsum("pjk,pj->k", Jl, rl)
         step = -np.linalg.solve(A, g)[:K]
         accepted = folded = False
         for _ in range(12):
@@ -310,6 +356,10 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
     points = X @ Ro.T + t
     rms_after = float(np.sqrt(area @ np.sum((points - Y) ** 2, axis=1) / area.sum()))
     coeffs = expand(points, S, coeffs_degree) if coeffs_degree is not None else None
+    lres = None
+    if landmarks is not None:
+        lres = float(np.max(np.arccos(np.clip(np.sum(held(alpha)[1] * Ql, axis=1), -1, 1))))
     return Correspondence(sphere=W, points=points, faces=F, object_rotation=Ro, translation=t,
                           rms_before=rms_before, rms_after=rms_after, iterations=it,
-                          converged=converged, quality=quality, warp=alpha, coeffs=coeffs)
+                          converged=converged, quality=quality, warp=alpha, coeffs=coeffs,
+                          landmark_residual=lres)

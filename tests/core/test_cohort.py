@@ -233,4 +233,4 @@ def test_landmark_names_differing_from_template_fail_that_subject(tmp_path, coho
     summ = sp.run_cohort(tmp_path / "m.csv", tmp_path / "study", workers=0, template="t", **SETTINGS)
     assert summ["done"] == ["t"]
     assert summ["failed"]["bad"].startswith("manifest row 3, column landmarks (id 'bad'): landmark names")
-    assert sp.Study(tmp_path / "study").table()["method"][0] == "r-hstps"
+    assert sp.Study(tmp_path / "study").table()["method"][0] == "r-hstps+refine"

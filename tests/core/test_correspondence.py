@@ -157,3 +157,22 @@ def test_robust_losses_weigh_as_defined():
     np.testing.assert_allclose(_robust_weights(r, "huber", 1.0), [1, 1, 1.345 / 3, 0.1345])
     u = np.array([0, 1, 3]) / 4.685
     np.testing.assert_allclose(_robust_weights(r, "tukey", 1.0), list((1 - u * u) ** 2) + [1e-6])
+
+
+def test_landmarks_are_held_and_the_shape_match_kept():
+    """Landmarks held at their true correspondents psi(p): they stay within the penalty's
+    tolerance, and the rest of the correspondence is still the shape match (as good far from
+    the bump as without landmarks)."""
+    Ct, C, g, h = planted()
+    S, _ = sp.icosphere(3)
+    p = unit(np.array([[1.0, 0, 0], [0, 0, 1.0], [-1, 0.2, 0], [0, -1, 0.3], [0.5, 0.5, -0.7]]))
+    res = sp.refine_correspondence(C, Ct, sampling=3, landmarks=(p, psi(p)))
+    assert res.landmark_residual < 2e-3
+    got = np.arccos(np.clip(np.sum(unit(p + warp_basis(10, p)[0] @ res.warp) * psi(p), axis=1), -1, 1))
+    assert got.max() == pytest.approx(res.landmark_residual, rel=1e-6)
+    far = g(S) < 1e-3
+    ang = np.arccos(np.clip(np.sum(res.sphere * psi(S), axis=1), -1, 1))[far]
+    ang0 = np.arccos(np.clip(np.sum(S * psi(S), axis=1), -1, 1))[far]
+    assert np.median(ang) < 0.25 * np.median(ang0)
+    with pytest.raises(sp.SpharmError, match="landmarks p and q differ"):
+        sp.refine_correspondence(C, Ct, sampling=1, landmarks=(p, p[:3]))

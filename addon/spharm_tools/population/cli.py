@@ -39,6 +39,9 @@ def _parser():
                    help="registration with landmarks (default %(default)s)")
     c.add_argument("--landmark-free", default=d["landmark_free"],
                    help="landmark-free steps joined by + (default: all this build has, from foe+shrec)")
+    c.add_argument("--landmark-refine", action=argparse.BooleanOptionalAction, default=d["landmark_refine"],
+                   help="end the landmark chain with the refinement, landmarks held (default %(default)s; "
+                        "--no-landmark-refine: R-HSTPS alone)")
     c.add_argument("--align-degree", type=int, default=d["align_degree"],
                    help="degrees the landmark-free alignment compares (default %(default)s; the "
                         "stored fits keep --degree)")
@@ -88,6 +91,7 @@ def main(argv=None):
                           template=args.template, degree=args.degree, level=args.level,
                           register=args.register, landmark_method=args.landmark_method,
                           landmark_free=args.landmark_free, align_degree=args.align_degree,
+                          landmark_refine=args.landmark_refine,
                           param_method=args.param_method, expand_method=args.expand_method)
     except SpharmError as e:
         print(f"spharm-tools {args.command}: {e}", file=sys.stderr)

@@ -7,8 +7,11 @@ degree L; align to the template; store the registered coefficients; reconstruct 
 common sampling mesh (icosphere of level K): the correspondence points.
 
 Alignment (settings["register"]):
-  "auto"           R-HSTPS (object-space landmark fit, then the spherical warp) when the
-                   subject and the template both have landmarks, else landmark-free
+  "auto"           with landmarks on the subject and the template: the object-space
+                   landmark fit, R-HSTPS (the spherical warp), then, with
+                   settings["landmark_refine"] (default), the correspondence refinement
+                   with the landmarks held (refine_correspondence(landmarks=)): landmarks
+                   add to the shape match, they do not replace it. Else landmark-free
   "landmark-free"  always landmark-free: the steps in settings["landmark_free"], run in
                    order: "foe" (first-order ellipsoid, object and map), then, when this
                    build has them, "shrec" (rotation of the map in coefficient space) and
@@ -50,6 +53,7 @@ DEFAULTS = dict(
     landmark_method="r-hstps",
     landmark_free=None,   # None: every landmark-free step this build has (landmark_free_steps)
     align_degree=15,      # degrees SHREC and the refinement compare (the stored fits keep `degree`)
+    landmark_refine=True,  # the landmark chain ends with the refinement, landmarks held
 )
 
 
@@ -77,14 +81,15 @@ def _dense_level(L):
     return k
 
 
-def _refine(C, template, st, Vs, Fs, settings):
-    """sp.refine_correspondence: a smooth fold-free warp of the map so that the sampled
-    surface, to degree align_degree, lands on the template's points. The registered
-    coefficients are the subject on the warped map, re-expanded at its full degree L from a
-    sampling dense enough for L."""
+def refine(C, target, settings, Vs, Fs, landmarks=None):
+    """sp.refine_correspondence of the aligned coefficients C against the target
+    coefficients (the template's, or a group-wise mean), compared to degree align_degree,
+    landmarks (p, q) held when given. Returns (registered coefficients, figures): the
+    subject on the warped map, re-expanded at its full degree L from a sampling dense
+    enough for L."""
     L = settings["degree"]
     n = (_align_degree(settings) + 1) ** 2
-    res = sp.refine_correspondence(C[:n], template["coefficients"][:n], (Vs, Fs))
+    res = sp.refine_correspondence(C[:n], target[:n], (Vs, Fs), landmarks=landmarks)
     Ro, t = np.asarray(res.object_rotation), np.asarray(res.translation)
     from ..correspondence import cached_warp_basis
     Sd, _ = sp.icosphere(_dense_level(L))
@@ -92,9 +97,19 @@ def _refine(C, template, st, Vs, Fs, settings):
     Z = Sd + B @ res.warp
     Wd = Z / np.linalg.norm(Z, axis=1, keepdims=True)
     Creg = sp.expand(sp.reconstruct(C, Wd) @ Ro.T + t, Sd, L)
-    st["figures"].update(refine_rms_before=res.rms_before, refine_rms_after=res.rms_after,
-                         refine_iterations=res.iterations, refine_converged=float(res.converged))
-    st["refined"] = True
+    figs = dict(refine_rms_before=res.rms_before, refine_rms_after=res.rms_after,
+                refine_iterations=res.iterations, refine_converged=float(res.converged))
+    if landmarks is not None:
+        figs["landmark_residual"] = res.landmark_residual
+    return Creg, figs
+
+
+def _refine(C, template, st, Vs, Fs, settings):
+    """refine against the template; keeps the aligned coefficients and the landmarks held
+    (st) for a group-wise pass (groupwise.py)."""
+    st["C_aligned"] = C
+    Creg, figs = refine(C, template["coefficients"], settings, Vs, Fs, st.get("held"))
+    st["figures"].update(figs)
     return Creg
 
 
@@ -129,6 +144,10 @@ def resolve_settings(**settings):
         if isinstance(s[k], bool) or not isinstance(s[k], (int, np.integer)) or s[k] < (0 if k == "level" else 1):
             raise SpharmError(f"{k} must be a positive integer, got {s[k]!r}")
         s[k] = int(s[k])
+    for k in ("landmark_refine",):
+        if not isinstance(s[k], (bool, np.bool_)):
+            raise SpharmError(f"{k} must be True or False, got {s[k]!r}")
+        s[k] = bool(s[k])
     have = landmark_free_steps()
     lf = s["landmark_free"] or have
     lf = tuple(lf.split("+")) if isinstance(lf, str) else tuple(lf)
@@ -224,7 +243,7 @@ def _landmark_fit(st, subject, template, settings):
     reg = _step(subject.where("landmarks") + " (" + settings["landmark_method"] + ")",
                 sp.register_landmarks, st["S"], st["F"], idx, template["landmarks_sphere"],
                 method=settings["landmark_method"])
-    st.update(V=V1, S=reg.sphere)
+    st.update(V=V1, S=reg.sphere, held=(np.asarray(template["landmarks_sphere"], float), reg.sphere[idx]))
     st["figures"].update({f"reg_{k}": v for k, v in reg.costs.items()})
     st["figures"]["reg_landmark_error"] = reg.landmark_error
     return sp.expand(V1, reg.sphere, settings["degree"], settings["expand_method"])
@@ -249,8 +268,12 @@ def align(st, subject, template, settings, Vs, Fs):
         C[0] -= c * np.sqrt(4 * np.pi)
         return C
     if how == "auto" and st["landmarks"] and template.get("landmark_names"):
+        C = _landmark_fit(st, subject, template, settings)
         st["figures"]["method"] = settings["landmark_method"]
-        return _landmark_fit(st, subject, template, settings)
+        if settings["landmark_refine"]:
+            st["figures"]["method"] += "+refine"
+            C = _step(subject.where("landmarks") + " (refine)", _refine, C, template, st, Vs, Fs, settings)
+        return C
     steps = settings["landmark_free"].split("+")
     st["figures"]["method"] = settings["landmark_free"]
     C = _step(subject.where("mesh") + " (foe)", _foe, st, L)
@@ -259,7 +282,6 @@ def align(st, subject, template, settings, Vs, Fs):
         C = _step(subject.where("mesh") + " (shrec)", _shrec, C, template, st, settings)
         st["figures"]["rms_shrec"] = _rms(C, template["coefficients"])
     if "refine" in steps:
-        st["C_aligned"] = C
         C = _step(subject.where("mesh") + " (refine)", _refine, C, template, st, Vs, Fs, settings)
     return C
 
@@ -268,7 +290,9 @@ def process_subject(subject, template, settings, Vs, Fs):
     """Run one subject (a manifest.Subject) against the prepared template (prepare_template)
     with the resolved settings; Vs, Fs: the sampling mesh.
 
-    Returns {"status": "done", "coefficients", "registered", "points", "figures"} or
+    Returns {"status": "done", "coefficients", "registered", "points", "figures"} (and, when
+    the chain ended with the refinement, "aligned": the coefficients before it, and
+    "held": the landmarks it held, for groupwise.py) or
     {"status": "failed: <manifest row, column: reason>", "figures"}. Never raises.
     """
     t0 = time.perf_counter()
@@ -281,8 +305,13 @@ def process_subject(subject, template, settings, Vs, Fs):
         Em, Ea = sp.reconstruction_error(st["V"], sp.reconstruct(st.get("C_aligned", Creg), st["S"]))
         st["figures"].update(E_m=Em, E_a=Ea, rms_template=_rms(Creg, template["coefficients"]),
                              seconds=time.perf_counter() - t0)
-        return dict(status="done", coefficients=st["C"], registered=Creg, points=points,
-                    figures=st["figures"])
+        out = dict(status="done", coefficients=st["C"], registered=Creg, points=points,
+                   figures=st["figures"])
+        if "C_aligned" in st:
+            out["aligned"] = st["C_aligned"]
+            if st.get("held") is not None:
+                out["held"] = np.stack(st["held"])
+        return out
     except _Fail as e:
         reason = str(e)
     except MemoryError:

@@ -14,7 +14,10 @@ Layout of STUDY/ (every group is a zarr v3 group; arrays are small, one chunk ea
                    numbers: map quality, registration costs, E_m, E_a, seconds ...);
                    arrays (done only): coefficients (on the subject's own map, object frame
                    as loaded), registered (on the registered map, in the template's frame),
-                   points (P, 3) = registered reconstructed on the sampling mesh
+                   points (P, 3) = registered reconstructed on the sampling mesh; when
+                   the chain ended with the refinement, aligned (the coefficients before
+                   it) and held ((2, J, 3): the landmarks it held, template's and
+                   subject's sphere positions), which the group-wise pass reads
 A subject group is written under a temporary name and renamed into place, so a crash or a
 kill leaves each subject either complete or absent (absent = "pending", run again).
 
@@ -148,7 +151,8 @@ class StudyWriter:
 
     def write_subject(self, sid, result):
         """result: {"status": "done"|"failed: ...", "figures": {...}, arrays...}."""
-        arrays = {k: result[k] for k in ("coefficients", "registered", "points") if result.get(k) is not None}
+        arrays = {k: result[k] for k in ("coefficients", "registered", "points", "aligned", "held")
+                  if result.get(k) is not None}
         attrs = {"id": sid, "status": result["status"], "figures": _jsonable(result.get("figures", {}))}
         self._atomic(self.path / "subjects" / subject_key(sid), arrays, attrs)
 

@@ -281,13 +281,25 @@ def dice(a, b):
     return 2 * np.sum(a & b) / max(np.sum(a) + np.sum(b), 1)
 
 
+def spread_vertices(V, n):
+    """n vertex indices of V spread over it (farthest-point order from vertex 0)."""
+    idx = [0]
+    d = np.linalg.norm(V - V[0], axis=1)
+    for _ in range(n - 1):
+        idx.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(V - V[idx[-1]], axis=1))
+    return np.array(idx)
+
+
 def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3,
-                        radius=0.35, level=4, seed=16):
+                        radius=0.35, level=4, seed=16, landmarks=0):
     """Two groups of n_per_group subjects on the icosphere of the given level: the base
     shape (ellipsoid(bend)) plus smooth_fields(noise), group b also the bump of `height`
     along the base's normals (cap of `radius` around BUMP_CENTRE); each subject rotated at
     random and its vertices shuffled. Writes s00.ply... and cohort.csv (id, mesh, group)
-    into folder; returns a PlantedCohort."""
+    into folder; returns a PlantedCohort. landmarks > 0: that many generating vertices
+    spread over the shape (spread_vertices) are every subject's landmarks, carried through
+    the shuffle (s00.json..., the manifest's landmarks column; PlantedCohort.landmarks)."""
     from scipy.spatial.transform import Rotation
 
     from .statistics import vertex_normals
@@ -297,7 +309,9 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
     V, F = (np.asarray(a) for a in sp.icosphere(level))
     base = ellipsoid(V, bend)
     normals = vertex_normals(base, F)
-    rows, Xs, orders, rotations, groups = ["id,mesh,group"], [], [], [], []
+    import json
+    lm = spread_vertices(V, landmarks) if landmarks else np.zeros(0, int)
+    rows, Xs, orders, rotations, groups = ["id,mesh,group" + (",landmarks" if landmarks else "")], [], [], [], []
     for i in range(2 * n_per_group):
         grp = "a" if i < n_per_group else "b"
         X = base + smooth_fields(V, rng, 1, noise)[0]
@@ -307,11 +321,19 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
         R = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
         sp.save_mesh(str(folder / f"s{i:02d}.ply"), X[order] @ R.T,
                      np.argsort(order)[F].astype(np.int32))
-        rows.append(f"s{i:02d},s{i:02d}.ply,{grp}")
+        row = f"s{i:02d},s{i:02d}.ply,{grp}"
+        if landmarks:
+            new = np.argsort(order)[lm]
+            (folder / f"s{i:02d}.json").write_text(json.dumps(
+                {f"LM_{k + 1:02d}": int(v) for k, v in enumerate(new)}))
+            row += f",s{i:02d}.json"
+        rows.append(row)
         Xs.append(X)
         orders.append(order)
         rotations.append(R)
         groups.append(grp)
     manifest = folder / "cohort.csv"
     manifest.write_text("\n".join(rows) + "\n")
-    return PlantedCohort(manifest, V, F, Xs, orders, rotations, groups, BUMP_CENTRE, radius)
+    coh = PlantedCohort(manifest, V, F, Xs, orders, rotations, groups, BUMP_CENTRE, radius)
+    coh.landmarks = lm
+    return coh
