@@ -28,6 +28,7 @@ from .sh_rotation import euler_zyz, rotate_coefficients, wigner_real
 from .shrec import ShrecAlignment, align_shrec
 from .correspondence import Correspondence, refine_correspondence
 from .population import Study, run_cohort
+from .population.evaluation import shape_model_quality
 
 __all__ = [
     "Cancelled", "MeshError", "SpharmError",
@@ -41,7 +42,7 @@ __all__ = [
     "parameterize", "parameterization_quality",
     "align_landmarks", "stps", "register_landmarks", "align_foe", "Registration",
     "RegistrationFoldError",
-    "run_cohort", "Study",
+    "run_cohort", "Study", "shape_model_quality",
     "rotate_coefficients", "euler_zyz", "wigner_real", "align_shrec", "ShrecAlignment",
     "morph", "Morph", "landmark_points",
     "refine_correspondence", "Correspondence",

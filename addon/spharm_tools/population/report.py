@@ -216,6 +216,36 @@ def _render(blender, study_path, column, a, b, test, covariates, alpha, render_d
     return found, (f"Blender wrote no {', '.join(missing)}" if missing else None)
 
 
+def _evaluation(study, path, plt):
+    """The shape model's quality curves (Study.evaluate) into path; returns the numbers
+    for report.json (lists over k = 1..k_max), the chains that ran and the largest landmark
+    residual, or None when the study has too few subjects."""
+    try:
+        q = study.evaluate()
+    except SpharmError:
+        return None
+    k = np.arange(1, len(q["compactness"]) + 1)
+    fig, ax = plt.subplots(1, 3, figsize=(11, 3.2))
+    ax[0].plot(k, q["compactness"], "o-", ms=3, color="#4477aa")
+    ax[0].set_ylabel("compactness (cumulative variance)")
+    for j, name in ((1, "generalization"), (2, "specificity")):
+        ax[j].plot(k, q[name], "o-", ms=3, color="#4477aa", label="point to point")
+        ax[j].plot(k, q[name + "_surface"], "s-", ms=3, color="#cc6677", label="point to surface")
+        ax[j].set_ylabel(f"{name} (unit RMS radius)")
+        ax[j].legend(frameon=False, fontsize=8)
+    for a in ax:
+        a.set_xlabel("modes")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    table = study.table()
+    out = {key: [float(x) for x in v] for key, v in q.items()}
+    out["methods"] = sorted(set(str(m) for m in table.get("method", [])))
+    lr = table.get("landmark_residual")
+    out["landmark_residual_max"] = float(np.nanmax(lr)) if lr is not None and np.isfinite(lr).any() else None
+    return out
+
+
 def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RENDER_MODES,
                 procrustes=SHAPE_PROCRUSTES, statistic="hotelling", n_perm=N_PERM,
                 covariates=(), seed=0, alpha=0.05, test_procrustes=None, shrinkage=None,
@@ -260,6 +290,9 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     _scatter(pca, labels, present, out / figures["scores"], plt)
     _null(test, out / figures["null"], plt)
     _significance_map(mean, faces, test, alpha, out / figures["map"], plt)
+    quality = _evaluation(study, out / "evaluation.png", plt) if hasattr(study, "evaluate") else None
+    if quality is not None:
+        figures["evaluation"] = "evaluation.png"
 
     notes, found = [], []
     if renders:
@@ -286,6 +319,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
         "min_p_fwe": float(test.p_fwe.min()), "min_p_fdr": float(test.p_fdr.min()),
         "max_statistic": float(np.abs(test.statistic).max()),
         "max_effect": float(np.linalg.norm(test.effect, axis=1).max()),
+        "correspondence_quality": quality,
     }
     (out / "report.json").write_text(json.dumps(summary, indent=1))
     page = out / "index.html"
@@ -365,6 +399,20 @@ def _html(s, figures, found, notes, study_path):
                      + (img("renders/significance_legend.png", "legend")
                         if "significance_legend.png" in found else "<div></div>")
                      + "</div>")
+    q = s.get("correspondence_quality")
+    if q:
+        k = min(3, len(q["generalization"])) - 1
+        lr = q["landmark_residual_max"]
+        parts += [
+            "<h2>Correspondence quality</h2>",
+            f"<p>Chain: {esc(', '.join(q['methods']))}"
+            + (f"; largest landmark residual after the refinement {lr:.2g} rad" if lr is not None else "")
+            + f". With {k + 1} modes, at unit RMS radius: generalization {q['generalization_surface'][k]:.4g} "
+            f"point to surface ({q['generalization'][k]:.4g} point to point), specificity "
+            f"{q['specificity_surface'][k]:.4g} ({q['specificity'][k]:.4g}); compactness "
+            f"{q['compactness'][k]:.3f}.</p>",
+            img(figures["evaluation"], "compactness, generalization and specificity"),
+        ]
     parts += [
         "<h3>Test figures</h3><div class='grid' style='grid-template-columns:1fr 1.6fr'>",
         img(figures["null"], "max-statistic null distribution"),

@@ -38,6 +38,8 @@ Reader API (others code against it):
   .degree                     the expansion degree L
   .template_points()          (P, 3) the template on the sampling mesh, or None
   .done                       ids of the done subjects, in manifest order
+  .evaluate(k_max=None)       the shape model's quality: evaluation.shape_model_quality of
+                              the points on the sampling mesh
 """
 import json
 import os
@@ -282,6 +284,13 @@ class Study(StatisticsMixin):
         """The template group's attributes: source (subject id or mesh file), landmark_names,
         figures, frame_rotation R and frame_center c (its frame: x' = R (x - c))."""
         return self._root["template"].attrs.asdict() if "template" in self._root else None
+
+    def evaluate(self, k_max=None, **options):
+        """evaluation.shape_model_quality(self.points(), sampling faces, k_max, **options):
+        compactness, generalization, specificity (point to point) and
+        generalization_surface, specificity_surface (point to surface), (k_max,) arrays."""
+        from .evaluation import shape_model_quality
+        return shape_model_quality(self.points(), self.sampling[1], k_max, **options)
 
     def figures(self, sid):
         g = self._subject(sid)
