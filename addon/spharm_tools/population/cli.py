@@ -42,6 +42,8 @@ def _parser():
     c.add_argument("--landmark-refine", action=argparse.BooleanOptionalAction, default=d["landmark_refine"],
                    help="end the landmark chain with the refinement, landmarks held (default %(default)s; "
                         "--no-landmark-refine: R-HSTPS alone)")
+    c.add_argument("--groupwise", action=argparse.BooleanOptionalAction, default=d["groupwise"],
+                   help="then refine against the study's mean until it settles (default %(default)s)")
     c.add_argument("--align-degree", type=int, default=d["align_degree"],
                    help="degrees the landmark-free alignment compares (default %(default)s; the "
                         "stored fits keep --degree)")
@@ -91,7 +93,7 @@ def main(argv=None):
                           template=args.template, degree=args.degree, level=args.level,
                           register=args.register, landmark_method=args.landmark_method,
                           landmark_free=args.landmark_free, align_degree=args.align_degree,
-                          landmark_refine=args.landmark_refine,
+                          landmark_refine=args.landmark_refine, groupwise=args.groupwise,
                           param_method=args.param_method, expand_method=args.expand_method)
     except SpharmError as e:
         print(f"spharm-tools {args.command}: {e}", file=sys.stderr)

@@ -229,6 +229,9 @@ def run_cohort(manifest, out, *, workers=None, scheduler=None, retry_failed=Fals
                 log(line)
         if bar:
             bar.close()
+        if s["groupwise"] and computed:
+            from .groupwise import run as groupwise
+            groupwise(writer, s, Vs, Fs, ex.map_, log)
     finally:
         ex.close()
     return _summary(writer, m, computed, skipped, t0, log)

@@ -54,6 +54,7 @@ DEFAULTS = dict(
     landmark_free=None,   # None: every landmark-free step this build has (landmark_free_steps)
     align_degree=15,      # degrees SHREC and the refinement compare (the stored fits keep `degree`)
     landmark_refine=True,  # the landmark chain ends with the refinement, landmarks held
+    groupwise=False,      # then refine against the study's mean until it settles (groupwise.py)
 )
 
 
@@ -81,15 +82,15 @@ def _dense_level(L):
     return k
 
 
-def refine(C, target, settings, Vs, Fs, landmarks=None):
+def refine(C, target, settings, Vs, Fs, landmarks=None, **options):
     """sp.refine_correspondence of the aligned coefficients C against the target
     coefficients (the template's, or a group-wise mean), compared to degree align_degree,
     landmarks (p, q) held when given. Returns (registered coefficients, figures): the
     subject on the warped map, re-expanded at its full degree L from a sampling dense
-    enough for L."""
+    enough for L. options: more refine_correspondence options (warp_degree ...)."""
     L = settings["degree"]
     n = (_align_degree(settings) + 1) ** 2
-    res = sp.refine_correspondence(C[:n], target[:n], (Vs, Fs), landmarks=landmarks)
+    res = sp.refine_correspondence(C[:n], target[:n], (Vs, Fs), landmarks=landmarks, **options)
     Ro, t = np.asarray(res.object_rotation), np.asarray(res.translation)
     from ..correspondence import cached_warp_basis
     Sd, _ = sp.icosphere(_dense_level(L))
@@ -144,7 +145,7 @@ def resolve_settings(**settings):
         if isinstance(s[k], bool) or not isinstance(s[k], (int, np.integer)) or s[k] < (0 if k == "level" else 1):
             raise SpharmError(f"{k} must be a positive integer, got {s[k]!r}")
         s[k] = int(s[k])
-    for k in ("landmark_refine",):
+    for k in ("landmark_refine", "groupwise"):
         if not isinstance(s[k], (bool, np.bool_)):
             raise SpharmError(f"{k} must be True or False, got {s[k]!r}")
         s[k] = bool(s[k])
