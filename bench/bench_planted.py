@@ -26,6 +26,9 @@ import spharm_tools.core as sp  # noqa: E402
 from spharm_tools.population import statistics as st  # noqa: E402
 from spharm_tools.population.synthetic import planted_bump_cohort  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_correspondence import write  # noqa: E402
+
 
 def one(seed, noise, bend, n, perms):
     with tempfile.TemporaryDirectory() as tmp:
@@ -86,18 +89,10 @@ def main():
             d = [x[1] for x in v]
             row.append(f"{np.median(d):.2f} ({min(d):.2f}-{max(d):.2f}); far in {sum(x[2] > 0 for x in v)}/{len(v)}")
         lines.append("| " + " | ".join(row) + " |")
-    head = [f"# Planted bump through the pipeline (issue 11)", "",
-            f"Command: `PYTHONPATH=addon python3 bench/bench_planted.py"
-            f"{' --out ' + args.out if args.out else ''}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
-            f"{time.time() - t0:.0f} s, load average {load0[0]:.1f} at the start, "
-            f"{os.getloadavg()[0]:.1f} at the end).", "",
-            f"{args.n} + {args.n} subjects; each cell: points significant (p_fwe < 0.05) / Dice "
-            "with the planted region / points significant far from it. Columns: statistic / "
-            "alignment before the test.", ""]
-    text = "\n".join(head + lines) + "\n"
-    if args.out:
-        Path(args.out).write_text(text)
-    print(text)
+    write("Planted bump through the pipeline (issue 11)", t0, load0,
+          [f"{args.n} + {args.n} subjects; each cell: points significant (p_fwe < 0.05) / Dice "
+           "with the planted region / points significant far from it. Columns: statistic / "
+           "alignment before the test.", ""], lines, args.out)
 
 
 if __name__ == "__main__":

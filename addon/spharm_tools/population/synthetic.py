@@ -335,5 +335,5 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
     manifest = folder / "cohort.csv"
     manifest.write_text("\n".join(rows) + "\n")
     coh = PlantedCohort(manifest, V, F, Xs, orders, rotations, groups, BUMP_CENTRE, radius)
-    coh.landmarks = lm
+    coh.landmarks, coh.bend = lm, bend
     return coh
