@@ -38,7 +38,7 @@ def _parser():
     c.add_argument("--landmark-method", default=d["landmark_method"],
                    help="registration with landmarks (default %(default)s)")
     c.add_argument("--landmark-free", default=d["landmark_free"],
-                   help="landmark-free steps joined by + (default: all this build has, from foe+shrec)")
+                   help="landmark-free steps joined by + (default: foe+shrec+refine)")
     c.add_argument("--landmark-refine", action=argparse.BooleanOptionalAction, default=d["landmark_refine"],
                    help="end the landmark chain with the refinement, landmarks held (default %(default)s; "
                         "--no-landmark-refine: R-HSTPS alone)")

@@ -20,6 +20,7 @@ target's last move) and groupwise_converged, and "+groupwise" after its method.
 """
 import numpy as np
 
+from ..reconstruction import reconstruct
 from . import pipeline
 from .store import Study
 
@@ -82,7 +83,7 @@ def run(writer, settings, Vs, Fs, mapper, log):
                    groupwise_converged=float(change < TOL))
         if not str(old.get("method", "")).endswith("+groupwise"):
             old["method"] = str(old.get("method", "")) + "+groupwise"
-        res.update(status="done", registered=Creg, points=pipeline.sp.reconstruct(Creg, Vs),
+        res.update(status="done", registered=Creg, points=reconstruct(Creg, Vs),
                    figures=old)
         writer.write_subject(sid, res)
     return it

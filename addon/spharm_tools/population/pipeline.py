@@ -13,8 +13,8 @@ Alignment (settings["register"]):
                    with the landmarks held (refine_correspondence(landmarks=)): landmarks
                    add to the shape match, they do not replace it. Else landmark-free
   "landmark-free"  always landmark-free: the steps in settings["landmark_free"], run in
-                   order: "foe" (first-order ellipsoid, object and map), then, when this
-                   build has them, "shrec" (rotation of the map in coefficient space) and
+                   order: "foe" (first-order ellipsoid, object and map), then
+                   "shrec" (rotation of the map in coefficient space) and
                    "refine" (correspondence refinement of the map against the template)
   "none"           no alignment at all: the subject's own map, centred (a baseline)
 
@@ -27,21 +27,22 @@ import traceback
 
 import numpy as np
 
+from ..correspondence import cached_warp_basis, refine_correspondence
 from ..errors import SpharmError
+from ..expansion import expand
+from ..mesh_check import check_mesh
+from ..mesh_io import load_mesh
+from ..parameterization import parameterization_quality, parameterize
+from ..reconstruction import reconstruct, reconstruction_error
+from ..registration import align_foe, align_landmarks, register_landmarks
+from ..sampling import icosphere
+from ..shrec import align_shrec
 from .manifest import landmark_order, read_landmarks
 
 
 
-class _Core:
-    """spharm_tools.core, imported on first use (core imports this package)."""
-
-    def __getattr__(self, name):
-        from .. import core
-        return getattr(core, name)
-
-
-sp = _Core()
 REGISTER = ("auto", "landmark-free", "none")
+LANDMARK_FREE_STEPS = ("foe", "shrec", "refine")
 
 # Each option's default lives here (the CLI and run_cohort read it).
 DEFAULTS = dict(
@@ -51,7 +52,7 @@ DEFAULTS = dict(
     expand_method="auto",
     register="auto",
     landmark_method="r-hstps",
-    landmark_free=None,   # None: every landmark-free step this build has (landmark_free_steps)
+    landmark_free=None,   # None: every landmark-free step (LANDMARK_FREE_STEPS)
     align_degree=15,      # degrees SHREC and the refinement compare (the stored fits keep `degree`)
     landmark_refine=True,  # the landmark chain ends with the refinement, landmarks held
     groupwise=False,      # then refine against the study's mean until it settles (groupwise.py)
@@ -63,9 +64,9 @@ def _align_degree(settings):
 
 
 def _shrec(C, template, st, settings):
-    """SHREC (sp.align_shrec): parameter and object rotation in coefficient space, compared
+    """SHREC (align_shrec): parameter and object rotation in coefficient space, compared
     on degrees 1..align_degree (a rotation is fixed by the coarse shape); C keeps its degree."""
-    res = sp.align_shrec(C, template["coefficients"], degree=_align_degree(settings))
+    res = align_shrec(C, template["coefficients"], degree=_align_degree(settings))
     Rp, Ro = np.asarray(res.param_rotation), np.asarray(res.object_rotation)
     st["S"] = st["S"] @ Rp.T                       # X_al(s) = scale Ro X(Rp^T s) + t
     st["V"] = res.scale * st["V"] @ Ro.T + res.translation
@@ -83,21 +84,20 @@ def _dense_level(L):
 
 
 def refine(C, target, settings, Vs, Fs, landmarks=None, **options):
-    """sp.refine_correspondence of the aligned coefficients C against the target
+    """refine_correspondence of the aligned coefficients C against the target
     coefficients (the template's, or a group-wise mean), compared to degree align_degree,
     landmarks (p, q) held when given. Returns (registered coefficients, figures): the
     subject on the warped map, re-expanded at its full degree L from a sampling dense
     enough for L. options: more refine_correspondence options (warp_degree ...)."""
     L = settings["degree"]
     n = (_align_degree(settings) + 1) ** 2
-    res = sp.refine_correspondence(C[:n], target[:n], (Vs, Fs), landmarks=landmarks, **options)
+    res = refine_correspondence(C[:n], target[:n], (Vs, Fs), landmarks=landmarks, **options)
     Ro, t = np.asarray(res.object_rotation), np.asarray(res.translation)
-    from ..correspondence import cached_warp_basis
-    Sd, _ = sp.icosphere(_dense_level(L))
+    Sd, _ = icosphere(_dense_level(L))
     B, _ = cached_warp_basis(_warp_degree(len(res.warp)), Sd)
     Z = Sd + B @ res.warp
     Wd = Z / np.linalg.norm(Z, axis=1, keepdims=True)
-    Creg = sp.expand(sp.reconstruct(C, Wd) @ Ro.T + t, Sd, L)
+    Creg = expand(reconstruct(C, Wd) @ Ro.T + t, Sd, L)
     figs = dict(refine_rms_before=res.rms_before, refine_rms_after=res.rms_after,
                 refine_iterations=res.iterations, refine_converged=float(res.converged))
     if landmarks is not None:
@@ -120,13 +120,8 @@ def _warp_degree(K):
 
 
 def landmark_free_steps():
-    """The landmark-free steps this build has, in order (the default chain)."""
-    steps = ["foe"]
-    if hasattr(sp, "align_shrec"):
-        steps.append("shrec")
-    if hasattr(sp, "refine_correspondence"):
-        steps.append("refine")
-    return tuple(steps)
+    """The landmark-free steps, in order (the default chain)."""
+    return LANDMARK_FREE_STEPS
 
 
 def resolve_settings(**settings):
@@ -154,15 +149,15 @@ def resolve_settings(**settings):
     lf = tuple(lf.split("+")) if isinstance(lf, str) else tuple(lf)
     bad = [x for x in lf if x not in have]
     if bad or not lf or lf[0] != "foe":
-        raise SpharmError(f"landmark_free must start with foe and use only {'+'.join(have)} "
-                          f"(this build), got {'+'.join(lf)}")
+        raise SpharmError(f"landmark_free must start with foe and use only {'+'.join(have)}, "
+                          f"got {'+'.join(lf)}")
     s["landmark_free"] = "+".join(lf)
     return s
 
 
 def sampling_mesh(level):
     """The common sampling mesh (Vs, Fs): the icosphere of the given level."""
-    return sp.icosphere(level)
+    return icosphere(level)
 
 
 class _Fail(Exception):
@@ -180,20 +175,20 @@ def _step(where, fn, *args, **kw):
 def _prepare(subject, settings, degree):
     """Load, check, map and expand one mesh. Returns a state dict."""
     t0 = time.perf_counter()
-    V, F = _step(subject.where("mesh"), sp.load_mesh, subject.mesh)
-    _step(subject.where("mesh"), sp.check_mesh, V, F)
+    V, F = _step(subject.where("mesh"), load_mesh, subject.mesh)
+    _step(subject.where("mesh"), check_mesh, V, F)
     if subject.sphere:
-        S, _ = _step(subject.where("sphere"), sp.load_mesh, subject.sphere)
+        S, _ = _step(subject.where("sphere"), load_mesh, subject.sphere)
         if S.shape != V.shape:
             raise _Fail(subject.where("sphere"), f"{len(S)} vertices but the mesh has {len(V)}")
         S = S - S.mean(axis=0)
         S = S / np.linalg.norm(S, axis=1, keepdims=True)
     else:
         kw = {"method": settings["param_method"]} if settings["param_method"] else {}
-        S = _step(subject.where("mesh") + " (parameterize)", sp.parameterize, V, F, **kw)
-    q = sp.parameterization_quality(V, F, S)
+        S = _step(subject.where("mesh") + " (parameterize)", parameterize, V, F, **kw)
+    q = parameterization_quality(V, F, S)
     t1 = time.perf_counter()
-    C = _step(subject.where("mesh") + " (expand)", sp.expand, V, S, degree, settings["expand_method"])
+    C = _step(subject.where("mesh") + " (expand)", expand, V, S, degree, settings["expand_method"])
     figs = {"vertices": len(V), "map_flipped": q["flipped"], "map_adc_avg": q["adc_avg"],
             "map_adc_worst": q["adc_worst"], "map_ldc_avg": q["ldc_avg"],
             "map_ldc_worst": q["ldc_worst"], "map_bijective": float(q["bijective"]),
@@ -208,7 +203,7 @@ def _prepare(subject, settings, degree):
 
 
 def _foe(st, degree):
-    C, info = sp.align_foe(st["V"], st["S"], degree, return_info=True, coefficients=st["C"])
+    C, info = align_foe(st["V"], st["S"], degree, return_info=True, coefficients=st["C"])
     st.update(V=info["vertices"], S=info["sphere"], foe=info)
     return C
 
@@ -223,7 +218,7 @@ def prepare_template(subject, settings, Vs):
     except _Fail as e:
         raise SpharmError(f"the template cannot be used: {e}") from None
     foe = st["foe"]
-    out = dict(coefficients=C, points=sp.reconstruct(C, Vs), source=subject.id,
+    out = dict(coefficients=C, points=reconstruct(C, Vs), source=subject.id,
                figures=st["figures"], landmark_names=None,
                frame_rotation=np.asarray(foe["R"]).tolist(), frame_center=np.asarray(foe["center"]).tolist())
     if st["landmarks"]:
@@ -239,15 +234,15 @@ def _landmark_fit(st, subject, template, settings):
         raise _Fail(subject.where("landmarks"),
                     f"landmark names {landmark_order(st['landmarks'])} differ from the template's {names}")
     idx = np.array([st["landmarks"][n] for n in names])
-    V1, T = _step(subject.where("landmarks") + " (object fit)", sp.align_landmarks,
+    V1, T = _step(subject.where("landmarks") + " (object fit)", align_landmarks,
                   st["V"], st["V"][idx], template["landmarks_xyz"], scale=False)
     reg = _step(subject.where("landmarks") + " (" + settings["landmark_method"] + ")",
-                sp.register_landmarks, st["S"], st["F"], idx, template["landmarks_sphere"],
+                register_landmarks, st["S"], st["F"], idx, template["landmarks_sphere"],
                 method=settings["landmark_method"])
     st.update(V=V1, S=reg.sphere, held=(np.asarray(template["landmarks_sphere"], float), reg.sphere[idx]))
     st["figures"].update({f"reg_{k}": v for k, v in reg.costs.items()})
     st["figures"]["reg_landmark_error"] = reg.landmark_error
-    return sp.expand(V1, reg.sphere, settings["degree"], settings["expand_method"])
+    return expand(V1, reg.sphere, settings["degree"], settings["expand_method"])
 
 
 def _rms(C, Ct):
@@ -300,10 +295,10 @@ def process_subject(subject, template, settings, Vs, Fs):
     try:
         st = _prepare(subject, settings, settings["degree"])
         Creg = align(st, subject, template, settings, Vs, Fs)
-        points = sp.reconstruct(Creg, Vs)
+        points = reconstruct(Creg, Vs)
         # E_m, E_a: the expansion's fit to the mesh on its aligned map (before a refinement
         # warp, whose inverse is not computed)
-        Em, Ea = sp.reconstruction_error(st["V"], sp.reconstruct(st.get("C_aligned", Creg), st["S"]))
+        Em, Ea = reconstruction_error(st["V"], reconstruct(st.get("C_aligned", Creg), st["S"]))
         st["figures"].update(E_m=Em, E_a=Ea, rms_template=_rms(Creg, template["coefficients"]),
                              seconds=time.perf_counter() - t0)
         out = dict(status="done", coefficients=st["C"], registered=Creg, points=points,

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .pipeline import sp
+from ..mesh_io import save_mesh
+from ..sampling import icosphere
 
 
 def random_rotation(rng):
@@ -122,7 +123,7 @@ def make_cohort(V, F, folder, n, *, amplitude=0.15, waves=3, frequency=1.5, seed
             inv[perm] = np.arange(len(V))
             X, Fi = X[perm], inv[F][rng.permutation(len(F))]
         sid = f"s{i:02d}"
-        sp.save_mesh(folder / f"{sid}{fmt}", X, Fi)
+        save_mesh(folder / f"{sid}{fmt}", X, Fi)
         ids.append(sid)
         lines.append(f"{sid},{sid}{fmt},{groups[i % len(groups)]},{20 + i}")
     (folder / "manifest.csv").write_text("\n".join(lines) + "\n")
@@ -306,7 +307,7 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
     rng = np.random.default_rng(seed)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    V, F = (np.asarray(a) for a in sp.icosphere(level))
+    V, F = (np.asarray(a) for a in icosphere(level))
     base = ellipsoid(V, bend)
     normals = vertex_normals(base, F)
     import json
@@ -319,7 +320,7 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
             X = X + height * bump(V, BUMP_CENTRE, radius)[:, None] * normals
         order = rng.permutation(len(V))
         R = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
-        sp.save_mesh(str(folder / f"s{i:02d}.ply"), X[order] @ R.T,
+        save_mesh(str(folder / f"s{i:02d}.ply"), X[order] @ R.T,
                      np.argsort(order)[F].astype(np.int32))
         row = f"s{i:02d},s{i:02d}.ply,{grp}"
         if landmarks:
