@@ -29,6 +29,7 @@ from .shrec import ShrecAlignment, align_shrec
 from .correspondence import Correspondence, refine_correspondence
 from .population import Study, run_cohort
 from .proxy import Proxy, genus0_proxy, sphere_map, transfer_map
+from .population.evaluation import shape_model_quality
 
 __all__ = [
     "Cancelled", "MeshError", "SpharmError",
@@ -42,7 +43,7 @@ __all__ = [
     "parameterize", "parameterization_quality",
     "align_landmarks", "stps", "register_landmarks", "align_foe", "Registration",
     "RegistrationFoldError",
-    "run_cohort", "Study",
+    "run_cohort", "Study", "shape_model_quality",
     "rotate_coefficients", "euler_zyz", "wigner_real", "align_shrec", "ShrecAlignment",
     "morph", "Morph", "landmark_points",
     "refine_correspondence", "Correspondence",

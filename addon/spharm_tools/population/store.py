@@ -14,7 +14,10 @@ Layout of STUDY/ (every group is a zarr v3 group; arrays are small, one chunk ea
                    numbers: map quality, registration costs, E_m, E_a, seconds ...);
                    arrays (done only): coefficients (on the subject's own map, object frame
                    as loaded), registered (on the registered map, in the template's frame),
-                   points (P, 3) = registered reconstructed on the sampling mesh
+                   points (P, 3) = registered reconstructed on the sampling mesh; when
+                   the chain ended with the refinement, aligned (the coefficients before
+                   it) and held ((2, J, 3): the landmarks it held, template's and
+                   subject's sphere positions), which the group-wise pass reads
 A subject group is written under a temporary name and renamed into place, so a crash or a
 kill leaves each subject either complete or absent (absent = "pending", run again).
 
@@ -35,6 +38,8 @@ Reader API (others code against it):
   .degree                     the expansion degree L
   .template_points()          (P, 3) the template on the sampling mesh, or None
   .done                       ids of the done subjects, in manifest order
+  .evaluate(k_max=None)       the shape model's quality: evaluation.shape_model_quality of
+                              the points on the sampling mesh
 """
 import json
 import os
@@ -148,7 +153,8 @@ class StudyWriter:
 
     def write_subject(self, sid, result):
         """result: {"status": "done"|"failed: ...", "figures": {...}, arrays...}."""
-        arrays = {k: result[k] for k in ("coefficients", "registered", "points") if result.get(k) is not None}
+        arrays = {k: result[k] for k in ("coefficients", "registered", "points", "aligned", "held")
+                  if result.get(k) is not None}
         attrs = {"id": sid, "status": result["status"], "figures": _jsonable(result.get("figures", {}))}
         self._atomic(self.path / "subjects" / subject_key(sid), arrays, attrs)
 
@@ -278,6 +284,13 @@ class Study(StatisticsMixin):
         """The template group's attributes: source (subject id or mesh file), landmark_names,
         figures, frame_rotation R and frame_center c (its frame: x' = R (x - c))."""
         return self._root["template"].attrs.asdict() if "template" in self._root else None
+
+    def evaluate(self, k_max=None, **options):
+        """evaluation.shape_model_quality(self.points(), sampling faces, k_max, **options):
+        compactness, generalization, specificity (point to point) and
+        generalization_surface, specificity_surface (point to surface), (k_max,) arrays."""
+        from .evaluation import shape_model_quality
+        return shape_model_quality(self.points(), self.sampling[1], k_max, **options)
 
     def figures(self, sid):
         g = self._subject(sid)
