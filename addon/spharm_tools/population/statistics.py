@@ -351,6 +351,14 @@ class GroupTest:
     (every relabeling enumerated), covariates (names), seed, procrustes, dof (residual
     degrees of freedom), permutation (the scheme), normals (P, 3) for "normal_t", shrinkage
     (Hotelling's covariance shrinkage).
+    A test of a numeric regressor (`glm.glm`) has regressor (its name), a = b = None, n_a the
+    subjects tested and n_b = 0, and effect the displacement per unit of the regressor.
+    effect_size (P,): the standardised effect, sqrt(beta^T Sigma^-1 beta) with Sigma the
+    residual covariance (Hotelling's shrunk one), per unit of a group indicator (Mahalanobis
+    distance; Cohen's d for "normal_t") or per standard deviation of a numeric regressor;
+    signed for "normal_t". With TFCE (tfce=True): tfce (P,) the observed scores (signed for
+    "normal_t"), p_fwe by the maximum score, max_null_tfce (n_perm,) its permutation
+    distribution, p_fwe_points the point-wise max-statistic p_fwe, tfce_options E, H.
     """
     statistic: np.ndarray
     p: np.ndarray
@@ -372,6 +380,12 @@ class GroupTest:
     permutation: str = "freedman-lane"
     normals: np.ndarray = field(default=None, repr=False)
     shrinkage: float = 0.0
+    regressor: str = None
+    effect_size: np.ndarray = field(default=None, repr=False)
+    tfce: np.ndarray = field(default=None, repr=False)
+    p_fwe_points: np.ndarray = field(default=None, repr=False)
+    max_null_tfce: np.ndarray = field(default=None, repr=False)
+    tfce_options: dict = None
 
     def significant(self, alpha=0.05, correction="fwe"):
         """Boolean mask (P,) of the points with p_fwe (correction="fwe"), p_fdr ("fdr") or
@@ -445,16 +459,23 @@ def _quadratic(u, w):
     return np.divide(num, det, out=np.zeros_like(det), where=det > 1e-12)
 
 
-def _permutation_chunk(Z, V, rows, s_obs):
-    """Exceedance counts (P,) and maxima (B,) of the whitened statistic for the relabelings
-    `rows` (B, n) (row i: which subject's residual subject i receives, i.e. V[rows[b]])."""
+def _permuted(Z, V, rows):
+    """The whitened statistic s (B, P) of the relabelings `rows` (B, n) (row i: which
+    subject's residual subject i receives, i.e. V[rows[b]]) and the regressor's whitened
+    coefficients U[:, 0] (B, P, d) (the design's columns are orthonormal)."""
     B, n = rows.shape
     k = V.shape[1]
     G = V[rows]                                    # (B, n, 1 + m)
     Gt = np.ascontiguousarray(np.swapaxes(G, 1, 2)).reshape(B * k, n)
     P, d = Z.shape[1], Z.shape[2]
     U = (Gt @ Z.reshape(n, P * d)).reshape(B, k, P, d)
-    s = _quadratic(U[:, 0], U[:, 1:])
+    return _quadratic(U[:, 0], U[:, 1:]), U[:, 0]
+
+
+def _permutation_chunk(Z, V, rows, s_obs):
+    """Exceedance counts (P,) and maxima (B,) of the whitened statistic for the relabelings
+    `rows` (see `_permuted`)."""
+    s = _permuted(Z, V, rows)[0]
     return (s >= s_obs[None, :] - _TIE).sum(axis=0), s.max(axis=1)
 
 
@@ -463,10 +484,24 @@ def _random_rows(seed_seq, B, n):
     return rng.permuted(np.tile(np.arange(n), (B, 1)), axis=1)
 
 
+def _spec_rows(spec, n):
+    return _random_rows(spec[1], spec[2], n) if spec[0] == "random" else spec[1]
+
+
 def _chunk_task(Z, V, spec, s_obs):
     """One task: spec is ("random", SeedSequence, B) or ("rows", array)."""
-    rows = _random_rows(spec[1], spec[2], Z.shape[0]) if spec[0] == "random" else spec[1]
-    return _permutation_chunk(Z, V, rows, s_obs)
+    return _permutation_chunk(Z, V, _spec_rows(spec, Z.shape[0]), s_obs)
+
+
+def _tfce_chunk_task(Z, V, spec, s_obs, graph, dof, signed, options):
+    """`_chunk_task` and the maximum |TFCE| (B,) of each relabeling."""
+    from . import tfce as tf
+
+    s, u = _permuted(Z, V, _spec_rows(spec, Z.shape[0]))
+    scores = tf.tfce_map(_t_scale(s, dof), graph, np.sign(u[..., 0]) if signed else None,
+                         **options)
+    return ((s >= s_obs[None, :] - _TIE).sum(axis=0), s.max(axis=1),
+            np.abs(scores).max(axis=1))
 
 
 def _exact_rows(n, n_a, order):
@@ -481,9 +516,20 @@ def _exact_rows(n, n_a, order):
     return rows
 
 
+def _check_options(statistic, procrustes, shrinkage, n_perm):
+    _choice(statistic, STATISTICS, "statistic")
+    _choice(procrustes, PROCRUSTES_MODES, "procrustes")
+    if isinstance(shrinkage, (bool, np.bool_)) or not isinstance(shrinkage, (int, float, np.integer, np.floating)) \
+            or not 0 <= shrinkage <= 1:
+        raise SpharmError(f"shrinkage must be a number in [0, 1], got {shrinkage!r}")
+    if not isinstance(n_perm, (int, np.integer)) or isinstance(n_perm, bool) or n_perm < 1:
+        raise SpharmError(f"n_perm must be a positive integer, got {n_perm!r}")
+
+
 def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates=None,
                seed=0, normals=None, client=None, *, faces=None, covariate_names=None,
-               procrustes=TEST_PROCRUSTES, shrinkage=TEST_SHRINKAGE, chunk_bytes=CHUNK_BYTES):
+               procrustes=TEST_PROCRUSTES, shrinkage=TEST_SHRINKAGE, chunk_bytes=CHUNK_BYTES,
+               tfce=False):
     """Per-point two-group test with permutation inference (see the module docstring).
 
     X (n, P, 3) corresponding points; labels (n,) group labels; a, b the two groups compared
@@ -497,19 +543,13 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
     dask.distributed Client to run the permutation chunks on. procrustes: the alignment of
     the tested subjects first ("rigid" by default, "similarity", or "none"). shrinkage: in
     [0, 1], Hotelling's covariance ridge (module docstring; no effect on "normal_t").
+    tfce: True for threshold-free cluster enhancement (E = 1, H = 2) on the sampling mesh
+    (needs faces), or a dict {"E": .., "H": ..}; p_fwe is then TFCE's (see `GroupTest`).
     Returns a `GroupTest`.
     """
-    from scipy.stats import false_discovery_control
-
     X = _points(X)
     n_all, P, _ = X.shape
-    _choice(statistic, STATISTICS, "statistic")
-    _choice(procrustes, PROCRUSTES_MODES, "procrustes")
-    if isinstance(shrinkage, (bool, np.bool_)) or not isinstance(shrinkage, (int, float, np.integer, np.floating)) \
-            or not 0 <= shrinkage <= 1:
-        raise SpharmError(f"shrinkage must be a number in [0, 1], got {shrinkage!r}")
-    if not isinstance(n_perm, (int, np.integer)) or isinstance(n_perm, bool) or n_perm < 1:
-        raise SpharmError(f"n_perm must be a positive integer, got {n_perm!r}")
+    _check_options(statistic, procrustes, shrinkage, n_perm)
     labels = np.asarray(labels)
     if labels.shape != (n_all,):
         raise SpharmError(f"labels must hold one group label per subject ({n_all}), got "
@@ -521,14 +561,30 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
     in_b = _group_mask(labels, b, "b", present)
     keep = in_a | in_b
     Zc, names = _design(covariates, n_all, covariate_names, keep)
-    X, Zc, g = X[keep], Zc[keep], in_a[keep].astype(np.float64)
+    return _linear_test(X[keep], in_a[keep].astype(np.float64), Zc[keep], names, statistic,
+                        n_perm, seed, normals, client, faces, procrustes, shrinkage,
+                        chunk_bytes, groups=(a, b), tfce=tfce)
+
+
+def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, faces,
+                 procrustes, shrinkage, chunk_bytes, groups=None, regressor=None, tfce=False):
+    """The test engine of `group_test` and `glm.glm` on checked inputs: per point, the
+    coefficient of the regressor g (n,) in the model [1, Zc, g] (module docstring).
+    groups=(a, b): g is the indicator of group a (exact enumeration possible, effect a - b);
+    else g is a numeric regressor named `regressor` (effect: displacement per unit of g).
+    tfce: False, True (E = 1, H = 2) or a dict of tfce.tfce's options: p_fwe by the maximum
+    TFCE score (tfce module); the point-wise p_fwe then stays in p_fwe_points."""
+    from scipy.stats import false_discovery_control
+
     n, m = X.shape[0], Zc.shape[1]
-    n_a, n_b = int(g.sum()), int(n - g.sum())
+    P = X.shape[1]
+    what = (f"groups {groups[0]!r} and {groups[1]!r}" if groups is not None
+            else f"the test of {regressor!r}")
     d = 3 if statistic == "hotelling" else 1
     dof = n - 2 - m
     if dof < d:
         raise SpharmError(f"{statistic} with {m} covariates needs at least {d + 2 + m} "
-                          f"subjects in groups {a!r} and {b!r}, got {n}")
+                          f"subjects in {what}, got {n}")
     X = _align(X, procrustes, None)[0]
 
     # Nuisance space (intercept + covariates) and the group regressor orthogonal to it.
@@ -540,7 +596,11 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
     rg = g - Q @ (Q.T @ g)
     c = rg @ rg
     if c <= 1e-10 * n:
-        raise SpharmError(f"the covariates {names} explain the grouping {a!r}/{b!r} "
+        if groups is None:
+            raise SpharmError(f"{regressor!r} is constant, or explained completely by the "
+                              f"covariates {names}, within the tested subjects: its effect "
+                              "cannot be estimated")
+        raise SpharmError(f"the covariates {names} explain the grouping {what} "
                           "completely; the group effect cannot be separated from them")
 
     def residuals(Y):
@@ -569,8 +629,20 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
     U = np.tensordot(V, Z, axes=(0, 0))
     s_obs = _quadratic(U[None, 0], U[None, 1:])[0]
 
-    order = np.concatenate([np.flatnonzero(g == 1), np.flatnonzero(g == 0)])
-    exact = m == 0 and math.comb(n, n_a) <= n_perm
+    if groups is not None:
+        n_a = int(g.sum())
+        n_b = n - n_a
+        order = np.concatenate([np.flatnonzero(g == 1), np.flatnonzero(g == 0)])
+        exact = m == 0 and math.comb(n, n_a) <= n_perm
+    else:
+        n_a, n_b, exact = n, 0, False
+    if tfce is not False:
+        from . import tfce as tf
+        options = tf.options(tfce)
+        if faces is None:
+            raise SpharmError("TFCE needs the sampling mesh's faces (faces=(F, 3)): its "
+                              "clusters are connected along the surface")
+        graph = tf.mesh_graph(X.mean(axis=0), faces, P)
     # Bytes per permutation: the product's rows and the temporaries of the quadratic form.
     per_perm = 8 * P * (V.shape[1] * d + (30 if m and d == 3 else 4))
     per_chunk = max(1, int(chunk_bytes // per_perm))
@@ -583,13 +655,18 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
         seqs = np.random.SeedSequence(seed).spawn(len(sizes))
         specs = [("random", sq, B) for sq, B in zip(seqs, sizes)]
         total = n_perm
+    task, extra = _chunk_task, ()
+    if tfce is not False:
+        sign_obs = np.sign(U[0, :, 0]) if d == 1 else None
+        tfce_obs = tf.tfce_map(_t_scale(s_obs, dof)[None], graph, sign_obs, **options)[0]
+        task, extra = _tfce_chunk_task, (graph, dof, d == 1, options)
     if client is not None:
         Zf, Vf, sf = client.scatter([Z, V, s_obs], broadcast=True)
-        futures = client.map(_chunk_task, [Zf] * len(specs), [Vf] * len(specs), specs,
-                             [sf] * len(specs), pure=False)
+        futures = client.map(task, [Zf] * len(specs), [Vf] * len(specs), specs,
+                             [sf] * len(specs), *([e] * len(specs) for e in extra), pure=False)
         parts = client.gather(futures)
     else:
-        parts = [_chunk_task(Z, V, spec, s_obs) for spec in specs]
+        parts = [task(Z, V, spec, s_obs, *extra) for spec in specs]
     counts = sum(part[0] for part in parts)
     maxima = np.concatenate([part[1] for part in parts])
     exceed_max = total - np.searchsorted(np.sort(maxima), s_obs - _TIE, side="left")
@@ -608,9 +685,27 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
         max_null = np.sqrt(to_stat(maxima))
     else:
         value, max_null = t2, to_stat(maxima)
+    # beta^T Sigma^-1 beta = T^2 / c; per regressor SD for a numeric regressor.
+    size = np.sqrt(t2 / c) * (1.0 if groups is not None else float(np.std(g, ddof=1)))
+    if d == 1:
+        size = np.sign(U[0, :, 0]) * size
+    extra = {}
+    if tfce is not False:
+        tmax = np.concatenate([part[2] for part in parts])
+        exceed = total - np.searchsorted(np.sort(tmax), np.abs(tfce_obs) * (1 - _TIE), side="left")
+        extra = dict(tfce=tfce_obs, p_fwe_points=p_fwe, max_null_tfce=tmax, tfce_options=options)
+        p_fwe = exceed / total if exact else (1 + exceed) / (1 + total)
+    a, b = groups if groups is not None else (None, None)
     return GroupTest(value, p, p_fwe, false_discovery_control(p, method="bh"), effect,
                      max_null, statistic, a, b, n_a, n_b, total, exact, names, seed,
-                     procrustes, dof, normals=normals if d == 1 else None, shrinkage=shrinkage)
+                     procrustes, dof, normals=normals if d == 1 else None, shrinkage=shrinkage,
+                     regressor=regressor, effect_size=size, **extra)
+
+
+def _t_scale(s, dof):
+    """sqrt(T^2) (|t| for one dimension) of whitened statistics s, finite: TFCE's input."""
+    s = np.clip(s, 0.0, 1.0 - 1e-12)
+    return np.sqrt(dof * s / (1.0 - s))
 
 
 
@@ -693,20 +788,75 @@ class StatisticsMixin:
         return TEST_SHRINKAGE
 
     def group_test(self, column, a, b, statistic="hotelling", n_perm=N_PERM, covariates=(),
-                   seed=0, client=None, *, procrustes=None, shrinkage=None):
+                   seed=0, client=None, *, procrustes=None, shrinkage=None, tfce=False):
         """`group_test` of groups a and b of the table's `column`, per sampling point;
         covariates name numeric table columns (others are coded by level indicators); for
-        statistic="normal_t" the normals are those of the aligned mean on the sampling mesh.
+        statistic="normal_t" the normals are those of the aligned mean on the sampling mesh;
+        tfce: TFCE on the sampling mesh (see `group_test`).
         procrustes: None for `test_procrustes()`; shrinkage: None for `test_shrinkage()`."""
+        X, table, Z, names, faces, procrustes, shrinkage = self._test_inputs(
+            covariates, statistic, tfce, procrustes, shrinkage)
+        labels = _table_column(table, column, len(X))
+        return group_test(X, labels, a, b, statistic, n_perm, Z, seed, None, client,
+                          faces=faces, covariate_names=names, procrustes=procrustes,
+                          shrinkage=shrinkage, tfce=tfce)
+
+    def _test_inputs(self, covariates, statistic, tfce, procrustes, shrinkage):
+        """Points, table, covariate matrix and names, faces (when the test needs them) and
+        the study's alignment and shrinkage where None is given."""
         if procrustes is None:
             procrustes = self.test_procrustes()
         if shrinkage is None:
             shrinkage = self.test_shrinkage()
         X = self.points()
-        n = len(X)
         table = self.table()
-        labels = _table_column(table, column, n)
-        Z, names = _covariate_matrix(table, covariates, n)
-        faces = self.sampling[1] if statistic == "normal_t" else None
-        return group_test(X, labels, a, b, statistic, n_perm, Z, seed, None, client,
-                          faces=faces, covariate_names=names, procrustes=procrustes, shrinkage=shrinkage)
+        Z, names = _covariate_matrix(table, covariates, len(X))
+        faces = self.sampling[1] if statistic == "normal_t" or tfce is not False else None
+        return X, table, Z, names, faces, procrustes, shrinkage
+
+    def glm(self, test, covariates=(), statistic="hotelling", n_perm=N_PERM, seed=0,
+            tfce=False, client=None, *, procrustes=None, shrinkage=None):
+        """The per-point test of the table's column `test` with the covariates regressed
+        out: a numeric column by its slope (`glm.glm`), a column of two values by the group
+        difference (`group_test` with a = the second value sorted, b = the first, so the
+        effect is the same as the slope of the second value's indicator). Other options as
+        `group_test`. Returns a `GroupTest`."""
+        from . import glm as lm
+
+        X, table, Z, names, faces, procrustes, shrinkage = self._test_inputs(
+            covariates, statistic, tfce, procrustes, shrinkage)
+        x = lm.numeric_column(table, test, len(X))
+        if x is None:
+            values = lm.levels(table[test])
+            if len(values) != 2:
+                raise SpharmError(f"column {test!r} is not numeric and holds {len(values)} "
+                                  f"values ({', '.join(map(repr, values[:8]))}); glm tests a "
+                                  "numeric column or one of two values: compare two of them "
+                                  "with group_test(column, a, b)")
+            return group_test(X, table[test].astype(str), values[1], values[0], statistic,
+                              n_perm, Z, seed, None, client, faces=faces, covariate_names=names,
+                              procrustes=procrustes, shrinkage=shrinkage, tfce=tfce)
+        return lm.glm(X, x, statistic, n_perm, Z, seed, None, client, faces=faces,
+                      covariate_names=names, name=test, procrustes=procrustes,
+                      shrinkage=shrinkage, tfce=tfce)
+
+    def regress(self, column, at, covariates=(), *, procrustes=None):
+        """The fitted shapes (len(at), P, 3) on the sampling mesh at the values `at` of the
+        numeric column, the covariates (coded as in `group_test`) held at their means, in
+        the study's frame (aligned by `test_procrustes()` unless procrustes is given)."""
+        from . import glm as lm
+
+        X = self.points()
+        table = self.table()
+        x = lm.numeric_column(table, column, len(X))
+        if x is None:
+            raise SpharmError(f"column {column!r} is not numeric: regress sweeps a number "
+                              "(age, a score); for groups see group_test")
+        Z, _ = _covariate_matrix(table, covariates, len(X))
+        cols = x[:, None] if Z is None else np.column_stack([x, Z])
+        bad = ~np.isfinite(cols).all(axis=1)
+        if bad.any():
+            raise SpharmError(f"{column!r} or the covariates are missing in subject rows "
+                              f"{np.flatnonzero(bad)[:10].tolist()}")
+        return lm.regress(X, cols, 0, at, self.test_procrustes() if procrustes is None
+                          else procrustes)
