@@ -840,6 +840,27 @@ class StatisticsMixin:
                       covariate_names=names, name=test, procrustes=procrustes,
                       shrinkage=shrinkage, tfce=tfce)
 
+    def classify(self, column, a, b, method="lda", features="points", cv="loo", n_perm=1000,
+                 seed=0, *, procrustes=None):
+        """Cross-validated classification of groups a and b of the table's `column` from
+        shape (`classify.classify`: method "lda", "svm", "svm_rbf" or "logistic"; features
+        "points", "coefficients" (registered) or "pca:k"; cv "loo" or k folds), with its
+        permutation p-value. The points are aligned by `test_procrustes()` unless
+        procrustes is given. Returns a `classify.Classification`."""
+        from . import classify as cl
+
+        X = _align(self.points(), self.test_procrustes() if procrustes is None else procrustes,
+                   None)[0]
+        table = self.table()
+        labels = _table_column(table, column, len(X))
+        ids = table.get("id")
+        if features == "coefficients":
+            C = self.coefficients(registered=True)
+            F = np.concatenate([C.real, C.imag], axis=1)
+            return cl.classify(F, labels, a, b, method, features, cv, n_perm, seed, points=X,
+                               ids=ids)
+        return cl.classify(X, labels, a, b, method, features, cv, n_perm, seed, ids=ids)
+
     def regress(self, column, at, covariates=(), *, procrustes=None):
         """The fitted shapes (len(at), P, 3) on the sampling mesh at the values `at` of the
         numeric column, the covariates (coded as in `group_test`) held at their means, in
