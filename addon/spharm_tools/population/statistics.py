@@ -359,6 +359,8 @@ class GroupTest:
     signed for "normal_t". With TFCE (tfce=True): tfce (P,) the observed scores (signed for
     "normal_t"), p_fwe by the maximum score, max_null_tfce (n_perm,) its permutation
     distribution, p_fwe_points the point-wise max-statistic p_fwe, tfce_options E, H.
+    A repeated-measures test (`mixed.mixed`) has variance_ratio (P,), the random
+    intercept's variance over the residual's.
     """
     statistic: np.ndarray
     p: np.ndarray
@@ -386,6 +388,7 @@ class GroupTest:
     p_fwe_points: np.ndarray = field(default=None, repr=False)
     max_null_tfce: np.ndarray = field(default=None, repr=False)
     tfce_options: dict = None
+    variance_ratio: np.ndarray = field(default=None, repr=False)
 
     def significant(self, alpha=0.05, correction="fwe"):
         """Boolean mask (P,) of the points with p_fwe (correction="fwe"), p_fdr ("fdr") or
@@ -860,6 +863,25 @@ class StatisticsMixin:
             return cl.classify(F, labels, a, b, method, features, cv, n_perm, seed, points=X,
                                ids=ids)
         return cl.classify(X, labels, a, b, method, features, cv, n_perm, seed, ids=ids)
+
+    def mixed(self, test, subject="subject", covariates=(), statistic="hotelling",
+              n_perm=N_PERM, seed=0, *, procrustes=None):
+        """The repeated-measures test (`mixed.mixed`: a random intercept per subject, REML,
+        permutations within subjects or between them) of the numeric column `test` (e.g.
+        time), the table's rows being scans grouped by the column `subject`; covariates
+        and procrustes as `group_test`. Returns a `GroupTest`."""
+        from . import glm as lm
+        from . import mixed as mx
+
+        X, table, Z, names, faces, procrustes, _ = self._test_inputs(
+            covariates, statistic, False, procrustes, 0.0)
+        x = lm.numeric_column(table, test, len(X))
+        if x is None:
+            raise SpharmError(f"column {test!r} is not numeric: the mixed model tests a "
+                              "number (time, age at scan)")
+        subjects = _table_column(table, subject, len(X))
+        return mx.mixed(X, x, subjects, statistic, n_perm, Z, seed, faces=faces,
+                        covariate_names=names, name=test, procrustes=procrustes)
 
     def regress(self, column, at, covariates=(), *, procrustes=None):
         """The fitted shapes (len(at), P, 3) on the sampling mesh at the values `at` of the
