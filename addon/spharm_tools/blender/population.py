@@ -24,6 +24,13 @@ What the objects carry (saved in the .blend):
 - the population morph `<study>_population`: Basis = the mean, one key per done subject
   (named by its id), keyframed one after another; subject objects `<id>` in the collection
   `<study> subjects`, with the template `<study>_template` when the study has one.
+- analyses (obj["spharm_analyses"] on the mean, {name: summary}): a regression's trajectory
+  object `<study>_<label>` (Basis = the fitted shape at the column's 10th percentile, a key
+  per further percentile, all driven by its property `label`, e.g. "age (years)", keyframed
+  as a sweep; add_trajectory); a classification's "<METHOD> direction" key on the mean,
+  driven by "<METHOD> direction (SD)", with the per-subject scores in the summary
+  (add_classification); a GLM's or mixed model's maps as a group test's (add_statistics),
+  and a mixed model's "<column> rate of change" key (add_rate_key).
 Point coordinates are the study's: correspondence points in the template's frame.
 """
 from pathlib import Path
@@ -36,6 +43,8 @@ from . import mesh_io, morph, storage
 
 STUDY_KEY = "spharm_study"
 TEST_KEY = "spharm_group_test"
+ANALYSES_KEY = "spharm_analyses"    # on the mean: {name: summary} of every analysis run
+TRAJECTORY_KEY = "spharm_trajectory"
 MORPH_KEY = "spharm_population"
 SUBJECT_MODES = ("keys", "objects", "both", "none")
 ATTR = "spharm_"                    # prefix of the statistic attributes
@@ -137,16 +146,9 @@ def _mean_object(name, pca, Vs, Fs, collection, sweep_frames):
     storage.save_sphere(obj.data, Vs)
     obj.shape_key_add(name="Basis", from_mix=False)
     for i in range(len(pca.variance)):
-        kb = obj.shape_key_add(name=view.mode_name(i + 1), from_mix=False)
-        kb.data.foreach_set("co", view.mode_shape(pca, i, view.SIGMA_KEY).astype(np.float32).ravel())
-        kb.slider_min, kb.slider_max = -1.0, 1.0
-        prop = view.mode_property(i + 1)
-        obj[prop] = 0.0
-        obj.id_properties_ui(prop).update(
-            min=-view.SIGMA_RANGE, max=view.SIGMA_RANGE, soft_min=-view.SIGMA_RANGE,
-            soft_max=view.SIGMA_RANGE, description=f"Mode {i + 1} of the population in standard "
-            f"deviations ({100 * pca.explained[i]:.1f}% of the variance)")
-        _drive(kb, obj, prop)
+        _sigma_key(obj, view.mode_name(i + 1), view.mode_shape(pca, i, view.SIGMA_KEY),
+                   view.mode_property(i + 1), f"Mode {i + 1} of the population in standard "
+                   f"deviations ({100 * pca.explained[i]:.1f}% of the variance)")
     prop = view.mode_property(1)
     for frame, value in view.sweep_keyframes(*sweep_frames):
         obj[prop] = value
@@ -156,20 +158,34 @@ def _mean_object(name, pca, Vs, Fs, collection, sweep_frames):
     return obj
 
 
-def _drive(key_block, obj, prop):
-    """key_block.value = obj[prop] / SIGMA_KEY through a driver (a simple expression, which
-    Blender evaluates without running Python, so it works with scripts disabled)."""
+def _sigma_key(obj, name, co, prop, description, sigma=view.SIGMA_KEY, span=view.SIGMA_RANGE):
+    """A shape key `name` holding co (P, 3) (the shape at +sigma), slider -1..+1, driven by
+    obj[prop] in -span..+span (key value = prop / sigma). Returns the key block."""
+    kb = obj.shape_key_add(name=name, from_mix=False)
+    kb.data.foreach_set("co", np.asarray(co, dtype=np.float32).ravel())
+    kb.slider_min, kb.slider_max = -1.0, 1.0
+    obj[prop] = 0.0
+    obj.id_properties_ui(prop).update(min=-span, max=span, soft_min=-span, soft_max=span,
+                                      description=description)
+    _drive(kb, obj, prop, f"sigma / {sigma:g}")
+    return kb
+
+
+def _drive(key_block, obj, prop, expression=f"sigma / {view.SIGMA_KEY:g}", var_name="sigma"):
+    """key_block.value = expression of obj[prop] (named var_name) through a driver (a
+    simple expression, which Blender evaluates without running Python, so it works with
+    scripts disabled)."""
     fc = key_block.driver_add("value")
     for m in list(fc.modifiers):  # 3.x adds an identity generator
         fc.modifiers.remove(m)
     d = fc.driver
     d.type = 'SCRIPTED'
     var = d.variables.new()
-    var.name, var.type = "sigma", 'SINGLE_PROP'
+    var.name, var.type = var_name, 'SINGLE_PROP'
     var.targets[0].id_type = 'OBJECT'
     var.targets[0].id = obj
     var.targets[0].data_path = f'["{prop}"]'
-    d.expression = f"sigma / {view.SIGMA_KEY:g}"
+    d.expression = expression
 
 
 def set_mode(obj, k, sigma):
@@ -413,3 +429,204 @@ def render_legends(scene, image_path):
         tag = "" if len(shown) == 1 else "_" + bpy.path.clean_name(o.name)
         out.append(write_legend(o, name, image_path.with_name(f"{image_path.stem}{tag}_legend.png")))
     return out
+
+
+# ----------------------------------------------------------------------------- analyses
+def _record(obj, name, summary):
+    """Adds (or replaces) an analysis' summary in obj["spharm_analyses"]."""
+    analyses = dict(obj.get(ANALYSES_KEY, {}))
+    analyses[name] = summary
+    obj[ANALYSES_KEY] = analyses
+
+
+def analyses(obj):
+    """{name: summary} of the analyses run on a mean object, in the order they ran."""
+    return {k: dict(v) for k, v in obj.get(ANALYSES_KEY, {}).items()}
+
+
+class RegressJob:
+    """The study's fitted shapes along the numeric column (study.regress, run() without bpy)
+    at its percentiles, as a trajectory object (finish(), see add_trajectory). label: the
+    slider's name (default: the column's), e.g. "age (years)"."""
+
+    def __init__(self, obj, column, covariates=(), label=None,
+                 percentiles=view.TRAJECTORY_PERCENTILES, collection=None):
+        self.study = _study_of(obj)
+        if not column:
+            raise SpharmError("a regression needs a numeric Column (e.g. age)")
+        self.obj, self.column, self.covariates = obj, column, tuple(covariates)
+        self.label, self.percentiles, self.collection = label or column, percentiles, collection
+
+    def run(self, progress=None):
+        from ..population.glm import numeric_column
+
+        table = self.study.table()
+        x = numeric_column(table, self.column, len(table[next(iter(table))]))
+        if x is None:
+            raise SpharmError(f"column {self.column!r} is not numeric: a trajectory sweeps a number")
+        at = view.trajectory_values(x, self.percentiles)
+        return at, self.study.regress(self.column, at, self.covariates)
+
+    def finish(self, result):
+        at, shapes = result
+        return add_trajectory(self.obj, self.label, at, shapes, self.column, self.covariates,
+                              self.collection)
+
+
+def add_trajectory(mean, label, at, shapes, column=None, covariates=(), collection=None):
+    """A new object `<study>_<label>` beside the mean: Basis = the fitted shape at at[0], a
+    key "<label> = value" per further value, driven together by the object's custom
+    property `label` (at[0]..at[-1]) through piecewise-linear weights
+    (view.trajectory_expressions), so the slider shows the fitted shape at its value; the
+    property is keyframed as a sweep lo, hi, lo over the mean's sweep frames. Returns it."""
+    Fs = _faces(mean)
+    name = (mean.name[:-len("_mean")] if mean.name.endswith("_mean") else mean.name) + f"_{label}"
+    obj = mesh_io.new_mesh_object(name, shapes[0], Fs, collection or mean.users_collection[0])
+    storage.save_sphere(obj.data, storage.load_sphere(mean.data))
+    obj.location = mean.location.copy()
+    obj.location.y -= 1.3 * float(np.linalg.norm(np.ptp(np.asarray(shapes[0]), axis=0)))
+    obj.shape_key_add(name="Basis", from_mix=False)
+    obj[label] = float(at[0])
+    obj.id_properties_ui(label).update(min=float(at[0]), max=float(at[-1]), soft_min=float(at[0]),
+                                       soft_max=float(at[-1]),
+                                       description=f"the fitted shape at this value of {column or label}")
+    for a, co, expr in list(zip(at, shapes, view.trajectory_expressions(at, "v")))[1:]:
+        kb = obj.shape_key_add(name=view.trajectory_key(label, a), from_mix=False)
+        kb.data.foreach_set("co", np.asarray(co, dtype=np.float32).ravel())
+        kb.slider_min, kb.slider_max = 0.0, 1.0
+        _drive(kb, obj, label, expr, "v")
+    frames = mean.get(STUDY_KEY, {}).get("sweep_frames", SWEEP_FRAMES)
+    for frame, value in view.sweep_values(at[0], at[-1], *frames):
+        obj[label] = value
+        obj.keyframe_insert(f'["{label}"]', frame=frame)
+    obj[label] = float(at[0])
+    obj[TRAJECTORY_KEY] = {"label": label, "column": column or label, "values": [float(a) for a in at],
+                           "covariates": list(covariates)}
+    _record(mean, f"trajectory {column or label}", {
+        "kind": "regress", "column": column or label, "label": label, "object": obj.name,
+        "values": [float(a) for a in at], "covariates": list(covariates)})
+    obj.data.update()
+    return obj
+
+
+def set_trajectory(obj, value):
+    """Set a trajectory object's slider to `value` of its regressor."""
+    info = obj.get(TRAJECTORY_KEY)
+    if info is None:
+        raise SpharmError(f"{obj.name} is not a trajectory: run a regression first")
+    obj[info["label"]] = float(value)
+    obj.update_tag()
+
+
+def _faces(obj):
+    me = obj.data
+    F = np.empty(3 * len(me.polygons), dtype=np.int32)
+    me.polygons.foreach_get("vertices", F)
+    return F.reshape(-1, 3)
+
+
+class ClassifyJob:
+    """The study's classification of groups a and b of `column` (study.classify, run()
+    without bpy); finish() stores accuracy, p-value and per-subject scores on the mean and,
+    for a linear method, its direction as a shape key (see add_classification)."""
+
+    def __init__(self, obj, column, a, b, **options):
+        self.study = _study_of(obj)
+        if not column or a in (None, "") or b in (None, ""):
+            raise SpharmError("a classification needs a Column and two of its values, Group A and Group B")
+        self.obj, self.column, self.a, self.b, self.options = obj, column, a, b, options
+
+    def run(self, progress=None):
+        return self.study.classify(self.column, self.a, self.b, **self.options)
+
+    def finish(self, res):
+        return add_classification(self.obj, res, self.column)
+
+
+def direction_property(method):
+    return f"{method.upper()} direction (SD)"
+
+
+def add_classification(mean, res, column):
+    """On the mean: obj["spharm_analyses"]["classify <column>"] with accuracy, p-value and
+    the per-subject out-of-fold scores, and for a linear method the shape key
+    "<METHOD> direction" = mean + 3 SD along the discriminant direction (towards group a),
+    driven by "<METHOD> direction (SD)" in -3..+3. Returns the key block or None."""
+    kb = None
+    name = f"{res.method.upper()} direction"
+    if res.direction is not None:
+        keys = mean.data.shape_keys.key_blocks
+        if name in keys:
+            mean.shape_key_remove(keys[name])
+        base = np.empty(3 * len(mean.data.vertices), dtype=np.float32)
+        keys[0].data.foreach_get("co", base)
+        co = base.reshape(-1, 3) + view.DIRECTION_SIGMA * res.direction_sd * res.direction
+        kb = _sigma_key(mean, name, co, direction_property(res.method),
+                        f"Along the {res.method} discriminant of {res.a} vs {res.b}, in SDs of "
+                        "the subjects' projections (positive: towards a)", view.DIRECTION_SIGMA,
+                        view.DIRECTION_SIGMA)
+    ids = [str(i) for i in (res.ids if res.ids is not None else range(len(res.scores)))]
+    _record(mean, f"classify {column}", {
+        "kind": "classify", "column": column, "a": str(res.a), "b": str(res.b),
+        "method": res.method, "features": res.features, "cv": str(res.cv),
+        "accuracy": float(res.accuracy), "p_value": float(res.p_value), "n_perm": int(res.n_perm),
+        "key": name if kb is not None else "",
+        "scores": {i: float(v) for i, v in zip(ids, res.scores)}})
+    return kb
+
+
+class LinearModelJob:
+    """The study's per-point test of a column (kind "glm": study.glm; "mixed": study.mixed
+    with subject=) in run() without bpy; finish() paints it on the mean (add_statistics) and
+    records it; a mixed model's rate of change also becomes a shape key."""
+
+    def __init__(self, obj, column, kind="glm", alpha=view.ALPHA, show="p_fwe", **options):
+        self.study = _study_of(obj)
+        if kind not in ("glm", "mixed"):
+            raise SpharmError(f"kind must be 'glm' or 'mixed', got {kind!r}")
+        if not column:
+            raise SpharmError("the test needs a Column")
+        self.obj, self.column, self.kind = obj, column, kind
+        self.alpha, self.show, self.options = alpha, show, options
+
+    def run(self, progress=None):
+        fn = self.study.glm if self.kind == "glm" else self.study.mixed
+        return fn(self.column, **self.options)
+
+    def finish(self, test):
+        settings = {"analysis": self.kind, "column": self.column,
+                    **{k: (list(v) if isinstance(v, (tuple, list)) else v) for k, v in self.options.items()}}
+        add_statistics(self.obj, test, self.alpha, settings=settings)
+        if self.kind == "mixed":
+            from ..population.glm import numeric_column
+
+            table = self.study.table()
+            x = numeric_column(table, self.column, len(test.p) and len(table[self.column]))
+            add_rate_key(self.obj, test, self.column, float(np.ptp(x)) or 1.0)
+        _record(self.obj, f"{self.kind} {self.column}", {
+            "kind": self.kind, "column": self.column, "statistic": test.test,
+            "tfce": test.tfce is not None, "n_perm": int(test.n_perm),
+            "min_p_fwe": float(np.min(test.p_fwe)),
+            "significant_fwe": int(np.sum(np.asarray(test.p_fwe) < self.alpha)), "alpha": self.alpha})
+        if self.show:
+            show_statistic(self.obj, self.show)
+        return test
+
+
+def rate_name(column):
+    return f"{column} rate of change"
+
+
+def add_rate_key(mean, test, column, units=1.0):
+    """Shape key "<column> rate of change" = mean + effect x units (the fitted displacement
+    over `units` of the column), slider -1..+1, driven by the property of the same name
+    with "(x units)"."""
+    keys = mean.data.shape_keys.key_blocks
+    name = rate_name(column)
+    if name in keys:
+        mean.shape_key_remove(keys[name])
+    base = np.empty(3 * len(mean.data.vertices), dtype=np.float32)
+    keys[0].data.foreach_get("co", base)
+    return _sigma_key(mean, name, base.reshape(-1, 3) + units * np.asarray(test.effect),
+                      f"{name} (x {units:g})", f"the population's change per {units:g} of {column}",
+                      1.0, 1.0)

@@ -1,13 +1,15 @@
 """The Population panel of the SPHARM sidebar tab: its settings (Scene.spharm_population),
-operators (spharm.load_study, spharm.population_test) and the panel itself. The work is in
-`population`; loading and the test run in the background when invoked from the UI."""
+operators (spharm.load_study, spharm.population_test, spharm.population_analysis) and the
+panel itself. The work is in `population`; loading, the test and the analyses run in the
+background when invoked from the UI."""
 import os
 
 import bpy
-from bpy.props import EnumProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, IntProperty, PointerProperty, StringProperty
 
 from ..errors import SpharmError
 from ..population import view
+from ..population.classify import METHODS
 from ..population.statistics import N_PERM, STATISTICS
 from . import operators, population, properties
 
@@ -19,6 +21,13 @@ SHOW_ITEMS = [("none", "None", "No statistic: the mesh's own material"),
               ("p_fdr", "p (FDR)", "-log10 of the Benjamini-Hochberg p-value"),
               ("statistic", "Statistic", "Hotelling T\u00b2 (or t along the normal)"),
               ("effect", "Effect", "Length of the mean difference a - b")]
+
+
+ANALYSIS_ITEMS = [
+    ("regress", "Trajectory", "Fitted shapes along a numeric column, as a slider object"),
+    ("glm", "GLM", "Per-point test of a numeric column (or a column of two values)"),
+    ("mixed", "Repeated", "Mixed model per point, a random intercept per subject"),
+    ("classify", "Classify", "Cross-validated classification of groups A and B")]
 
 
 def _show_update(self, context):
@@ -47,6 +56,22 @@ class SPHARM_PopulationSettings(bpy.types.PropertyGroup):
                                description="Manifest columns regressed out first, comma-separated")
     show: EnumProperty(name="Show", items=SHOW_ITEMS, default="p_fwe", update=properties.detached(_show_update),
                        description="Statistic shown on the mean shape")
+    analysis: EnumProperty(name="Analysis", default="regress", items=ANALYSIS_ITEMS)
+    variable: StringProperty(name="Variable", default="age",
+                             description="Numeric manifest column: the regressor (or, for Classify, "
+                             "Column, A and B above are used)")
+    label: StringProperty(name="Label", default="",
+                          description="Name of the trajectory's slider, e.g. 'age (years)' "
+                          "(default: the variable's name)")
+    subject: StringProperty(name="Subject", default="subject",
+                            description="Manifest column naming each scan's subject (repeated measures)")
+    tfce: BoolProperty(name="TFCE", default=False,
+                       description="Family-wise p by threshold-free cluster enhancement on the surface")
+    method: EnumProperty(name="Method", items=[(m, m.upper().replace("_", " "), m) for m in METHODS])
+    features: StringProperty(name="Features", default="points",
+                             description="points, coefficients or pca:k")
+    cv: StringProperty(name="CV", default="loo",
+                       description="Cross-validation: loo, or a number of stratified folds")
 
 
 def _settings(context):
@@ -103,6 +128,53 @@ class SPHARM_OT_population_test(operators._JobOperator, bpy.types.Operator):
                 f"(min p_fwe {info['min_p_fwe']:.3g})")
 
 
+def analysis_job(obj, s):
+    """The job of the panel's chosen analysis for the mean object obj and settings s."""
+    covariates = tuple(c.strip() for c in s.covariates.split(",") if c.strip())
+    if s.analysis == "regress":
+        return population.RegressJob(obj, s.variable, covariates, s.label or None)
+    if s.analysis == "classify":
+        cv = int(s.cv) if s.cv.strip().isdigit() else s.cv.strip()
+        return population.ClassifyJob(obj, s.column, s.group_a, s.group_b, method=s.method,
+                                      features=s.features, cv=cv, n_perm=min(s.n_perm, 1000))
+    options = dict(covariates=covariates, statistic=s.statistic, n_perm=s.n_perm)
+    if s.analysis == "glm":
+        options["tfce"] = s.tfce
+    else:
+        options["subject"] = s.subject
+    return population.LinearModelJob(obj, s.variable, s.analysis,
+                                     show=s.show if s.show != "none" else None, **options)
+
+
+class SPHARM_OT_population_analysis(operators._JobOperator, bpy.types.Operator):
+    """Run the chosen analysis of the study and build its shape keys and colour maps"""
+    bl_idname = "spharm.population_analysis"
+    bl_label = "Run Analysis"
+
+    @classmethod
+    def poll(cls, context):
+        return _is_mean(context) and not context.window_manager.spharm_job.running
+
+    def make_job(self, context):
+        return analysis_job(context.active_object, _settings(context))
+
+    def message(self, result):
+        obj = bpy.context.active_object
+        done = list(population.analyses(obj).items())
+        return f"{done[-1][0]}: done" if done else "done"
+
+
+def analysis_line(name, info):
+    """One line of the panel's list of analyses."""
+    if info.get("kind") == "classify":
+        return (f"{name}: {info['method']} {100 * info['accuracy']:.0f}% "
+                f"(p {info['p_value']:.3g})")
+    if info.get("kind") == "regress":
+        v = info["values"]
+        return f"{name}: {v[0]:.4g}..{v[-1]:.4g} ({info['object']})"
+    return f"{name}: {info.get('significant_fwe', 0)} points p_fwe < {info.get('alpha', 0.05):g}"
+
+
 class SPHARM_PT_population(bpy.types.Panel):
     bl_space_type = 'VIEW_3D'
     bl_region_type = 'UI'
@@ -144,10 +216,28 @@ class SPHARM_PT_population(bpy.types.Panel):
             box.label(text=f"FDR < {test['alpha']:g}: {test['significant_fdr']} points")
             box.label(text=f"min p (FWE) {test['min_p_fwe']:.2g}")
             layout.prop(s, "show")
+        box = layout.box().column(align=True)
+        box.prop(s, "analysis", text="")
+        if s.analysis == "classify":
+            row = box.row(align=True)
+            row.prop(s, "method", text="")
+            row.prop(s, "cv")
+            box.prop(s, "features")
+        else:
+            box.prop(s, "variable")
+            if s.analysis == "regress":
+                box.prop(s, "label")
+            elif s.analysis == "glm":
+                box.prop(s, "tfce")
+            else:
+                box.prop(s, "subject")
+        box.operator("spharm.population_analysis", icon='GRAPH')
+        for name, info in population.analyses(obj).items():
+            box.label(text=analysis_line(name, info), icon='DOT')
 
 
 classes = (SPHARM_PopulationSettings, SPHARM_OT_load_study, SPHARM_OT_population_test,
-           SPHARM_PT_population)
+           SPHARM_OT_population_analysis, SPHARM_PT_population)
 
 
 @bpy.app.handlers.persistent

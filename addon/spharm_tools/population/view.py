@@ -123,7 +123,10 @@ def statistic_fields(test, alpha=ALPHA):
       p_fwe   -log10 of the family-wise p-value (significant: above -log10 alpha)
       p_fdr   -log10 of the Benjamini-Hochberg p-value
       statistic   Hotelling T^2 (0..max), or the signed t along the normal (symmetric range)
-      effect  |mean difference a - b| per point (0..max)
+      effect  |mean difference a - b| per point (0..max), or |displacement per unit| of
+              a numeric regressor
+      effect_size  the standardised effect (when the result has one; signed for the
+              normal t)
     The p maps share one range, [0, max(their largest value, 2 * -log10 alpha)], so the
     threshold sits at most halfway up the ramp."""
     fwe, fdr = neglog10(test.p_fwe), neglog10(test.p_fdr)
@@ -136,12 +139,26 @@ def statistic_fields(test, alpha=ALPHA):
     else:
         statistic = Field("statistic", "Hotelling T\u00b2", stat, 0.0, _top(stat), VIRIDIS)
     mag = np.linalg.norm(np.asarray(test.effect, dtype=np.float64), axis=-1)
-    return {
-        "p_fwe": Field("p_fwe", "-log10 p (family-wise)", fwe, 0.0, top, sig, -math.log10(alpha)),
+    regressor = getattr(test, "regressor", None)
+    label = f"|displacement per unit of {regressor}|" if regressor else "|mean difference a - b|"
+    fwe_label = "-log10 p (family-wise, TFCE)" if getattr(test, "tfce", None) is not None \
+        else "-log10 p (family-wise)"
+    fields = {
+        "p_fwe": Field("p_fwe", fwe_label, fwe, 0.0, top, sig, -math.log10(alpha)),
         "p_fdr": Field("p_fdr", "-log10 p (FDR)", fdr, 0.0, top, sig, -math.log10(alpha)),
         "statistic": statistic,
-        "effect": Field("effect", "|mean difference a - b|", mag, 0.0, _top(mag), VIRIDIS),
+        "effect": Field("effect", label, mag, 0.0, _top(mag), VIRIDIS),
     }
+    size = getattr(test, "effect_size", None)
+    if size is not None:
+        size = np.asarray(size, dtype=np.float64)
+        if getattr(test, "test", "hotelling") == "normal_t":
+            m = _top(np.abs(size))
+            fields["effect_size"] = Field("effect_size", "standardised effect", size, -m, m, DIVERGING)
+        else:
+            fields["effect_size"] = Field("effect_size", "standardised effect", size, 0.0,
+                                          _top(size), VIRIDIS)
+    return fields
 
 
 def _top(values):
@@ -178,3 +195,59 @@ def write_legend(field, path, title=None, size=(6.0, 1.3), dpi=100):
     ax.tick_params(labelsize=8)
     fig.savefig(str(path))
     return path
+
+
+# ----------------------------------------------------------------------------- analyses
+TRAJECTORY_PERCENTILES = (10, 30, 50, 70, 90)   # the shape keys of a regression
+RENDER_PERCENTILES = (10, 50, 90)                # the report's renders of it
+DIRECTION_SIGMA = 3.0                            # a discriminant key: mean + 3 SD along it
+
+
+def trajectory_values(values, percentiles=TRAJECTORY_PERCENTILES):
+    """The values of a regressor at its percentiles (finite values only), increasing and
+    distinct."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size < 2 or v.min() == v.max():
+        raise SpharmError("a trajectory needs a regressor with at least two distinct values")
+    return np.unique(np.percentile(v, percentiles))
+
+
+def trajectory_key(label, value):
+    """Name of the shape key holding the fitted shape at `value` of the regressor."""
+    return f"{label} = {value:.4g}"
+
+
+def trajectory_expressions(at, var="v"):
+    """Driver expressions (Blender simple expressions of the slider `var`) for the keys of
+    the fitted shapes at the increasing values `at`: piecewise-linear hat weights that sum
+    to 1 on [at[0], at[-1]], so the mix is the linear interpolation of the fitted shapes,
+    which for a linear model is the fitted shape at the slider's value itself."""
+    at = [float(a) for a in at]
+    if len(at) == 1:
+        return ["1"]
+    out = []
+    for k, a in enumerate(at):
+        parts = []
+        if k > 0:
+            parts.append(f"({var} - {at[k - 1]!r}) / {a - at[k - 1]!r}")
+        if k < len(at) - 1:
+            parts.append(f"({at[k + 1]!r} - {var}) / {at[k + 1] - a!r}")
+        inner = parts[0] if len(parts) == 1 else f"min({parts[0]}, {parts[1]})"
+        out.append(f"max(0.0, min(1.0, {inner}))")
+    return out
+
+
+def hat_weights(at, v):
+    """The weights the expressions of `trajectory_expressions` give at slider value v."""
+    at = np.asarray(at, dtype=np.float64)
+    return np.interp(v, at, np.eye(len(at))[0]) if len(at) == 1 else \
+        np.array([np.interp(v, at, row) for row in np.eye(len(at))])
+
+
+def sweep_values(lo, hi, frame_start, frame_end):
+    """[(frame, value)] of a regressor's sweep: lo, hi, lo at the start, middle and end."""
+    if frame_end - frame_start < 2:
+        raise SpharmError(f"a sweep needs at least 2 frames, got {frame_start}..{frame_end}")
+    mid = int(round((frame_start + frame_end) / 2))
+    return [(int(frame_start), float(lo)), (mid, float(hi)), (int(frame_end), float(lo))]
