@@ -110,3 +110,28 @@ def test_panel_runs_an_analysis(ctx, age_study):
     assert obj["spharm_trajectory"]["label"] == "age (years)"
     line = population_ui.analysis_line("trajectory age", population.analyses(mean)["trajectory age"])
     assert obj.name in line
+
+
+def test_batch_regress_glm_classify_renders(ctx, age_study, tmp_path, capsys):
+    from spharm_tools import batch
+
+    pytest.importorskip("sklearn")
+    population.open_study(age_study)
+    out, renders = tmp_path / "aging.blend", tmp_path / "renders"
+    argv = ["--study", age_study.path, "--regress", "age", "--regress-label", "age (years)",
+            "--glm", "age", "--classify", "group:a:b", "--n-perm", "19", "--subjects", "none",
+            "--output", str(out), "--renders", str(renders), "--resolution", "32", "24",
+            "--samples", "1", "--modes", "1"]
+    assert batch.main(argv) == 0
+    text = capsys.readouterr().out
+    assert "regress: aging_age (years): slider 'age (years)'" in text
+    assert "glm: age:" in text and "classify: group a vs b, lda: accuracy" in text
+    names = {f"regress_p{q}.png" for q in view.RENDER_PERCENTILES} | {"significance.png"}
+    assert names <= {p.name for p in renders.iterdir()}
+    px = {n: np.asarray(bpy.data.images.load(str(renders / n)).pixels[:]) for n in
+          ("regress_p10.png", "regress_p90.png")}
+    assert np.abs(px["regress_p10.png"] - px["regress_p90.png"]).max() > 0.02
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    mean = bpy.data.objects["aging_mean"]
+    assert set(population.analyses(mean)) == {"trajectory age", "glm age", "classify group"}
+    assert "LDA direction" in mean.data.shape_keys.key_blocks

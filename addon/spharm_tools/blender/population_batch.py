@@ -3,14 +3,20 @@
     blender --background --factory-startup --python-exit-code 1 \
         --python addon/spharm_tools/batch.py -- --study STUDY \
         [--stats COLUMN:A:B] [--n-perm N] [--output X.blend] [--renders DIR]
+        [--regress COLUMN [--regress-label LABEL]] [--glm COLUMN [--tfce]]
+        [--classify COLUMN:A:B [--method lda]]
 
 Builds a .blend with the study's mean shape (mode shape keys driven by "Mode k (sigma)",
 mode 1 keyframed as a sweep), its subjects as a population morph and as objects (template
 first), and, with --stats, the group test as colour attributes and material on the mean.
 --renders DIR writes, with Cycles on the CPU: mean.png, mode{k}_m2.png, mode{k}_0.png,
 mode{k}_p2.png (k = 1..3, mode k at -2, 0 and +2 sigma), and with --stats significance.png
-(-log10 p_fwe) and its colour bar significance_legend.png. One line per step; exit code 1
-on failure.
+(-log10 p_fwe) and its colour bar significance_legend.png. --regress adds the column's
+trajectory object (slider named --regress-label, default the column) and, with --renders,
+regress_p10.png, regress_p50.png, regress_p90.png (the fitted shape at the column's 10th,
+50th and 90th percentile); --glm paints the GLM's maps instead of the group test's (and
+renders them as significance.png); --classify adds the discriminant's direction key. One
+line per step; exit code 1 on failure.
 """
 import argparse
 import sys
@@ -20,7 +26,7 @@ import bpy
 import numpy as np
 
 from ..errors import SpharmError
-from . import population
+from . import morph, population
 
 RENDER_SIGMAS = (("m2", -2.0), ("0", 0.0), ("p2", 2.0))
 RENDER_MODES = 3
@@ -49,6 +55,12 @@ def parse_args(argv):
     p.add_argument("--shrinkage", type=float, default=None, help="Hotelling's covariance "
                    "shrinkage (default: the study's)")
     p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--regress", metavar="COLUMN", help="trajectory of a numeric column")
+    p.add_argument("--regress-label", help="the trajectory slider's name (default: the column)")
+    p.add_argument("--glm", metavar="COLUMN", help="per-point GLM of a column (maps on the mean)")
+    p.add_argument("--tfce", action="store_true", help="the GLM's family-wise p by TFCE")
+    p.add_argument("--classify", metavar="COLUMN:A:B", help="classification of A against B")
+    p.add_argument("--method", default="lda", help="the classifier (default %(default)s)")
     p.add_argument("--alpha", type=float, default=population.view.ALPHA,
                    help="significance level marked on the maps (default %(default)s)")
     p.add_argument("--output", help=".blend to write (default: STUDY.blend beside the study)")
@@ -103,6 +115,30 @@ def run(args):
                      f"{t['significant_fwe']} of {len(mean.data.vertices)} points at p_fwe < {args.alpha:g} "
                      f"(min {t['min_p_fwe']:.3g}), {t['significant_fdr']} at p_fdr < {args.alpha:g}, "
                      f"max statistic {t['max_statistic']:.4g}")
+    covariates = tuple(c.strip() for c in args.covariates.split(",") if c.strip())
+    trajectory = None
+    if args.regress:
+        job = population.RegressJob(mean, args.regress, covariates, args.regress_label)
+        trajectory = job.finish(job.run())
+        info = trajectory[population.TRAJECTORY_KEY]
+        say("regress", f"{trajectory.name}: slider {info['label']!r} over "
+                       + ", ".join(f"{v:.4g}" for v in info["values"]))
+    if args.glm:
+        job = population.LinearModelJob(mean, args.glm, "glm", alpha=args.alpha, show=None, **_given(
+            statistic=args.statistic, n_perm=args.n_perm, covariates=covariates, seed=args.seed,
+            procrustes=args.test_procrustes, shrinkage=args.shrinkage, tfce=args.tfce or None))
+        t = job.finish(job.run())
+        say("glm", f"{args.glm}: {int((t.p_fwe < args.alpha).sum())} of {len(t.p)} points at "
+                   f"p_fwe < {args.alpha:g}{' (TFCE)' if args.tfce else ''}")
+    if args.classify:
+        column, a, b = parse_stats(args.classify)
+        job = population.ClassifyJob(mean, column, a, b, method=args.method,
+                                     **_given(n_perm=args.n_perm and min(args.n_perm, 1000), seed=args.seed))
+        res = job.run()
+        job.finish(res)
+        say("classify", f"{column} {a} vs {b}, {args.method}: accuracy {res.accuracy:.3f}, "
+                        f"p {res.p_value:.3g}")
+    stats = stats or (("glm",) if args.glm else None)
     scene = bpy.context.scene
     plain = None
     if args.renders:
@@ -110,17 +146,37 @@ def run(args):
 
         for o in bpy.data.objects:
             o.hide_render = o != mean
+        if trajectory is not None:
+            trajectory.location = mean.location
         batch.setup_render(scene, mean, args)
         scene.view_settings.view_transform = 'Standard'  # colours as the legend shows them
         plain = mean.data.materials[0]
     if stats:
         population.show_statistic(mean, "p_fwe")
+    if trajectory is not None and args.renders:
+        trajectory.data.materials.append(plain)
     out = Path(args.output).resolve() if args.output else study_path.with_suffix(".blend")
     out.parent.mkdir(parents=True, exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=str(out))
     say("save", str(out))
     if args.renders:
         render_all(scene, mean, plain, Path(args.renders).resolve(), bool(stats))
+        if trajectory is not None:
+            render_trajectory(scene, mean, trajectory, Path(args.renders).resolve())
+
+
+def render_trajectory(scene, mean, trajectory, folder):
+    """regress_p10.png, regress_p50.png, regress_p90.png: the trajectory object (in the
+    mean's place, the mean hidden) at the column's percentiles."""
+    info = trajectory[population.TRAJECTORY_KEY]
+    for fc in morph.fcurves(trajectory):   # hold the slider where the renders put it
+        fc.mute = True
+    mean.hide_render, trajectory.hide_render = True, False
+    column = population.open_study(mean[population.STUDY_KEY]["path"]).table()[info["column"]]
+    for q in population.view.RENDER_PERCENTILES:
+        population.set_trajectory(trajectory, float(np.nanpercentile(column.astype(float), q)))
+        render_still(scene, folder / f"regress_p{q}.png")
+    mean.hide_render, trajectory.hide_render = False, True
 
 
 def render_all(scene, mean, plain, folder, stats):

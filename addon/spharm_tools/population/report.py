@@ -30,14 +30,22 @@ SIGMAS = (("m2", -2), ("0", 0), ("p2", 2))
 BATCH = Path(__file__).resolve().parents[1] / "batch.py"
 
 
-def render_names(n_modes=RENDER_MODES):
-    """The file names batch.py --renders writes, in page order."""
+def render_names(n_modes=RENDER_MODES, regress=False):
+    """The file names batch.py --renders writes, in page order (regress: with --regress)."""
     names = ["mean.png"]
     names += [f"mode{k}_{tag}.png" for k in range(1, n_modes + 1) for tag, _ in SIGMAS]
-    return names + ["significance.png", "significance_legend.png"]
+    names += ["significance.png", "significance_legend.png"]
+    return names + (regress_render_names() if regress else [])
 
 
-def blender_command(blender, study_path, column, a, b, test, covariates, alpha, render_dir):
+def regress_render_names():
+    from .view import RENDER_PERCENTILES
+
+    return [f"regress_p{q}.png" for q in RENDER_PERCENTILES]
+
+
+def blender_command(blender, study_path, column, a, b, test, covariates, alpha, render_dir,
+                    regress=None):
     """The headless Blender command line that renders a study's figures, its significance
     map from the same group test as the report's: `test` (the report's GroupTest) gives the
     statistic, relabelings, seed, alignment and shrinkage; covariates (table columns) and
@@ -48,6 +56,8 @@ def blender_command(blender, study_path, column, a, b, test, covariates, alpha, 
            "--test-procrustes", test.procrustes, "--shrinkage", repr(float(test.shrinkage))]
     if covariates:
         cmd += ["--covariates", ",".join(covariates)]
+    if regress:
+        cmd += ["--regress", regress]
     return cmd + ["--renders", str(render_dir)]
 
 
@@ -193,7 +203,8 @@ def _significance_map(mean, faces, test, alpha, path, plt):
     plt.close(fig)
 
 
-def _render(blender, study_path, column, a, b, test, covariates, alpha, render_dir, timeout):
+def _render(blender, study_path, column, a, b, test, covariates, alpha, render_dir, timeout,
+            regress=None):
     """Runs Blender; returns (files found, note or None)."""
     if study_path is None:
         return [], "no renders: the study was given as an object, not a folder Blender can open"
@@ -201,25 +212,26 @@ def _render(blender, study_path, column, a, b, test, covariates, alpha, render_d
     if exe is None:
         return [], f"no renders: Blender ({blender!r}) is not on this machine"
     render_dir.mkdir(parents=True, exist_ok=True)
-    cmd = blender_command(exe, study_path, column, a, b, test, covariates, alpha, render_dir)
+    cmd = blender_command(exe, study_path, column, a, b, test, covariates, alpha, render_dir, regress)
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=blender_env())
     except subprocess.TimeoutExpired:
         return [], f"no renders: Blender took longer than {timeout} s"
-    found = [name for name in render_names() if (render_dir / name).is_file()]
+    found = [name for name in render_names(regress=bool(regress)) if (render_dir / name).is_file()]
     if run.returncode != 0:
         tail = "\n".join((run.stdout + run.stderr).strip().splitlines()[-6:])
         return found, (f"Blender failed (exit {run.returncode}); if batch.py lacks --study / "
                        f"--stats / --renders, this build has no population renders yet:\n"
                        f"{tail}")
-    missing = [name for name in render_names() if name not in found]
+    missing = [name for name in render_names(regress=bool(regress)) if name not in found]
     return found, (f"Blender wrote no {', '.join(missing)}" if missing else None)
 
 
 def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RENDER_MODES,
                 procrustes=SHAPE_PROCRUSTES, statistic="hotelling", n_perm=N_PERM,
                 covariates=(), seed=0, alpha=0.05, test_procrustes=None, shrinkage=None,
-                client=None, blender="blender", renders=True, timeout=3600):
+                client=None, blender="blender", renders=True, timeout=3600, regress=None,
+                glm=None, tfce=False, classify=None, mixed=None):
     """Writes the statistics report of a study into out_dir and returns its facts.
 
     study_path: a study folder (opened with spharm_tools.core.Study), or an object with the
@@ -233,6 +245,13 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     Writes scree.png, scores.png, null_max.png, significance_map.png, renders/*.png (from
     Blender), report.json and index.html. Returns a dict: html (path), figures, renders,
     notes, and the summary numbers also written to report.json.
+    Analyses, each a section of its own (and a key of report.json's "analyses"):
+    regress=COLUMN the fitted shapes at the column's 10th, 50th and 90th percentile (drawn,
+    and rendered by Blender); glm=COLUMN the per-point GLM of the column (tfce=True: TFCE's
+    FWE); classify=METHOD the cross-validated classification of a against b (leave one
+    out, permutation p-value); mixed=(COLUMN, SUBJECT) the repeated-measures test. Their
+    covariates, statistic, n_perm and seed are the group test's (classify: at most 1000
+    permutations).
     """
     import matplotlib
 
@@ -263,7 +282,8 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
 
     notes, found = [], []
     if renders:
-        found, note = _render(blender, path, column, a, b, test, covariates, alpha, out / "renders", timeout)
+        found, note = _render(blender, path, column, a, b, test, covariates, alpha, out / "renders",
+                              timeout, regress)
         if note:
             notes.append(note)
     else:
@@ -287,15 +307,27 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
         "max_statistic": float(np.abs(test.statistic).max()),
         "max_effect": float(np.linalg.norm(test.effect, axis=1).max()),
     }
+    sections = []
+    settings = dict(covariates=covariates, statistic=statistic, n_perm=n_perm, seed=seed)
+    if regress:
+        sections.append(regression_section(study, out, regress, covariates, found, plt))
+    if glm:
+        sections.append(glm_section(study, out, glm, settings, tfce, alpha, plt))
+    if mixed:
+        sections.append(mixed_section(study, out, *mixed, settings, alpha, plt))
+    if classify:
+        sections.append(classification_section(study, out, column, a, b, classify,
+                                               min(n_perm, 1000), seed, plt))
+    summary["analyses"] = {name: facts for name, facts, _ in sections}
     (out / "report.json").write_text(json.dumps(summary, indent=1))
     page = out / "index.html"
-    page.write_text(_html(summary, figures, found, notes, study_path))
+    page.write_text(_html(summary, figures, found, notes, study_path, [h for _, _, h in sections]))
     return {"html": page, "figures": {key: out / name for key, name in figures.items()},
             "renders": [out / "renders" / name for name in found], "notes": notes,
             **summary}
 
 
-def _html(s, figures, found, notes, study_path):
+def _html(s, figures, found, notes, study_path, sections=()):
     esc = lambda x: html.escape(str(x))
     img = lambda src, alt: f'<img src="{esc(src)}" alt="{esc(alt)}">'
     rows = "".join(f"<tr><td>{m['mode']}</td><td>{m['variance']:.4g}</td>"
@@ -369,7 +401,126 @@ def _html(s, figures, found, notes, study_path):
         "<h3>Test figures</h3><div class='grid' style='grid-template-columns:1fr 1.6fr'>",
         img(figures["null"], "max-statistic null distribution"),
         img(figures["map"], "significance map (matplotlib)"), "</div>",
+        *sections,
         "<p>Made by spharm_tools.population.report.make_report; numbers in report.json.</p>",
         "</body></html>",
     ]
     return "\n".join(parts)
+
+
+# ----------------------------------------------------------------------------- analyses
+# Each returns (name, facts for report.json, html) and writes its figures into out.
+def _facts_table(rows):
+    return "<table>" + "".join(f"<tr><td>{html.escape(str(k))}</td><td>{html.escape(str(v))}</td></tr>"
+                               for k, v in rows) + "</table>"
+
+
+def regression_section(study, out, column, covariates, found, plt):
+    """The fitted shapes at the column's 10th, 50th and 90th percentile: drawn by matplotlib
+    (regression.png) and, when Blender rendered them, its renders."""
+    from .glm import numeric_column
+    from .view import RENDER_PERCENTILES
+
+    table = study.table()
+    x = numeric_column(table, column, len(study.points()))
+    if x is None:
+        raise SpharmError(f"regress={column!r}: the column is not numeric")
+    at = np.nanpercentile(x, RENDER_PERCENTILES)
+    shapes = study.regress(column, at, covariates)
+    faces = np.asarray(study.sampling[1])
+    fig = plt.figure(figsize=(3.2 * len(at), 3.4))
+    for j, (value, S) in enumerate(zip(at, shapes)):
+        ax = fig.add_subplot(1, len(at), j + 1, projection="3d")
+        draw_surface(ax, S, faces)
+        ax.set_title(f"{column} = {value:.4g} (p{RENDER_PERCENTILES[j]})", fontsize=9)
+    fig.savefig(out / "regression.png", dpi=110)
+    plt.close(fig)
+    change = float(np.linalg.norm(shapes[-1] - shapes[0], axis=1).max())
+    facts = {"column": column, "percentiles": list(RENDER_PERCENTILES),
+             "values": [float(v) for v in at], "covariates": list(covariates),
+             "max_displacement_p10_p90": change}
+    renders = [n for n in regress_render_names() if n in found]
+    parts = [f"<h2>Shape against {html.escape(column)}</h2>",
+             f"<p>The fitted shapes (least squares per point, covariates: "
+             f"{html.escape(', '.join(covariates) or 'none')}, held at their means) at the 10th, 50th "
+             f"and 90th percentile of <code>{html.escape(column)}</code>; the largest point "
+             f"displacement between the first and the last is {change:.4g}.</p>",
+             "<img src='regression.png' alt='fitted shapes'>"]
+    if renders:
+        parts.append("<div class='grid' style='grid-template-columns:repeat(3,1fr)'>"
+                     + "".join(f"<img src='renders/{n}' alt='{n}'>" for n in renders) + "</div>")
+    return f"regress {column}", facts, "\n".join(parts)
+
+
+def _test_facts(test, alpha):
+    return {"statistic": test.test, "n_perm": int(test.n_perm), "dof": int(test.dof),
+            "covariates": list(test.covariates), "tfce": test.tfce is not None,
+            "significant_fwe": int(np.sum(test.p_fwe < alpha)),
+            "significant_fdr": int(np.sum(test.p_fdr < alpha)),
+            "min_p_fwe": float(test.p_fwe.min()),
+            "max_abs_effect_size": float(np.nanmax(np.abs(test.effect_size))),
+            "max_effect": float(np.linalg.norm(test.effect, axis=1).max())}
+
+
+def _test_html(title, what, facts, alpha):
+    rows = [("points p_fwe < %g" % alpha, facts["significant_fwe"]),
+            ("points p_fdr < %g" % alpha, facts["significant_fdr"]),
+            ("min p_fwe", f"{facts['min_p_fwe']:.4g}"),
+            ("max |effect| per unit", f"{facts['max_effect']:.4g}"),
+            ("max |standardised effect|", f"{facts['max_abs_effect_size']:.4g}")]
+    return f"<h2>{html.escape(title)}</h2><p>{what}</p>" + _facts_table(rows)
+
+
+def glm_section(study, out, column, settings, tfce, alpha, plt):
+    """The per-point GLM of a column (Study.glm) with the group test's settings."""
+    test = study.glm(column, tfce=tfce, **settings)
+    facts = {"column": column, **_test_facts(test, alpha)}
+    what = (f"{'Hotelling T&sup2;' if test.test == 'hotelling' else 't along the normal'} of "
+            f"<code>{html.escape(column)}</code> per point, {test.n_perm} Freedman-Lane "
+            f"permutations, family-wise p by {'TFCE (E = 1, H = 2)' if tfce else 'the maximum statistic'}"
+            f"; covariates: {html.escape(', '.join(test.covariates) or 'none')}.")
+    return f"glm {column}", facts, _test_html(f"GLM: {column}", what, facts, alpha)
+
+
+def mixed_section(study, out, column, subject, settings, alpha, plt):
+    """The repeated-measures test (Study.mixed) of a column, scans grouped by `subject`."""
+    test = study.mixed(column, subject=subject, **settings)
+    facts = {"column": column, "subject": subject, "permutation": test.permutation,
+             "median_variance_ratio": float(np.median(test.variance_ratio)),
+             **_test_facts(test, alpha)}
+    what = (f"Random intercept per <code>{html.escape(subject)}</code> (REML per point, median "
+            f"variance ratio {facts['median_variance_ratio']:.3g}), {test.permutation} "
+            f"permutations ({test.n_perm}); the effect is the rate of change per unit of "
+            f"<code>{html.escape(column)}</code>.")
+    return f"mixed {column}", facts, _test_html(f"Repeated measures: {column}", what, facts, alpha)
+
+
+def classification_section(study, out, column, a, b, method, n_perm, seed, plt):
+    """Leave-one-out classification of a against b (Study.classify): accuracy, permutation
+    p-value, the permuted accuracies and the per-subject scores (classification.png)."""
+    res = study.classify(column, a, b, method=method, cv="loo", n_perm=n_perm, seed=seed)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.2))
+    ax1.hist(res.null, bins=np.linspace(0, 1, 22), color="0.6")
+    ax1.axvline(res.accuracy, color="#cc3311", label=f"observed {res.accuracy:.2f}")
+    ax1.set_xlabel("accuracy under permuted labels")
+    ax1.legend(frameon=False, fontsize=8)
+    groups = np.asarray(study.table()[column]).astype(str)
+    groups = groups[(groups == str(a)) | (groups == str(b))]
+    for j, g in enumerate((str(a), str(b))):
+        sel = groups == g
+        ax2.scatter(res.scores[sel], np.full(sel.sum(), j), label=g, s=20)
+    ax2.axvline(0, color="0.7")
+    ax2.set_yticks([0, 1], [str(a), str(b)])
+    ax2.set_xlabel(f"out-of-fold {method} score (positive: {a})")
+    fig.tight_layout()
+    fig.savefig(out / "classification.png", dpi=110)
+    plt.close(fig)
+    facts = {"column": column, "a": str(a), "b": str(b), "method": method, "cv": "loo",
+             "accuracy": res.accuracy, "p_value": res.p_value, "n_perm": res.n_perm,
+             "chance": res.chance, "scores": {str(i): float(v) for i, v in
+                                              zip(res.ids if res.ids is not None else range(len(res.scores)), res.scores)}}
+    rows = [("accuracy (leave one out)", f"{res.accuracy:.3f}"), ("permutation p", f"{res.p_value:.4g}"),
+            ("permutations", res.n_perm), ("chance (larger group)", f"{res.chance:.3f}")]
+    page = (f"<h2>Classification: {html.escape(str(a))} vs {html.escape(str(b))} ({html.escape(method)})</h2>"
+            + _facts_table(rows) + "<img src='classification.png' alt='classification'>")
+    return f"classify {column}", facts, page
