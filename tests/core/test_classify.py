@@ -7,7 +7,7 @@ import pytest
 import scipy.stats
 
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import statistics as st
+from study_stub import ArrayStudy
 
 pytest.importorskip("sklearn")
 from spharm_tools.population import classify as cl  # noqa: E402
@@ -60,20 +60,6 @@ def test_null_p_values_are_uniform():
     X, labels, _ = separated(7, 8, 8, P=2, delta=4.0)
     res = cl.classify(X, labels, "a", "b", "lda", cv=2, n_perm=19)
     assert res.p_value == 1 / 20 and res.null.shape == (19,)
-
-
-class ArrayStudy(st.StatisticsMixin):
-    def __init__(self, X, table):
-        self._X, self._table = X, table
-
-    def points(self):
-        return self._X
-
-    def table(self):
-        return self._table
-
-    def test_procrustes(self):
-        return "none"
 
 
 def test_study_classify_and_refusals():

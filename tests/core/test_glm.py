@@ -13,6 +13,7 @@ from spharm_tools.population import glm as lm
 from spharm_tools.population import statistics as st
 from spharm_tools.population import tfce as tf
 from spharm_tools.population.synthetic import bump, cap_angle
+from study_stub import ArrayStudy
 
 sm = pytest.importorskip("statsmodels.api")
 
@@ -93,21 +94,6 @@ def test_glm_of_two_groups_is_group_test():
                                    rtol=1e-10)
 
 
-class TableStudy(st.StatisticsMixin):
-    def __init__(self, X, table, F):
-        self._X, self._table = X, table
-        self.sampling = (np.zeros((X.shape[1], 3)), F)
-
-    def points(self):
-        return self._X
-
-    def table(self):
-        return self._table
-
-    def test_procrustes(self):
-        return "none"
-
-
 def test_study_glm_and_regress(sphere):
     V, F = sphere
     rng = np.random.default_rng(6)
@@ -117,7 +103,7 @@ def test_study_glm_and_regress(sphere):
     direction = rng.normal(size=(len(V), 3))
     X = V[None] * (1 + 0.01 * (age[:, None, None] - 65)) + 0.02 * direction * (sex == "m")[:, None, None]
     X = X + 0.001 * rng.normal(size=X.shape)
-    study = TableStudy(X, {"age": age, "sex": sex, "group": np.array(["a"] * 8 + ["b"] * 8)}, F)
+    study = ArrayStudy(X, {"age": age, "sex": sex, "group": np.array(["a"] * 8 + ["b"] * 8)}, F)
     res = study.glm("age", covariates=("sex",), n_perm=50)
     assert res.regressor == "age" and res.covariates == ("sex=m",)
     np.testing.assert_allclose(res.effect, 0.01 * V, atol=2e-4)
@@ -135,9 +121,9 @@ def test_study_glm_and_regress(sphere):
         study.regress("sex", [1.0])
     table = dict(study.table(), site=np.array(["x", "y", "z", "w"] * 4))
     with pytest.raises(SpharmError, match="4 values"):
-        TableStudy(X, table, F).glm("site", n_perm=10)
+        ArrayStudy(X, table, F).glm("site", n_perm=10)
     with pytest.raises(SpharmError, match="constant"):
-        TableStudy(X, dict(table, one=np.ones(n)), F).glm("one", n_perm=10)
+        ArrayStudy(X, dict(table, one=np.ones(n)), F).glm("one", n_perm=10)
 
 
 # ----------------------------------------------------------------------------- TFCE

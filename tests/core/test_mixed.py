@@ -8,7 +8,7 @@ import pytest
 
 from spharm_tools.errors import SpharmError
 from spharm_tools.population import mixed as mx
-from spharm_tools.population import statistics as st
+from study_stub import ArrayStudy
 
 sm = pytest.importorskip("statsmodels.api")
 
@@ -118,24 +118,15 @@ def test_between_subject_regressor_and_study_mixed():
     assert res.permutation == "between-subject"
     assert (res.p[:2] < 0.05).all()
 
-    class Scans(st.StatisticsMixin):
-        def points(self):
-            return X
-
-        def table(self):
-            return {"subject": subject, "time": time, "age": age}
-
-        def test_procrustes(self):
-            return "none"
-
-    out = Scans().mixed("time", covariates=("age",), n_perm=49)
+    scans = ArrayStudy(X, {"subject": subject, "time": time, "age": age})
+    out = scans.mixed("time", covariates=("age",), n_perm=49)
     ref = mx.mixed(X, time, subject, n_perm=49, covariates=age[:, None], covariate_names=("age",),
                    procrustes="none", name="time")
     np.testing.assert_array_equal(out.statistic, ref.statistic)
     np.testing.assert_array_equal(out.p, ref.p)
     with pytest.raises(SpharmError, match="not numeric"):
-        Scans().mixed("subject")
+        scans.mixed("subject")
     with pytest.raises(SpharmError, match="no column 'patient'"):
-        Scans().mixed("time", subject="patient")
+        scans.mixed("time", subject="patient")
     with pytest.raises(SpharmError, match="one scan"):
         mx.mixed(X, time, np.arange(len(time)), n_perm=9)

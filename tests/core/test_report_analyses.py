@@ -8,39 +8,31 @@ import numpy as np
 import pytest
 
 import spharm_tools.core as sp
-from spharm_tools.population import report, statistics as st
+from spharm_tools.population import report
+from study_stub import ArrayStudy
 from spharm_tools.population.view import RENDER_PERCENTILES
 
 
-class AgingStudy(st.StatisticsMixin):
-    def __init__(self, path):
-        self.path = path
-        V, F = (np.asarray(a) for a in sp.icosphere(2))
-        self.sampling = (V, F)
-        rng = np.random.default_rng(0)
-        n = 16
-        age = rng.uniform(55, 85, n)
-        X = V * np.array([2.0, 1.2, 0.8]) * (1 + 0.01 * (age - 70))[:, None, None]
-        X = X + rng.normal(scale=0.02, size=(n, len(V), 3))
-        X[8:] += 0.3 * np.clip(V[:, 2] - 0.6, 0, None)[:, None] * V
-        self._X = X
-        self._table = {"id": np.array([f"s{i}" for i in range(n)]),
-                       "group": np.array(["ctl"] * 8 + ["pat"] * 8), "age": age,
-                       "subject": np.array([f"p{i // 2}" for i in range(n)])}
-
-    def points(self):
-        return self._X
-
-    def table(self):
-        return self._table
-
-    def test_procrustes(self):
-        return "none"
+def aging_study():
+    """16 subjects on icosphere level 2 scaled by age, a bump in group pat, two per subject."""
+    V, F = (np.asarray(a) for a in sp.icosphere(2))
+    rng = np.random.default_rng(0)
+    n = 16
+    age = rng.uniform(55, 85, n)
+    X = V * np.array([2.0, 1.2, 0.8]) * (1 + 0.01 * (age - 70))[:, None, None]
+    X = X + rng.normal(scale=0.02, size=(n, len(V), 3))
+    X[8:] += 0.3 * np.clip(V[:, 2] - 0.6, 0, None)[:, None] * V
+    study = ArrayStudy(X, {"id": np.array([f"s{i}" for i in range(n)]),
+                           "group": np.array(["ctl"] * 8 + ["pat"] * 8), "age": age,
+                           "subject": np.array([f"p{i // 2}" for i in range(n)])}, F)
+    study.sampling = (V, F)
+    return study
 
 
 def test_analysis_sections(tmp_path):
     pytest.importorskip("sklearn")
-    study = AgingStudy(tmp_path / "study")
+    study = aging_study()
+    study.path = tmp_path / "study"
     exe = tmp_path / "fake-blender"
     log = tmp_path / "argv.json"
     exe.write_text(f"#!{sys.executable}\nimport json, sys\njson.dump(sys.argv[1:], open({str(log)!r}, 'w'))\n")

@@ -106,21 +106,28 @@ class SPHARM_OT_load_study(operators._JobOperator, bpy.types.Operator):
         return text
 
 
-class SPHARM_OT_population_test(operators._JobOperator, bpy.types.Operator):
-    """Test group A against group B per point of the mean shape (permutations) and show it"""
-    bl_idname = "spharm.population_test"
-    bl_label = "Run Test"
+class _OnMean(operators._JobOperator):
+    """A job on the active study mean, one at a time."""
 
     @classmethod
     def poll(cls, context):
         return _is_mean(context) and not context.window_manager.spharm_job.running
 
+
+def _covariates(s):
+    return tuple(c.strip() for c in s.covariates.split(",") if c.strip())
+
+
+class SPHARM_OT_population_test(_OnMean, bpy.types.Operator):
+    """Test group A against group B per point of the mean shape (permutations) and show it"""
+    bl_idname = "spharm.population_test"
+    bl_label = "Run Test"
+
     def make_job(self, context):
         s = _settings(context)
-        covariates = tuple(c.strip() for c in s.covariates.split(",") if c.strip())
         return population.GroupTestJob(context.active_object, s.column, s.group_a, s.group_b,
                                        show=s.show if s.show != "none" else None,
-                                       statistic=s.statistic, n_perm=s.n_perm, covariates=covariates)
+                                       statistic=s.statistic, n_perm=s.n_perm, covariates=_covariates(s))
 
     def message(self, test):
         info = bpy.context.active_object[population.TEST_KEY]
@@ -130,7 +137,7 @@ class SPHARM_OT_population_test(operators._JobOperator, bpy.types.Operator):
 
 def analysis_job(obj, s):
     """The job of the panel's chosen analysis for the mean object obj and settings s."""
-    covariates = tuple(c.strip() for c in s.covariates.split(",") if c.strip())
+    covariates = _covariates(s)
     if s.analysis == "regress":
         return population.RegressJob(obj, s.variable, covariates, s.label or None)
     if s.analysis == "classify":
@@ -146,14 +153,10 @@ def analysis_job(obj, s):
                                      show=s.show if s.show != "none" else None, **options)
 
 
-class SPHARM_OT_population_analysis(operators._JobOperator, bpy.types.Operator):
+class SPHARM_OT_population_analysis(_OnMean, bpy.types.Operator):
     """Run the chosen analysis of the study and build its shape keys and colour maps"""
     bl_idname = "spharm.population_analysis"
     bl_label = "Run Analysis"
-
-    @classmethod
-    def poll(cls, context):
-        return _is_mean(context) and not context.window_manager.spharm_job.running
 
     def make_job(self, context):
         return analysis_job(context.active_object, _settings(context))
