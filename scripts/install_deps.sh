@@ -30,7 +30,7 @@ fi
 # Debian's Blender runs Debian's /usr/bin/python3: the population layer needs zarr v3 (which
 # needs numpy >= 1.26; Debian 12 ships 1.24) and SciPy >= 1.11 (false_discovery_control) there.
 # numpy stays below 2 so Debian's compiled modules (matplotlib) keep working. The panel's
-# classification needs scikit-learn there.
-if [ -x /usr/bin/python3 ] && ! /usr/bin/python3 -c "import zarr, sklearn, scipy.stats; scipy.stats.false_discovery_control" >/dev/null 2>&1; then
-  /usr/bin/python3 -m pip install -q --break-system-packages "numpy>=1.26,<2" "scipy>=1.11,<1.14" "zarr>=3" "scikit-learn>=1.3,<1.8"
+# classification needs scikit-learn there, its TFCE numba (it runs uncompiled, slowly, without).
+if [ -x /usr/bin/python3 ] && ! /usr/bin/python3 -c "import zarr, sklearn, numba, scipy.stats; scipy.stats.false_discovery_control" >/dev/null 2>&1; then
+  /usr/bin/python3 -m pip install -q --break-system-packages "numpy>=1.26,<2" "scipy>=1.11,<1.14" "zarr>=3" "scikit-learn>=1.3,<1.8" "numba>=0.59,<0.62"
 fi
