@@ -6,7 +6,7 @@ SPHARM-MAT's own maps (its CALD maps, FOE-aligned, on the same icosphere).
     python3 bench/bench_classify_hippo.py ../shared/data/cohorts/spharmmat_hippo \
         --out bench/results [--n-perm 1000]
 
-writes classify_hippo.md into --out.
+writes classify_hippo.md (or --name) into --out.
 """
 import argparse
 import os
@@ -31,6 +31,9 @@ def main():
     ap.add_argument("cohort", type=Path, help="the spharmmat_hippo folder")
     ap.add_argument("--out", type=Path, default=Path("bench/results"))
     ap.add_argument("--n-perm", type=int, default=1000)
+    ap.add_argument("--runs", default=",".join(f"{m}:{f}" for m, f in RUNS),
+                    help="method:features pairs, comma-separated (default %(default)s)")
+    ap.add_argument("--name", default="classify_hippo.md", help="the results file's name")
     args = ap.parse_args()
     des = args.cohort / "des"
     Vs = np.asarray(sp.icosphere(LEVEL)[0])
@@ -42,7 +45,7 @@ def main():
         built = time.perf_counter() - t0
         ids_m, X_m = spharmmat_points(des, Vs)
         labels_m = np.array([i[0] for i in ids_m])
-        for method, features in RUNS:
+        for method, features in (r.split(":", 1) for r in args.runs.split(",")):
             t = time.perf_counter()
             res = study.classify("group", "a", "b", method, features, "loo", args.n_perm)
             rows.append(("spharm-tools study", method, features, res, time.perf_counter() - t))
@@ -70,7 +73,7 @@ def main():
     lines += ["", "With 5 + 5 subjects one subject is 0.1 of accuracy, and the smallest "
               "p-value that 10 subjects' 252 distinct labelings allow is about 1/252."]
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "classify_hippo.md").write_text("\n".join(lines) + "\n")
+    (args.out / args.name).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
