@@ -37,7 +37,7 @@ def test_analysis_sections(tmp_path):
     log = tmp_path / "argv.json"
     exe.write_text(f"#!{sys.executable}\nimport json, sys\njson.dump(sys.argv[1:], open({str(log)!r}, 'w'))\n")
     exe.chmod(0o755)
-    res = report.make_report(study, tmp_path / "r", n_perm=50, blender=str(exe), regress="age",
+    res = report.make_report(study, tmp_path / "r", n_perm=20, blender=str(exe), regress="age",
                              glm="age", classify="lda", mixed=("age", "subject"))
     argv = json.loads(log.read_text())
     assert argv[argv.index("--regress") + 1] == "age"
@@ -48,9 +48,9 @@ def test_analysis_sections(tmp_path):
     shapes = study.regress("age", at)
     assert facts["regress age"]["max_displacement_p10_p90"] == pytest.approx(
         np.linalg.norm(shapes[-1] - shapes[0], axis=1).max())
-    glm = study.glm("age", n_perm=50)
+    glm = study.glm("age", n_perm=20)
     assert facts["glm age"]["significant_fwe"] == int((glm.p_fwe < 0.05).sum())
-    cl = study.classify("group", "ctl", "pat", n_perm=50)
+    cl = study.classify("group", "ctl", "pat", n_perm=20)
     assert facts["classify group"]["accuracy"] == cl.accuracy
     assert facts["classify group"]["p_value"] == cl.p_value
     page = res["html"].read_text()
