@@ -112,6 +112,7 @@ def test_panel_runs_an_analysis(ctx, age_study):
     assert obj.name in line
 
 
+@pytest.mark.slow  # see the development loop in README
 def test_batch_regress_glm_classify_renders(ctx, age_study, tmp_path, capsys):
     from spharm_tools import batch
 

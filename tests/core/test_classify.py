@@ -48,6 +48,7 @@ def test_pca_features_and_nonlinear_svm():
     assert res.direction is None
 
 
+@pytest.mark.slow  # see the development loop in README
 def test_null_p_values_are_uniform():
     p = []
     for seed in range(20):

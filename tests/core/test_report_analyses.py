@@ -29,6 +29,7 @@ def aging_study():
     return study
 
 
+@pytest.mark.slow  # see the development loop in README
 def test_analysis_sections(tmp_path):
     pytest.importorskip("sklearn")
     study = aging_study()
