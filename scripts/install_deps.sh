@@ -23,13 +23,19 @@ fi
 # The pip Python: build tools, test tools, and the bpy module for in-process Blender tests.
 py=${PYTHON:-python3}
 req="$(dirname "$0")/requirements-dev.txt"
-if ! "$py" -c "import numpy, scipy, pytest, pybind11, meshio, bpy, nibabel, nrrd, dask, distributed, zarr, dask_jobqueue, tqdm, hypothesis, matplotlib, auditwheel, vtk" >/dev/null 2>&1; then
+if ! "$py" -c "import numpy, scipy, pytest, pybind11, meshio, bpy, nibabel, nrrd, dask, distributed, zarr, dask_jobqueue, tqdm, hypothesis, matplotlib, auditwheel, vtk, igl" >/dev/null 2>&1; then
   "$py" -m pip install -q -r "$req"
 fi
 
 # Debian's Blender runs Debian's /usr/bin/python3: the population layer needs zarr v3 (which
 # needs numpy >= 1.26; Debian 12 ships 1.24) and SciPy >= 1.11 (false_discovery_control) there.
-# numpy stays below 2 so Debian's compiled modules (matplotlib) keep working.
-if [ -x /usr/bin/python3 ] && ! /usr/bin/python3 -c "import zarr, scipy.stats; scipy.stats.false_discovery_control" >/dev/null 2>&1; then
-  /usr/bin/python3 -m pip install -q --break-system-packages "numpy>=1.26,<2" "scipy>=1.11,<1.14" "zarr>=3"
+# numpy stays below 2 so Debian's compiled modules (matplotlib) keep working. The panel's
+# classification needs scikit-learn there, its TFCE numba (it runs uncompiled, slowly, without).
+if [ -x /usr/bin/python3 ] && ! /usr/bin/python3 -c "import zarr, sklearn, numba, scipy.stats; scipy.stats.false_discovery_control" >/dev/null 2>&1; then
+  /usr/bin/python3 -m pip install -q --break-system-packages "numpy>=1.26,<2" "scipy>=1.11,<1.14" "zarr>=3" "scikit-learn>=1.3,<1.8" "numba>=0.59,<0.62"
+fi
+# The genus-0 proxy (spharm_tools.proxy) in Debian's Blender: libigl (its wheel needs only
+# numpy and scipy, which the line above provides).
+if [ -x /usr/bin/python3 ] && ! /usr/bin/python3 -c "import igl" >/dev/null 2>&1; then
+  /usr/bin/python3 -m pip install -q --break-system-packages --no-deps "libigl>=2.5,<3"
 fi

@@ -17,6 +17,8 @@ from spharm_tools.errors import SpharmError
 from spharm_tools.population import cli, synthetic
 from spharm_tools.population.store import subject_key
 
+pytestmark = pytest.mark.slow  # see the development loop in README
+
 ROOT = Path(__file__).resolve().parents[2]
 SETTINGS = dict(degree=10, level=3)
 N = 8
@@ -234,4 +236,4 @@ def test_landmark_names_differing_from_template_fail_that_subject(tmp_path, coho
     summ = sp.run_cohort(tmp_path / "m.csv", tmp_path / "study", workers=0, template="t", **SETTINGS)
     assert summ["done"] == ["t"]
     assert summ["failed"]["bad"].startswith("manifest row 3, column landmarks (id 'bad'): landmark names")
-    assert sp.Study(tmp_path / "study").table()["method"][0] == "r-hstps"
+    assert sp.Study(tmp_path / "study").table()["method"][0] == "r-hstps+refine"

@@ -25,6 +25,7 @@ def _scipy_basis(S, L):
                      for l in range(L + 1) for m in range(-l, l + 1)], axis=1)
 
 
+@pytest.mark.slow
 def test_spharmmat_fvec_is_the_least_squares_fit_at_its_own_map(cohort):
     """On all 10 des/ subjects: fvec read as C satisfies the least-squares normal equations of
     its own surface at its own sph_verts in scipy's basis (B^H (V - B C) = 0 to 1e-12 of
@@ -103,6 +104,7 @@ def test_half_spectrum_reg_file_equals_the_coef(cohort):
     np.testing.assert_allclose(Ch, C, rtol=0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_para_meta_is_the_map_of_its_surf(cohort):
     """Each _para.meta loads as unit vectors for its _surf.meta (same count, same triangles)
     and covers the sphere once (signed areas sum to 4 pi). SPHARM-PDM's maps are not all

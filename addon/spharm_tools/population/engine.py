@@ -388,6 +388,9 @@ def _run(writer, m, s, workers, scheduler, retry_failed, threads, progress, log,
                 log(line)
         if bar:
             bar.close()
+        if s["groupwise"] and computed:
+            from .groupwise import run as groupwise
+            groupwise(writer, s, Vs, Fs, ex.map_, log)
     finally:
         ex.close()
     return _summary(writer, m, computed, skipped, t0, log)

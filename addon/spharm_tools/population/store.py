@@ -14,7 +14,10 @@ Layout of STUDY/ (every group is a zarr v3 group; arrays are small, one chunk ea
                    numbers: map quality, registration costs, E_m, E_a, seconds ...);
                    arrays (done only): coefficients (on the subject's own map, object frame
                    as loaded), registered (on the registered map, in the template's frame),
-                   points (P, 3) = registered reconstructed on the sampling mesh
+                   points (P, 3) = registered reconstructed on the sampling mesh; when
+                   the chain ended with the refinement, aligned (the coefficients before
+                   it) and held ((2, J, 3): the landmarks it held, template's and
+                   subject's sphere positions), which the group-wise pass reads
   index.jsonl      one JSON line per stored subject (id, key, status, figures, arrays): what
                    status() and table() read, without opening the groups; rewritten from the
                    groups (the truth) each time a run opens the study, appended per subject
@@ -42,6 +45,8 @@ Reader API (others code against it):
   .degree                     the expansion degree L
   .template_points()          (P, 3) the template on the sampling mesh, or None
   .done                       ids of the done subjects, in manifest order
+  .evaluate(k_max=None)       the shape model's quality: evaluation.shape_model_quality of
+                              the points on the sampling mesh
   .array(id, name)            one subject's stored array (checked: SpharmError if damaged)
   .points_dask(chunk=256)     points() as a dask array read from the store chunk subjects a
                               block (for statistics that stream over subjects)
@@ -66,7 +71,7 @@ FORMAT = "spharm-tools study"
 FORMAT_VERSION = 2          # 2: crc32c chunks, checksummed inputs, index.jsonl
 INDEX = "index.jsonl"
 LOCK = ".lock"
-SUBJECT_ARRAYS = ("coefficients", "registered", "points")
+SUBJECT_ARRAYS = ("coefficients", "registered", "points", "aligned", "held")
 
 
 def _zarr():
@@ -343,10 +348,13 @@ class StudyWriter:
 
     def write_subject(self, sid, result, inputs=None):
         """result: {"status": "done"|"failed: ...", "figures": {...}, arrays...}; inputs:
-        the file records it was computed from (inputs_of)."""
+        the file records it was computed from (inputs_of; None: those stored, for a subject
+        rewritten from its stored result, as the group-wise pass does)."""
         arrays = {k: result[k] for k in SUBJECT_ARRAYS if result.get(k) is not None}
+        if inputs is None:
+            inputs = self._records.get(sid, {}).get("inputs", {})
         rec = {"id": sid, "status": result["status"], "figures": _jsonable(result.get("figures", {})),
-               "inputs": inputs or {}, "arrays": {k: np.ndim(a) for k, a in arrays.items()}}
+               "inputs": inputs, "arrays": {k: np.ndim(a) for k, a in arrays.items()}}
         key = subject_key(sid)
         self._atomic(self.path / "subjects" / key, arrays, rec)
         rec["key"] = key
@@ -529,6 +537,13 @@ class Study(StatisticsMixin):
         """The template group's attributes: source (subject id or mesh file), landmark_names,
         figures, frame_rotation R and frame_center c (its frame: x' = R (x - c))."""
         return self._root["template"].attrs.asdict() if "template" in self._root else None
+
+    def evaluate(self, k_max=None, **options):
+        """evaluation.shape_model_quality(self.points(), sampling faces, k_max, **options):
+        compactness, generalization, specificity (point to point) and
+        generalization_surface, specificity_surface (point to surface), (k_max,) arrays."""
+        from .evaluation import shape_model_quality
+        return shape_model_quality(self.points(), self.sampling[1], k_max, **options)
 
     def figures(self, sid):
         r = self._record(sid)
