@@ -296,3 +296,18 @@ def test_native_thread_count_recorded_per_subject(clean):
     from spharm_tools import _native
     t = sp.Study(clean).table()
     np.testing.assert_array_equal(t["native_threads"], [_native.num_threads()] * 4)
+
+
+def test_rewritten_subject_keeps_its_input_records(clean, cohort, tmp_path):
+    """A subject rewritten from its stored result (the group-wise pass does) keeps the
+    records of its input files: the next run has nothing to do."""
+    out = _copy(clean, tmp_path)
+    st = sp.Study(out)
+    res = {k: st.array("s01", k) for k in ("coefficients", "registered", "points")}
+    w = StudyWriter(out, st.settings, st.fingerprint)
+    try:
+        w.write_subject("s01", dict(res, status="done", figures=st.figures("s01")))
+    finally:
+        w.close()
+    summ = sp.run_cohort(cohort.manifest, out, workers=0, **tc.SETTINGS)
+    assert summ["computed"] == [] and len(summ["skipped"]) == 4
