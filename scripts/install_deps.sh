@@ -23,7 +23,7 @@ fi
 # The pip Python: build tools, test tools, and the bpy module for in-process Blender tests.
 py=${PYTHON:-python3}
 req="$(dirname "$0")/requirements-dev.txt"
-if ! "$py" -c "import numpy, scipy, pytest, pybind11, meshio, bpy, nibabel, nrrd, dask, distributed, zarr, tqdm, hypothesis, matplotlib, auditwheel, vtk, igl" >/dev/null 2>&1; then
+if ! "$py" -c "import numpy, scipy, pytest, pybind11, meshio, bpy, nibabel, nrrd, dask, distributed, zarr, tqdm, hypothesis, matplotlib, auditwheel, vtk, igl, statsmodels, sklearn, numba" >/dev/null 2>&1; then
   "$py" -m pip install -q -r "$req"
 fi
 

@@ -5,7 +5,7 @@
 #   5.3.1       the newest bpy on PyPI (Python 3.13: scripts/python313.sh finds one; without
 #               it the leg is skipped, with that message)
 # Each bpy gets its own virtualenv under MATRIX_VENVS (default ~/.cache/spharm-venvs), made and
-# filled on first use (bpy, pytest, scipy, meshio, zarr, matplotlib, libigl; ~450 MB a version). The
+# filled on first use (bpy, pytest, scipy, meshio, zarr, matplotlib, libigl, scikit-learn; ~450 MB a version). The
 # native module comes from the in-tree build, or else the extension's wheel
 # (scripts/package_extension.sh), or else is built for that Python (build-py313/ for 3.13).
 # Prints a Markdown table of the results and exits non-zero if any version failed.
@@ -27,10 +27,10 @@ python_for() {  # base interpreter of a bpy version: 5.1+ wheels are Python 3.13
 
 venv_for() {  # makes the venv of bpy $1 (once) and prints its python
   local v=$1 dir="$venvs/bpy-$1"
-  if ! "$dir/bin/python" -c "import bpy, pytest, scipy, meshio, pybind11, zarr, matplotlib, igl" >/dev/null 2>&1; then
+  if ! "$dir/bin/python" -c "import bpy, pytest, scipy, meshio, pybind11, zarr, matplotlib, igl, sklearn" >/dev/null 2>&1; then
     mkdir -p "$venvs"
     [ -x "$dir/bin/python" ] || "$(python_for "$v")" -m venv "$dir" || return 1
-    "$dir/bin/python" -m pip install -q "bpy==$v" pytest scipy meshio pybind11 "zarr>=3" matplotlib "libigl>=2.5,<3" >&2 || return 1
+    "$dir/bin/python" -m pip install -q "bpy==$v" pytest scipy meshio pybind11 "zarr>=3" matplotlib "libigl>=2.5,<3" "scikit-learn>=1.3,<1.8" >&2 || return 1
   fi
   echo "$dir/bin/python"
 }
