@@ -42,6 +42,38 @@ find_library(CHOLMOD_LIBRARY cholmod)
 find_package(LAPACK)
 
 file(GLOB SPHARM_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/native/src/*.cpp)
+
+# ducc0 (GPL-2.0-or-later) is optional: its NUFFT-based spherical-harmonic transforms make the
+# expansion's fast pass (fast_pass.hpp). scripts/install_deps.sh fetches its PyPI sdist into
+# the cache folder below; CMake unpacks it and compiles only the few sources the transforms
+# need, into the core itself (so a prebuilt core carries them). Without it the fast pass is
+# left out and expand's auto runs the streaming passes.
+set(SPHARM_DEPS_CACHE "$ENV{HOME}/.cache/spharm-tools")
+if(DEFINED ENV{SPHARM_DEPS_CACHE})
+  set(SPHARM_DEPS_CACHE "$ENV{SPHARM_DEPS_CACHE}")
+endif()
+set(SPHARM_DUCC0_VERSION 0.42.0)
+set(SPHARM_DUCC0_SDIST "${SPHARM_DEPS_CACHE}/ducc0-${SPHARM_DUCC0_VERSION}.tar.gz" CACHE FILEPATH
+    "ducc0's sdist (scripts/install_deps.sh); absent: no fast expansion pass")
+set(SPHARM_DUCC0_SOURCES "")
+if(EXISTS "${SPHARM_DUCC0_SDIST}")
+  set(ducc0_root "${CMAKE_CURRENT_BINARY_DIR}/ducc0")
+  if(NOT EXISTS "${ducc0_root}/ducc0-${SPHARM_DUCC0_VERSION}/src/ducc0/sht/sht.cc")
+    file(ARCHIVE_EXTRACT INPUT "${SPHARM_DUCC0_SDIST}" DESTINATION "${ducc0_root}")
+  endif()
+  set(SPHARM_DUCC0_INCLUDE "${ducc0_root}/ducc0-${SPHARM_DUCC0_VERSION}/src")
+  foreach(f sht/sht.cc infra/threading.cc infra/mav.cc infra/string_utils.cc math/gl_integrator.cc
+            math/gridding_kernel.cc)
+    list(APPEND SPHARM_DUCC0_SOURCES "${SPHARM_DUCC0_INCLUDE}/ducc0/${f}")
+  endforeach()
+  # Its own optimisation flags (less than -ffast-math: no NaN assumptions); its warnings are not ours.
+  set_source_files_properties(${SPHARM_DUCC0_SOURCES} PROPERTIES COMPILE_OPTIONS
+    "-O3;-ffp-contract=fast;-fno-math-errno;-fno-trapping-math;-fno-signed-zeros;-w")
+  find_package(Threads REQUIRED)
+  message(STATUS "spharm: ducc0 ${SPHARM_DUCC0_VERSION} found: ${SPHARM_DUCC0_SDIST} (fast expansion pass)")
+else()
+  message(STATUS "spharm: ducc0's sdist not found (${SPHARM_DUCC0_SDIST}): no fast expansion pass")
+endif()
 if(CHOLMOD_INCLUDE_DIR AND CHOLMOD_LIBRARY)
   message(STATUS "spharm: CHOLMOD found: ${CHOLMOD_LIBRARY}")
 else()
@@ -61,7 +93,7 @@ function(spharm_add_core target arch prebuilt)
     set_target_properties(${target} PROPERTIES IMPORTED_LOCATION ${prebuilt})
     set(scope INTERFACE)
   else()
-    add_library(${target} STATIC ${SPHARM_CORE_SOURCES})
+    add_library(${target} STATIC ${SPHARM_CORE_SOURCES} ${SPHARM_DUCC0_SOURCES})
     # Eigen trips GCC 12's maybe-uninitialized on AVX-512 intrinsics: noise, not ours.
     target_compile_options(${target} PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
     set(scope PUBLIC)
@@ -75,6 +107,13 @@ function(spharm_add_core target arch prebuilt)
     target_include_directories(${target} ${scope} ${CHOLMOD_INCLUDE_DIR})
     target_link_libraries(${target} ${scope} ${CHOLMOD_LIBRARY})
     target_compile_definitions(${target} ${scope} SPHARM_HAVE_CHOLMOD=1)
+  endif()
+  if(SPHARM_DUCC0_SOURCES)
+    if(NOT prebuilt)
+      target_include_directories(${target} SYSTEM PRIVATE ${SPHARM_DUCC0_INCLUDE})
+    endif()
+    target_link_libraries(${target} ${scope} Threads::Threads)
+    target_compile_definitions(${target} ${scope} SPHARM_HAVE_DUCC0=1)
   endif()
   if(LAPACK_FOUND)
     target_link_libraries(${target} ${scope} ${LAPACK_LIBRARIES})

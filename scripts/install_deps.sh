@@ -27,6 +27,15 @@ if ! "$py" -c "import numpy, scipy, pytest, pybind11, meshio, bpy, nibabel, nrrd
   "$py" -m pip install -q -r "$req"
 fi
 
+# ducc0's source distribution (pinned; GPL-2.0-or-later): CMake compiles the few of its sources
+# that make expand's fast pass (CMakeLists.txt). Kept in a cache folder, never in the repository;
+# --no-binary for ducc0 alone (for every package it would build numpy from source too).
+cache=${SPHARM_DEPS_CACHE:-$HOME/.cache/spharm-tools}
+if [ ! -f "$cache/ducc0-0.42.0.tar.gz" ]; then
+  mkdir -p "$cache"
+  "$py" -m pip download -q --no-deps --no-build-isolation --no-binary ducc0 ducc0==0.42.0 -d "$cache"
+fi
+
 # Debian's Blender runs Debian's /usr/bin/python3: the population layer needs zarr v3 (which
 # needs numpy >= 1.26; Debian 12 ships 1.24) and SciPy >= 1.11 (false_discovery_control) there.
 # numpy stays below 2 so Debian's compiled modules (matplotlib) keep working.

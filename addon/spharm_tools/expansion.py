@@ -9,7 +9,7 @@ import numpy as np
 from . import _native, _validate
 from .errors import SpharmError
 
-METHODS = ("auto", "lsf", "irf", "cg")  # the names the native parser takes
+METHODS = ("auto", "lsf", "irf", "cg", "fast")  # the names the native parser takes
 
 
 def sph_harm(L, theta, phi):
@@ -43,14 +43,21 @@ def vertex_sphere_areas(S, F):
     return w
 
 
+def fast_pass_available():
+    """Whether this build has expand's method "fast" (built with ducc0's transforms)."""
+    return _native.fast_pass_available()
+
+
 def expand(V, S, L, method=None, *, progress=None, return_info=False, **options):
     """Least-squares SPHARM coefficients of the surface V (N, 3) mapped to sphere points S.
 
     method (default {method!r}):
-      "auto": the fastest method that reaches the exact least-squares answer:
-             the direct solve for small degrees; otherwise preconditioned conjugate
-             gradients while their observed rate beats the direct solve's cost, handing
-             over to the direct solve on very uneven samplings.
+      "auto": the fastest method that reaches the exact least-squares answer: "fast"
+             first (in builds that have it, fast_pass_available()) while its observed rate
+             beats the exact methods' cost; then the direct solve for small degrees;
+             otherwise preconditioned conjugate gradients while their observed rate beats
+             the direct solve's cost, handing over to the direct solve on very uneven
+             samplings.
       "lsf": exact least squares by the normal equations, the Gram matrix built from the
              points' moments to degree 2L (time O(N L^2 + L^6), the same for any
              sampling), solved to relative normal-equation residual tol; memory
@@ -61,12 +68,18 @@ def expand(V, S, L, method=None, *, progress=None, return_info=False, **options)
              (relative). irf_passes=1 is the paper's single sweep.
       "cg":  preconditioned conjugate gradients to relative normal-equation residual tol
              (at most max_iter passes).
+      "fast": the same conjugate gradients with every pass through NUFFT-based
+             spherical-harmonic transforms of relative accuracy fast_eps, O(N + L^3) a
+             pass instead of O(N L^2); stops once the estimated excess of the squared
+             residual over the least-squares optimum is below fast_excess of it (or at tol,
+             or after max_iter passes). Raises SpharmError in builds without it.
     Options (keywords; defaults are the native ExpandOptions'): {options}.
     progress: optional callable(fraction) returning True/False/None; False cancels (raises
     Cancelled).
     Returns C ((L+1)^2, 3) complex128, or (C, info) with return_info=True, info holding the
-    method used, iterations (CG passes, IRF sweeps or lsf refinement steps), the final
-    relative residual (0 after a plain direct solve) and regularization: 0 for the exact
+    method used ("lsf", "irf", "cg" or "fast": auto says which ran), iterations (CG passes,
+    IRF sweeps or lsf refinement steps), the final relative normal-equation residual (0
+    after a plain direct solve) and regularization: 0 for the exact
     least-squares answer, > 0 where lsf's Gram matrix was too ill-conditioned for it (thin
     parts of a map) and the stable fit with that weight of a Laplace-Beltrami l(l+1) penalty
     (relative to the Gram matrix's mean diagonal) is returned instead.

@@ -1,5 +1,6 @@
 #include "common.hpp"
 #include "spharm/expand.hpp"
+#include "spharm/fast_pass.hpp"
 
 SPHARM_BIND(expand) {
   namespace py = pybind11;
@@ -17,9 +18,13 @@ SPHARM_BIND(expand) {
       .def_readwrite("irf_tol", &O::irf_tol)
       .def_readwrite("tol", &O::cg_tol)
       .def_readwrite("max_iter", &O::cg_max_iter)
+      .def_readwrite("fast_eps", &O::fast_eps)
+      .def_readwrite("fast_excess", &O::fast_excess)
       .def_property(
           "max_gram_gb", [](const O& o) { return o.max_gram_bytes / 1e9; },
           [](O& o, double gb) { o.max_gram_bytes = gb * 1e9; });
+  m.def("fast_pass_available", &spharm::fast_pass_available,
+        "Whether this build has expand's fast pass (method 'fast'; built with ducc0)");
   m.def(
       "expand",
       [](const spharm::MatrixX3d& V, const spharm::MatrixX3d& S, int L, const O& o,

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "spharm/basis_pass.hpp"
+#include "spharm/fast_pass.hpp"
 #include "spharm/gram.hpp"
 #include "spharm/sphere_grid.hpp"
 
@@ -147,28 +148,79 @@ class DensityPreconditioner {
 };
 
 
-// Preconditioned conjugate gradients on B^T B a = B^T V, one basis pass per iteration. With
-// pass_budget > 0 it gives up as soon as the observed convergence rate projects more passes
-// still to go than that (auto then takes the direct solve). Returns whether it converged.
-bool expand_cg(const SpherePoints& pts, const LegendreTable& table, int L, const Packed& b,
-               const ExpandOptions& opt, const Progress& progress, double pass_budget,
-               ExpandResult& out) {
-  const DensityPreconditioner M(pts, L, std::max(4, std::min(32, L / 3)));
+// Cost of one fast iteration (fast_pass.hpp: B^T B p for the three coordinates) in units of
+// one streaming CG pass, fitted to the two passes' 2-thread wall times at L = 85 on 20K and
+// 134K points (bench/results/expand_peers.md, "the fast pass's cost model").
+double fast_cost_in_passes(Eigen::Index N, int L) {
+  const double n = double(N), K = double(num_coeffs(L)), l1 = L + 1.0;
+  return (2.5e-7 * n + 1.24e-8 * l1 * l1 * l1) / (8.7e-10 * n * K);
+}
+
+// Preconditioned conjugate gradients on B^T B a = B^T V, one pass `apply` (B^T B, streaming or
+// fast) per iteration. With pass_budget > 0 it gives up as soon as the observed convergence
+// rate projects more passes still to go than that (auto then takes another method). With V
+// (the fast passes, which cannot reach cg_tol where the transforms' accuracy limits them) it
+// also stops once r^T M r, the error's B^T B-norm as far as M ~ (B^T B)^-1, which is the
+// excess of ||V - B a||^2 over its least-squares minimum, is below fast_excess of
+// ||V - B a||^2 = ||V||^2 - a.b - a.r (r = b - B^T B a) in every coordinate. Returns whether
+// it converged (to cg_tol, or so).
+template <class Apply>
+bool expand_cg(int L, const Packed& b, Apply&& apply, const DensityPreconditioner& M,
+               const MatrixX3d* V, const ExpandOptions& opt, const Progress& progress,
+               double pass_budget, ExpandResult& out) {
   report(progress, 0);
+  const MatrixX3d bu = unpack(b, L);
+  Eigen::Array<double, 1, 3> v2 = Eigen::Array<double, 1, 3>::Zero();
+  if (V) v2 = V->colwise().squaredNorm().array();
+  bool excess_met = false;
   const PcgResult cg = pcg(
-      unpack(b, L), [&](const MatrixX3d& p) { return unpack(normal_apply(pts, table, pack(p, L)), L); },
+      bu, [&](const MatrixX3d& p) { return unpack(apply(pack(p, L)), L); },
       [&](const MatrixX3d& r) { return unpack(M.apply(pack(r, L)), L); }, opt.cg_tol, opt.cg_max_iter,
-      [&](int it, double rel) {
+      [&](int it, double rel, const MatrixX3d& x, const MatrixX3d& r, const Eigen::Array<double, 1, 3>& rz) {
         report(progress, std::log(std::max(rel, 1e-300)) / std::log(opt.cg_tol));
+        // Iterations still to go at the observed rate: to cg_tol, or (fast) to the excess
+        // bound, rz falling as the residual's square.
+        double excess_to_go = 1e300;
+        if (V) {
+          const Eigen::Array<double, 1, 3> res2 =
+              v2 - x.cwiseProduct(bu).colwise().sum().array() - x.cwiseProduct(r).colwise().sum().array();
+          excess_met = (rz <= opt.fast_excess * res2).all();
+          if (excess_met) return false;
+          excess_to_go = (rz / (opt.fast_excess * res2.max(1e-300))).log().maxCoeff();
+        }
         if (pass_budget <= 0 || it < 2) return true;
         const double rate = std::pow(rel, 1.0 / it);  // rel started at 1
-        return rate < 1 && std::log(opt.cg_tol / rel) / std::log(rate) <= pass_budget;
+        if (!(rate < 1)) return false;
+        const double to_go = std::min(std::log(opt.cg_tol / rel) / std::log(rate), excess_to_go / (-2 * std::log(rate)));
+        // (The streaming rule compares the passes to go with the whole budget, as tuned.)
+        return to_go <= (V ? pass_budget - it : pass_budget);
       });
   out.coeffs = cg.x;
   out.iterations = cg.iterations;
   out.relative_residual = cg.relative_residual;
-  out.method_used = ExpandMethod::Cg;
-  return cg.converged;
+  out.method_used = V ? ExpandMethod::Fast : ExpandMethod::Cg;
+  return cg.converged || excess_met;
+}
+
+int smooth_degree(int L) { return std::max(4, std::min(32, L / 3)); }
+
+// cg through the streaming passes.
+bool expand_cg_streaming(const SpherePoints& pts, const LegendreTable& table, int L, const Packed& b,
+                         const DensityPreconditioner& M, const ExpandOptions& opt, const Progress& progress,
+                         double pass_budget, ExpandResult& out) {
+  return expand_cg(
+      L, b, [&](const Packed& p) { return normal_apply(pts, table, p); }, M, nullptr, opt, progress,
+      pass_budget, out);
+}
+
+// cg through the fast passes; pass_budget counts fast iterations.
+bool expand_fast(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, int L, const DensityPreconditioner& M,
+                 const ExpandOptions& opt, const Progress& progress, double pass_budget, ExpandResult& out) {
+  const FastPass fast(pts, L, opt.fast_eps);
+  const MatrixX3d Vc = V;
+  return expand_cg(
+      L, fast.analyse(V), [&](const Packed& p) { return fast.normal_apply(p); }, M, &Vc, opt, progress,
+      pass_budget, out);
 }
 
 // The paper's IRF: degrees [0, L0] first, then bands of `band` degrees fitted to the
@@ -248,6 +300,8 @@ void ExpandOptions::validate() const {
   if (!(irf_tol >= 0) || !std::isfinite(irf_tol)) refuse("irf_tol", "a finite number >= 0", irf_tol);
   if (!(cg_tol > 0) || !std::isfinite(cg_tol)) refuse("cg_tol (Python: tol)", "a finite number > 0", cg_tol);
   if (cg_max_iter < 1) refuse("cg_max_iter (Python: max_iter)", ">= 1", cg_max_iter);
+  if (!(fast_eps >= 1e-14 && fast_eps <= 1e-1)) refuse("fast_eps", "in [1e-14, 1e-1]", fast_eps);
+  if (!(fast_excess > 0 && fast_excess < 1)) refuse("fast_excess", "in (0, 1)", fast_excess);
   // +inf is allowed: no limit.
   if (!(max_gram_bytes > 0)) refuse("max_gram_bytes (Python: max_gram_gb)", "> 0", max_gram_bytes);
 }
@@ -257,8 +311,9 @@ ExpandMethod parse_expand_method(const std::string& name) {
   if (name == "lsf") return ExpandMethod::Lsf;
   if (name == "irf") return ExpandMethod::Irf;
   if (name == "cg") return ExpandMethod::Cg;
+  if (name == "fast") return ExpandMethod::Fast;
   throw std::invalid_argument("unknown expansion method '" + name +
-                              "': choose 'auto', 'lsf', 'irf' or 'cg'");
+                              "': choose 'auto', 'lsf', 'irf', 'cg' or 'fast'");
 }
 
 std::string to_string(ExpandMethod m) {
@@ -267,6 +322,7 @@ std::string to_string(ExpandMethod m) {
     case ExpandMethod::Lsf: return "lsf";
     case ExpandMethod::Irf: return "irf";
     case ExpandMethod::Cg: return "cg";
+    case ExpandMethod::Fast: return "fast";
   }
   return "?";
 }
@@ -288,21 +344,34 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
       expand_lsf(pts, V, L, nullptr, opt, progress, out);
       break;
     case ExpandMethod::Cg:
-      expand_cg(pts, table, L, analyse(pts, table, V), opt, progress, 0, out);
+      expand_cg_streaming(pts, table, L, analyse(pts, table, V), DensityPreconditioner(pts, L, smooth_degree(L)),
+                          opt, progress, 0, out);
+      break;
+    case ExpandMethod::Fast:
+      expand_fast(pts, V, L, DensityPreconditioner(pts, L, smooth_degree(L)), opt, progress, 0, out);
       break;
     default: {
-      // CG runs while the passes its observed rate projects cost less than the direct solve
-      // (quasi-uniform maps: 4-10 passes); uneven samplings hand over to it. Where the direct
-      // solve costs less than a typical CG run, 7 passes (low degrees, many points), CG is
-      // not worth a try.
+      // Costs in streaming passes. The fast passes run first (where built) while the
+      // iterations their observed rate projects cost less than the exact methods would.
+      // Then CG runs while the passes its observed rate projects cost less than the direct
+      // solve (quasi-uniform maps: 4-10 passes); uneven samplings hand over to it. Where the
+      // direct solve costs less than a typical CG run, 7 passes (low degrees, many points),
+      // CG is not worth a try.
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
       const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
+      const double exact = lsf_fits ? lsf : double(opt.cg_max_iter);
+      const DensityPreconditioner M(pts, L, smooth_degree(L));
+      if (fast_pass_available()) {
+        const double budget = exact / fast_cost_in_passes(S.rows(), L);
+        // Fewer than the dozen iterations random points take: not worth a try.
+        if (budget >= 12 && expand_fast(pts, V, L, M, opt, sub_progress(progress, 0, 0.5), budget, out)) break;
+      }
       if (lsf_fits && lsf < 7) {
         expand_lsf(pts, V, L, nullptr, opt, progress, out);
         break;
       }
       const Packed b = analyse(pts, table, V);  // B^T V, shared with lsf if CG hands over
-      if (!expand_cg(pts, table, L, b, opt, progress, lsf, out) && lsf_fits)
+      if (!expand_cg_streaming(pts, table, L, b, M, opt, progress, lsf, out) && lsf_fits)
         expand_lsf(pts, V, L, &b, opt, progress, out);
       break;
     }

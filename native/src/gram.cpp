@@ -297,7 +297,7 @@ PcgResult refine(const Eigen::MatrixXd& G, const Eigen::VectorXd& shift, const S
   return pcg(
       b, [&](const MatrixX3d& p) -> MatrixX3d { return symmetric_product(G, p) + shift.asDiagonal() * p; },
       [&](const MatrixX3d& r) { return F.solve(r); }, tol, max_iter,
-      [&](int it, double rel) {
+      [&](int it, double rel, const auto&...) {
         const bool gaining = it < 3 || rel <= 0.5 * last;
         last = rel;
         return gaining;

@@ -5,6 +5,7 @@ import pytest
 
 import spharm_tools.core as sp
 from spharm_tools.errors import Cancelled
+from spharm_tools.expansion import fast_pass_available
 
 from test_basis import random_sphere
 
@@ -209,7 +210,8 @@ def test_irf_reaches_lsf_error_on_reference_spheres(shared_data, surface, sphere
         C = sp.expand(V, S, L, method)
         ea[method] = sp.reconstruction_error(V, sp.reconstruct(C, S))[1]
     assert ea["irf"] <= ea["lsf"] * 1.01
-    assert ea["auto"] == pytest.approx(ea["lsf"], rel=1e-9)
+    # auto may take the fast pass, whose squared residual is within 1e-6 of the optimum's.
+    assert ea["auto"] == pytest.approx(ea["lsf"], rel=1e-6)
 
 
 def test_bunny_matches_the_independent_measurement(shared_data):
@@ -242,3 +244,77 @@ def test_long_calls_release_the_gil():
         done.set()
         t.join()
     assert during > 10
+
+
+# The fast pass (method "fast": CG through NUFFT-based transforms) must reach the exact
+# least-squares answer: its squared residual within 1e-6 (relative) of lsf's, its coefficients
+# those of lsf. Builds without ducc0's sources have no fast pass (CMakeLists.txt).
+needs_fast = pytest.mark.skipif(not fast_pass_available(),
+                                reason="this build has no fast pass (built without ducc0's sources)")
+
+
+def fast_against_lsf(V, S, L):
+    """(squared-residual excess of fast over lsf, max |C_fast - C_lsf| / max |C_lsf|, info)."""
+    fast, info = sp.expand(V, S, L, "fast", return_info=True)
+    exact = sp.expand(V, S, L, "lsf")
+    r2 = [((V - sp.reconstruct(C, S)) ** 2).sum() for C in (fast, exact)]
+    return r2[0] / r2[1] - 1, np.abs(fast - exact).max() / np.abs(exact).max(), info
+
+
+@needs_fast
+def test_fast_pass_is_our_basis():
+    # A band-limited surface is fitted exactly, so its coefficients come back: this checks the
+    # conversion to and from the transforms' own layout (every m, both signs) and its adjoint.
+    L = 30
+    S = random_sphere(4000, 31)
+    C, V = band_limited(L, S, 32)
+    got, info = sp.expand(V, S, L, "fast", return_info=True)
+    assert info["method"] == "fast"
+    assert np.abs(got - C).max() < 1e-6 * np.abs(C).max(), info
+
+
+@needs_fast
+def test_fast_reaches_lsf_on_noisy_random_points():
+    L = 40
+    S = random_sphere(12000, 33)
+    rng = np.random.default_rng(34)
+    V = S * (1 + 0.3 * np.sin(5 * S[:, :1]) * S[:, 1:2]) + 0.02 * rng.normal(size=S.shape)
+    excess, dc, info = fast_against_lsf(V, S, L)
+    assert abs(excess) <= 1e-6 and dc < 1e-3, (excess, dc, info)
+
+
+@needs_fast
+def test_fast_reaches_lsf_on_uneven_samplings():
+    # 70% of the points in a cap of 5% of the sphere (density ratio ~45): the point-density
+    # preconditioner must carry the fast CG to the optimum.
+    L = 14
+    rng = np.random.default_rng(21)
+    cap = random_sphere(20000, 22)
+    cap = cap[cap[:, 2] > 0.9][:1400]
+    S = np.vstack([random_sphere(600, 23), cap])
+    V = S * (1 + 0.2 * np.cos(4 * S[:, 2:]) * S[:, :1]) + 0.01 * rng.normal(size=S.shape)
+    excess, dc, info = fast_against_lsf(V, S, L)
+    assert abs(excess) <= 1e-6 and dc < 1e-3, (excess, dc, info)
+
+
+@needs_fast
+def test_fast_reaches_lsf_on_a_real_map(shared_data):
+    # fsaverage5 on its Praun-Hoppe map: the point density varies several-fold over the sphere.
+    V, F, S = load_pair(shared_data, "fsaverage5_white_lh", "fsaverage5_white_lh_sphere_praunhoppe")
+    excess, dc, info = fast_against_lsf(V, S, 30)
+    assert abs(excess) <= 1e-6 and dc < 1e-3, (excess, dc, info)
+
+
+@needs_fast
+def test_auto_takes_the_fast_pass_where_it_pays_and_says_so():
+    # Degree 60 on 15,000 points: the direct solve costs dozens of fast iterations.
+    L = 60
+    S = random_sphere(15000, 35)
+    rng = np.random.default_rng(36)
+    V = S * (1 + 0.3 * np.cos(4 * S[:, 1:2]) * S[:, :1]) + 0.02 * rng.normal(size=S.shape)
+    got, info = sp.expand(V, S, L, "auto", return_info=True)
+    assert info["method"] == "fast", info
+    exact = sp.expand(V, S, L, "lsf")
+    r2 = [((V - sp.reconstruct(C, S)) ** 2).sum() for C in (got, exact)]
+    assert abs(r2[0] / r2[1] - 1) <= 1e-6
+

@@ -10,9 +10,15 @@
 //        settles. One sweep is the paper's method as published.
 //   cg   conjugate gradients on the normal equations, matrix-free: each iteration is one
 //        streaming pass of the basis (B^T B p in one go). Converges to the lsf answer.
-//   auto the fastest of these that reaches the lsf answer: lsf where it costs less than 7
-//        cg passes, else cg while the passes its observed rate projects cost less than lsf,
-//        handing over to lsf when the sampling is uneven (and the Gram matrix fits in memory).
+//   fast cg with each pass through NUFFT-based transforms (fast_pass.hpp, O(N + L^3) a pass
+//        instead of O(N L^2)), the same preconditioner, stopped when the estimated excess of
+//        the squared residual ||V - B a||^2 over its least-squares minimum is below
+//        fast_excess of it (or at cg_tol). Only in builds with ducc0 (fast_pass_available()).
+//   auto the fastest of these that reaches the lsf answer: first fast (where built) while the
+//        iterations its observed rate projects cost less than the exact methods; then lsf
+//        where it costs less than 7 cg passes, else cg while the passes its observed rate
+//        projects cost less than lsf, handing over to lsf when the sampling is uneven (and
+//        the Gram matrix fits in memory).
 //
 // Coefficients come out in the real orthonormal basis of sh_basis.hpp; real_to_complex()
 // gives the complex ones of the public API.
@@ -25,7 +31,7 @@
 
 namespace spharm {
 
-enum class ExpandMethod { Auto, Lsf, Irf, Cg };
+enum class ExpandMethod { Auto, Lsf, Irf, Cg, Fast };
 
 struct ExpandOptions {
   ExpandMethod method = ExpandMethod::Auto;
@@ -38,6 +44,12 @@ struct ExpandOptions {
   // after max_iter passes).
   double cg_tol = 1e-11;
   int cg_max_iter = 300;
+  // fast: the transforms' relative accuracy, and the stop: estimated excess of the squared
+  // residual over the least-squares optimum at most this fraction of it (auto takes fast only
+  // so; a tenth of the 1e-6 the estimate is held to, as it is exact only up to the
+  // preconditioner's quality).
+  double fast_eps = 1e-10;
+  double fast_excess = 1e-7;
   // lsf refuses when its Gram matrix and factor (12 (L+1)^4 bytes) exceed this.
   double max_gram_bytes = 4e9;
 
@@ -48,7 +60,7 @@ struct ExpandOptions {
 struct ExpandResult {
   MatrixX3d coeffs;             // real basis, ((L+1)^2, 3)
   ExpandMethod method_used = ExpandMethod::Lsf;
-  int iterations = 0;           // cg iterations, irf sweeps, or lsf refinement steps
+  int iterations = 0;           // cg or fast iterations, irf sweeps, or lsf refinement steps
   double relative_residual = 0; // max over x, y, z of ||B^T r|| / ||B^T V||
   // lsf only: 0 for the exact least-squares answer; > 0 where the sampling's Gram matrix was
   // too ill-conditioned for it (density drops on thin parts of a map), the weight mu

@@ -16,8 +16,9 @@ struct PcgResult {
 };
 
 // apply(P) = A P and precondition(R) ~ A^-1 R, both (K x 3) -> (K x 3). Stops at `tol`, after
-// max_iter steps, or when keep_going(iterations, relative_residual), called after every
-// step that has not converged, returns false. From a zero start a zero column of B stays zero.
+// max_iter steps, or when keep_going(iterations, relative_residual, x, r, rz), called after
+// every step that has not converged with the iterate, its residual B - A X and the columns'
+// r^T M r (M the preconditioner: where M ~ A^-1, the A-norm of the error), returns false. From a zero start a zero column of B stays zero.
 // x0 is the starting guess (zero if empty).
 template <class Apply, class Precondition, class KeepGoing>
 PcgResult pcg(const MatrixX3d& b, Apply&& apply, Precondition&& precondition, double tol,
@@ -41,9 +42,10 @@ PcgResult pcg(const MatrixX3d& b, Apply&& apply, Precondition&& precondition, do
     r -= q * alpha.matrix().asDiagonal();
     ++out.iterations;
     out.relative_residual = rel();
-    if (out.relative_residual <= tol || !keep_going(out.iterations, out.relative_residual)) break;
+    if (out.relative_residual <= tol) break;
     z = precondition(r);
     const Row3 rz_new = r.cwiseProduct(z).colwise().sum().array();
+    if (!keep_going(out.iterations, out.relative_residual, out.x, r, rz_new)) break;
     p = z + p * ratio(rz_new, rz).matrix().asDiagonal();
     rz = rz_new;
   }
