@@ -32,15 +32,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / ".." / "shared" / "data"
-PAIRS = [
-    ("fsaverage5_white_lh", "fsaverage5_sphere_lh"),
-    ("fsaverage5_white_lh", "fsaverage5_white_lh_sphere_praunhoppe"),
-    ("conte69_32k_lh", "conte69_32k_lh_sphere"),
-    ("bunny_closed_37k", "bunny_closed_37k_sphere_praunhoppe"),
-    ("armadillo_43k", "armadillo_43k_sphere_praunhoppe"),
-    ("spharmpdm_surf43k", "spharmpdm_para43k"),
-    ("horse_48k", "horse_48k_sphere_praunhoppe"),
-]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_expand import PAIRS as TABLE1_PAIRS  # noqa: E402 (the shared pairs of bench_expand.py)
+
+PAIRS = TABLE1_PAIRS + [("fsaverage5_white_lh", "fsaverage5_white_lh_sphere_praunhoppe"),
+                        ("armadillo_43k", "armadillo_43k_sphere_praunhoppe")]
 
 CHILD = r"""
 import json, os, sys, time

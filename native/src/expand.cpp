@@ -173,6 +173,8 @@ bool expand_cg(int L, const Packed& b, Apply&& apply, const DensityPreconditione
   Eigen::Array<double, 1, 3> v2 = Eigen::Array<double, 1, 3>::Zero();
   if (V) v2 = V->colwise().squaredNorm().array();
   bool excess_met = false;
+  constexpr int kRateWindow = 4;
+  std::vector<double> history;  // relative residual after each iteration
   const PcgResult cg = pcg(
       bu, [&](const MatrixX3d& p) { return unpack(apply(pack(p, L)), L); },
       [&](const MatrixX3d& r) { return unpack(M.apply(pack(r, L)), L); }, opt.cg_tol, opt.cg_max_iter,
@@ -188,8 +190,13 @@ bool expand_cg(int L, const Packed& b, Apply&& apply, const DensityPreconditione
           if (excess_met) return false;
           excess_to_go = (rz / (opt.fast_excess * res2.max(1e-300))).log().maxCoeff();
         }
+        history.push_back(rel);
         if (pass_budget <= 0 || it < 2) return true;
-        const double rate = std::pow(rel, 1.0 / it);  // rel started at 1
+        // The streaming rule takes the mean rate since the start (rel started at 1), as tuned;
+        // the fast one the rate of the last kRateWindow iterations, as CG slows down on uneven
+        // samplings that the fast pass hands over.
+        const int w = std::min(it - 1, kRateWindow);
+        const double rate = V ? std::pow(rel / history[it - 1 - w], 1.0 / w) : std::pow(rel, 1.0 / it);
         if (!(rate < 1)) return false;
         const double to_go = std::min(std::log(opt.cg_tol / rel) / std::log(rate), excess_to_go / (-2 * std::log(rate)));
         // (The streaming rule compares the passes to go with the whole budget, as tuned.)
@@ -361,12 +368,15 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
       const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
       const double exact = lsf_fits ? lsf : double(opt.cg_max_iter);
       const DensityPreconditioner M(pts, L, smooth_degree(L));
+      bool fast_tried = false;
       if (fast_pass_available()) {
         const double budget = exact / fast_cost_in_passes(S.rows(), L);
         // Fewer than the dozen iterations random points take: not worth a try.
-        if (budget >= 12 && expand_fast(pts, V, L, M, opt, sub_progress(progress, 0, 0.5), budget, out)) break;
+        fast_tried = budget >= 12;
+        if (fast_tried && expand_fast(pts, V, L, M, opt, sub_progress(progress, 0, 0.5), budget, out)) break;
       }
-      if (lsf_fits && lsf < 7) {
+      // Where the fast CG gave up, the streaming one (the same iterates) would too.
+      if (lsf_fits && (lsf < 7 || fast_tried)) {
         expand_lsf(pts, V, L, nullptr, opt, progress, out);
         break;
       }

@@ -58,16 +58,21 @@ def test_matches_dense_least_squares_on_noisy_data():
     assert np.abs(irf - ref).max() < 1e-6
 
 
+def cap_sampling():
+    """70% of 2000 points in a cap of 5% of the sphere, and a noisy surface on them."""
+    rng = np.random.default_rng(21)
+    cap = random_sphere(20000, 22)
+    cap = cap[cap[:, 2] > 0.9][:1400]
+    S = np.vstack([random_sphere(600, 23), cap])
+    return S, S * (1 + 0.2 * np.cos(4 * S[:, 2:]) * S[:, :1]) + 0.01 * rng.normal(size=S.shape)
+
+
 def test_lsf_is_exact_on_very_uneven_samplings():
     # 70% of the points in a cap of 5% of the sphere (density ratio ~45, as on adaptive
     # meshes): lsf's Gram matrix comes from moments, auto hands over to it; both must still
     # be numpy's dense least squares.
     L = 14
-    rng = np.random.default_rng(21)
-    cap = random_sphere(20000, 22)
-    cap = cap[cap[:, 2] > 0.9][:1400]
-    S = np.vstack([random_sphere(600, 23), cap])
-    V = S * (1 + 0.2 * np.cos(4 * S[:, 2:]) * S[:, :1]) + 0.01 * rng.normal(size=S.shape)
+    S, V = cap_sampling()
     Y = sp.sph_harm(L, *sp.sphere_angles(S))
     ref = np.linalg.lstsq(Y, V.astype(complex), rcond=None)[0]
     for method in ("lsf", "auto", "cg"):
@@ -288,11 +293,7 @@ def test_fast_reaches_lsf_on_uneven_samplings():
     # 70% of the points in a cap of 5% of the sphere (density ratio ~45): the point-density
     # preconditioner must carry the fast CG to the optimum.
     L = 14
-    rng = np.random.default_rng(21)
-    cap = random_sphere(20000, 22)
-    cap = cap[cap[:, 2] > 0.9][:1400]
-    S = np.vstack([random_sphere(600, 23), cap])
-    V = S * (1 + 0.2 * np.cos(4 * S[:, 2:]) * S[:, :1]) + 0.01 * rng.normal(size=S.shape)
+    S, V = cap_sampling()
     excess, dc, info = fast_against_lsf(V, S, L)
     assert abs(excess) <= 1e-6 and dc < 1e-3, (excess, dc, info)
 
