@@ -373,8 +373,8 @@ def test_unknown_and_mistyped_options_name_the_option():
         sp.expand(V, V, 2, tolerance=1)
     with raises(sp.SpharmError, "irf_band", "integer"):
         sp.expand(V, V, 2, irf_band=2.5)
-    with raises(sp.SpharmError, "unknown", "'fast'"):
-        sp.expand(V, V, 2, method="fast")
+    with raises(sp.SpharmError, "unknown", "'fastest'"):
+        sp.expand(V, V, 2, method="fastest")
 
 
 def test_loader_module_keeps_one_dispatch():
