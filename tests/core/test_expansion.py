@@ -1,5 +1,8 @@
 """Expansion: every method against exact band-limited data and against a dense least-squares
 solve in numpy; the paper's IRF on real meshes with their reference spheres."""
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -262,6 +265,15 @@ def test_long_calls_release_the_gil():
 # those of lsf. Builds without ducc0's sources have no fast pass (CMakeLists.txt).
 needs_fast = pytest.mark.skipif(not fast_pass_available(),
                                 reason="this build has no fast pass (built without ducc0's sources)")
+
+
+def test_project_build_has_the_fast_pass():
+    """scripts/install_deps.sh fetches ducc0's sources into this cache, so a module built by the
+    project's own scripts has the fast pass: the tests above must not skip for a lost step."""
+    cache = Path(os.environ.get("SPHARM_DEPS_CACHE", Path.home() / ".cache" / "spharm-tools"))
+    if not list(cache.glob("ducc0-*.tar.gz")):
+        pytest.fail(f"ducc0's sources are not in {cache}: run scripts/install_deps.sh")
+    assert fast_pass_available(), "ducc0's sources are fetched but the module was built without them"
 
 
 def fast_against_lsf(V, S, L):
