@@ -24,6 +24,7 @@ def separated(seed, n_a, n_b, P=4, delta=2.0):
     return X, np.array(["a"] * n_a + ["b"] * n_b), u
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method,cv", [("lda", "loo"), ("svm", 5), ("logistic", 5)])
 def test_accuracy_is_the_bayes_rate(method, cv):
     n = 300

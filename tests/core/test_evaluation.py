@@ -130,6 +130,7 @@ def test_refuses_bad_input():
         sp.shape_model_quality(X[:2], F)
 
 
+@pytest.mark.slow
 def test_report_carries_the_curves(tmp_path):
     """make_report writes the evaluation's curves and numbers (report.json) for a study with
     Study.evaluate, and says which chain ran."""

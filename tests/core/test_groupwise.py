@@ -10,6 +10,8 @@ import spharm_tools.core as sp
 from spharm_tools.population import groupwise
 from spharm_tools.population.synthetic import planted_bump_cohort
 
+pytestmark = pytest.mark.slow  # a cohort run; see the development loop in README
+
 TOLERANCE = 1e-6
 
 

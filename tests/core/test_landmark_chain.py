@@ -9,6 +9,8 @@ import pytest
 import spharm_tools.core as sp
 from spharm_tools.population.synthetic import planted_bump_cohort
 
+pytestmark = pytest.mark.slow  # a cohort run; see the development loop in README
+
 # the held landmarks' largest angle after the refinement (rad); correspondence.LANDMARK_WEIGHT
 LANDMARK_TOLERANCE = 2e-3
 
