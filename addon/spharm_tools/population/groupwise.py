@@ -36,8 +36,7 @@ WARP_DEGREE = 2
 
 def _refine_one(item, target, settings, Vs, Fs):
     registered, held = item
-    Creg, figs = pipeline.refine(registered, target, settings, Vs, Fs, held, warp_degree=WARP_DEGREE)
-    return Creg, figs
+    return pipeline.refine(registered, target, settings, Vs, Fs, held, warp_degree=WARP_DEGREE)
 
 
 def _rms(C):
@@ -50,7 +49,7 @@ def run(writer, settings, Vs, Fs, mapper, log):
     docstring); mapper(fn, items, *args) runs fn over items (the run's executor).
     Returns the number of passes run (0: nothing to do)."""
     study = Study(writer.path)
-    ids, items, registered = [], [], []
+    ids, items = [], []
     for sid in study.done:
         g = study._subject(sid)
         if "aligned" not in g:
@@ -59,9 +58,9 @@ def run(writer, settings, Vs, Fs, mapper, log):
         # the first refinement held landmark j at the template's p_j of the registered map
         held = (g["held"][0], g["held"][0]) if "held" in g else None
         items.append((g["registered"][...], held))
-        registered.append(g["registered"][...])
     if len(ids) < 2:
         return 0
+    registered = [C for C, _ in items]
     scale = _rms(np.asarray(study._root["template"]["coefficients"][...]))
     target = np.mean(registered, axis=0)
     figs, change, it = None, np.inf, 0
