@@ -37,7 +37,7 @@ between correspondences.
 import numpy as np
 
 from ..errors import SpharmError
-from .statistics import _points, procrustes
+from .statistics import _pca, _points, procrustes
 from .synthetic import _closest_on_triangles
 
 N_SAMPLES = 200
@@ -70,14 +70,12 @@ class _Surface:
         return np.sqrt(d2.min(axis=1))
 
 
-def _pca(Z):
-    """Mean (D,), modes (D, r) and variances (r,) of the rows of Z (m, D); each mode's
-    largest component positive (a sign convention, so that the random shapes of the
+def _model(Z, P):
+    """Mean (D,), modes (D, r) and variances (r,) of the rows of Z (m, D = 3P): statistics._pca
+    (unweighted; each mode's largest component positive, so that the random shapes of the
     specificity are reproducible)."""
-    mu = Z.mean(axis=0)
-    U, s, _ = np.linalg.svd((Z - mu).T, full_matrices=False)
-    U = U * np.sign(U[np.argmax(np.abs(U), axis=0), np.arange(U.shape[1])])
-    return mu, U, s ** 2 / max(len(Z) - 1, 1)
+    mean, modes, variance, _, _ = _pca(Z.reshape(len(Z), P, 3), None, np.ones(P))
+    return mean.ravel(), modes.reshape(len(modes), -1).T, variance
 
 
 def _faces(faces, P):
@@ -113,14 +111,14 @@ def shape_model_quality(points, faces, k_max=None, *, n_samples=N_SAMPLES, candi
     surfaces = [_Surface(y, F) for y in Y]
     mean_dist = lambda A, B: float(np.mean(np.linalg.norm((A - B).reshape(-1, 3), axis=1)))
 
-    mu, U, lam = _pca(Z)
+    mu, U, lam = _model(Z, P)
     total = lam.sum()
     cum = np.cumsum(np.pad(lam, (0, max(0, k_max - len(lam)))))[:k_max]
     compactness = cum / total if total > 0 else np.ones(k_max)
 
     gen, gen_s = np.zeros(k_max), np.zeros(k_max)
     for i in range(n):
-        m, Ui, _ = _pca(np.delete(Z, i, axis=0))
+        m, Ui, _ = _model(np.delete(Z, i, axis=0), P)
         b = Ui[:, :k_max].T @ (Z[i] - m)
         for k in range(1, k_max + 1):
             rec = m + Ui[:, :k] @ b[:k]
