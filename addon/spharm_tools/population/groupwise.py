@@ -49,14 +49,17 @@ def run(writer, settings, Vs, Fs, mapper, log):
     docstring); mapper(fn, items, *args) runs fn over items (the run's executor).
     Returns the number of passes run (0: nothing to do)."""
     study = Study(writer.path)
-    ids, items = [], []
+    ids, items, kept = [], [], []
     for sid in study.done:
         g = study._subject(sid)
         if "aligned" not in g:
             continue
         ids.append(sid)
+        # the arrays the rewrite keeps, read once here
+        k = {name: g[name][...] for name in ("coefficients", "aligned", "held") if name in g}
+        kept.append(k)
         # the first refinement held landmark j at the template's p_j of the registered map
-        held = (g["held"][0], g["held"][0]) if "held" in g else None
+        held = (k["held"][0], k["held"][0]) if "held" in k else None
         items.append((g["registered"][...], held))
     if len(ids) < 2:
         return 0
@@ -74,9 +77,7 @@ def run(writer, settings, Vs, Fs, mapper, log):
         log(f"cohort: group-wise pass {it}: the mean moved {change:.2e} (of the template's RMS radius)")
         if change < TOL:
             break
-    for sid, Creg, f in zip(ids, registered, figs):
-        g = study._subject(sid)
-        res = {k: g[k][...] for k in ("coefficients", "aligned", "held") if k in g}
+    for sid, res, Creg, f in zip(ids, kept, registered, figs):
         old = study.figures(sid)
         old.update(f, groupwise_iterations=it, groupwise_change=change,
                    groupwise_converged=float(change < TOL))
