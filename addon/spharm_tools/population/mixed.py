@@ -171,12 +171,7 @@ def mixed(X, regressor, subjects, statistic="hotelling", n_perm=st.N_PERM, covar
         raise SpharmError("every subject has one scan: use glm (no repeated measures)")
     X = st._align(X, procrustes, None)[0]
     if d == 1:
-        if normals is None:
-            if faces is None:
-                raise SpharmError("statistic 'normal_t' needs the mean surface's normals "
-                                  "(normals=(P, 3)) or the sampling mesh's faces (faces=)")
-            normals = st.vertex_normals(X.mean(axis=0), faces)
-        normals = np.asarray(normals, dtype=np.float64)
+        normals = st._test_normals(normals, faces, X)
         Y = np.einsum("npi,pi->np", X, normals)[..., None]
     else:
         Y = X

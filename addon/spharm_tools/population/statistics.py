@@ -569,6 +569,21 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
                         chunk_bytes, groups=(a, b), tfce=tfce)
 
 
+def _test_normals(normals, faces, X):
+    """The normals (P, 3) of statistic "normal_t" on the aligned points X (n, P, 3): those
+    given, else the mean surface's (vertex_normals of X's mean on faces)."""
+    P = X.shape[1]
+    if normals is None:
+        if faces is None:
+            raise SpharmError("statistic 'normal_t' needs the mean surface's normals "
+                              "(normals=(P, 3)) or the sampling mesh's faces (faces=)")
+        normals = vertex_normals(X.mean(axis=0), faces)
+    normals = np.asarray(normals, dtype=np.float64)
+    if normals.shape != (P, 3):
+        raise SpharmError(f"normals must be ({P}, 3), got shape {normals.shape}")
+    return normals
+
+
 def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, faces,
                  procrustes, shrinkage, chunk_bytes, groups=None, regressor=None, tfce=False):
     """The test engine of `group_test` and `glm.glm` on checked inputs: per point, the
@@ -613,14 +628,7 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
     R3 = residuals(X)
     effect = np.tensordot(rg, R3, axes=(0, 0)) / c
     if statistic == "normal_t":
-        if normals is None:
-            if faces is None:
-                raise SpharmError("statistic 'normal_t' needs the mean surface's normals "
-                                  "(normals=(P, 3)) or the sampling mesh's faces (faces=)")
-            normals = vertex_normals(X.mean(axis=0), faces)
-        normals = np.asarray(normals, dtype=np.float64)
-        if normals.shape != (P, 3):
-            raise SpharmError(f"normals must be ({P}, 3), got shape {normals.shape}")
+        normals = _test_normals(normals, faces, X)
         R = np.einsum("npi,pi->np", R3, normals)[..., None]
     else:
         R = R3
