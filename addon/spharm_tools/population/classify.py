@@ -132,7 +132,7 @@ def estimator(method, k, n_train, seed, n_features):
     return make_pipeline(*steps, model)
 
 
-def _weights(fitted, method):
+def _weights(fitted):
     """The linear weight vector (n_features,) of a fitted pipeline (positive: class 1)."""
     steps = [s for _, s in fitted.steps]
     last = steps[-1]
@@ -175,11 +175,12 @@ def classify(F, labels, a, b, method="lda", features="points", cv="loo", n_perm=
     if not np.isfinite(Xf).all():
         raise SpharmError("the features hold non-finite numbers")
     splitter = _splitter(cv, seed, y)
-    n_train = min(len(tr) for tr, _ in splitter.split(Xf, y))
+    train = [tr for tr, _ in splitter.split(Xf, y)]
+    n_train = min(len(tr) for tr in train)
     if k is not None and k >= n_train:
         raise SpharmError(f"features {features!r}: a training fold holds {n_train} subjects, "
                           f"so at most {n_train - 1} components")
-    if method != "lda" and min(np.bincount(y[tr]).min() for tr, _ in splitter.split(Xf, y)) < INNER_FOLDS:
+    if method != "lda" and min(np.bincount(y[tr]).min() for tr in train) < INNER_FOLDS:
         raise SpharmError(f"method {method!r} tunes its parameters by {INNER_FOLDS}-fold "
                           f"cross-validation inside each training fold, which needs at least "
                           f"{INNER_FOLDS} subjects of each group there; use method='lda'")
@@ -195,7 +196,7 @@ def classify(F, labels, a, b, method="lda", features="points", cv="loo", n_perm=
     direction, sd = None, float("nan")
     if method in LINEAR:
         fitted = estimator(method, k, len(y), seed, Xf.shape[1]).fit(Xf, y)
-        w = _weights(fitted, method)
+        w = _weights(fitted)
         if points is None:
             W = w.reshape(-1, 3)
             Pts = Xf.reshape(len(y), -1, 3)
