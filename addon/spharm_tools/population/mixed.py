@@ -115,7 +115,7 @@ class _Fit:
     residuals W (P, n, d) and theta (P, n); `stats` scores regressors (B, n)."""
 
     def __init__(self, Y, N, gamma, blk, sizes):
-        self.blk, self.S = blk, len(sizes)
+        self.blk, self.S, self.sizes = blk, len(sizes), sizes
         self.theta = _theta(gamma, sizes, blk)
         Ns = _transform(N, self.theta, blk, self.S)
         self.Q = np.linalg.qr(Ns)[0]
@@ -125,8 +125,7 @@ class _Fit:
 
     def regressor(self, x):
         """The regressors x (B, n) transformed and made orthogonal to the nuisance: (B, P, n)."""
-        counts = np.bincount(self.blk, minlength=self.S)
-        means = np.stack([np.bincount(self.blk, weights=row, minlength=self.S) for row in x]) / counts
+        means = np.stack([np.bincount(self.blk, weights=row, minlength=self.S) for row in x]) / self.sizes
         g = x[:, None, :] - self.theta[None] * means[:, self.blk][:, None, :]
         return g - np.einsum("bpk,pnk->bpn", np.einsum("bpn,pnk->bpk", g, self.Q), self.Q)
 
