@@ -132,8 +132,11 @@ def genus0_proxy(V, F, resolution=None, target_vertices=None, progress=None):
     origin = lo + (ext - (n - 1) * h) / 2  # voxel (i, j, k) is centred at origin + h (i, j, k)
     axes = [origin[a] + h * np.arange(n[a]) for a in range(3)]
     Q = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    Fo = _oriented(igl, Vw, Fw) if facts["orientation_conflicts"] else Fw.astype(np.int64)
-    turned = _turned(Fw, Fo) if facts["orientation_conflicts"] else None
+    if facts["orientation_conflicts"]:
+        Fo = _oriented(igl, Vw, Fw)
+        turned = _turned(Fw, Fo)
+    else:
+        Fo, turned = Fw.astype(np.int64), None
     w = igl.fast_winding_number(Vw, Fo, Q)
     del Q
     inside = (np.abs(w) > 0.5).reshape(tuple(n))

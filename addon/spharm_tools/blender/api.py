@@ -395,24 +395,25 @@ class RegisterJob:
         info = {"template": self.tpl.name, "method": self.method, "landmarks": len(self.names),
                 "object_landmark_rms": float(rms), "matrix": np.asarray(T).ravel()}
         S_reg = self.S
-        if self.method != "object" and self.proxy is not None:
-            # The map came through a genus-0 proxy (not bijective on ind's own faces): warp the
-            # proxy's certified map, its landmarks at the proxy vertices nearest them on the
-            # sphere, and carry the warped map to ind's vertices as the map was.
-            pV, pF, pS = self.proxy
-            near = np.argmax(self.lm_ind_s @ pS.T, axis=1)
-            reg = sp.register_landmarks(pS, pF, near, self.lm_tpl_s, method=self.method,
-                                        progress=progress)
-            info.update(proxy_landmark_offset_deg=float(np.degrees(np.arccos(np.clip(
-                np.sum(pS[near] * self.lm_ind_s, axis=1), -1, 1)).max())))
-        elif self.method != "object":
-            reg = sp.register_landmarks(self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
-                                        method=self.method, progress=progress)
         if self.method != "object":
+            if self.proxy is None:
+                reg = sp.register_landmarks(self.S, self.F, self.lm_ind_s, self.lm_tpl_s,
+                                            method=self.method, progress=progress)
+                S_reg = reg.sphere
+            else:
+                # The map came through a genus-0 proxy (not bijective on ind's own faces): warp
+                # the proxy's certified map, its landmarks at the proxy vertices nearest them on
+                # the sphere, and carry the warped map to ind's vertices as the map was.
+                pV, pF, pS = self.proxy
+                near = np.argmax(self.lm_ind_s @ pS.T, axis=1)
+                reg = sp.register_landmarks(pS, pF, near, self.lm_tpl_s, method=self.method,
+                                            progress=progress)
+                info.update(proxy_landmark_offset_deg=float(np.degrees(np.arccos(np.clip(
+                    np.sum(pS[near] * self.lm_ind_s, axis=1), -1, 1)).max())))
+                S_reg = sp.transfer_map(self.V, self.F, pV, pF, reg.sphere)
             info.update({f"cost_{k}": v for k, v in reg.costs.items() if np.isscalar(v)})
             info.update(landmark_error_deg=float(np.degrees(reg.landmark_error)), steps=reg.steps,
                         candidates=reg.candidates)
-            S_reg = reg.sphere if self.proxy is None else sp.transfer_map(self.V, self.F, pV, pF, reg.sphere)
         # The aligned individual on the registered map, at the template's degree.
         C, xinfo = sp.expand(V_al, S_reg, self.degree, self.expand_method, progress=progress,
                              return_info=True)
