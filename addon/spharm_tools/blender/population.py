@@ -479,7 +479,7 @@ def add_trajectory(mean, label, at, shapes, column=None, covariates=(), collecti
     property `label` (at[0]..at[-1]) through piecewise-linear weights
     (view.trajectory_expressions), so the slider shows the fitted shape at its value; the
     property is keyframed as a sweep lo, hi, lo over the mean's sweep frames. Returns it."""
-    Fs = _faces(mean)
+    Fs = mesh_io.mesh_arrays(mean)[1]
     name = (mean.name[:-len("_mean")] if mean.name.endswith("_mean") else mean.name) + f"_{label}"
     obj = mesh_io.new_mesh_object(name, shapes[0], Fs, collection or mean.users_collection[0])
     storage.save_sphere(obj.data, storage.load_sphere(mean.data))
@@ -518,13 +518,6 @@ def set_trajectory(obj, value):
     obj.update_tag()
 
 
-def _faces(obj):
-    me = obj.data
-    F = np.empty(3 * len(me.polygons), dtype=np.int32)
-    me.polygons.foreach_get("vertices", F)
-    return F.reshape(-1, 3)
-
-
 class ClassifyJob:
     """The study's classification of groups a and b of `column` (study.classify, run()
     without bpy); finish() stores accuracy, p-value and per-subject scores on the mean and,
@@ -543,6 +536,17 @@ class ClassifyJob:
         return add_classification(self.obj, res, self.column)
 
 
+def _basis_without(mean, name):
+    """The mean's Basis coordinates (N, 3) float32, its key `name` removed first (an analysis
+    run again replaces its key)."""
+    keys = mean.data.shape_keys.key_blocks
+    if name in keys:
+        mean.shape_key_remove(keys[name])
+    base = np.empty(3 * len(mean.data.vertices), dtype=np.float32)
+    keys[0].data.foreach_get("co", base)
+    return base.reshape(-1, 3)
+
+
 def direction_property(method):
     return f"{method.upper()} direction (SD)"
 
@@ -555,12 +559,7 @@ def add_classification(mean, res, column):
     kb = None
     name = f"{res.method.upper()} direction"
     if res.direction is not None:
-        keys = mean.data.shape_keys.key_blocks
-        if name in keys:
-            mean.shape_key_remove(keys[name])
-        base = np.empty(3 * len(mean.data.vertices), dtype=np.float32)
-        keys[0].data.foreach_get("co", base)
-        co = base.reshape(-1, 3) + view.DIRECTION_SIGMA * res.direction_sd * res.direction
+        co = _basis_without(mean, name) + view.DIRECTION_SIGMA * res.direction_sd * res.direction
         kb = _sigma_key(mean, name, co, direction_property(res.method),
                         f"Along the {res.method} discriminant of {res.a} vs {res.b}, in SDs of "
                         "the subjects' projections (positive: towards a)", view.DIRECTION_SIGMA,
@@ -621,12 +620,7 @@ def add_rate_key(mean, test, column, units=1.0):
     """Shape key "<column> rate of change" = mean + effect x units (the fitted displacement
     over `units` of the column), slider -1..+1, driven by the property of the same name
     with "(x units)"."""
-    keys = mean.data.shape_keys.key_blocks
     name = rate_name(column)
-    if name in keys:
-        mean.shape_key_remove(keys[name])
-    base = np.empty(3 * len(mean.data.vertices), dtype=np.float32)
-    keys[0].data.foreach_get("co", base)
-    return _sigma_key(mean, name, base.reshape(-1, 3) + units * np.asarray(test.effect),
+    return _sigma_key(mean, name, _basis_without(mean, name) + units * np.asarray(test.effect),
                       f"{name} (x {units:g})", f"the population's change per {units:g} of {column}",
                       1.0, 1.0)
