@@ -105,8 +105,8 @@ def run(args):
     names = [o.name for o in bpy.data.objects if o != mean]
     say("objects", f"{mean.name} (modes {', '.join(k.name for k in mean.data.shape_keys.key_blocks[1:])})"
                    + (f"; {len(names)} more: {', '.join(names[:4])}{' ...' if len(names) > 4 else ''}" if names else ""))
+    covariates = tuple(c.strip() for c in args.covariates.split(",") if c.strip())
     if stats:
-        covariates = tuple(c.strip() for c in args.covariates.split(",") if c.strip())
         population.group_test(mean, *stats, alpha=args.alpha, show=None, **_given(
             statistic=args.statistic, n_perm=args.n_perm, covariates=covariates, seed=args.seed,
             procrustes=args.test_procrustes, shrinkage=args.shrinkage))
@@ -115,7 +115,6 @@ def run(args):
                      f"{t['significant_fwe']} of {len(mean.data.vertices)} points at p_fwe < {args.alpha:g} "
                      f"(min {t['min_p_fwe']:.3g}), {t['significant_fdr']} at p_fdr < {args.alpha:g}, "
                      f"max statistic {t['max_statistic']:.4g}")
-    covariates = tuple(c.strip() for c in args.covariates.split(",") if c.strip())
     trajectory = None
     if args.regress:
         job = population.RegressJob(mean, args.regress, covariates, args.regress_label)
