@@ -161,8 +161,10 @@ def register_step(ind, tpl, args):
     if args.register == "none":
         say("register", "skipped (--register none): morph on the unregistered maps")
         return
-    lm = api.landmarks(ind, args.landmark_prefix) and api.landmarks(tpl, args.landmark_prefix)
-    if args.register == "landmark-free" or (args.register == "auto" and not lm):
+    # Landmarks are looked up (a pass over each mesh's vertex groups) only for "auto": a named
+    # method reads them itself.
+    if args.register == "landmark-free" or (args.register == "auto" and not (
+            api.landmarks(ind, args.landmark_prefix) and api.landmarks(tpl, args.landmark_prefix))):
         job = api.LandmarkFreeJob(ind, tpl, args.degree, args.expand_method)
         info = job.finish(job.run(progress_printer("register", args.progress)))
         say("register", f"{ind.name} -> {tpl.name} landmark-free ({info['method']}): RMS to the "
