@@ -149,11 +149,15 @@ def load_mesh(path, format=None):
     without faces. The mesh itself is not checked: call check_mesh(V, F).
     """
     p = Path(path)
-    mod = mesh_module(p, format, "read")
+    return _read_mesh_with(mesh_module(p, format, "read"), p, path)
+
+
+def _read_mesh_with(mod, p, name=None):
+    """(V, F) of p read by the format module `mod` (already looked up); `name` for messages."""
     V, F = mod.read_mesh(p)
     if mod.__name__.rpartition(".")[2] in _PARSED_MESH_FORMATS:
         return V, F
-    return checked_mesh(path, V, F)
+    return checked_mesh(p if name is None else name, V, F)
 
 
 def save_mesh(path, V, F, format=None):
@@ -193,7 +197,7 @@ def load_sphere(path, V=None, format=None):
     if hasattr(mod, "read_sphere"):
         P = np.asarray(mod.read_sphere(p), dtype=np.float64)
     else:
-        P = load_mesh(p, format=format)[0]
+        P = _read_mesh_with(mod, p)[0]  # the module found above: no second lookup
     if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
         raise SpharmError(f"{p} holds no spherical map (points of shape {P.shape})")
     r = np.linalg.norm(P, axis=1)
