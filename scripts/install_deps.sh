@@ -31,9 +31,10 @@ fi
 # that make expand's fast pass (CMakeLists.txt). Kept in a cache folder, never in the repository;
 # --no-binary for ducc0 alone (for every package it would build numpy from source too).
 cache=${SPHARM_DEPS_CACHE:-$HOME/.cache/spharm-tools}
-if [ ! -f "$cache/ducc0-0.42.0.tar.gz" ]; then
+ducc0_version=0.42.0  # = SPHARM_DUCC0_VERSION in CMakeLists.txt
+if [ ! -f "$cache/ducc0-$ducc0_version.tar.gz" ]; then
   mkdir -p "$cache"
-  "$py" -m pip download -q --no-deps --no-build-isolation --no-binary ducc0 ducc0==0.42.0 -d "$cache"
+  "$py" -m pip download -q --no-deps --no-build-isolation --no-binary ducc0 "ducc0==$ducc0_version" -d "$cache"
 fi
 
 # Debian's Blender runs Debian's /usr/bin/python3: the population layer needs zarr v3 (which
