@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <numeric>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
@@ -367,13 +368,17 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
       const bool lsf_fits = gram_bytes(L) <= opt.max_gram_bytes;
       const double lsf = lsf_fits ? lsf_cost_in_passes(S.rows(), L) : 0;
       const double exact = lsf_fits ? lsf : double(opt.cg_max_iter);
-      const DensityPreconditioner M(pts, L, smooth_degree(L));
+      // Built only where an iterative method runs (not for the small direct solve), once.
+      std::optional<DensityPreconditioner> M;
       bool fast_tried = false;
       if (fast_pass_available()) {
         const double budget = exact / fast_cost_in_passes(S.rows(), L);
         // Fewer than the dozen iterations random points take: not worth a try.
         fast_tried = budget >= 12;
-        if (fast_tried && expand_fast(pts, V, L, M, opt, sub_progress(progress, 0, 0.5), budget, out)) break;
+        if (fast_tried) {
+          M.emplace(pts, L, smooth_degree(L));
+          if (expand_fast(pts, V, L, *M, opt, sub_progress(progress, 0, 0.5), budget, out)) break;
+        }
       }
       // Where the fast CG gave up, the streaming one (the same iterates) would too.
       if (lsf_fits && (lsf < 7 || fast_tried)) {
@@ -381,7 +386,8 @@ ExpandResult expand(const Eigen::Ref<const MatrixX3d>& V, const Eigen::Ref<const
         break;
       }
       const Packed b = analyse(pts, table, V);  // B^T V, shared with lsf if CG hands over
-      if (!expand_cg_streaming(pts, table, L, b, M, opt, progress, lsf, out) && lsf_fits)
+      if (!M) M.emplace(pts, L, smooth_degree(L));
+      if (!expand_cg_streaming(pts, table, L, b, *M, opt, progress, lsf, out) && lsf_fits)
         expand_lsf(pts, V, L, &b, opt, progress, out);
       break;
     }
