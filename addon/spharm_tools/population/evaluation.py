@@ -38,7 +38,7 @@ import numpy as np
 
 from ..errors import SpharmError
 from .statistics import _pca, _points, procrustes
-from .synthetic import _closest_on_triangles
+from .synthetic import TriangleSurface
 
 N_SAMPLES = 200
 CANDIDATES = 3
@@ -51,23 +51,6 @@ def unit_rms(points):
     Y = procrustes(points, "similarity")
     Y = Y - Y.mean(axis=1, keepdims=True)
     return Y / np.sqrt(np.mean(np.sum(Y ** 2, axis=2), axis=1))[:, None, None]
-
-
-class _Surface:
-    """Point-to-surface distances to one triangulated shape: the closest point among the
-    `k` faces whose centroids are nearest (a k-d tree on the centroids, built once)."""
-
-    def __init__(self, X, F, k=12):
-        from scipy.spatial import cKDTree
-        self.T = X[F]
-        self.k = min(k, len(F))
-        self.tree = cKDTree(self.T.mean(axis=1))
-
-    def distance(self, P):
-        _, cand = self.tree.query(P, k=self.k)
-        T = self.T[cand]
-        _, d2 = _closest_on_triangles(P[:, None, :], T[:, :, 0], T[:, :, 1], T[:, :, 2])
-        return np.sqrt(d2.min(axis=1))
 
 
 def _model(Z, P):
@@ -108,7 +91,7 @@ def shape_model_quality(points, faces, k_max=None, *, n_samples=N_SAMPLES, candi
     k_max = int(k_max)
     Y = unit_rms(X)
     Z = Y.reshape(n, -1)
-    surfaces = [_Surface(y, F) for y in Y]
+    surfaces = [TriangleSurface(y, F) for y in Y]
     mean_dist = lambda A, B: float(np.mean(np.linalg.norm((A - B).reshape(-1, 3), axis=1)))
 
     mu, U, lam = _model(Z, P)
@@ -123,7 +106,7 @@ def shape_model_quality(points, faces, k_max=None, *, n_samples=N_SAMPLES, candi
         for k in range(1, k_max + 1):
             rec = m + Ui[:, :k] @ b[:k]
             gen[k - 1] += mean_dist(rec, Z[i])
-            gen_s[k - 1] += float(np.mean(surfaces[i].distance(rec.reshape(P, 3))))
+            gen_s[k - 1] += float(np.mean(surfaces[i].closest(rec.reshape(P, 3))[2]))
     gen, gen_s = gen / n, gen_s / n
 
     rng = np.random.default_rng(seed)
@@ -136,7 +119,7 @@ def shape_model_quality(points, faces, k_max=None, *, n_samples=N_SAMPLES, candi
         near = np.argsort(d2, axis=1)[:, :c]
         for s, idx in zip(samples, near):
             spec[k - 1] += mean_dist(s, Z[idx[0]])
-            spec_s[k - 1] += min(float(np.mean(surfaces[j].distance(s.reshape(P, 3)))) for j in idx)
+            spec_s[k - 1] += min(float(np.mean(surfaces[j].closest(s.reshape(P, 3))[2])) for j in idx)
     spec, spec_s = spec / n_samples, spec_s / n_samples
     return dict(compactness=compactness, generalization=gen, specificity=spec,
                 generalization_surface=gen_s, specificity_surface=spec_s)

@@ -478,7 +478,8 @@ def regression_section(study, out, column, covariates, found, plt):
     from .view import RENDER_PERCENTILES
 
     table = study.table()
-    x = numeric_column(table, column, len(study.points()))
+    # the table's own length: study.regress reads the points (and checks them) once, below
+    x = numeric_column(table, column, len(table.get(column, ())))
     if x is None:
         raise SpharmError(f"regress={column!r}: the column is not numeric")
     at = np.nanpercentile(x, RENDER_PERCENTILES)

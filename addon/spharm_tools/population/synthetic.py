@@ -157,17 +157,30 @@ def _closest_on_triangles(P, A, B, C):
     return bary, dist
 
 
+class TriangleSurface:
+    """Closest points on the triangle mesh (V, F), searched among the k faces with the
+    nearest centroids (a k-d tree on the centroids, built once for many queries)."""
+
+    def __init__(self, V, F, k=12):
+        from scipy.spatial import cKDTree
+        self.T = np.asarray(V, float)[F]                    # (M, 3 corners, 3)
+        self.k = min(k, len(F))
+        self.tree = cKDTree(self.T.mean(axis=1))
+
+    def closest(self, P):
+        """(faces (N,), barycentric coordinates (N, 3), distances (N,)) for P (N, 3)."""
+        P = np.asarray(P, float)
+        _, cand = self.tree.query(P, k=self.k)
+        T = self.T[cand]                                    # (N, k, 3 corners, 3)
+        bary, d2 = _closest_on_triangles(P[:, None, :], T[:, :, 0], T[:, :, 1], T[:, :, 2])
+        best = np.argmin(d2, axis=1)
+        rows = np.arange(len(P))
+        return cand[rows, best], bary[rows, best], np.sqrt(d2[rows, best])
+
+
 def closest_points(P, V, F, k=12):
-    """Closest points to P (N, 3) on the triangle mesh (V, F), searched among the k faces
-    with the nearest centroids: (faces (N,), barycentric coordinates (N, 3), distances (N,))."""
-    from scipy.spatial import cKDTree
-    P = np.asarray(P, float)
-    _, cand = cKDTree(V[F].mean(axis=1)).query(P, k=min(k, len(F)))
-    T = V[F[cand]]                                          # (N, k, 3 corners, 3)
-    bary, d2 = _closest_on_triangles(P[:, None, :], T[:, :, 0], T[:, :, 1], T[:, :, 2])
-    best = np.argmin(d2, axis=1)
-    rows = np.arange(len(P))
-    return cand[rows, best], bary[rows, best], np.sqrt(d2[rows, best])
+    """Closest points to P (N, 3) on the triangle mesh (V, F): TriangleSurface(V, F, k).closest(P)."""
+    return TriangleSurface(V, F, k).closest(P)
 
 
 def _on_mesh(X, F, faces, bary):
