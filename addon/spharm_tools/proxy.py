@@ -380,19 +380,20 @@ def sphere_map(V, F, proxy="auto", progress=None, *, resolution=None, target_ver
 
     if proxy not in PROXY_MODES:
         raise SpharmError(f"unknown proxy {proxy!r}: choose one of {', '.join(PROXY_MODES)}")
+    if proxy == "never":
+        return parameterize(V, F, progress=progress, **options), None
     if proxy == "auto":
         V = _validate.points(V, "V")
         F = _validate.faces(F, len(V))
         if len(V) > DEFAULTS["large"]:
             reason = f"{len(V)} vertices, above {DEFAULTS['large']}: a decimated proxy is mapped"
         else:
-            r = mesh_facts(V, F)
-            reason = None if r["defect"] == "none" else r["message"]
-        if reason is None:
-            log.info("sphere_map: clean genus-0 mesh of %d vertices: certified map", len(V))
-            proxy = "never"
-    if proxy == "never":
-        return parameterize(V, F, progress=progress, **options), None
+            try:  # parameterize checks the mesh first (natively, once) and names any defect
+                S = parameterize(V, F, progress=progress, **options)
+                log.info("sphere_map: clean genus-0 mesh of %d vertices: certified map", len(V))
+                return S, None
+            except MeshError as e:
+                reason = str(e)
     if proxy == "always":
         reason = "proxy='always'"
     part = (lambda a, b: None) if progress is None else \
