@@ -40,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import spharm_tools.core as sp  # noqa: E402
 from spharm_tools.population import groupwise, pipeline, statistics as st  # noqa: E402
 from spharm_tools.population.store import StudyWriter  # noqa: E402
-from spharm_tools.population.synthetic import (_on_mesh, closest_points, ellipsoid,  # noqa: E402
+from spharm_tools.population.synthetic import (_on_mesh, closest_points,  # noqa: E402
                                                planted_bump_cohort)
 from spharm_tools.correspondence import _kabsch  # noqa: E402
 
@@ -63,7 +63,7 @@ def sliding(coh, study):
     barycentric coordinates), the same mesh point on subject i is its true correspondent;
     subject i's points, fitted onto those by a similarity (SHREC scales), are placed on its generated mesh in turn,
     and both are read back on the base shape."""
-    base = ellipsoid(coh.V, coh.bend)
+    base = coh.base
     scale = np.sqrt(np.mean(np.sum((base - base.mean(axis=0)) ** 2, axis=1)))
     frame = study.template()
     mesh = (coh.X[0] @ coh.rotations[0].T - np.asarray(frame["frame_center"])) @ np.asarray(frame["frame_rotation"]).T
@@ -101,7 +101,7 @@ def one(seed, height, landmarks, args):
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         coh = planted_bump_cohort(tmp / "c", args.n, noise=args.noise, height=height, seed=seed,
-                                  landmarks=landmarks)
+                                  landmarks=landmarks, base_coefficients=args.base_coefficients)
         base = dict(template="s00", degree=args.degree, level=args.level, workers=0, progress=False,
                     log=lambda m: None)
         cells = {}
@@ -172,10 +172,14 @@ def main():
     ap.add_argument("--level", type=int, default=3)
     ap.add_argument("--perms", type=int, default=1000)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--base", type=Path, default=None,
+                    help="coefficients of the cohorts' base shape (sp.load_coefficients; e.g. a "
+                         "hippocampus of SPHARM-MAT's des/), instead of the bent ellipsoid")
     ap.add_argument("--hippo", type=Path, default=None, help="SPHARM-MAT's cohort folder: evaluate instead")
     ap.add_argument("--groupwise", action="store_true", help="with --hippo: also the group-wise pass")
     ap.add_argument("--samples", type=int, default=1000, help="with --hippo: specificity's random shapes")
     args = ap.parse_args()
+    args.base_coefficients = sp.load_coefficients(str(args.base))[0] if args.base else None
     t0, load0 = time.time(), os.getloadavg()
     if args.hippo:
         lines, t0 = hippo(args)
@@ -204,7 +208,9 @@ def main():
     write("Correspondence chains against the truth (issue 22)", t0, load0,
           [f"{args.n} + {args.n} subjects, noise {args.noise:g}, degree {args.degree}, sampling level "
            f"{args.level}, {args.perms} relabelings. far: significant points over 2 radii from the "
-           "bump; sliding: RMS, in units of the base shape's RMS radius.", ""], lines, args.out)
+           "bump; sliding: RMS, in units of the base shape's RMS radius. Base shape: "
+           + (f"{args.base.name} (scaled to the ellipsoid's RMS radius)" if args.base
+              else "the bent ellipsoid") + ".", ""], lines, args.out)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..mesh_io import save_mesh
+from ..reconstruction import reconstruct
 from ..sampling import icosphere
 
 
@@ -306,14 +307,17 @@ def spread_vertices(V, n):
 
 
 def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3,
-                        radius=0.35, level=4, seed=16, landmarks=0):
+                        radius=0.35, level=4, seed=16, landmarks=0, base_coefficients=None):
     """Two groups of n_per_group subjects on the icosphere of the given level: the base
     shape (ellipsoid(bend)) plus smooth_fields(noise), group b also the bump of `height`
     along the base's normals (cap of `radius` around BUMP_CENTRE); each subject rotated at
     random and its vertices shuffled. Writes s00.ply... and cohort.csv (id, mesh, group)
     into folder; returns a PlantedCohort. landmarks > 0: that many generating vertices
     spread over the shape (spread_vertices) are every subject's landmarks, carried through
-    the shuffle (s00.json..., the manifest's landmarks column; PlantedCohort.landmarks)."""
+    the shuffle (s00.json..., the manifest's landmarks column; PlantedCohort.landmarks).
+    base_coefficients: SPHARM coefficients of another base shape (a hippocampus, say), synthesised at the
+    icosphere's vertices and scaled to the bent ellipsoid's RMS radius, so that noise, height
+    and radius keep their meaning (PlantedCohort.base holds the base shape used)."""
     from scipy.spatial.transform import Rotation
 
     from .statistics import vertex_normals
@@ -322,6 +326,10 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
     folder.mkdir(parents=True, exist_ok=True)
     V, F = (np.asarray(a) for a in icosphere(level))
     base = ellipsoid(V, bend)
+    if base_coefficients is not None:
+        other = reconstruct(np.asarray(base_coefficients), V)
+        other = other - other.mean(axis=0)
+        base = other * _rms_radius(base) / _rms_radius(other)
     normals = vertex_normals(base, F)
     import json
     lm = spread_vertices(V, landmarks) if landmarks else np.zeros(0, int)
@@ -349,5 +357,9 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
     manifest = folder / "cohort.csv"
     manifest.write_text("\n".join(rows) + "\n")
     coh = PlantedCohort(manifest, V, F, Xs, orders, rotations, groups, BUMP_CENTRE, radius)
-    coh.landmarks, coh.bend = lm, bend
+    coh.landmarks, coh.base = lm, base
     return coh
+
+
+def _rms_radius(X):
+    return float(np.sqrt(np.mean(np.sum((X - X.mean(axis=0)) ** 2, axis=1))))
