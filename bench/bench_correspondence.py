@@ -40,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import spharm_tools.core as sp  # noqa: E402
 from spharm_tools.population import groupwise, pipeline, statistics as st  # noqa: E402
 from spharm_tools.population.store import StudyWriter  # noqa: E402
-from spharm_tools.population.synthetic import (_on_mesh, closest_points,  # noqa: E402
+from spharm_tools.population.synthetic import (FAR, _on_mesh, closest_points,  # noqa: E402
                                                planted_bump_cohort)
 from spharm_tools.correspondence import _kabsch  # noqa: E402
 
@@ -101,7 +101,8 @@ def one(seed, height, landmarks, args):
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         coh = planted_bump_cohort(tmp / "c", args.n, noise=args.noise, height=height, seed=seed,
-                                  landmarks=landmarks, base_coefficients=args.base_coefficients)
+                                  landmarks=landmarks, base_coefficients=args.base_coefficients,
+                                  profile=args.profile, radius=args.radius, field_degree=args.field_degree)
         base = dict(template="s00", degree=args.degree, level=args.level, workers=0, progress=False,
                     log=lambda m: None)
         cells = {}
@@ -175,6 +176,12 @@ def main():
     ap.add_argument("--base", type=Path, default=None,
                     help="coefficients of the cohorts' base shape (sp.load_coefficients; e.g. a "
                          "hippocampus of SPHARM-MAT's des/), instead of the bent ellipsoid")
+    ap.add_argument("--profile", choices=("plateau", "gaussian"), default="plateau",
+                    help="the bump's profile (synthetic.bump); the issue's cohorts: gaussian")
+    ap.add_argument("--radius", type=float, default=0.35,
+                    help="the bump's radius (rad; a Gaussian's standard deviation; the issue's: 0.25)")
+    ap.add_argument("--field-degree", type=int, choices=(1, 2, 3), default=3,
+                    help="degree of the smooth subject fields (the issue's: 2, linear and quadratic)")
     ap.add_argument("--hippo", type=Path, default=None, help="SPHARM-MAT's cohort folder: evaluate instead")
     ap.add_argument("--groupwise", action="store_true", help="with --hippo: also the group-wise pass")
     ap.add_argument("--samples", type=int, default=1000, help="with --hippo: specificity's random shapes")
@@ -207,8 +214,10 @@ def main():
                      f"{sum(c['far'] > 0 for c in v)}/{len(v)} | {np.median([c['slide'] for c in v]):.4f} |")
     write("Correspondence chains against the truth (issue 22)", t0, load0,
           [f"{args.n} + {args.n} subjects, noise {args.noise:g}, degree {args.degree}, sampling level "
-           f"{args.level}, {args.perms} relabelings. far: significant points over 2 radii from the "
-           "bump; sliding: RMS, in units of the base shape's RMS radius. Base shape: "
+           f"{args.level}, {args.perms} relabelings. Bump: {args.profile}, radius {args.radius:g} rad, "
+           f"smooth fields of degree {args.field_degree}. far: significant points over "
+           f"{FAR[args.profile]:g} radii from the bump; sliding: RMS, in units of the base shape's "
+           "RMS radius. Base shape: "
            + (f"{args.base.name} (scaled to the ellipsoid's RMS radius)" if args.base
               else "the bent ellipsoid") + ".", ""], lines, args.out)
 

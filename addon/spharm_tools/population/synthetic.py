@@ -229,12 +229,13 @@ def ellipsoid(S, bend=0.0):
     return X
 
 
-def smooth_fields(S, rng, n, scale):
+def smooth_fields(S, rng, n, scale, degree=3):
     """n random smooth vector fields (n, P, 3) at unit vectors S: each coordinate a random
-    polynomial of degree <= 3 in x, y, z (12 terms, coefficients N(0, scale^2))."""
+    polynomial of degree <= `degree` (1, 2 or 3) in x, y, z (3, 8 or 12 terms, coefficients
+    N(0, scale^2))."""
     x, y, z = np.asarray(S, float).T
     basis = np.stack([x, y, z, x * y, y * z, z * x, x * x - y * y, 3 * z * z - 1,
-                      x * y * z, x ** 3, y ** 3, z ** 3], axis=1)
+                      x * y * z, x ** 3, y ** 3, z ** 3], axis=1)[:, :{1: 3, 2: 8, 3: 12}[degree]]
     coef = rng.normal(scale=scale, size=(n, basis.shape[1], 3))
     return np.einsum("pj,njd->npd", basis, coef)
 
@@ -244,11 +245,20 @@ def cap_angle(S, centre):
     return np.arccos(np.clip(np.asarray(S) @ centre, -1, 1))
 
 
-def bump(S, centre, radius):
-    """Plateau of height 1 inside the cap `radius` around centre, cosine taper to 0 at
-    1.3 radius."""
+def bump(S, centre, radius, profile="plateau"):
+    """Height (P,) of the bump at unit vectors S. profile "plateau": 1 inside the cap
+    `radius` around centre, cosine taper to 0 at 1.3 radius; "gaussian": a Gaussian cap of
+    standard deviation `radius` (in angle), 1 at the centre."""
+    if profile == "gaussian":
+        return np.exp(-0.5 * (cap_angle(S, centre) / radius) ** 2)
     x = np.clip((cap_angle(S, centre) - radius) / (0.3 * radius), 0, 1)
     return 0.5 * (1 + np.cos(np.pi * x))
+
+
+# How far from the centre a bump's points count as far (a multiple of its radius): beyond
+# the plateau's taper (1.3 radii), and beyond 3 standard deviations of a Gaussian (1% of
+# its height), so that nothing planted is left there to find.
+FAR = {"plateau": 2.0, "gaussian": 3.0}
 
 
 BUMP_CENTRE = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
@@ -257,12 +267,13 @@ BUMP_CENTRE = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
 class PlantedCohort:
     """What planted_bump_cohort wrote: manifest, the icosphere (V, F) the subjects were
     generated on, each subject's generated vertices X (V's order), vertex order (new
-    vertex i is generated vertex order[i]), group, and the bump's centre and radius."""
+    vertex i is generated vertex order[i]), group, and the bump's centre, radius and
+    profile (see `bump`)."""
 
-    def __init__(self, manifest, V, F, X, orders, rotations, groups, centre, radius):
+    def __init__(self, manifest, V, F, X, orders, rotations, groups, centre, radius, profile="plateau"):
         self.manifest, self.V, self.F, self.X, self.orders = manifest, V, F, X, orders
         self.rotations, self.groups = rotations, np.asarray(groups)
-        self.centre, self.radius = centre, radius
+        self.centre, self.radius, self.profile = centre, radius, profile
 
     def truth(self, study, template_index=0):
         """For the sampling points of a study whose template is subject template_index:
@@ -280,9 +291,9 @@ class PlantedCohort:
 
     def regions(self, where):
         """Masks at generating sphere points where: the planted region (bump >= 0.5) and the
-        points far (over 2 radii) from the bump."""
-        return (bump(where, self.centre, self.radius) >= 0.5,
-                cap_angle(where, self.centre) > 2 * self.radius)
+        points far from the bump (over FAR[profile] radii)."""
+        return (bump(where, self.centre, self.radius, self.profile) >= 0.5,
+                cap_angle(where, self.centre) > FAR[self.profile] * self.radius)
 
     def score(self, where, significant):
         """(points significant, Dice with the planted region, points significant far from
@@ -307,7 +318,8 @@ def spread_vertices(V, n):
 
 
 def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3,
-                        radius=0.35, level=4, seed=16, landmarks=0, base_coefficients=None):
+                        radius=0.35, level=4, seed=16, landmarks=0, base_coefficients=None,
+                        profile="plateau", field_degree=3):
     """Two groups of n_per_group subjects on the icosphere of the given level: the base
     shape (ellipsoid(bend)) plus smooth_fields(noise), group b also the bump of `height`
     along the base's normals (cap of `radius` around BUMP_CENTRE); each subject rotated at
@@ -317,7 +329,11 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
     the shuffle (s00.json..., the manifest's landmarks column; PlantedCohort.landmarks).
     base_coefficients: SPHARM coefficients of another base shape (a hippocampus, say), synthesised at the
     icosphere's vertices and scaled to the bent ellipsoid's RMS radius, so that noise, height
-    and radius keep their meaning (PlantedCohort.base holds the base shape used)."""
+    and radius keep their meaning (PlantedCohort.base holds the base shape used).
+    profile: the bump's profile ("plateau" or "gaussian", `radius` then its standard
+    deviation); field_degree: the degree of the smooth fields (1, 2 or 3, see
+    smooth_fields). The issue-22 cohorts: a hippocampus base, profile="gaussian",
+    radius=0.25, field_degree=2 (linear and quadratic fields)."""
     from scipy.spatial.transform import Rotation
 
     from .statistics import vertex_normals
@@ -336,9 +352,9 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
     rows, Xs, orders, rotations, groups = ["id,mesh,group" + (",landmarks" if landmarks else "")], [], [], [], []
     for i in range(2 * n_per_group):
         grp = "a" if i < n_per_group else "b"
-        X = base + smooth_fields(V, rng, 1, noise)[0]
+        X = base + smooth_fields(V, rng, 1, noise, field_degree)[0]
         if grp == "b":
-            X = X + height * bump(V, BUMP_CENTRE, radius)[:, None] * normals
+            X = X + height * bump(V, BUMP_CENTRE, radius, profile)[:, None] * normals
         order = rng.permutation(len(V))
         R = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
         save_mesh(str(folder / f"s{i:02d}.ply"), X[order] @ R.T,
@@ -356,7 +372,7 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
         groups.append(grp)
     manifest = folder / "cohort.csv"
     manifest.write_text("\n".join(rows) + "\n")
-    coh = PlantedCohort(manifest, V, F, Xs, orders, rotations, groups, BUMP_CENTRE, radius)
+    coh = PlantedCohort(manifest, V, F, Xs, orders, rotations, groups, BUMP_CENTRE, radius, profile)
     coh.landmarks, coh.base = lm, base
     return coh
 
