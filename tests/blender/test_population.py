@@ -17,7 +17,7 @@ import spharm_tools.core as sp
 from spharm_tools import batch
 from spharm_tools.blender import morph, population
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import statistics, view
+from spharm_tools.population import analyses, view
 
 from conftest import ROOT
 from helpers import blender_env
@@ -93,7 +93,7 @@ class FakeStudy:
                     effect=self.bump.copy())
 
 
-class StatsStudy(statistics.StatisticsMixin, FakeStudy):
+class StatsStudy(analyses.StatisticsMixin, FakeStudy):
     """The same subjects with the real statistics layer's mean, pca and group_test."""
 
 

@@ -2,10 +2,10 @@
 optional sampling mesh and coefficients), its points taken as already in one frame."""
 import numpy as np
 
-from spharm_tools.population import statistics as st
+from spharm_tools.population import analyses
 
 
-class ArrayStudy(st.StatisticsMixin):
+class ArrayStudy(analyses.StatisticsMixin):
     def __init__(self, X, table, F=None, C=None):
         self._X, self._table, self._C = X, table, C
         if F is not None:

@@ -136,9 +136,9 @@ def test_report_carries_the_curves(tmp_path):
     Study.evaluate, and says which chain ran."""
     import json
 
-    from spharm_tools.population import report, statistics as st
+    from spharm_tools.population import analyses, report, statistics as st
 
-    class Points(st.StatisticsMixin):
+    class Points(analyses.StatisticsMixin):
         path = str(tmp_path / "study")
 
         def __init__(self):

@@ -13,7 +13,7 @@ import pytest
 
 import spharm_tools.core as sp
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import report, statistics as st
+from spharm_tools.population import analyses, report, statistics as st
 
 pytestmark = pytest.mark.slow  # see the development loop in README
 
@@ -22,7 +22,7 @@ PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR4
                        "PchI7wAAAABJRU5ErkJggg==")
 
 
-class PointStudy(st.StatisticsMixin):
+class PointStudy(analyses.StatisticsMixin):
     """A study of 12 subjects on icosphere level 2, group b with a bump (points only)."""
 
     def __init__(self, path):

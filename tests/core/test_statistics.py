@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 import spharm_tools.core as sp
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import statistics as st
+from spharm_tools.population import analyses, statistics as st
 from spharm_tools.population.synthetic import bump, cap_angle, dice, ellipsoid, planted_bump_cohort, smooth_fields
 
 
@@ -441,7 +441,7 @@ def test_group_test_refusals():
 
 
 # ----------------------------------------------------------------------------- mixin
-class FakeStudy(st.StatisticsMixin):
+class FakeStudy(analyses.StatisticsMixin):
     """The Study interface (points, coefficients, table, sampling) over arrays."""
 
     def __init__(self, C, level=3, table=None):

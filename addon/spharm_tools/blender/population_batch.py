@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import SpharmError
 from . import morph, population
+from .render import setup_render
 
 RENDER_SIGMAS = (("m2", -2.0), ("0", 0.0), ("p2", 2.0))
 RENDER_MODES = 3
@@ -141,13 +142,11 @@ def run(args):
     scene = bpy.context.scene
     plain = None
     if args.renders:
-        from .. import batch  # its render rig; imported here as batch.py imports this module
-
         for o in bpy.data.objects:
             o.hide_render = o != mean
         if trajectory is not None:
             trajectory.location = mean.location
-        batch.setup_render(scene, mean, args)
+        setup_render(scene, mean, args)
         scene.view_settings.view_transform = 'Standard'  # colours as the legend shows them
         plain = mean.data.materials[0]
     if stats:

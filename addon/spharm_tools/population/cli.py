@@ -15,6 +15,8 @@ import sys
 
 from ..errors import SpharmError
 from . import pipeline
+from .engine import run_cohort
+from .report import make_report
 
 
 # The permutation maxima are kept (8 bytes each) and their seeds made up front: a bound
@@ -94,7 +96,6 @@ REPORT_OPTIONS = ("column", "a", "b", "statistic", "n_perm", "seed", "shrinkage"
 
 
 def _report(args):
-    from .report import make_report
     options = {k: getattr(args, k) for k in REPORT_OPTIONS if getattr(args, k) is not None}
     if args.covariates:
         options["covariates"] = tuple(c for c in args.covariates.split(",") if c)
@@ -121,7 +122,6 @@ def main(argv=None):
         if args.command == "report":
             _report(args)
             return 0
-        from .engine import run_cohort
         summ = run_cohort(args.manifest, args.out, workers=args.workers, scheduler=args.scheduler,
                           retry_failed=args.retry_failed, threads=args.threads,
                           progress=False if args.no_progress else None,

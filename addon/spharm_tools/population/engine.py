@@ -36,10 +36,16 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _native
 from ..errors import SpharmError
+from ..expansion import METHODS as EXPAND_METHODS
+from ..parameterization import METHODS as PARAM_METHODS
+from ..reconstruction import reconstruct
+from ..registration import align_foe
 from . import pipeline
+from .groupwise import run as groupwise
 from .manifest import Subject, read_manifest
-from .store import StudyWriter, inputs_of
+from .store import Study, StudyWriter, _group, inputs_of
 
 TEMPLATE_CANDIDATES = 16
 # Seconds to reach a --scheduler, and for a cluster to have a worker (at the start, and
@@ -84,12 +90,11 @@ def _template_subject(spec, manifest):
 
 def _candidate(subject, settings, Vs):
     """FOE-normalised low-degree shape of one candidate on the sampling points, or None."""
-    from .. import core as sp
     L = min(settings["degree"], 10)
     try:
         st = pipeline._prepare(subject, settings, L)
-        C = sp.align_foe(st["V"], st["S"], L, coefficients=st["C"])
-        return sp.reconstruct(C, Vs)
+        C = align_foe(st["V"], st["S"], L, coefficients=st["C"])
+        return reconstruct(C, Vs)
     except Exception:  # a bad candidate is simply not a template
         return None
 
@@ -112,7 +117,6 @@ class _Serial:
     """workers=0: the same interface as the Dask client, in this process."""
 
     def __init__(self, log):
-        from .. import _native
         log(f"cohort: in this process, {_native.num_threads()} native threads")
 
     def map_(self, fn, items, *args):
@@ -267,7 +271,6 @@ def _identity(x):
 
 def _process(subject, *args):
     """pipeline.process_subject, plus the records of the input files it read."""
-    from .. import _native
     res = pipeline.process_subject(subject, *args)
     # the one setting the results depend on beyond the study's (README: reproducibility)
     res.setdefault("figures", {})["native_threads"] = _native.num_threads()
@@ -289,9 +292,7 @@ def _check_execution(workers, scheduler, threads):
 
 def _check_methods(s):
     """Method names, checked before the study is made (a bad one would fail every subject)."""
-    from ..expansion import METHODS as EXPAND
-    from ..parameterization import METHODS as PARAM
-    for k, allowed in (("expand_method", EXPAND), ("param_method", PARAM)):
+    for k, allowed in (("expand_method", EXPAND_METHODS), ("param_method", PARAM_METHODS)):
         if s[k] is not None and s[k] not in allowed:
             raise SpharmError(f"--{k.replace('_', '-')} {s[k]!r} is not a method: choose one of "
                               f"{', '.join(allowed)}")
@@ -370,7 +371,6 @@ def _run(writer, m, s, workers, scheduler, retry_failed, threads, progress, log,
                 tsub = _template_subject(s["template"], m)
             template = ex.map_(pipeline.prepare_template, [tsub], s, Vs)[0]
             writer.write_template(template, Vs, Fs, s["level"])
-        from .store import Study
         template = _read_template(Study(writer.path))
         computed = []
         bar = _bar(len(todo), progress)
@@ -389,7 +389,6 @@ def _run(writer, m, s, workers, scheduler, retry_failed, threads, progress, log,
         if bar:
             bar.close()
         if s["groupwise"] and computed:
-            from .groupwise import run as groupwise
             groupwise(writer, s, Vs, Fs, ex.map_, log)
     finally:
         ex.close()
@@ -397,7 +396,6 @@ def _run(writer, m, s, workers, scheduler, retry_failed, threads, progress, log,
 
 
 def _read_template(study):
-    from .store import _group
     g = _group(Path(study.path) / "template", "r")
     t = {k: g[k][...] for k in ("coefficients", "points", "landmarks_sphere", "landmarks_xyz") if k in g}
     t.update(g.attrs.asdict())

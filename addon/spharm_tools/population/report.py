@@ -23,7 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpharmError
+from .glm import numeric_column
 from .statistics import N_PERM, SHAPE_PROCRUSTES
+from .store import Study
+from .view import RENDER_PERCENTILES
 
 RENDER_MODES = 3
 SIGMAS = (("m2", -2), ("0", 0), ("p2", 2))
@@ -39,8 +42,6 @@ def render_names(n_modes=RENDER_MODES, regress=False):
 
 
 def regress_render_names():
-    from .view import RENDER_PERCENTILES
-
     return [f"regress_p{q}.png" for q in RENDER_PERCENTILES]
 
 
@@ -77,12 +78,7 @@ def blender_env():
 def _open_study(study):
     if hasattr(study, "points") and hasattr(study, "table"):
         return study, getattr(study, "path", None)
-    from .. import core
-
-    if not hasattr(core, "Study"):
-        raise SpharmError("make_report needs spharm_tools.core.Study (the cohort study "
-                          "reader), which this build lacks; pass a Study object instead")
-    return core.Study(str(study)), Path(study)
+    return Study(str(study)), Path(study)
 
 
 def _groups(table, column, a, b):
@@ -474,9 +470,6 @@ def _facts_table(rows):
 def regression_section(study, out, column, covariates, found, plt):
     """The fitted shapes at the column's 10th, 50th and 90th percentile: drawn by matplotlib
     (regression.png) and, when Blender rendered them, its renders."""
-    from .glm import numeric_column
-    from .view import RENDER_PERCENTILES
-
     table = study.table()
     # the table's own length: study.regress reads the points (and checks them) once, below
     x = numeric_column(table, column, len(table.get(column, ())))

@@ -5,8 +5,8 @@ per-point two-group tests with permutation inference.
 Inputs are stacks of corresponding points X (n, P, 3) float (subject i's point p corresponds
 to every other subject's point p, e.g. a study's reconstructions on one sampling mesh) or of
 coefficients C (n, (L+1)^2, 3) complex (row l*l + l + m, orthonormal complex harmonics, see
-spharm_tools.expansion). Nothing here imports bpy; `StatisticsMixin` gives a study object the
-same functions by name.
+spharm_tools.expansion). Nothing here imports bpy; `analyses.StatisticsMixin` gives a study
+object the same functions by name (glm.py, mixed.py and classify.py build on this module).
 
 Group test (``group_test``), per sampling point p, for subjects of group a against group b:
   * model: y_ip = mu_p + g_i beta_p + z_i Gamma_p + e_ip, with g_i = 1 in group a and 0 in
@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SpharmError
+from . import tfce as tf
 
 PROCRUSTES_MODES = ("similarity", "rigid", "none")
 STATISTICS = ("hotelling", "normal_t")
@@ -498,8 +499,6 @@ def _chunk_task(Z, V, spec, s_obs):
 
 def _tfce_chunk_task(Z, V, spec, s_obs, graph, dof, signed, options):
     """`_chunk_task` and the maximum |TFCE| (B,) of each relabeling."""
-    from . import tfce as tf
-
     s, u = _permuted(Z, V, _spec_rows(spec, Z.shape[0]))
     scores = tf.tfce_map(_t_scale(s, dof), graph, np.sign(u[..., 0]) if signed else None,
                          **options)
@@ -648,7 +647,6 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
     else:
         n_a, n_b, exact = n, 0, False
     if tfce is not False:
-        from . import tfce as tf
         options = tf.options(tfce)
         if faces is None:
             raise SpharmError("TFCE needs the sampling mesh's faces (faces=(F, 3)): its "
@@ -720,7 +718,6 @@ def _t_scale(s, dof):
 
 
 
-# ----------------------------------------------------------------------------- study mixin
 def _table_column(table, column, n):
     if column not in table:
         raise SpharmError(f"the study's table has no column {column!r}; its columns are "
@@ -730,184 +727,3 @@ def _table_column(table, column, n):
         raise SpharmError(f"column {column!r} has {values.shape[:1]} rows, the study has {n} "
                           "done subjects")
     return values
-
-
-def _covariate_matrix(table, covariates, n):
-    """Covariates named by table columns -> (n, m) float and names; a column that is not
-    numeric is coded by indicators of its levels (the first level, sorted, is the base)."""
-    if isinstance(covariates, str):
-        covariates = (covariates,)
-    blocks, names = [], []
-    for name in covariates:
-        values = _table_column(table, name, n)
-        try:
-            blocks.append(values.astype(np.float64).reshape(n, 1))
-            names.append(name)
-        except (TypeError, ValueError):
-            levels = sorted(set(values.astype(str).tolist()))
-            for level in levels[1:]:
-                blocks.append((values.astype(str) == level).astype(np.float64).reshape(n, 1))
-                names.append(f"{name}={level}")
-    if not blocks:
-        return None, ()
-    return np.hstack(blocks), tuple(names)
-
-
-class StatisticsMixin:
-    """Statistics of a study, for a class providing ``points()`` (n, P, 3),
-    ``coefficients(registered=True)`` (n, (L+1)^2, 3), ``table()`` (dict of (n,) arrays,
-    rows in the order of points()) and ``sampling`` ((Vs, Fs): the unit-sphere sampling mesh
-    the points are reconstructed on)."""
-
-    def mean(self, procrustes=SHAPE_PROCRUSTES):
-        """The mean shape (P, 3) on the sampling mesh, after generalised Procrustes."""
-        return mean_shape(self.points(), procrustes)
-
-    def pca(self, k=None, procrustes=SHAPE_PROCRUSTES, space="points"):
-        """`ShapePCA` of the study. space="points": on the correspondence points;
-        "coefficients": on the registered coefficients (`pca_coefficients`), with mean and
-        modes then evaluated on the sampling mesh, modes scaled to unit norm there and
-        variance and scores rescaled to match (the complex coefficient mean and modes are
-        kept in coefficient_mean and coefficient_modes)."""
-        _choice(space, SPACES, "space")
-        if space == "points":
-            return pca(self.points(), k, procrustes)
-        from ..reconstruction import reconstruct
-
-        res = pca_coefficients(self.coefficients(registered=True), k, procrustes)
-        Vs = np.asarray(self.sampling[0], dtype=np.float64)
-        modes = np.stack([reconstruct(M, Vs) for M in res.coefficient_modes])
-        norm = np.sqrt((modes ** 2).sum(axis=(1, 2)))
-        k_ = len(norm)
-        flip = np.sign(modes.reshape(k_, -1)[np.arange(k_),
-                                             np.abs(modes.reshape(k_, -1)).argmax(axis=1)])
-        flip[flip == 0] = 1.0
-        scale = flip / norm
-        return ShapePCA(reconstruct(res.coefficient_mean, Vs), modes * scale[:, None, None],
-                        res.variance * norm ** 2, res.explained, res.scores / scale,
-                        procrustes, "coefficients", None, res.coefficient_mean,
-                        res.coefficient_modes * flip[:, None, None])
-
-    def test_procrustes(self):
-        """The alignment group_test uses when none is given: TEST_PROCRUSTES, unless the
-        class knows its points are already in one frame."""
-        return TEST_PROCRUSTES
-
-    def test_shrinkage(self):
-        """Hotelling's covariance shrinkage group_test uses when none is given:
-        TEST_SHRINKAGE, unless the class knows its points are registered."""
-        return TEST_SHRINKAGE
-
-    def group_test(self, column, a, b, statistic="hotelling", n_perm=N_PERM, covariates=(),
-                   seed=0, client=None, *, procrustes=None, shrinkage=None, tfce=False):
-        """`group_test` of groups a and b of the table's `column`, per sampling point;
-        covariates name numeric table columns (others are coded by level indicators); for
-        statistic="normal_t" the normals are those of the aligned mean on the sampling mesh;
-        tfce: TFCE on the sampling mesh (see `group_test`).
-        procrustes: None for `test_procrustes()`; shrinkage: None for `test_shrinkage()`."""
-        X, table, Z, names, faces, procrustes, shrinkage = self._test_inputs(
-            covariates, statistic, tfce, procrustes, shrinkage)
-        labels = _table_column(table, column, len(X))
-        return group_test(X, labels, a, b, statistic, n_perm, Z, seed, None, client,
-                          faces=faces, covariate_names=names, procrustes=procrustes,
-                          shrinkage=shrinkage, tfce=tfce)
-
-    def _test_inputs(self, covariates, statistic, tfce, procrustes, shrinkage):
-        """Points, table, covariate matrix and names, faces (when the test needs them) and
-        the study's alignment and shrinkage where None is given."""
-        if procrustes is None:
-            procrustes = self.test_procrustes()
-        if shrinkage is None:
-            shrinkage = self.test_shrinkage()
-        X = self.points()
-        table = self.table()
-        Z, names = _covariate_matrix(table, covariates, len(X))
-        faces = self.sampling[1] if statistic == "normal_t" or tfce is not False else None
-        return X, table, Z, names, faces, procrustes, shrinkage
-
-    def glm(self, test, covariates=(), statistic="hotelling", n_perm=N_PERM, seed=0,
-            tfce=False, client=None, *, procrustes=None, shrinkage=None):
-        """The per-point test of the table's column `test` with the covariates regressed
-        out: a numeric column by its slope (`glm.glm`), a column of two values by the group
-        difference (`group_test` with a = the second value sorted, b = the first, so the
-        effect is the same as the slope of the second value's indicator). Other options as
-        `group_test`. Returns a `GroupTest`."""
-        from . import glm as lm
-
-        X, table, Z, names, faces, procrustes, shrinkage = self._test_inputs(
-            covariates, statistic, tfce, procrustes, shrinkage)
-        x = lm.numeric_column(table, test, len(X))
-        if x is None:
-            values = lm.levels(table[test])
-            if len(values) != 2:
-                raise SpharmError(f"column {test!r} is not numeric and holds {len(values)} "
-                                  f"values ({', '.join(map(repr, values[:8]))}); glm tests a "
-                                  "numeric column or one of two values: compare two of them "
-                                  "with group_test(column, a, b)")
-            return group_test(X, table[test].astype(str), values[1], values[0], statistic,
-                              n_perm, Z, seed, None, client, faces=faces, covariate_names=names,
-                              procrustes=procrustes, shrinkage=shrinkage, tfce=tfce)
-        return lm.glm(X, x, statistic, n_perm, Z, seed, None, client, faces=faces,
-                      covariate_names=names, name=test, procrustes=procrustes,
-                      shrinkage=shrinkage, tfce=tfce)
-
-    def classify(self, column, a, b, method="lda", features="points", cv="loo", n_perm=1000,
-                 seed=0, *, procrustes=None):
-        """Cross-validated classification of groups a and b of the table's `column` from
-        shape (`classify.classify`: method "lda", "svm", "svm_rbf" or "logistic"; features
-        "points", "coefficients" (registered) or "pca:k"; cv "loo" or k folds), with its
-        permutation p-value. The points are aligned by `test_procrustes()` unless
-        procrustes is given. Returns a `classify.Classification`."""
-        from . import classify as cl
-
-        X = _align(self.points(), self.test_procrustes() if procrustes is None else procrustes,
-                   None)[0]
-        table = self.table()
-        labels = _table_column(table, column, len(X))
-        ids = table.get("id")
-        if features == "coefficients":
-            C = self.coefficients(registered=True)
-            F = np.concatenate([C.real, C.imag], axis=1)
-            return cl.classify(F, labels, a, b, method, features, cv, n_perm, seed, points=X,
-                               ids=ids)
-        return cl.classify(X, labels, a, b, method, features, cv, n_perm, seed, ids=ids)
-
-    def mixed(self, test, subject="subject", covariates=(), statistic="hotelling",
-              n_perm=N_PERM, seed=0, *, procrustes=None):
-        """The repeated-measures test (`mixed.mixed`: a random intercept per subject, REML,
-        permutations within subjects or between them) of the numeric column `test` (e.g.
-        time), the table's rows being scans grouped by the column `subject`; covariates
-        and procrustes as `group_test`. Returns a `GroupTest`."""
-        from . import glm as lm
-        from . import mixed as mx
-
-        X, table, Z, names, faces, procrustes, _ = self._test_inputs(
-            covariates, statistic, False, procrustes, 0.0)
-        x = lm.numeric_column(table, test, len(X))
-        if x is None:
-            raise SpharmError(f"column {test!r} is not numeric: the mixed model tests a "
-                              "number (time, age at scan)")
-        subjects = _table_column(table, subject, len(X))
-        return mx.mixed(X, x, subjects, statistic, n_perm, Z, seed, faces=faces,
-                        covariate_names=names, name=test, procrustes=procrustes)
-
-    def regress(self, column, at, covariates=(), *, procrustes=None):
-        """The fitted shapes (len(at), P, 3) on the sampling mesh at the values `at` of the
-        numeric column, the covariates (coded as in `group_test`) held at their means, in
-        the study's frame (aligned by `test_procrustes()` unless procrustes is given)."""
-        from . import glm as lm
-
-        X = self.points()
-        table = self.table()
-        x = lm.numeric_column(table, column, len(X))
-        if x is None:
-            raise SpharmError(f"column {column!r} is not numeric: regress sweeps a number "
-                              "(age, a score); for groups see group_test")
-        Z, _ = _covariate_matrix(table, covariates, len(X))
-        cols = x[:, None] if Z is None else np.column_stack([x, Z])
-        bad = ~np.isfinite(cols).all(axis=1)
-        if bad.any():
-            raise SpharmError(f"{column!r} or the covariates are missing in subject rows "
-                              f"{np.flatnonzero(bad)[:10].tolist()}")
-        return lm.regress(X, cols, 0, at, self.test_procrustes() if procrustes is None
-                          else procrustes)

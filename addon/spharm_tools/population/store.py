@@ -63,9 +63,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpharmError
-from .manifest import column_values, read_manifest, subject_key  # noqa: F401 (subject_key: API)
+from .. import bl_info
+from .evaluation import shape_model_quality
+from .manifest import FILE_COLUMNS, column_values, read_manifest, subject_key  # noqa: F401 (subject_key: API)
 
-from .statistics import REGISTERED_SHRINKAGE, StatisticsMixin
+from .analyses import StatisticsMixin
+from .statistics import REGISTERED_SHRINKAGE
 
 FORMAT = "spharm-tools study"
 FORMAT_VERSION = 2          # 2: crc32c chunks, checksummed inputs, index.jsonl
@@ -83,7 +86,6 @@ def _zarr():
 
 
 def version():
-    from .. import bl_info
     return ".".join(map(str, bl_info["version"]))
 
 
@@ -144,14 +146,12 @@ def file_record(path):
 
 def inputs_of(subject):
     """{column: file_record} of a manifest.Subject's files (mesh, sphere, landmarks)."""
-    from .manifest import FILE_COLUMNS
     return {c: file_record(getattr(subject, c)) for c in FILE_COLUMNS if getattr(subject, c)}
 
 
 def inputs_changed(stored, subject):
     """Whether a subject's files differ from the stored records: another path, or other
     contents (hashed again only when size or mtime differ)."""
-    from .manifest import FILE_COLUMNS
     now = {c: getattr(subject, c) for c in FILE_COLUMNS if getattr(subject, c)}
     if set(now) != set(stored):
         return True
@@ -542,7 +542,6 @@ class Study(StatisticsMixin):
         """evaluation.shape_model_quality(self.points(), sampling faces, k_max, **options):
         compactness, generalization, specificity (point to point) and
         generalization_surface, specificity_surface (point to surface), (k_max,) arrays."""
-        from .evaluation import shape_model_quality
         return shape_model_quality(self.points(), self.sampling[1], k_max, **options)
 
     def figures(self, sid):
