@@ -30,6 +30,7 @@ from .errors import SpharmError
 from .expansion import expand, sph_harm, sphere_angles, vertex_sphere_areas
 from .parameterization import parameterization_quality
 from .reconstruction import reconstruct
+from .rigid import kabsch
 from .sampling import icosphere
 
 
@@ -125,10 +126,7 @@ def _kabsch(X, Y, w):
     """Ro, t minimising sum_i w_i |Ro X_i + t - Y_i|^2 (proper rotation)."""
     wn = w / w.sum()
     mx, my = wn @ X, wn @ Y
-    H = (X - mx).T @ ((Y - my) * wn[:, None])
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
-    Ro = Vt.T @ np.diag([1, 1, d]) @ U.T
+    Ro = np.ascontiguousarray(kabsch((X - mx)[None], Y - my, wn)[0].T)  # column vectors
     return Ro, my - Ro @ mx
 
 

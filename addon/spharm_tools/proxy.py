@@ -30,6 +30,7 @@ from . import _validate
 from . import segmentation as _seg
 from .errors import Cancelled, MeshError, SpharmError
 from .mesh_check import mesh_facts
+from .parameterization import parameterize
 
 log = logging.getLogger("spharm_tools")
 
@@ -376,8 +377,6 @@ def sphere_map(V, F, proxy="auto", progress=None, *, resolution=None, target_ver
     (original faces the transferred map folds or collapses). The choice is logged on the
     "spharm_tools" logger.
     """
-    from .parameterization import parameterize
-
     if proxy not in PROXY_MODES:
         raise SpharmError(f"unknown proxy {proxy!r}: choose one of {', '.join(PROXY_MODES)}")
     if proxy == "never":

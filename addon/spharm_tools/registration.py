@@ -64,6 +64,8 @@ from . import _native, _validate
 from .distortion import distortion_costs
 from .errors import RegistrationFoldError, SpharmError
 from .expansion import expand
+from .reconstruction import reconstruct
+from .sh_rotation import rotate_coefficients
 
 METHODS = ("bstps", "hstps", "r-bstps", "r-hstps")
 SCHEMES = ("tangent", "chord", "angles")
@@ -326,7 +328,6 @@ def align_foe(V, S, L, *, return_info=False, coefficients=None, **expand_options
         s = s * np.array([1, 1, -1])
     # Third moments of the aligned surface on a near-uniform sampling of the new map.
     ico, _ = _native.icosphere(4)
-    from .reconstruction import reconstruct
     X = (reconstruct(C, ico @ W.T) - center) @ U
     m = np.mean(X ** 3, axis=0)
     D = np.ones(3)
@@ -342,7 +343,6 @@ def align_foe(V, S, L, *, return_info=False, coefficients=None, **expand_options
     S2 = S @ Q.T
     # The fit on the rotated map is the rotated fit (the basis of each degree only mixes
     # unitarily under a rotation), so rotate the coefficients instead of expanding again.
-    from .sh_rotation import rotate_coefficients
     C2 = rotate_coefficients(C, Q) @ R.T
     C2[0] -= (R @ center) * np.sqrt(4 * np.pi)
     if return_info:

@@ -18,10 +18,13 @@ The long steps (parameterize, expand, register) are also `Job` classes: the cons
 Blender data, `run(progress)` only computes (safe in a worker thread), `finish(result)` writes
 back. The operators use them so the UI can run them in the background and cancel them.
 """
+import bpy
 import numpy as np
 
 from .. import core as sp
 from ..errors import SpharmError
+from ..population import pipeline
+from ..sh_rotation import rotate_coefficients
 from . import mesh_io, morph as _morph, storage
 
 REGISTRATION_METHODS = ("object", "bstps", "hstps", "r-bstps", "r-hstps")
@@ -168,8 +171,6 @@ class ProxyJob:
 def proxy_object(obj, p, collection=None):
     """A wire object of the proxy p over obj (same transform, drawn in front), carrying the
     report; obj records the report too. An earlier proxy object of obj is replaced."""
-    import bpy
-
     name = obj.name + "_proxy"
     old = bpy.data.objects.get(name)
     if old is not None and old.get("spharm_proxy_of") == obj.name:
@@ -239,15 +240,11 @@ def _template_copy(tpl, name, collection=None):
     out.data = tpl.data.copy()
     out.name = out.data.name = name
     out.animation_data_clear()
-    import bpy
-
     (collection or bpy.context.collection).objects.link(out)
     return out
 
 
 def _new_object(name, mesh, collection=None):
-    import bpy
-
     out = bpy.data.objects.new(name, mesh)
     (collection or bpy.context.collection).objects.link(out)
     return out
@@ -460,8 +457,6 @@ class LandmarkFreeJob:
         self.Vt, self.St, self.Ct = _mesh(tpl)[0], _sphere(tpl), Ct[: (self.degree + 1) ** 2]
 
     def run(self, progress=None):
-        from ..population import pipeline
-        from ..sh_rotation import rotate_coefficients
 
         L = self.degree
         settings = pipeline.resolve_settings(register="landmark-free", degree=L,
@@ -543,7 +538,5 @@ def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_ph
                            "degrees": m.degrees,
                            "frames": _morph.stage_frames(frame_start, frame_end, len(m.degrees))}
     if set_scene_range:
-        import bpy
-
         bpy.context.scene.frame_start, bpy.context.scene.frame_end = frame_start, frame_end
     return out

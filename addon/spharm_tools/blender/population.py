@@ -35,10 +35,13 @@ Point coordinates are the study's: correspondence points in the template's frame
 """
 from pathlib import Path
 
+import bpy
 import numpy as np
 
 from ..errors import SpharmError
 from ..population import view
+from ..population.glm import numeric_column
+from ..population.store import Study
 from . import mesh_io, morph, storage
 
 STUDY_KEY = "spharm_study"
@@ -66,8 +69,6 @@ def open_study(study):
         if not (Path(study) / "zarr.json").is_file():
             raise SpharmError(f"{study} is not a study folder (no zarr.json): run "
                               "`spharm-tools cohort MANIFEST --out STUDY` first, or pick its folder")
-        from ..population.store import Study
-
         _open[key] = Study(study)
     return _open[key]
 
@@ -106,8 +107,6 @@ class LoadStudyJob:
         return study, X, ids, pca, np.asarray(Vs), np.asarray(Fs), template
 
     def finish(self, result):
-        import bpy
-
         study, X, ids, pca, Vs, Fs, template = result
         name = Path(study.path).name
         col = self.collection or bpy.context.collection
@@ -221,8 +220,6 @@ def subject_objects(name, X, ids, Vs, Fs, template=None, step=1.0, collection=No
     """One object per subject (and the template, first, when given) on the sampling mesh, in
     a new collection `<name> subjects` linked under `collection`, laid out on a grid behind
     the mean (y = step, 2 step, ...). Returns the objects."""
-    import bpy
-
     col = bpy.data.collections.new(f"{name} subjects")
     (collection or bpy.context.scene.collection).children.link(col)
     shapes = ([(f"{name}_template", template)] if template is not None else []) + list(zip(ids, X))
@@ -339,8 +336,6 @@ def show_statistic(obj, name):
     material (slot 0) maps the attribute through a ColorRamp of the field's ramp, and its
     colour attribute becomes the active one (Solid mode, Attribute colour). name None or
     "none" takes the statistics material off. Returns the material (or None)."""
-    import bpy
-
     me = obj.data
     mat_name = f"{obj.name} statistics"
     if name in (None, "", "none", "NONE"):
@@ -366,8 +361,6 @@ def show_statistic(obj, name):
 
 def _statistics_material(name):
     """Attribute (Fac) -> Map Range (vmin..vmax -> 0..1) -> ColorRamp -> Principled BSDF."""
-    import bpy
-
     mat = bpy.data.materials.new(name)
     if mat.node_tree is None:  # Blender 5 materials always have nodes
         mat.use_nodes = True
@@ -419,8 +412,6 @@ def render_legends(scene, image_path):
     """Beside a rendered image, the legend of each object in the render that shows a
     statistic: <stem>_legend.png (one such object) or <stem>_<object>_legend.png. Returns
     the paths written."""
-    import bpy
-
     shown = [(o, shown_statistic(o)) for o in scene.objects if not o.hide_render]
     shown = [(o, name) for o, name in shown if name]
     image_path = Path(image_path)
@@ -458,8 +449,6 @@ class RegressJob:
         self.label, self.percentiles, self.collection = label or column, percentiles, collection
 
     def run(self, progress=None):
-        from ..population.glm import numeric_column
-
         table = self.study.table()
         x = numeric_column(table, self.column, len(table[next(iter(table))]))
         if x is None:
@@ -597,8 +586,6 @@ class LinearModelJob:
                     **{k: (list(v) if isinstance(v, (tuple, list)) else v) for k, v in self.options.items()}}
         add_statistics(self.obj, test, self.alpha, settings=settings)
         if self.kind == "mixed":
-            from ..population.glm import numeric_column
-
             table = self.study.table()
             x = numeric_column(table, self.column, len(test.p) and len(table[self.column]))
             add_rate_key(self.obj, test, self.column, float(np.ptp(x)) or 1.0)

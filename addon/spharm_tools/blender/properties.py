@@ -11,7 +11,8 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from .. import _native, _validate, parameterization
+from .. import _native, _validate, native_isa, parameterization
+from . import landmarks
 
 ADDON = __package__.rpartition(".")[0]  # spharm_tools, or bl_ext.<repo>.spharm_tools
 DEFAULT_DEGREE = 15  # of a new scene, unless the add-on preferences say otherwise
@@ -90,8 +91,6 @@ def _is_mesh(self, obj):
 
 
 def _overlay_update(self, context):
-    from . import landmarks
-
     landmarks.set_overlay(context, self.show_landmarks)
 
 
@@ -203,8 +202,6 @@ class SPHARM_Preferences(bpy.types.AddonPreferences):
                                 description="Expansion degree of a scene the add-on has not set yet")
 
     def draw(self, context):
-        from .. import native_isa
-
         row = self.layout.row()
         row.prop(self, "threads")
         row.prop(self, "default_degree")

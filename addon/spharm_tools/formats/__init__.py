@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import _validate
 from ..errors import SpharmError
+from ._coefficients import coefficient_array
 
 # name: (module, extensions). Meshes: read_mesh(path) / write_mesh(path, V, F).
 MESH_FORMATS = {
@@ -244,22 +245,6 @@ def save_coefficients(path, C, format=None, **extra):
     mod.write_coefficients(Path(path), coefficient_array(C, "C"), **extra)
 
 
-def coefficient_array(C, name):
-    """((L+1)^2, 3) complex128 copy of C; SpharmError naming `name` otherwise."""
-    try:
-        A = np.array(C, dtype=np.complex128)
-    except (TypeError, ValueError) as e:
-        raise SpharmError(f"{name} must be a ((L+1)^2, 3) array of numbers: {e}") from None
-    if A.ndim != 2 or A.shape[1] != 3 or A.shape[0] == 0:
-        raise SpharmError(f"{name} must have shape ((L+1)^2, 3), got {A.shape}")
-    L = int(round(np.sqrt(A.shape[0]))) - 1
-    if (L + 1) ** 2 != A.shape[0]:
-        raise SpharmError(f"{name} has {A.shape[0]} rows, not a square (L+1)^2")
-    if not np.isfinite(A).all():
-        raise SpharmError(f"{name} has NaN or Inf coefficients")
-    return A
-
-
 def load_segmentation(path, label=None, format=None):
     """Read a label image as a boolean mask and its voxel-to-world affine.
 
@@ -308,8 +293,7 @@ def companion_map(path):
     p = Path(path)
     name = p.name
     if p.suffix.lower() == ".mat":
-        from . import spharmmat
-        S = spharmmat.load(p).get("sph_verts")
+        S = _module("spharmmat").load(p).get("sph_verts")
         return p if S is not None and np.asarray(S).size else None
     candidates = []
     for ext in (".meta", ".vtk"):

@@ -20,7 +20,9 @@ to origin + vxsize * (i + 1/2).
 """
 import numpy as np
 
+from .. import _validate
 from ..errors import SpharmError
+from ._coefficients import coefficient_array
 
 
 def _sio():
@@ -98,7 +100,6 @@ def to_spharmmat(C):
 
 
 def read_coefficients(path):
-    from . import coefficient_array
     d = load(path)
     fvec = _var(d, path, "fvec", "the SPHARM coefficients")
     C, half = from_spharmmat(coefficient_array(fvec, f"{path}: 'fvec'"))
@@ -115,7 +116,6 @@ def write_mesh(path, V, F):
 
 
 def write_coefficients(path, C, V=None, F=None, S=None):
-    from .. import _validate
     out = {"fvec": to_spharmmat(C)}
     if V is not None:
         out["vertices"] = _validate.points(V, "V")

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SpharmError
+from ..rigid import kabsch
 from . import tfce as tf
 
 PROCRUSTES_MODES = ("similarity", "rigid", "none")
@@ -107,17 +108,6 @@ def _weights(weights, P):
 
 
 # ----------------------------------------------------------------------------- Procrustes
-def _kabsch(Y, target, w):
-    """Per subject the proper rotation R (3, 3) minimising sum_r w_r |Y_r R - target_r|^2
-    (row vectors). Y (n, R, 3), target (R, 3), w (R,)."""
-    M = np.matmul(np.swapaxes(Y, 1, 2), w[:, None] * target)
-    U, _, Vt = np.linalg.svd(M)
-    d = np.sign(np.linalg.det(U @ Vt))
-    d[d == 0] = 1.0
-    U[:, :, 2] *= d[:, None]          # no reflections
-    return U @ Vt
-
-
 def _gpa(Y, mode, w, tau, tol, max_iter):
     """Generalised Procrustes of row sets Y (n, R, 3) under the inner product weighted by w
     (R,); a translation t moves row r by tau_r t. Returns aligned (n, R, 3) and transforms."""
@@ -140,20 +130,20 @@ def _gpa(Y, mode, w, tau, tol, max_iter):
     Yc = Yc * scale[:, None, None]
     mean = Yc[0]
     for _ in range(max_iter):
-        R = _kabsch(Yc, mean, w)
+        R = kabsch(Yc, mean, w)
         new = np.matmul(Yc, R).mean(axis=0)
         change = np.sqrt(w @ ((new - mean) ** 2).sum(1))
         mean = new
         if change <= tol * max(np.sqrt(w @ (mean ** 2).sum(1)), np.finfo(float).tiny):
             break
-    R = _kabsch(Yc, mean, w)
+    R = kabsch(Yc, mean, w)
     # Express the result in the input's frame: the aligned mean is placed rigidly onto the
     # plain average of the inputs (so already aligned inputs stay put) and, for similarity,
     # scaled to the mean size of the inputs.
     raw = Y.mean(axis=0)
     t_raw = (wt @ raw) / (wt @ tau)
     aligned_mean = np.matmul(Yc, R).mean(axis=0)
-    Q = _kabsch(aligned_mean[None], raw - tau[:, None] * t_raw, w)[0]
+    Q = kabsch(aligned_mean[None], raw - tau[:, None] * t_raw, w)[0]
     R = R @ Q
     if mode == "similarity":
         scale = scale * size.mean()

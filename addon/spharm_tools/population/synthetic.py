@@ -20,9 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..correspondence import _kabsch
 from ..mesh_io import save_mesh
 from ..reconstruction import reconstruct
 from ..sampling import icosphere
+from .statistics import vertex_normals
 
 
 def random_rotation(rng):
@@ -202,7 +204,6 @@ def correspondence_error(cohort, i, points, template_points):
     the correspondence itself), the subject points' distance off its deformed mesh (the
     surface fit: truncation of the expansion, not correspondence), and the deformation
     |truth - x| (the scale both are judged by)."""
-    from ..correspondence import _kabsch
     V, F = cohort.V, cohort.F
     Vd = cohort.deformation(i, V)
     fY, bY, _ = closest_points(template_points, V, F)
@@ -319,8 +320,6 @@ def planted_bump_cohort(folder, n_per_group, *, noise=0.04, bend=0.5, height=0.3
     icosphere's vertices and scaled to the bent ellipsoid's RMS radius, so that noise, height
     and radius keep their meaning (PlantedCohort.base holds the base shape used)."""
     from scipy.spatial.transform import Rotation
-
-    from .statistics import vertex_normals
     rng = np.random.default_rng(seed)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
