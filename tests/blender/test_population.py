@@ -17,7 +17,7 @@ import spharm_tools.core as sp
 from spharm_tools import batch
 from spharm_tools.blender import morph, population
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import analyses, view
+from spharm_tools.population import analyses, statistics, view
 
 from conftest import ROOT
 from helpers import blender_env
