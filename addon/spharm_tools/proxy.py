@@ -35,6 +35,7 @@ from .parameterization import parameterize
 log = logging.getLogger("spharm_tools")
 
 PROXY_MODES = ("auto", "always", "never")
+DEFAULT_PROXY = "auto"  # sphere_map's, the add-on's and batch.py's
 # Each option's default lives here.
 DEFAULTS = dict(
     resolution=128,       # voxels along the longest side of the bounding box
@@ -197,7 +198,7 @@ def _bridge_parts(P, min_voxels=8):
     the largest-part rule) to the largest by a straight bridge, 3 voxels thick, between their
     nearest voxels (one distance transform from the largest part). A bridge from each part
     to the same part makes a tree: no handle. Returns (P, bridge midpoints in voxel index)."""
-    from scipy import ndimage
+    from scipy import ndimage  # scipy is optional (pyproject's formats extra): imported on use
     lab, n = ndimage.label(P, structure=_seg._struct(6))
     if n <= 1:
         return P, []
@@ -224,14 +225,14 @@ def _bridge_parts(P, min_voxels=8):
 def _ball_closing(M, t):
     """M closed by a ball of radius t voxels (Euclidean distance transforms), on a grid padded
     so that the dilation is not clipped."""
-    from scipy import ndimage
+    from scipy import ndimage  # scipy is optional (pyproject's formats extra): imported on use
     pad = int(np.ceil(t)) + 1
     dil = ndimage.distance_transform_edt(~np.pad(M, pad)) <= t
     return (ndimage.distance_transform_edt(dil) > t)[tuple(slice(pad, -pad) for _ in range(3))]
 
 
 def _ball_opening(M, t):
-    from scipy import ndimage
+    from scipy import ndimage  # scipy is optional (pyproject's formats extra): imported on use
     return ndimage.distance_transform_edt(~(ndimage.distance_transform_edt(M) > t)) <= t
 
 
@@ -314,7 +315,7 @@ def _parts(V, F, d, P, origin, h):
     """(parts joined, positions of the parts dropped): the parts are the original's connected
     components by shared vertices (Blender's linked parts); one is kept when one of its
     vertices lies in the kept volume or within a voxel of the proxy."""
-    from scipy.sparse import coo_matrix
+    from scipy.sparse import coo_matrix  # scipy is optional (pyproject's formats extra): imported on use
     from scipy.sparse.csgraph import connected_components
 
     n = len(V)
@@ -362,7 +363,7 @@ def folded_faces(F, S):
     return int((t * major < 0).sum()), int((t == 0).sum())
 
 
-def sphere_map(V, F, proxy="auto", progress=None, *, resolution=None, target_vertices=None,
+def sphere_map(V, F, proxy=DEFAULT_PROXY, progress=None, *, resolution=None, target_vertices=None,
                **options):
     """A sphere map of any mesh (V, F), one unit vector per vertex.
 

@@ -228,7 +228,7 @@ def refresh_overlay(context):
 
 
 def _draw_points():
-    import gpu
+    import gpu  # drawing modules: used only when a viewport draws the overlay
     from gpu_extras.batch import batch_for_shader
 
     pts = _overlay["points"]
@@ -246,7 +246,7 @@ def _draw_points():
 
 
 def _draw_labels():
-    import blf
+    import blf  # (as gpu above)
     from bpy_extras.view3d_utils import location_3d_to_region_2d
 
     region, rv3d = bpy.context.region, bpy.context.region_data

@@ -6,6 +6,7 @@ are triangle indices; `tri_polygons` maps them back to Blender polygons.
 """
 import re
 
+import bmesh
 import bpy
 import numpy as np
 
@@ -110,8 +111,6 @@ def select_elements(obj, vertices):
     """Select exactly the given vertices of `obj` in Edit Mode (vertex select), so a user sees
     where a defect is. Done through BMesh: writing edge selection with foreach_set crashes
     bpy 5.0."""
-    import bmesh
-
     view_layer = bpy.context.view_layer
     if view_layer.objects.get(obj.name) is None:
         raise SpharmError(f"{obj.name} is not in the view layer: it cannot enter Edit Mode")

@@ -50,7 +50,7 @@ def fcurves(id_data):
     action = ad.action
     if hasattr(action, "fcurves"):
         return list(action.fcurves)
-    from bpy_extras import anim_utils
+    from bpy_extras import anim_utils  # only layered actions (Blender 4.4+) need it
 
     bag = anim_utils.action_get_channelbag_for_slot(action, ad.action_slot)
     return [] if bag is None else list(bag.fcurves)

@@ -175,7 +175,7 @@ def analysis_line(name, info):
     if info.get("kind") == "regress":
         v = info["values"]
         return f"{name}: {v[0]:.4g}..{v[-1]:.4g} ({info['object']})"
-    return f"{name}: {info.get('significant_fwe', 0)} points p_fwe < {info.get('alpha', 0.05):g}"
+    return f"{name}: {info.get('significant_fwe', 0)} points p_fwe < {info.get('alpha', view.ALPHA):g}"
 
 
 class SPHARM_PT_population(bpy.types.Panel):

@@ -5,8 +5,10 @@
     st = Study("study"); st.points()                   # (n_done, P, 3) correspondence points
 
 manifest.py: the CSV; pipeline.py: one subject; engine.py: Dask execution; store.py: the
-zarr study store and its reader (API in its docstring); cli.py: the console script.
-Above the step modules: it only calls spharm_tools.core.
+zarr study store and its reader (API in its docstring); cli.py: the console script;
+statistics.py (with glm.py, mixed.py, classify.py, tfce.py): the analyses, and analyses.py
+the study's methods for them (StatisticsMixin).
+Above the step modules, which it imports directly (core.py, the facade, re-exports this package).
 """
 from .engine import run_cohort
 from .manifest import read_manifest

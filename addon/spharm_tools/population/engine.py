@@ -28,10 +28,12 @@ mean shape.
 """
 import hashlib
 import json
+import multiprocessing
 import os
 import re
 import sys
 import time
+from concurrent.futures import CancelledError
 from pathlib import Path
 
 import numpy as np
@@ -145,7 +147,6 @@ def _spawned_import():
     """Whether this is a new process importing the calling script while it starts
     (multiprocessing's spawn sets _inheriting then; a guarded script never calls run_cohort
     there). The same test multiprocessing makes before refusing to start a process."""
-    import multiprocessing
     return bool(getattr(multiprocessing.current_process(), "_inheriting", False))
 
 
@@ -215,9 +216,7 @@ class _Dask:
                 if limits else "its memory")
 
     def run(self, fn, items, *args):
-        from concurrent.futures import CancelledError
-
-        from distributed import wait
+        from distributed import wait  # dask[distributed] is optional (workers=0 runs without it)
         from distributed.scheduler import KilledWorker
         # The template and the sampling reach the workers as the result of a task (not
         # scattered data): a worker killed while holding them makes the scheduler compute
@@ -408,7 +407,7 @@ def _bar(n, progress):
         progress = sys.stderr.isatty()
     if not progress:
         return None
-    from tqdm import tqdm
+    from tqdm import tqdm  # only for a progress bar (a terminal)
     return tqdm(total=n, unit="subject", desc="cohort")
 
 

@@ -146,7 +146,7 @@ def mixed(X, regressor, subjects, statistic="hotelling", n_perm=st.N_PERM, covar
     `statistics.GroupTest` with permutation "within-subject" or "between-subject" and
     variance_ratio (P,) the fitted gamma; effect (P, 3) the displacement per unit of the
     regressor (for time: the rate of change)."""
-    from scipy.stats import false_discovery_control
+    from scipy.stats import false_discovery_control  # scipy is optional (pyproject's formats extra): imported on use
 
     X = st._points(X)
     n, P, _ = X.shape

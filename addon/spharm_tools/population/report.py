@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import SpharmError
 from .glm import numeric_column
-from .statistics import N_PERM, SHAPE_PROCRUSTES
+from .statistics import ALPHA, N_PERM, SHAPE_PROCRUSTES
 from .store import Study
 from .view import RENDER_PERCENTILES
 
@@ -152,7 +152,7 @@ def _null(test, path, plt):
 def draw_surface(ax, V, F, colour=(0.75, 0.75, 0.75, 1.0), elev=25, azim=-60):
     """Draws the triangle mesh (V, F) on the matplotlib 3-D axes ax, Lambert-shaded from the
     viewing direction; colour is one RGBA or one per face (M, 4)."""
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # matplotlib: only reports need it
 
     tri = V[F]
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -257,7 +257,7 @@ def _evaluation(study, path, plt):
 
 def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RENDER_MODES,
                 procrustes=SHAPE_PROCRUSTES, statistic="hotelling", n_perm=N_PERM,
-                covariates=(), seed=0, alpha=0.05, test_procrustes=None, shrinkage=None,
+                covariates=(), seed=0, alpha=ALPHA, test_procrustes=None, shrinkage=None,
                 client=None, blender="blender", renders=True, timeout=3600, regress=None,
                 glm=None, tfce=False, classify=None, mixed=None):
     """Writes the statistics report of a study into out_dir and returns its facts.
@@ -281,7 +281,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     covariates, statistic, n_perm and seed are the group test's (classify: at most 1000
     permutations).
     """
-    import matplotlib
+    import matplotlib  # optional (reports only); the Agg backend before pyplot is imported
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -44,6 +44,7 @@ permutations at a time in float64 (chunk memory bounded by ``chunk_bytes``). Chu
 independent tasks with their own seeds (spawned from ``seed``), so a dask.distributed client
 runs them in parallel and returns the same numbers as the serial loop.
 """
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -66,6 +67,7 @@ TEST_PROCRUSTES = "rigid"
 TEST_SHRINKAGE = 0.0
 REGISTERED_SHRINKAGE = 0.1
 N_PERM = 10000
+ALPHA = 0.05  # significance level: significant(), the report's and the add-on's maps
 CHUNK_BYTES = 64 << 20
 # Statistics within this (on the scale [0, 1] of the whitened statistic) count as ties, so
 # that relabelings equal in exact arithmetic (a <-> b swaps) compare equal after rounding.
@@ -381,7 +383,7 @@ class GroupTest:
     tfce_options: dict = None
     variance_ratio: np.ndarray = field(default=None, repr=False)
 
-    def significant(self, alpha=0.05, correction="fwe"):
+    def significant(self, alpha=ALPHA, correction="fwe"):
         """Boolean mask (P,) of the points with p_fwe (correction="fwe"), p_fdr ("fdr") or
         uncorrected p ("none") below alpha."""
         key = {"fwe": "p_fwe", "fdr": "p_fdr", "none": "p"}
@@ -500,7 +502,6 @@ def _exact_rows(n, n_a, order):
     """Every relabeling of n subjects with n_a of them in group a, as rows for
     `_permutation_chunk`: the subjects of the relabeling's group a read the design rows of
     order[:n_a] (the observed group a), the others those of order[n_a:] (group b)."""
-    import itertools
     combos = list(itertools.combinations(range(n), n_a))
     rows = np.empty((len(combos), n), dtype=np.intp)
     for r, S in enumerate(combos):
@@ -581,7 +582,7 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
     else g is a numeric regressor named `regressor` (effect: displacement per unit of g).
     tfce: False, True (E = 1, H = 2) or a dict of tfce.tfce's options: p_fwe by the maximum
     TFCE score (tfce module); the point-wise p_fwe then stays in p_fwe_points."""
-    from scipy.stats import false_discovery_control
+    from scipy.stats import false_discovery_control  # scipy is optional (pyproject's formats extra): imported on use
 
     n, m = X.shape[0], Zc.shape[1]
     P = X.shape[1]

@@ -51,6 +51,7 @@ Reader API (others code against it):
   .points_dask(chunk=256)     points() as a dask array read from the store chunk subjects a
                               block (for statistics that stream over subjects)
 """
+import asyncio
 import errno
 import fcntl
 import hashlib
@@ -102,9 +103,7 @@ def _write_group(path, arrays, attrs):
     one chunk, compressed, with a crc32c checksum of its stored bytes (a flipped byte fails
     the read instead of reading as a wrong number). One call into zarr's event loop for the
     whole group: per call, the hop to that loop's thread costs as much as the writes."""
-    import asyncio
-
-    import zarr.api.asynchronous as za
+    import zarr.api.asynchronous as za  # zarr is optional (studies only); _zarr() says so
     from zarr.codecs import Crc32cCodec, ZstdCodec
     from zarr.core.sync import sync
 
@@ -124,7 +123,7 @@ def _chunk_file(group_dir, name, ndim):
 def _chunk_damage(group_dir, arrays):
     """None when every array's one chunk file is there and its crc32c trailer matches, else
     what is wrong (a deleted or altered chunk)."""
-    import google_crc32c
+    import google_crc32c  # zarr's crc32c codec's own dependency, with zarr
     for name, ndim in arrays.items():
         f = _chunk_file(group_dir, name, ndim)
         try:
@@ -505,7 +504,7 @@ class Study(StatisticsMixin):
         """The points of points() as a dask array (n_done, P, 3), chunk subjects per block,
         read from the store block by block when computed (statistics that stream over
         subjects take it; memory: one block, chunk x P x 3 x 8 bytes, per task)."""
-        import dask
+        import dask  # optional: only the streaming statistics ask for a dask array
         import dask.array as da
         ids, P = self.done, len(self.sampling[0])
         blocks = [da.from_delayed(dask.delayed(self._stack)("points", (P, 3), np.float64, ids[i:i + chunk]),

@@ -57,7 +57,7 @@ def vertex_areas(V, F):
 def mesh_graph(V, F, P=None):
     """(indptr, indices, areas): the mesh's vertex adjacency in CSR form (each edge of a
     triangle joins its two vertices) and the vertex areas on the surface V."""
-    import scipy.sparse
+    import scipy.sparse  # scipy is optional (pyproject's formats extra): imported on use
 
     F = np.asarray(F, dtype=np.int64)
     P = len(V) if P is None else P

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SpharmError
+from .statistics import ALPHA  # noqa: F401 (view.ALPHA: the level the maps mark)
 
 SIGMA_KEY = 3.0          # a mode's shape key holds the mean + 3 sigma along the mode
 SIGMA_RANGE = 3.0        # its "Mode k (sigma)" property spans -3..+3
-ALPHA = 0.05             # significance level marked on the p-value maps
 
 # Sequential ramp (the anchors of matplotlib's viridis), sRGB.
 VIRIDIS = ((0.0, (0.267, 0.005, 0.329)), (0.25, (0.231, 0.322, 0.545)),
