@@ -10,18 +10,19 @@ optional --*-sphere files (same vertices on a sphere) and --*-landmarks JSON fil
 Prints one line per step; exits 1 on the first failure.
 """
 import argparse
-import json
 import sys
 from pathlib import Path
 
 if __package__:
     from . import core as sp, expansion, proxy
+    from .population import manifest
     from .blender import api, mesh_io, population_batch, storage
     from .blender.render import render_strip, setup_render
 else:  # run as a script by blender --python
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     import spharm_tools.core as sp
     from spharm_tools import expansion, proxy
+    from spharm_tools.population import manifest
     from spharm_tools.blender import api, mesh_io, population_batch, storage
     from spharm_tools.blender.render import render_strip, setup_render
 
@@ -41,25 +42,25 @@ def parse_args(argv):
         p.add_argument(f"--{who}-landmarks", help=f"JSON file of the {who}'s landmark vertices")
     p.add_argument("--landmark-prefix", default=api.DEFAULT_PREFIX, help="default %(default)s")
     p.add_argument("--param-method", default=None, help="core parameterization method (default: core's)")
-    p.add_argument("--proxy", default="auto", choices=proxy.PROXY_MODES,
+    p.add_argument("--proxy", default=api.DEFAULTS["proxy"], choices=proxy.PROXY_MODES,
                    help="map through a genus-0 proxy: auto (meshes that fail the check or are very "
                         "large), always, never (default %(default)s)")
     p.add_argument("--proxy-resolution", type=int, default=None,
                    help="the proxy's voxels along the longest side (default: the core's)")
     p.add_argument("--reparameterize", action="store_true",
                    help="parameterize even objects that already carry a sphere map")
-    p.add_argument("--degree", type=int, default=15, help="expansion degree (default %(default)s)")
-    p.add_argument("--expand-method", default="auto", choices=expansion.METHODS)
-    p.add_argument("--register", default="r-hstps",
+    p.add_argument("--degree", type=int, default=api.DEFAULTS["degree"], help="expansion degree (default %(default)s)")
+    p.add_argument("--expand-method", default=api.DEFAULTS["expand_method"], choices=expansion.METHODS)
+    p.add_argument("--register", default=api.DEFAULTS["register"],
                    choices=api.REGISTRATION_METHODS + ("landmark-free", "auto", "none"),
                    help="registration after object-space alignment (default %(default)s)")
     p.add_argument("--on-template", action="store_true",
                    help="write the morph's shape keys on a copy of the template's own mesh "
                         "(default: on the sampling mesh)")
-    p.add_argument("--sampling", default="icosphere", choices=api.SAMPLINGS)
-    p.add_argument("--level", type=int, default=4, help="icosphere level (default %(default)s)")
-    p.add_argument("--n-theta", type=int, default=64)
-    p.add_argument("--n-phi", type=int, default=128)
+    p.add_argument("--sampling", default=api.DEFAULTS["sampling"], choices=api.SAMPLINGS)
+    p.add_argument("--level", type=int, default=api.DEFAULTS["level"], help="icosphere level (default %(default)s)")
+    p.add_argument("--n-theta", type=int, default=api.DEFAULTS["n_theta"])
+    p.add_argument("--n-phi", type=int, default=api.DEFAULTS["n_phi"])
     p.add_argument("--lod", default="", help="comma-separated degrees: also reconstruct the "
                    "individual at each (level-of-detail objects)")
     p.add_argument("--frames", type=int, nargs=2, default=(1, 60), metavar=("START", "END"))
@@ -84,14 +85,6 @@ def say(step, text):
     print(f"{step}: {text}", flush=True)
 
 
-def read_landmarks(path, prefix):
-    """{name: vertex index} from a landmark JSON file."""
-    data = json.loads(Path(path).read_text())
-    if "landmark_vertices" in data:
-        return {f"{prefix}{k + 1:02d}": int(v) for k, v in enumerate(data["landmark_vertices"])}
-    return {str(k): int(v) for k, v in data.items()}
-
-
 def load_object(spec, sphere_file, landmark_file, prefix, from_blend):
     """The object named spec in the open .blend, or a new object read from the file spec."""
     if from_blend:
@@ -105,7 +98,7 @@ def load_object(spec, sphere_file, landmark_file, prefix, from_blend):
         S, _ = sp.load_mesh(sphere_file)
         api.set_sphere(obj, S)
     if landmark_file:
-        for name, v in read_landmarks(landmark_file, prefix).items():
+        for name, v in manifest.read_landmarks(landmark_file, prefix).items():
             group = obj.vertex_groups.get(name) or obj.vertex_groups.new(name=name)
             group.add([v], 1.0, 'REPLACE')
     return obj
@@ -172,7 +165,7 @@ def register_step(ind, tpl, args):
         say("register", f"{ind.name} -> {tpl.name} landmark-free ({info['method']}): RMS to the "
                         f"template {info.get('rms_shrec', info.get('rms_foe', float('nan'))):.3g}")
         return
-    method = "r-hstps" if args.register == "auto" else args.register
+    method = api.DEFAULTS["register"] if args.register == "auto" else args.register
     info = api.register(ind, tpl, method, args.landmark_prefix, degree=args.degree,
                         progress=progress_printer("register", args.progress))
     text = (f"{ind.name} -> {tpl.name} by {method}: {info['landmarks']} landmarks, "

@@ -9,7 +9,8 @@ import numpy as np
 from . import _native, _validate
 from .errors import SpharmError
 
-METHODS = ("auto", "lsf", "irf", "cg", "fast")  # the names the native parser takes
+METHODS = _native.EXPAND_METHODS  # the names the native parser takes (ExpandMethod)
+DEFAULT_METHOD = _validate.option_defaults(_native.ExpandOptions)["method"]
 
 
 def sph_harm(L, theta, phi):

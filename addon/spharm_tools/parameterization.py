@@ -15,8 +15,8 @@ from . import _native, _validate
 from .distortion import distortion_costs
 from .errors import SpharmError
 
-METHODS = ("equal_area", "low_stretch")  # the names the native parser takes
-LENGTH_TERMS = ("symmetric", "stretch")  # ParameterizeOptions.length_term's names
+METHODS = _native.PARAMETERIZE_METHODS  # the names the native parser takes (ParameterizeMethod)
+LENGTH_TERMS = _native.LENGTH_TERMS  # ParameterizeOptions.length_term's names
 
 
 def parameterize(V, F, method=None, progress=None, *, initial=None, **options):
@@ -27,8 +27,8 @@ def parameterize(V, F, method=None, progress=None, *, initial=None, **options):
          oriented like the surface).
       method (default {method!r})
         "equal_area": area distortion first, with a small length term
-                     (length_weight 0.3) that keeps triangles from shearing.
-        "low_stretch": area and length distortion balanced (length_weight 1).
+                     (length_weight <equal_area>) that keeps triangles from shearing.
+        "low_stretch": area and length distortion balanced (length_weight <low_stretch>).
       progress  optional callable(fraction) -> bool; returning False cancels (Cancelled).
       initial   optional (N, 3) sphere map with the same faces (e.g. a FreeSurfer sphere):
                 it must be bijective; it is only improved (the energy never increases).
@@ -79,6 +79,8 @@ def parameterize(V, F, method=None, progress=None, *, initial=None, **options):
     return _native.parameterize(V, F, o, S0, progress)
 
 
+for _m in METHODS:  # each method's own length weight, from the core (method_length_weight)
+    parameterize.__doc__ = parameterize.__doc__.replace(f"<{_m}>", f"{_native.method_length_weight(_m):g}")
 _validate.document(parameterize, _native.ParameterizeOptions)
 
 

@@ -67,7 +67,8 @@ from .expansion import expand
 from .reconstruction import reconstruct
 from .sh_rotation import rotate_coefficients
 
-METHODS = ("bstps", "hstps", "r-bstps", "r-hstps")
+METHODS = _native.REGISTER_METHODS  # RegisterMethod's names, in the core's order
+DEFAULT_METHOD = _validate.option_defaults(_native.RegisterOptions)["method"]
 SCHEMES = ("tangent", "chord", "angles")
 
 

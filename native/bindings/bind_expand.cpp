@@ -23,6 +23,7 @@ SPHARM_BIND(expand) {
       .def_property(
           "max_gram_gb", [](const O& o) { return o.max_gram_bytes / 1e9; },
           [](O& o, double gb) { o.max_gram_bytes = gb * 1e9; });
+  m.attr("EXPAND_METHODS") = spharm::bind::enum_names(spharm::kExpandMethods);
   m.def("fast_pass_available", &spharm::fast_pass_available,
         "Whether this build has expand's fast pass (method 'fast'; built with ducc0)");
   m.def(

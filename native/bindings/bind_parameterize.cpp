@@ -22,6 +22,12 @@ SPHARM_BIND(parameterize) {
       .def_readwrite("global_steps", &O::global_steps)
       .def_readwrite("vertex_iterations", &O::vertex_iterations)
       .def_readwrite("tolerance", &O::tolerance);
+  m.attr("PARAMETERIZE_METHODS") = spharm::bind::enum_names(spharm::kParameterizeMethods);
+  m.attr("LENGTH_TERMS") = spharm::bind::enum_names(spharm::kLengthTerms);
+  m.def(
+      "method_length_weight",
+      [](const std::string& method) { return spharm::method_length_weight(spharm::parse_parameterize_method(method)); },
+      py::arg("method"), "The length weight of a method when ParameterizeOptions.length_weight is negative");
   m.def(
       "parameterize",
       [](const spharm::Points& V, const spharm::Faces& F, const O& o, const spharm::Points& initial,

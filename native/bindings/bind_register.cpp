@@ -44,6 +44,7 @@ SPHARM_BIND(register) {
         return order;
       },
       py::arg("costs"), "indices of cost dicts, best first, by the selection rule of section 4.2.3");
+  m.attr("REGISTER_METHODS") = spharm::bind::enum_names(spharm::kRegisterMethods);
   using O = spharm::RegisterOptions;
   // The options with the defaults of the C++ struct (Python declares none of its own).
   py::class_<O>(m, "RegisterOptions", "Options of register_landmarks (native/include/spharm/register.hpp)")

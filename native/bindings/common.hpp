@@ -50,6 +50,15 @@ inline Progress progress_from(const py::object& cb) {
   };
 }
 
+// The names of an enumeration's values (its k...s array in the core's header), as a tuple: the
+// one list the Python layer and the add-on's menus read.
+template <class Values>
+py::tuple enum_names(const Values& values) {
+  py::list out;
+  for (const auto v : values) out.append(to_string(v));  // spharm::to_string, found by ADL
+  return py::tuple(out);
+}
+
 }  // namespace spharm::bind
 
 #define SPHARM_BIND(step)                                                              \

@@ -154,3 +154,46 @@ def test_stale_coefficients_are_refused(ctx):
     obj.data.vertices.add(1)
     with pytest.raises(RuntimeError, match="fitted on 162 vertices"):
         bpy.ops.spharm.reconstruct()
+
+
+def test_the_panels_menus_list_the_cores_enumerations(ctx):
+    """Each menu is the enumeration the core (or the owning module) exports, defaults
+    included: the solver menu offers every method expand accepts, the fast pass too."""
+    from spharm_tools import _native, expansion, parameterization, registration
+
+    s = ctx.scene.spharm
+    props = s.bl_rna.properties
+
+    def items(name):
+        return [i.identifier for i in props[name].enum_items]
+
+    assert items("expand_method") == list(expansion.METHODS) and "fast" in items("expand_method")
+    assert items("param_method") == list(parameterization.METHODS)
+    assert items("param_length_term") == list(parameterization.LENGTH_TERMS)
+    assert items("reg_method") == list(api.REGISTRATION_METHODS)
+    assert s.reg_method == registration.DEFAULT_METHOD == api.DEFAULTS["register"]
+    assert s.expand_method == expansion.DEFAULT_METHOD
+    assert (s.ico_level, s.n_theta, s.n_phi) == (api.DEFAULTS["level"], api.DEFAULTS["n_theta"],
+                                                   api.DEFAULTS["n_phi"])
+    assert s.landmark_prefix == api.DEFAULT_PREFIX
+    method = _native.ParameterizeOptions().method
+    assert s.param_length_weight == pytest.approx(_native.method_length_weight(method))
+
+
+def test_expand_with_the_fast_pass_from_the_panel(ctx):
+    """The solver menu's fast pass reaches the core: the same least-squares fit as lsf."""
+    from spharm_tools import _native
+
+    if not _native.fast_pass_available():
+        pytest.skip("this build has no fast pass (built without ducc0)")
+    obj = blob("blob")
+    assert expand(obj, 6, "lsf") == {'FINISHED'}
+    C_lsf, _ = storage.load_coefficients(obj.data)
+    assert expand(obj, 6, "fast") == {'FINISHED'}
+    C_fast, meta = storage.load_coefficients(obj.data)
+    assert meta["method"] == "fast"
+    # the fast pass stops once its squared residual exceeds the least-squares minimum by
+    # less than fast_excess of it (expand.hpp)
+    V, S = coords(obj), storage.load_sphere(obj.data)
+    r_lsf, r_fast = (((V - sp.reconstruct(C, S)) ** 2).sum() for C in (C_lsf, C_fast))
+    assert r_lsf <= r_fast <= (1 + _native.ExpandOptions().fast_excess) * r_lsf * (1 + 1e-9)

@@ -22,13 +22,29 @@ import bpy
 import numpy as np
 
 from .. import core as sp
+from .. import expansion, proxy as _proxy, registration
 from ..errors import SpharmError
 from ..population import pipeline
+from ..population.manifest import LANDMARK_PREFIX as DEFAULT_PREFIX
 from ..sh_rotation import rotate_coefficients
 from . import mesh_io, morph as _morph, storage
 
-REGISTRATION_METHODS = ("object", "bstps", "hstps", "r-bstps", "r-hstps")
-DEFAULT_PREFIX = "LM_"
+REGISTRATION_METHODS = ("object",) + registration.METHODS  # object: the similarity fit alone
+SAMPLINGS = ("icosphere", "latlong")
+
+# The add-on's defaults (these functions, the panel's properties and batch.py read them):
+# degree and icosphere level as a cohort's, the expansion and registration methods the core's.
+DEFAULTS = dict(
+    degree=pipeline.DEFAULTS["degree"],
+    expand_method=expansion.DEFAULT_METHOD,
+    proxy=_proxy.DEFAULT_PROXY,
+    register=registration.DEFAULT_METHOD,
+    sampling="icosphere",
+    level=pipeline.DEFAULTS["level"],
+    n_theta=64,   # latitude-longitude grid: rows
+    n_phi=128,    # and columns
+)
+_D = DEFAULTS
 
 
 def int_list(text, what="degrees"):
@@ -110,7 +126,7 @@ class ParameterizeJob:
     that fails the check or is very large, or "always") a genus-0 proxy's map carried to its
     vertices; the proxy's report is stored with the map."""
 
-    def __init__(self, obj, method=None, proxy="auto", resolution=None, **options):
+    def __init__(self, obj, method=None, proxy=_D["proxy"], resolution=None, **options):
         self.obj, self.method, self.proxy, self.options = obj, method, proxy, options
         self.resolution = resolution or None
         self.V, self.F, _ = _mesh(obj)
@@ -146,7 +162,7 @@ def _proxy_mesh(obj):
             np.array(g["S"], dtype=np.float64).reshape(-1, 3))
 
 
-def parameterize(obj, method=None, progress=None, proxy="auto", resolution=None, **options):
+def parameterize(obj, method=None, progress=None, proxy=_D["proxy"], resolution=None, **options):
     """Spherical parameterization of obj (sp.sphere_map with `proxy` and the proxy's
     `resolution`); stores it, its quality figures and, for a proxy's map, the proxy's report.
     Returns (S, quality dict)."""
@@ -253,7 +269,7 @@ def _new_object(name, mesh, collection=None):
 # --- step 3: expansion ------------------------------------------------------------------
 
 class ExpandJob:
-    def __init__(self, obj, degree, method="auto", registered=False, **options):
+    def __init__(self, obj, degree, method=_D["expand_method"], registered=False, **options):
         self.obj, self.degree, self.method, self.registered = obj, int(degree), method, registered
         self.options = options
         self.V, _, _ = _mesh(obj)
@@ -275,7 +291,7 @@ class ExpandJob:
         return C
 
 
-def expand(obj, degree, method="auto", progress=None, registered=False, **options):
+def expand(obj, degree, method=_D["expand_method"], progress=None, registered=False, **options):
     """SPHARM coefficients of obj up to `degree` on its sphere map (the registered map with
     registered=True), stored on obj.data. Options go to spharm_tools.core.expand. Returns C."""
     job = ExpandJob(obj, degree, method, registered, **options)
@@ -284,10 +300,7 @@ def expand(obj, degree, method="auto", progress=None, registered=False, **option
 
 # --- step 4: reconstruction -------------------------------------------------------------
 
-SAMPLINGS = ("icosphere", "latlong")
-
-
-def sampling_mesh(sampling="icosphere", level=4, n_theta=64, n_phi=128):
+def sampling_mesh(sampling=_D["sampling"], level=_D["level"], n_theta=_D["n_theta"], n_phi=_D["n_phi"]):
     """(S2, F2) unit-sphere sampling: an icosphere of `level` or an n_theta x n_phi grid."""
     if sampling == "icosphere":
         return sp.icosphere(int(level))
@@ -296,8 +309,8 @@ def sampling_mesh(sampling="icosphere", level=4, n_theta=64, n_phi=128):
     raise SpharmError(f"unknown sampling {sampling!r}: choose one of {', '.join(SAMPLINGS)}")
 
 
-def reconstruct(obj, degree=None, sampling="icosphere", level=4, n_theta=64, n_phi=128,
-                registered=False, name=None, collection=None, prefix=DEFAULT_PREFIX):
+def reconstruct(obj, degree=None, sampling=_D["sampling"], level=_D["level"], n_theta=_D["n_theta"],
+                n_phi=_D["n_phi"], registered=False, name=None, collection=None, prefix=DEFAULT_PREFIX):
     """A new object: obj's surface rebuilt from its coefficients truncated at `degree`
     (default: the expansion degree) on a sampling mesh. The new object carries its sphere map,
     the truncated coefficients and obj's landmark groups (each on the sampling vertex nearest
@@ -359,8 +372,8 @@ class RegisterJob:
     method='object', spherical registration of ind's map so its landmarks meet tpl's, then
     expansion of the aligned individual on the registered map at the template's degree."""
 
-    def __init__(self, ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None,
-                 expand_method="auto"):
+    def __init__(self, ind, tpl, method=_D["register"], prefix=DEFAULT_PREFIX, degree=None,
+                 expand_method=_D["expand_method"]):
         if method not in REGISTRATION_METHODS:
             raise SpharmError(f"unknown registration {method!r}: one of {', '.join(REGISTRATION_METHODS)}")
         _check_template(tpl, ind)
@@ -444,7 +457,7 @@ class LandmarkFreeJob:
     ellipsoid frame; the result is carried back to the template's own frame and map, so the
     registered coefficients pair with tpl's own (stored like RegisterJob's)."""
 
-    def __init__(self, ind, tpl, degree=None, expand_method="auto"):
+    def __init__(self, ind, tpl, degree=None, expand_method=_D["expand_method"]):
         _check_template(tpl, ind)
         self.ind, self.tpl, self.expand_method = ind, tpl, expand_method
         self.V, self.F, _ = _mesh(ind)
@@ -478,7 +491,7 @@ class LandmarkFreeJob:
     finish = RegisterJob.finish
 
 
-def register(ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None, progress=None):
+def register(ind, tpl, method=_D["register"], prefix=DEFAULT_PREFIX, degree=None, progress=None):
     """Register individual `ind` to template `tpl` by their landmark vertex groups (same names
     on both, see `landmarks`). Stores ind's registered map, registered coefficients (degree:
     the template's expansion degree unless given) and a report; returns the report dict
@@ -489,8 +502,8 @@ def register(ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None, pro
 
 # --- step 6: morph --------------------------------------------------------------------
 
-def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_phi=128,
-          frame_start=1, frame_end=60, intermediate_degrees=(), name=None, collection=None,
+def morph(tpl, ind, degree=None, sampling=_D["sampling"], level=_D["level"], n_theta=_D["n_theta"],
+          n_phi=_D["n_phi"], frame_start=1, frame_end=60, intermediate_degrees=(), name=None, collection=None,
           set_scene_range=True, prefix=DEFAULT_PREFIX, on_template=False):
     """One new object morphing tpl into ind: its Basis is the template and ind's registered
     coefficients (its plain ones if it was not registered) are blended in. Shape keys "L<d>"

@@ -11,22 +11,56 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from .. import _native, _validate, native_isa, parameterization
-from . import landmarks
+from .. import _native, _validate, expansion, native_isa, parameterization, proxy
+from . import api, landmarks
 
 ADDON = __package__.rpartition(".")[0]  # spharm_tools, or bl_ext.<repo>.spharm_tools
-DEFAULT_DEGREE = 15  # of a new scene, unless the add-on preferences say otherwise
+DEFAULT_DEGREE = api.DEFAULTS["degree"]  # of a new scene, unless the add-on preferences say otherwise
 
-_param_items = [
-    ("equal_area", "Equal Area", "Area distortion first, a small length term keeps triangles from shearing"),
-    ("low_stretch", "Low Stretch", "Area and length distortion balanced"),
-]
-assert [m for m, _, _ in _param_items] == list(parameterization.METHODS)
-_length_term_items = [
-    ("symmetric", "Symmetric", "Lengths neither stretched nor squeezed on the sphere (symmetric Dirichlet)"),
-    ("stretch", "Stretch", "Only surface lengths squeezed on the sphere cost (L2 stretch, as Praun-Hoppe)"),
-]
-assert [t for t, _, _ in _length_term_items] == list(parameterization.LENGTH_TERMS)
+
+def _items(names, text):
+    """EnumProperty items of the enumeration `names` (the core's or the owning module's
+    list), each with its (label, tooltip) from `text`: a name without its text fails here."""
+    return [(n, *text[n]) for n in names]
+
+
+_param_items = _items(parameterization.METHODS, {
+    "equal_area": ("Equal Area", "Area distortion first, a small length term keeps triangles from shearing"),
+    "low_stretch": ("Low Stretch", "Area and length distortion balanced"),
+})
+_length_term_items = _items(parameterization.LENGTH_TERMS, {
+    "symmetric": ("Symmetric", "Lengths neither stretched nor squeezed on the sphere (symmetric Dirichlet)"),
+    "stretch": ("Stretch", "Only surface lengths squeezed on the sphere cost (L2 stretch, as Praun-Hoppe)"),
+})
+_expand_items = _items(expansion.METHODS, {
+    "auto": ("Auto", "The fastest exact least-squares solver for this size"),
+    "lsf": ("LSF", "Normal equations, direct solve (exact; memory grows as L^4)"),
+    "irf": ("IRF", "The paper's iterative residual fitting, band by band"),
+    "cg": ("CG", "Matrix-free conjugate gradients"),
+    "fast": ("FAST", "Conjugate gradients through NUFFT transforms (builds with ducc0 only)"),
+})
+_proxy_items = _items(proxy.PROXY_MODES, {
+    "auto": ("Auto", "A mesh that fails the check, or a very large one, is mapped through a "
+                     "genus-0 proxy; a clean genus-0 mesh gets its own certified map"),
+    "always": ("Always", "Always map a genus-0 proxy and carry its map to the mesh's vertices"),
+    "never": ("Never", "Only the mesh's own certified map (a mesh that fails the check stops)"),
+})
+_sampling_items = _items(api.SAMPLINGS, {
+    "icosphere": ("Icosphere", "Icosahedral subdivision: 10*4^level+2 vertices"),
+    "latlong": ("Lat-Long", "Latitude-longitude grid with one vertex per pole"),
+})
+_reg_items = _items(api.REGISTRATION_METHODS, {
+    "object": ("Object Space", "Similarity alignment of the landmarks only"),
+    "bstps": ("BSTPS", "Basic spherical thin-plate spline"),
+    "hstps": ("HSTPS", "Hierarchical spherical thin-plate spline"),
+    "r-bstps": ("R-BSTPS", "Rotation search, then BSTPS"),
+    "r-hstps": ("R-HSTPS", "Rotation search, then HSTPS"),
+})
+_param_defaults = _validate.option_defaults(_native.ParameterizeOptions)
+_expand_defaults = _validate.option_defaults(_native.ExpandOptions)
+_method_weights = {m: _native.method_length_weight(m) for m in parameterization.METHODS}
+_LENGTH_WEIGHT_TIP = ("Set the weight of the length-distortion term (off: the method's own, "
+                      + ", ".join(f"{w:g} {m.replace('_', '-')}" for m, w in _method_weights.items()) + ")")
 
 # Tooltips of the core's parameterize options (defaults: the native ParameterizeOptions).
 PARAM_OPTION_HELP = {
@@ -112,18 +146,13 @@ class SPHARM_Settings(bpy.types.PropertyGroup):
     param_method: EnumProperty(name="Method", items=_param_items,
                                description="Spherical parameterization method")
     param_custom_length: BoolProperty(name="Length Weight", default=False,
-                                      description="Set the weight of the length-distortion term "
-                                                  "(off: the method's own, 0.3 equal-area, 1 low-stretch)")
-    param_length_weight: FloatProperty(name="Weight", default=0.3, min=0.0,
+                                      description=_LENGTH_WEIGHT_TIP)
+    param_length_weight: FloatProperty(name="Weight", default=_method_weights[_param_defaults["method"]], min=0.0,
                                        description="Weight of the length-distortion term against the area term")
     param_length_term: EnumProperty(name="Length Term", items=_length_term_items,
-                                    default=_validate.option_defaults(_native.ParameterizeOptions)["length_term"],
+                                    default=_param_defaults["length_term"],
                                     description="What the length-distortion term prices")
-    proxy: EnumProperty(name="Proxy", default="auto", items=[
-        ("auto", "Auto", "A mesh that fails the check, or a very large one, is mapped through a "
-                         "genus-0 proxy; a clean genus-0 mesh gets its own certified map"),
-        ("always", "Always", "Always map a genus-0 proxy and carry its map to the mesh's vertices"),
-        ("never", "Never", "Only the mesh's own certified map (a mesh that fails the check stops)")],
+    proxy: EnumProperty(name="Proxy", default=api.DEFAULTS["proxy"], items=_proxy_items,
         description="Map any mesh (open, in parts, non-manifold, with handles, very large) through a "
                     "closed genus-0 proxy; the map is carried back to the mesh's own vertices")
     proxy_resolution: IntProperty(name="Proxy Voxels", default=0, min=0, max=1024,
@@ -134,25 +163,19 @@ class SPHARM_Settings(bpy.types.PropertyGroup):
                                                "imported reference sphere) to use as the map")
     degree: IntProperty(name="Degree", default=DEFAULT_DEGREE, min=0, max=200,
                         description="Expansion degree L: (L+1)^2 coefficients per coordinate")
-    expand_method: EnumProperty(name="Solver", default="auto", items=[
-        (m, m.upper() if m != "auto" else "Auto", d) for m, d in (
-            ("auto", "The fastest exact least-squares solver for this size"),
-            ("lsf", "Normal equations, direct solve (exact; memory grows as L^4)"),
-            ("irf", "The paper's iterative residual fitting, band by band"),
-            ("cg", "Matrix-free conjugate gradients"))], description="Least-squares solver of the expansion")
+    expand_method: EnumProperty(name="Solver", default=api.DEFAULTS["expand_method"], items=_expand_items,
+                                description="Least-squares solver of the expansion")
     use_registered: BoolProperty(name="Registered Map", default=False,
                                  description="Expand / reconstruct on the registered sphere map")
     recon_degree: IntProperty(name="Degree", default=-1, min=-1, max=200,
                               description="Reconstruction degree; -1 uses the expansion degree")
-    sampling: EnumProperty(name="Sampling", default="icosphere", items=[
-        ("icosphere", "Icosphere", "Icosahedral subdivision: 10*4^level+2 vertices"),
-        ("latlong", "Lat-Long", "Latitude-longitude grid with one vertex per pole")],
+    sampling: EnumProperty(name="Sampling", default=api.DEFAULTS["sampling"], items=_sampling_items,
         description="Sphere points the surface is rebuilt on")
-    ico_level: IntProperty(name="Level", default=4, min=0, max=8,
+    ico_level: IntProperty(name="Level", default=api.DEFAULTS["level"], min=0, max=8,
                            description="Icosphere subdivisions: 10*4^level+2 vertices (4: 2562)")
-    n_theta: IntProperty(name="Rows", default=64, min=3, max=2048, description="Latitude rows of the grid")
-    n_phi: IntProperty(name="Columns", default=128, min=3, max=4096, description="Longitude columns of the grid")
-    landmark_prefix: StringProperty(name="Prefix", default="LM_",
+    n_theta: IntProperty(name="Rows", default=api.DEFAULTS["n_theta"], min=3, max=2048, description="Latitude rows of the grid")
+    n_phi: IntProperty(name="Columns", default=api.DEFAULTS["n_phi"], min=3, max=4096, description="Longitude columns of the grid")
+    landmark_prefix: StringProperty(name="Prefix", default=api.DEFAULT_PREFIX,
                                     description="Landmarks are vertex groups named with this prefix, "
                                                 "ordered by name (numbers compared numerically)")
     show_landmarks: BoolProperty(name="Show Landmarks", default=False, update=detached(_overlay_update),
@@ -162,12 +185,7 @@ class SPHARM_Settings(bpy.types.PropertyGroup):
                                       description="Names found on one side only at the last Match")
     template: PointerProperty(name="Template", type=bpy.types.Object, poll=detached(_is_mesh),
                               description="Template object with the same landmark names")
-    reg_method: EnumProperty(name="Registration", default="r-hstps", items=[
-        ("object", "Object Space", "Similarity alignment of the landmarks only"),
-        ("bstps", "BSTPS", "Basic spherical thin-plate spline"),
-        ("hstps", "HSTPS", "Hierarchical spherical thin-plate spline"),
-        ("r-bstps", "R-BSTPS", "Rotation search, then BSTPS"),
-        ("r-hstps", "R-HSTPS", "Rotation search, then HSTPS")],
+    reg_method: EnumProperty(name="Registration", default=api.DEFAULTS["register"], items=_reg_items,
         description="How the individual's sphere map is warped so its landmarks meet the template's")
     frame_start: IntProperty(name="Start", default=1, min=0, description="First frame of the morph (the template)")
     frame_end: IntProperty(name="End", default=60, min=1, description="Last frame of the morph (the individual)")
@@ -178,8 +196,6 @@ class SPHARM_Settings(bpy.types.PropertyGroup):
 
 # The core's options as typed properties, named param_<option> / expand_<option>, with the
 # defaults of the C++ option structs (the one copy of each).
-_param_defaults = _validate.option_defaults(_native.ParameterizeOptions)
-_expand_defaults = _validate.option_defaults(_native.ExpandOptions)
 for _k, (_label, _tip) in PARAM_OPTION_HELP.items():
     SPHARM_Settings.__annotations__["param_" + _k] = _typed(_k, _param_defaults[_k], _label, _tip)
 for _group in EXPAND_OPTION_HELP.values():

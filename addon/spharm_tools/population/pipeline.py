@@ -29,13 +29,13 @@ import numpy as np
 
 from ..correspondence import cached_warp_basis, refine_correspondence
 from ..errors import SpharmError
-from ..expansion import expand
+from ..expansion import DEFAULT_METHOD as DEFAULT_EXPAND_METHOD, expand
 from ..mesh_check import check_mesh
 from ..mesh_io import load_mesh
 from ..parameterization import parameterization_quality
 from ..proxy import sphere_map
 from ..reconstruction import reconstruct, reconstruction_error
-from ..registration import align_foe, align_landmarks, register_landmarks
+from ..registration import DEFAULT_METHOD as DEFAULT_LANDMARK_METHOD, align_foe, align_landmarks, register_landmarks
 from ..sampling import icosphere
 from ..shrec import align_shrec
 from .manifest import landmark_order, read_landmarks
@@ -47,12 +47,12 @@ LANDMARK_FREE_STEPS = ("foe", "shrec", "refine")
 
 # Each option's default lives here (the CLI and run_cohort read it).
 DEFAULTS = dict(
-    degree=15,            # SPHARM-MAT's and batch.py's default
+    degree=15,            # SPHARM-MAT's default (the add-on's too: blender/api.DEFAULTS)
     level=4,              # sampling icosphere level: 2562 correspondence points
     param_method=None,    # None: parameterize's own default
-    expand_method="auto",
+    expand_method=DEFAULT_EXPAND_METHOD,   # the core's (ExpandOptions)
     register="auto",
-    landmark_method="r-hstps",
+    landmark_method=DEFAULT_LANDMARK_METHOD,  # the core's (RegisterOptions)
     landmark_free=None,   # None: every landmark-free step (LANDMARK_FREE_STEPS)
     align_degree=15,      # degrees SHREC and the refinement compare (the stored fits keep `degree`)
     landmark_refine=True,  # the landmark chain ends with the refinement, landmarks held

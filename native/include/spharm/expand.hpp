@@ -24,6 +24,7 @@
 // gives the complex ones of the public API.
 #pragma once
 #include <Eigen/Dense>
+#include <array>
 #include <string>
 
 #include "spharm/progress.hpp"
@@ -32,6 +33,9 @@
 namespace spharm {
 
 enum class ExpandMethod { Auto, Lsf, Irf, Cg, Fast };
+// Every method, in menu order (the binding exports their names).
+inline constexpr std::array<ExpandMethod, 5> kExpandMethods{ExpandMethod::Auto, ExpandMethod::Lsf, ExpandMethod::Irf,
+                                                            ExpandMethod::Cg, ExpandMethod::Fast};
 
 struct ExpandOptions {
   ExpandMethod method = ExpandMethod::Auto;

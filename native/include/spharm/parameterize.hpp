@@ -35,6 +35,7 @@
 // on coarse levels, 1e-4 at full resolution) so degenerate faces keep room on the sphere.
 #pragma once
 #include <Eigen/Dense>
+#include <array>
 #include <string>
 
 #include "spharm/progress.hpp"
@@ -51,6 +52,16 @@ enum class LengthTerm {
   Symmetric,  // |J|^2 + |J^-1|^2: lengths neither stretched nor squeezed on the sphere
   Stretch,    // |J^-1|^2 only: surface lengths not squeezed (detail keeps room on the sphere)
 };
+
+// Every value of each enumeration, in menu order (the binding exports their names).
+inline constexpr std::array<ParameterizeMethod, 2> kParameterizeMethods{ParameterizeMethod::EqualArea,
+                                                                        ParameterizeMethod::LowStretch};
+inline constexpr std::array<LengthTerm, 2> kLengthTerms{LengthTerm::Symmetric, LengthTerm::Stretch};
+
+// The length weight a method uses when ParameterizeOptions::length_weight is negative.
+inline double method_length_weight(ParameterizeMethod m) {
+  return m == ParameterizeMethod::EqualArea ? 0.3 : 1.0;
+}
 
 struct ParameterizeOptions {
   ParameterizeMethod method = ParameterizeMethod::EqualArea;

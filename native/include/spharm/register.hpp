@@ -40,6 +40,7 @@
 //     sources do not are found first and returned uncertified without a search.
 #pragma once
 #include <Eigen/Dense>
+#include <array>
 #include <string>
 #include <utility>
 #include <vector>
@@ -76,6 +77,9 @@ Eigen::Matrix3d best_spin(const Eigen::Ref<const Points>& A, const Eigen::Ref<co
 bool selection_better(const DistortionCosts& a, const DistortionCosts& b);
 
 enum class RegisterMethod { Bstps, Hstps, RBstps, RHstps };
+// Every method, in menu order (the binding exports their names).
+inline constexpr std::array<RegisterMethod, 4> kRegisterMethods{RegisterMethod::Bstps, RegisterMethod::Hstps,
+                                                                RegisterMethod::RBstps, RegisterMethod::RHstps};
 RegisterMethod parse_register_method(const std::string& name);
 std::string to_string(RegisterMethod m);
 
