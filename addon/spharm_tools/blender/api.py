@@ -18,14 +18,33 @@ The long steps (parameterize, expand, register) are also `Job` classes: the cons
 Blender data, `run(progress)` only computes (safe in a worker thread), `finish(result)` writes
 back. The operators use them so the UI can run them in the background and cancel them.
 """
+import bpy
 import numpy as np
 
 from .. import core as sp
+from .. import expansion, proxy as _proxy, registration
 from ..errors import SpharmError
+from ..population import pipeline
+from ..population.manifest import LANDMARK_PREFIX as DEFAULT_PREFIX
+from ..sh_rotation import rotate_coefficients
 from . import mesh_io, morph as _morph, storage
 
-REGISTRATION_METHODS = ("object", "bstps", "hstps", "r-bstps", "r-hstps")
-DEFAULT_PREFIX = "LM_"
+REGISTRATION_METHODS = ("object",) + registration.METHODS  # object: the similarity fit alone
+SAMPLINGS = ("icosphere", "latlong")
+
+# The add-on's defaults (these functions, the panel's properties and batch.py read them):
+# degree and icosphere level as a cohort's, the expansion and registration methods the core's.
+DEFAULTS = dict(
+    degree=pipeline.DEFAULTS["degree"],
+    expand_method=expansion.DEFAULT_METHOD,
+    proxy=_proxy.DEFAULT_PROXY,
+    register=registration.DEFAULT_METHOD,
+    sampling="icosphere",
+    level=pipeline.DEFAULTS["level"],
+    n_theta=64,   # latitude-longitude grid: rows
+    n_phi=128,    # and columns
+)
+_D = DEFAULTS
 
 
 def int_list(text, what="degrees"):
@@ -107,7 +126,7 @@ class ParameterizeJob:
     that fails the check or is very large, or "always") a genus-0 proxy's map carried to its
     vertices; the proxy's report is stored with the map."""
 
-    def __init__(self, obj, method=None, proxy="auto", resolution=None, **options):
+    def __init__(self, obj, method=None, proxy=_D["proxy"], resolution=None, **options):
         self.obj, self.method, self.proxy, self.options = obj, method, proxy, options
         self.resolution = resolution or None
         self.V, self.F, _ = _mesh(obj)
@@ -143,7 +162,7 @@ def _proxy_mesh(obj):
             np.array(g["S"], dtype=np.float64).reshape(-1, 3))
 
 
-def parameterize(obj, method=None, progress=None, proxy="auto", resolution=None, **options):
+def parameterize(obj, method=None, progress=None, proxy=_D["proxy"], resolution=None, **options):
     """Spherical parameterization of obj (sp.sphere_map with `proxy` and the proxy's
     `resolution`); stores it, its quality figures and, for a proxy's map, the proxy's report.
     Returns (S, quality dict)."""
@@ -168,8 +187,6 @@ class ProxyJob:
 def proxy_object(obj, p, collection=None):
     """A wire object of the proxy p over obj (same transform, drawn in front), carrying the
     report; obj records the report too. An earlier proxy object of obj is replaced."""
-    import bpy
-
     name = obj.name + "_proxy"
     old = bpy.data.objects.get(name)
     if old is not None and old.get("spharm_proxy_of") == obj.name:
@@ -239,15 +256,11 @@ def _template_copy(tpl, name, collection=None):
     out.data = tpl.data.copy()
     out.name = out.data.name = name
     out.animation_data_clear()
-    import bpy
-
     (collection or bpy.context.collection).objects.link(out)
     return out
 
 
 def _new_object(name, mesh, collection=None):
-    import bpy
-
     out = bpy.data.objects.new(name, mesh)
     (collection or bpy.context.collection).objects.link(out)
     return out
@@ -256,7 +269,7 @@ def _new_object(name, mesh, collection=None):
 # --- step 3: expansion ------------------------------------------------------------------
 
 class ExpandJob:
-    def __init__(self, obj, degree, method="auto", registered=False, **options):
+    def __init__(self, obj, degree, method=_D["expand_method"], registered=False, **options):
         self.obj, self.degree, self.method, self.registered = obj, int(degree), method, registered
         self.options = options
         self.V, _, _ = _mesh(obj)
@@ -278,7 +291,7 @@ class ExpandJob:
         return C
 
 
-def expand(obj, degree, method="auto", progress=None, registered=False, **options):
+def expand(obj, degree, method=_D["expand_method"], progress=None, registered=False, **options):
     """SPHARM coefficients of obj up to `degree` on its sphere map (the registered map with
     registered=True), stored on obj.data. Options go to spharm_tools.core.expand. Returns C."""
     job = ExpandJob(obj, degree, method, registered, **options)
@@ -287,10 +300,7 @@ def expand(obj, degree, method="auto", progress=None, registered=False, **option
 
 # --- step 4: reconstruction -------------------------------------------------------------
 
-SAMPLINGS = ("icosphere", "latlong")
-
-
-def sampling_mesh(sampling="icosphere", level=4, n_theta=64, n_phi=128):
+def sampling_mesh(sampling=_D["sampling"], level=_D["level"], n_theta=_D["n_theta"], n_phi=_D["n_phi"]):
     """(S2, F2) unit-sphere sampling: an icosphere of `level` or an n_theta x n_phi grid."""
     if sampling == "icosphere":
         return sp.icosphere(int(level))
@@ -299,8 +309,8 @@ def sampling_mesh(sampling="icosphere", level=4, n_theta=64, n_phi=128):
     raise SpharmError(f"unknown sampling {sampling!r}: choose one of {', '.join(SAMPLINGS)}")
 
 
-def reconstruct(obj, degree=None, sampling="icosphere", level=4, n_theta=64, n_phi=128,
-                registered=False, name=None, collection=None, prefix=DEFAULT_PREFIX):
+def reconstruct(obj, degree=None, sampling=_D["sampling"], level=_D["level"], n_theta=_D["n_theta"],
+                n_phi=_D["n_phi"], registered=False, name=None, collection=None, prefix=DEFAULT_PREFIX):
     """A new object: obj's surface rebuilt from its coefficients truncated at `degree`
     (default: the expansion degree) on a sampling mesh. The new object carries its sphere map,
     the truncated coefficients and obj's landmark groups (each on the sampling vertex nearest
@@ -362,8 +372,8 @@ class RegisterJob:
     method='object', spherical registration of ind's map so its landmarks meet tpl's, then
     expansion of the aligned individual on the registered map at the template's degree."""
 
-    def __init__(self, ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None,
-                 expand_method="auto"):
+    def __init__(self, ind, tpl, method=_D["register"], prefix=DEFAULT_PREFIX, degree=None,
+                 expand_method=_D["expand_method"]):
         if method not in REGISTRATION_METHODS:
             raise SpharmError(f"unknown registration {method!r}: one of {', '.join(REGISTRATION_METHODS)}")
         _check_template(tpl, ind)
@@ -447,7 +457,7 @@ class LandmarkFreeJob:
     ellipsoid frame; the result is carried back to the template's own frame and map, so the
     registered coefficients pair with tpl's own (stored like RegisterJob's)."""
 
-    def __init__(self, ind, tpl, degree=None, expand_method="auto"):
+    def __init__(self, ind, tpl, degree=None, expand_method=_D["expand_method"]):
         _check_template(tpl, ind)
         self.ind, self.tpl, self.expand_method = ind, tpl, expand_method
         self.V, self.F, _ = _mesh(ind)
@@ -460,8 +470,6 @@ class LandmarkFreeJob:
         self.Vt, self.St, self.Ct = _mesh(tpl)[0], _sphere(tpl), Ct[: (self.degree + 1) ** 2]
 
     def run(self, progress=None):
-        from ..population import pipeline
-        from ..sh_rotation import rotate_coefficients
 
         L = self.degree
         settings = pipeline.resolve_settings(register="landmark-free", degree=L,
@@ -483,7 +491,7 @@ class LandmarkFreeJob:
     finish = RegisterJob.finish
 
 
-def register(ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None, progress=None):
+def register(ind, tpl, method=_D["register"], prefix=DEFAULT_PREFIX, degree=None, progress=None):
     """Register individual `ind` to template `tpl` by their landmark vertex groups (same names
     on both, see `landmarks`). Stores ind's registered map, registered coefficients (degree:
     the template's expansion degree unless given) and a report; returns the report dict
@@ -494,8 +502,8 @@ def register(ind, tpl, method="r-hstps", prefix=DEFAULT_PREFIX, degree=None, pro
 
 # --- step 6: morph --------------------------------------------------------------------
 
-def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_phi=128,
-          frame_start=1, frame_end=60, intermediate_degrees=(), name=None, collection=None,
+def morph(tpl, ind, degree=None, sampling=_D["sampling"], level=_D["level"], n_theta=_D["n_theta"],
+          n_phi=_D["n_phi"], frame_start=1, frame_end=60, intermediate_degrees=(), name=None, collection=None,
           set_scene_range=True, prefix=DEFAULT_PREFIX, on_template=False):
     """One new object morphing tpl into ind: its Basis is the template and ind's registered
     coefficients (its plain ones if it was not registered) are blended in. Shape keys "L<d>"
@@ -543,7 +551,5 @@ def morph(tpl, ind, degree=None, sampling="icosphere", level=4, n_theta=64, n_ph
                            "degrees": m.degrees,
                            "frames": _morph.stage_frames(frame_start, frame_end, len(m.degrees))}
     if set_scene_range:
-        import bpy
-
         bpy.context.scene.frame_start, bpy.context.scene.frame_end = frame_start, frame_end
     return out

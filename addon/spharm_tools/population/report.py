@@ -23,7 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpharmError
-from .statistics import N_PERM, SHAPE_PROCRUSTES
+from .glm import numeric_column
+from .statistics import ALPHA, N_PERM, SHAPE_PROCRUSTES
+from .store import Study
+from .view import RENDER_PERCENTILES
 
 RENDER_MODES = 3
 SIGMAS = (("m2", -2), ("0", 0), ("p2", 2))
@@ -39,8 +42,6 @@ def render_names(n_modes=RENDER_MODES, regress=False):
 
 
 def regress_render_names():
-    from .view import RENDER_PERCENTILES
-
     return [f"regress_p{q}.png" for q in RENDER_PERCENTILES]
 
 
@@ -77,12 +78,7 @@ def blender_env():
 def _open_study(study):
     if hasattr(study, "points") and hasattr(study, "table"):
         return study, getattr(study, "path", None)
-    from .. import core
-
-    if not hasattr(core, "Study"):
-        raise SpharmError("make_report needs spharm_tools.core.Study (the cohort study "
-                          "reader), which this build lacks; pass a Study object instead")
-    return core.Study(str(study)), Path(study)
+    return Study(str(study)), Path(study)
 
 
 def _groups(table, column, a, b):
@@ -156,7 +152,7 @@ def _null(test, path, plt):
 def draw_surface(ax, V, F, colour=(0.75, 0.75, 0.75, 1.0), elev=25, azim=-60):
     """Draws the triangle mesh (V, F) on the matplotlib 3-D axes ax, Lambert-shaded from the
     viewing direction; colour is one RGBA or one per face (M, 4)."""
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # matplotlib: only reports need it
 
     tri = V[F]
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -261,7 +257,7 @@ def _evaluation(study, path, plt):
 
 def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RENDER_MODES,
                 procrustes=SHAPE_PROCRUSTES, statistic="hotelling", n_perm=N_PERM,
-                covariates=(), seed=0, alpha=0.05, test_procrustes=None, shrinkage=None,
+                covariates=(), seed=0, alpha=ALPHA, test_procrustes=None, shrinkage=None,
                 client=None, blender="blender", renders=True, timeout=3600, regress=None,
                 glm=None, tfce=False, classify=None, mixed=None):
     """Writes the statistics report of a study into out_dir and returns its facts.
@@ -285,7 +281,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     covariates, statistic, n_perm and seed are the group test's (classify: at most 1000
     permutations).
     """
-    import matplotlib
+    import matplotlib  # optional (reports only); the Agg backend before pyplot is imported
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -474,9 +470,6 @@ def _facts_table(rows):
 def regression_section(study, out, column, covariates, found, plt):
     """The fitted shapes at the column's 10th, 50th and 90th percentile: drawn by matplotlib
     (regression.png) and, when Blender rendered them, its renders."""
-    from .glm import numeric_column
-    from .view import RENDER_PERCENTILES
-
     table = study.table()
     # the table's own length: study.regress reads the points (and checks them) once, below
     x = numeric_column(table, column, len(table.get(column, ())))
