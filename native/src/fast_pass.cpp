@@ -3,9 +3,10 @@
 #include <cmath>
 #include <complex>
 #include <stdexcept>
+#include <vector>
 
 #ifdef SPHARM_HAVE_DUCC0
-#include "ducc0/sht/sht.h"
+#include "ducc0/sht/sphere_interpol.h"
 #endif
 
 namespace spharm {
@@ -13,102 +14,191 @@ namespace spharm {
 #ifdef SPHARM_HAVE_DUCC0
 
 namespace {
+using ducc0::cmav;
+using ducc0::vmav;
 // ducc0's NUFFT oversampling range (its own defaults).
 constexpr double kSigmaMin = 1.1, kSigmaMax = 2.6;
-
-// Its complex a_lm, m >= 0 only (a real map: a_l,-m = (-1)^m conj(a_lm)), are stored at
-// mstart[m] + l, which is our packed row packed_offset(L, m) + (l - m).
-std::vector<size_t> mstart(int L) {
-  std::vector<size_t> s(L + 1);
-  for (int m = 0; m <= L; ++m) s[m] = size_t(packed_offset(L, m) - m);
-  return s;
-}
+// Points per cell side of the sort: ducc0's interpolation sorts by cells of this many grid
+// steps; ours only has to make its order nearly sequential in memory.
+constexpr double kCell = 32;
 }  // namespace
+
+// The plan: ducc0's interpolator (grid and kernel chosen once for this point set and
+// accuracy) and the points in its cell order. ducc0's synthesis_general and its adjoint make
+// all of this anew in every call, one coordinate at a time.
+struct FastPass::Plan {
+  int L;
+  ducc0::SphereInterpol<double> inter;
+  std::vector<size_t> mstart;
+  std::vector<Eigen::Index> order;  // order[j]: the row of the j-th point in cell order
+  std::vector<double> theta, phi;   // of the points in cell order
+
+  Plan(const SpherePoints& pts, int L_, double epsilon)
+      : L(L_), inter(size_t(L_), size_t(L_), 0, size_t(pts.size()), kSigmaMin, kSigmaMax, epsilon,
+                     size_t(num_threads())) {
+    // Its complex a_lm, m >= 0 only (a real map: a_l,-m = (-1)^m conj(a_lm)), are stored at
+    // mstart[m] + l, which is our packed row packed_offset(L, m) + (l - m).
+    mstart.resize(L + 1);
+    for (int m = 0; m <= L; ++m) mstart[m] = size_t(packed_offset(L, m) - m);
+    const Eigen::Index n = pts.size();
+    std::vector<double> t(n), p(n);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      t[i] = std::atan2(pts.sint[i], pts.z[i]);
+      const double f = std::atan2(pts.sphi[i], pts.cphi[i]);
+      p[i] = f < 0 ? f + 2 * constants::kPi : f;
+    }
+    // Counting sort by cell (theta-major, as ducc0's keys).
+    const size_t nct = size_t(inter.Ntheta() / kCell) + 1, ncp = size_t(inter.Nphi() / kCell) + 1;
+    std::vector<size_t> key(n), start(nct * ncp + 1, 0);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const size_t it = std::min(nct - 1, size_t(t[i] / constants::kPi * double(nct)));
+      const size_t ip = std::min(ncp - 1, size_t(p[i] / (2 * constants::kPi) * double(ncp)));
+      key[i] = it * ncp + ip;
+      ++start[key[i] + 1];
+    }
+    for (size_t c = 0; c < nct * ncp; ++c) start[c + 1] += start[c];
+    order.resize(n);
+    for (Eigen::Index i = 0; i < n; ++i) order[start[key[i]]++] = i;
+    theta.resize(n);
+    phi.resize(n);
+    for (Eigen::Index j = 0; j < n; ++j) {
+      theta[j] = t[order[j]];
+      phi[j] = p[order[j]];
+    }
+  }
+
+  size_t size() const { return order.size(); }
+
+  // Three planes (one per coordinate) of ducc0's padded grid, zeroed; its interpolation wants
+  // even strides and a contiguous last axis (as its own build_planes).
+  vmav<double, 3> planes() const {
+    auto buf = vmav<double, 4>::build_noncritical({3, inter.Ntheta(), (inter.Nphi() + 1) / 2, 2});
+    vmav<double, 3> out =
+        buf.template reinterpret<3>({3, inter.Ntheta(), inter.Nphi()}, {buf.stride(0), buf.stride(1), 1});
+    zero(out);
+    return out;
+  }
+  static void zero(vmav<double, 3>& planes) { ducc0::mav_apply([](double& v) { v = 0; }, 1, planes); }
+  static vmav<double, 3> plane(const vmav<double, 3>& planes, size_t k) {
+    return ducc0::subarray<3>(planes, {{k, k + 1}, {}, {}});
+  }
+  cmav<size_t, 1> mst() const { return cmav<size_t, 1>(mstart.data(), {mstart.size()}); }
+  cmav<double, 1> th() const { return cmav<double, 1>(theta.data(), {theta.size()}); }
+  cmav<double, 1> ph() const { return cmav<double, 1>(phi.data(), {phi.size()}); }
+
+  // Our real basis is u_l0 = Y_l0, u_lm = sqrt(2) Re Y_lm, u_l,-m = sqrt(2) Im Y_lm (m > 0),
+  // with Condon-Shortley phase as in ducc0's Y_lm; so a real map sum c u_lm + s u_l,-m is
+  // ducc0's sum_m>0 2 Re(a_lm Y_lm) with a_lm = (c - i s) / sqrt(2), and B^T X follows from
+  // its adjoint, sum X conj(Y_lm), as cos part sqrt(2) Re, sin part -sqrt(2) Im.
+  // Each coordinate's Legendre and phi transforms onto its plane.
+  void to_planes(const Packed& c, const vmav<double, 3>& planes) const {
+    const size_t nalm = size_t(num_packed(L));
+    std::vector<std::complex<double>> alm(nalm);
+    const double h = 1 / std::sqrt(2.0);
+    ducc0::TimerHierarchy timers;
+    for (int k = 0; k < 3; ++k) {
+      for (int m = 0; m <= L; ++m)
+        for (int l = m; l <= L; ++l) {
+          const Eigen::Index r = packed_offset(L, m) + (l - m);
+          alm[r] = m == 0 ? std::complex<double>(c(r, k), 0) : std::complex<double>(h * c(r, k), -h * c(r, 3 + k));
+        }
+      inter.getPlane(cmav<std::complex<double>, 2>(alm.data(), {1, nalm}), mst(), 1, plane(planes, size_t(k)),
+                     ducc0::STANDARD, timers);
+    }
+  }
+  // The adjoint of to_planes (it overwrites the planes).
+  Packed from_planes(const vmav<double, 3>& planes) const {
+    const size_t nalm = size_t(num_packed(L));
+    std::vector<std::complex<double>> alm(nalm);
+    Packed out = Packed::Zero(Eigen::Index(nalm), 6);
+    const double s2 = std::sqrt(2.0);
+    ducc0::TimerHierarchy timers;
+    for (int k = 0; k < 3; ++k) {
+      inter.updateAlm(vmav<std::complex<double>, 2>(alm.data(), {1, nalm}), mst(), 1, plane(planes, size_t(k)),
+                      ducc0::STANDARD, timers);
+      for (int m = 0; m <= L; ++m)
+        for (int l = m; l <= L; ++l) {
+          const Eigen::Index r = packed_offset(L, m) + (l - m);
+          if (m == 0) {
+            out(r, k) = alm[r].real();
+          } else {
+            out(r, k) = s2 * alm[r].real();
+            out(r, 3 + k) = -s2 * alm[r].imag();
+          }
+        }
+    }
+    return out;
+  }
+  // Values at the points (3 x N, cell order): one interpolation for the three planes.
+  std::vector<double> interpolate(const vmav<double, 3>& planes) const {
+    std::vector<double> sig(3 * size());
+    ducc0::TimerHierarchy timers;
+    inter.interpol(planes, 0, 0, th(), ph(), vmav<double, 2>(sig.data(), {3, size()}), timers);
+    return sig;
+  }
+  // Its adjoint, added onto zeroed planes.
+  void spread(const std::vector<double>& sig, const vmav<double, 3>& planes) const {
+    ducc0::TimerHierarchy timers;
+    inter.deinterpol(planes, 0, 0, th(), ph(), cmav<double, 2>(sig.data(), {3, size()}), timers);
+  }
+};
 
 bool fast_pass_available() { return true; }
 
-FastPass::FastPass(const SpherePoints& pts, int L, double epsilon) : L_(L), epsilon_(epsilon) {
+FastPass::FastPass(const SpherePoints& pts, int L, double epsilon) {
   if (!(epsilon >= 1e-14 && epsilon <= 1e-1))
     throw std::invalid_argument("fast pass accuracy must be in [1e-14, 1e-1]");
-  const Eigen::Index n = pts.size();
-  loc_.resize(2 * n);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    loc_[2 * i] = std::atan2(pts.sint[i], pts.z[i]);
-    double phi = std::atan2(pts.sphi[i], pts.cphi[i]);
-    loc_[2 * i + 1] = phi < 0 ? phi + 2 * constants::kPi : phi;
-  }
+  plan_ = std::make_unique<Plan>(pts, L, epsilon);
 }
 
-// Our real basis is u_l0 = Y_l0, u_lm = sqrt(2) Re Y_lm, u_l,-m = sqrt(2) Im Y_lm (m > 0),
-// with Condon-Shortley phase as in ducc0's Y_lm; so a real map sum c u_lm + s u_l,-m is
-// ducc0's sum_m>0 2 Re(a_lm Y_lm) with a_lm = (c - i s) / sqrt(2), and B^T X follows from
-// its adjoint, sum X conj(Y_lm), as cos part sqrt(2) Re, sin part -sqrt(2) Im.
+FastPass::~FastPass() = default;
+
 MatrixX3d FastPass::synthesize(const Packed& c) const {
-  using ducc0::cmav;
-  using ducc0::vmav;
-  const size_t n = loc_.size() / 2, nalm = size_t(num_packed(L_));
-  const auto ms = mstart(L_);
-  const cmav<size_t, 1> mst(ms.data(), {ms.size()});
-  const cmav<double, 2> loc(loc_.data(), {n, 2});
-  std::vector<std::complex<double>> alm(nalm);
-  std::vector<double> map(n);
-  MatrixX3d out(n, 3);
-  const double h = 1 / std::sqrt(2.0);
-  for (int k = 0; k < 3; ++k) {
-    for (int m = 0; m <= L_; ++m)
-      for (int l = m; l <= L_; ++l) {
-        const Eigen::Index r = packed_offset(L_, m) + (l - m);
-        alm[r] = m == 0 ? std::complex<double>(c(r, k), 0) : std::complex<double>(h * c(r, k), -h * c(r, 3 + k));
-      }
-    ducc0::synthesis_general(cmav<std::complex<double>, 2>(alm.data(), {1, nalm}),
-                             vmav<double, 2>(map.data(), {1, n}), 0, size_t(L_), mst, 1, loc, epsilon_,
-                             kSigmaMin, kSigmaMax, size_t(num_threads()), ducc0::STANDARD);
-    out.col(k) = Eigen::Map<const Eigen::VectorXd>(map.data(), Eigen::Index(n));
-  }
+  const auto planes = plan_->planes();
+  plan_->to_planes(c, planes);
+  const std::vector<double> sig = plan_->interpolate(planes);
+  const size_t n = plan_->size();
+  MatrixX3d out(Eigen::Index(n), 3);
+  for (int k = 0; k < 3; ++k)
+    for (size_t j = 0; j < n; ++j) out(plan_->order[j], k) = sig[k * n + j];
   return out;
 }
 
 Packed FastPass::analyse(const Eigen::Ref<const MatrixX3d>& X) const {
-  using ducc0::cmav;
-  using ducc0::vmav;
-  const size_t n = loc_.size() / 2, nalm = size_t(num_packed(L_));
+  const size_t n = plan_->size();
   if (X.rows() != Eigen::Index(n)) throw std::invalid_argument("fast pass: one row of X per point");
-  const auto ms = mstart(L_);
-  const cmav<size_t, 1> mst(ms.data(), {ms.size()});
-  const cmav<double, 2> loc(loc_.data(), {n, 2});
-  std::vector<std::complex<double>> alm(nalm);
-  std::vector<double> map(n);
-  Packed out = Packed::Zero(Eigen::Index(nalm), 6);
-  const double s2 = std::sqrt(2.0);
-  for (int k = 0; k < 3; ++k) {
-    Eigen::Map<Eigen::VectorXd>(map.data(), Eigen::Index(n)) = X.col(k);
-    ducc0::adjoint_synthesis_general(vmav<std::complex<double>, 2>(alm.data(), {1, nalm}),
-                                     cmav<double, 2>(map.data(), {1, n}), 0, size_t(L_), mst, 1, loc,
-                                     epsilon_, kSigmaMin, kSigmaMax, size_t(num_threads()), ducc0::STANDARD);
-    for (int m = 0; m <= L_; ++m)
-      for (int l = m; l <= L_; ++l) {
-        const Eigen::Index r = packed_offset(L_, m) + (l - m);
-        if (m == 0) {
-          out(r, k) = alm[r].real();
-        } else {
-          out(r, k) = s2 * alm[r].real();
-          out(r, 3 + k) = -s2 * alm[r].imag();
-        }
-      }
-  }
-  return out;
+  std::vector<double> sig(3 * n);
+  for (int k = 0; k < 3; ++k)
+    for (size_t j = 0; j < n; ++j) sig[k * n + j] = X(plan_->order[j], k);
+  const auto planes = plan_->planes();
+  plan_->spread(sig, planes);
+  return plan_->from_planes(planes);
+}
+
+// B^T B p stays in cell order between the two halves.
+Packed FastPass::normal_apply(const Packed& p) const {
+  auto planes = plan_->planes();
+  plan_->to_planes(p, planes);
+  const std::vector<double> sig = plan_->interpolate(planes);
+  Plan::zero(planes);
+  plan_->spread(sig, planes);
+  return plan_->from_planes(planes);
 }
 
 #else
 
+struct FastPass::Plan {};
+
 bool fast_pass_available() { return false; }
 
-FastPass::FastPass(const SpherePoints&, int L, double epsilon) : L_(L), epsilon_(epsilon) {
+FastPass::FastPass(const SpherePoints&, int, double) {
   throw std::invalid_argument(
       "this build has no fast pass (built without ducc0's sources): use method 'auto', 'lsf' or 'cg'");
 }
+FastPass::~FastPass() = default;
 MatrixX3d FastPass::synthesize(const Packed&) const { return {}; }
 Packed FastPass::analyse(const Eigen::Ref<const MatrixX3d>&) const { return {}; }
+Packed FastPass::normal_apply(const Packed&) const { return {}; }
 
 #endif
 

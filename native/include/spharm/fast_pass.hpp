@@ -1,14 +1,18 @@
 // Fast passes of the SPHARM basis: B c and B^T X through NUFFT-based spherical-harmonic
-// transforms (ducc0's synthesis_general and its adjoint: a fast transform onto an
-// oversampled equiangular grid, then interpolation to the points by an exponential-of-
-// semicircle kernel), O(N + L^2 log L) per pass against the streaming passes' O(N L^2)
-// (basis_pass.hpp). Each value is accurate to `epsilon` relative to the transform's norm.
+// transforms (ducc0's: a fast transform onto an oversampled equiangular grid, then
+// interpolation to the points by an exponential-of-semicircle kernel), O(N + L^2 log L) per
+// pass against the streaming passes' O(N L^2) (basis_pass.hpp). Each value is accurate to
+// `epsilon` relative to the transform's norm.
+//
+// One FastPass is one plan for a point set: the transform's grid and kernel are chosen once,
+// the points are kept in the grid's cell order (so interpolation walks the grid and the point
+// arrays alike), and the three coordinates share one interpolation per pass.
 //
 // Built only where CMake found ducc0's sources (SPHARM_HAVE_DUCC0); elsewhere
 // fast_pass_available() is false and constructing a FastPass throws.
 #pragma once
 #include <Eigen/Dense>
-#include <vector>
+#include <memory>
 
 #include "spharm/basis_pass.hpp"
 
@@ -20,14 +24,16 @@ class FastPass {
  public:
   // S: unit vectors (N x 3); coefficients of degree <= L; epsilon in [1e-14, 1e-1].
   FastPass(const SpherePoints& pts, int L, double epsilon);
+  ~FastPass();
+  FastPass(const FastPass&) = delete;
+  FastPass& operator=(const FastPass&) = delete;
   MatrixX3d synthesize(const Packed& c) const;                  // B c
   Packed analyse(const Eigen::Ref<const MatrixX3d>& X) const;    // B^T X
-  Packed normal_apply(const Packed& p) const { return analyse(synthesize(p)); }
+  Packed normal_apply(const Packed& p) const;                   // B^T B p
 
  private:
-  int L_;
-  double epsilon_;
-  std::vector<double> loc_;  // (theta, phi) per point, interleaved
+  struct Plan;
+  std::unique_ptr<Plan> plan_;
 };
 
 }  // namespace spharm
