@@ -137,8 +137,11 @@ class DensityPreconditioner {
     const MatrixX3d g = grid_.points();
     const Eigen::VectorXd r = synthesize(SpherePoints(g), tg, rho).col(0);
     const double mean = double(pts.size()) / (4 * kPi);
+    min_relative_density_ = r.minCoeff() / mean;
     inv_rho_ = r.array().max(0.05 * mean).inverse().matrix();
   }
+  // The filtered density's minimum over the sphere, relative to its mean.
+  double min_relative_density() const { return min_relative_density_; }
   Packed apply(const Packed& p) const {
     return grid_.integrate(inv_rho_.asDiagonal() * grid_.synthesize(p));
   }
@@ -146,15 +149,41 @@ class DensityPreconditioner {
  private:
   SphereGrid grid_;
   Eigen::VectorXd inv_rho_;
+  double min_relative_density_;
 };
 
 
+// Whether the fast CG, with relative residuals `history` so far, can still reduce log(rel) by
+// `need` within `passes_left` iterations, at the rate of its last iterations. With
+// `decelerating` (uneven samplings, where CG slows down window after window and then never
+// gets there: Praun-Hoppe maps), that rate is taken to keep worsening as it did against the
+// window before (log-rate shrinking by that ratio per window), which gives up within a few
+// iterations where the plain projection takes dozens to see it. Quasi-uniform samplings
+// (random points with few per coefficient) slow down early too but then converge: the plain
+// projection, over the last 4 iterations.
+bool fast_may_finish(const std::vector<double>& history, double need, double passes_left, bool decelerating) {
+  const int it = int(history.size());
+  const int w = decelerating ? 3 : std::min(it - 1, 4);
+  if (it < w + 1) return true;
+  const double last = std::log(history[it - 1] / history[it - 1 - w]) / w;  // log-rate
+  if (!(last < 0)) return false;
+  double q = 1;
+  // (The first iteration starts from rel = 1, not from a window's rate: skipped.)
+  if (decelerating && it >= 2 * w + 1) {
+    const double prev = std::log(history[it - 1 - w] / history[it - 1 - 2 * w]) / w;
+    if (prev < 0) q = std::min(1.0, last / prev);
+  }
+  const double g = std::pow(q, 1.0 / w);  // per iteration
+  const double reach = g < 1 ? g * (1 - std::pow(g, passes_left)) / (1 - g) : passes_left;
+  return -last * reach >= need;
+}
+
 // Cost of one fast iteration (fast_pass.hpp: B^T B p for the three coordinates) in units of
-// one streaming CG pass, fitted to the two passes' 2-thread wall times at L = 85 on 20K and
+// one streaming CG pass, fitted to the two passes' 2-thread CPU times at L = 85 on 20K and
 // 134K points (bench/results/expand_peers.md, "the fast pass's cost model").
 double fast_cost_in_passes(Eigen::Index N, int L) {
   const double n = double(N), K = double(num_coeffs(L)), l1 = L + 1.0;
-  return (2.5e-7 * n + 1.24e-8 * l1 * l1 * l1) / (8.7e-10 * n * K);
+  return (1.8e-7 * n + 1.4e-8 * l1 * l1 * l1) / (8.7e-10 * n * K);
 }
 
 // Preconditioned conjugate gradients on B^T B a = B^T V, one pass `apply` (B^T B, streaming or
@@ -168,40 +197,37 @@ double fast_cost_in_passes(Eigen::Index N, int L) {
 template <class Apply>
 bool expand_cg(int L, const Packed& b, Apply&& apply, const DensityPreconditioner& M,
                const MatrixX3d* V, const ExpandOptions& opt, const Progress& progress,
-               double pass_budget, ExpandResult& out) {
+               double pass_budget, bool decelerating, ExpandResult& out) {
   report(progress, 0);
   const MatrixX3d bu = unpack(b, L);
   Eigen::Array<double, 1, 3> v2 = Eigen::Array<double, 1, 3>::Zero();
   if (V) v2 = V->colwise().squaredNorm().array();
   bool excess_met = false;
-  constexpr int kRateWindow = 4;
   std::vector<double> history;  // relative residual after each iteration
   const PcgResult cg = pcg(
       bu, [&](const MatrixX3d& p) { return unpack(apply(pack(p, L)), L); },
       [&](const MatrixX3d& r) { return unpack(M.apply(pack(r, L)), L); }, opt.cg_tol, opt.cg_max_iter,
       [&](int it, double rel, const MatrixX3d& x, const MatrixX3d& r, const Eigen::Array<double, 1, 3>& rz) {
         report(progress, std::log(std::max(rel, 1e-300)) / std::log(opt.cg_tol));
-        // Iterations still to go at the observed rate: to cg_tol, or (fast) to the excess
-        // bound, rz falling as the residual's square.
-        double excess_to_go = 1e300;
+        // The log-reduction of rel still needed: to cg_tol, or (fast) to the excess bound,
+        // rz falling as the residual's square.
+        double need = std::log(rel / opt.cg_tol);
         if (V) {
           const Eigen::Array<double, 1, 3> res2 =
               v2 - x.cwiseProduct(bu).colwise().sum().array() - x.cwiseProduct(r).colwise().sum().array();
           excess_met = (rz <= opt.fast_excess * res2).all();
           if (excess_met) return false;
-          excess_to_go = (rz / (opt.fast_excess * res2.max(1e-300))).log().maxCoeff();
+          need = std::min(need, 0.5 * (rz / (opt.fast_excess * res2.max(1e-300))).log().maxCoeff());
         }
         history.push_back(rel);
         if (pass_budget <= 0 || it < 2) return true;
-        // The streaming rule takes the mean rate since the start (rel started at 1), as tuned;
-        // the fast one the rate of the last kRateWindow iterations, as CG slows down on uneven
-        // samplings that the fast pass hands over.
-        const int w = std::min(it - 1, kRateWindow);
-        const double rate = V ? std::pow(rel / history[it - 1 - w], 1.0 / w) : std::pow(rel, 1.0 / it);
-        if (!(rate < 1)) return false;
-        const double to_go = std::min(std::log(opt.cg_tol / rel) / std::log(rate), excess_to_go / (-2 * std::log(rate)));
-        // (The streaming rule compares the passes to go with the whole budget, as tuned.)
-        return to_go <= (V ? pass_budget - it : pass_budget);
+        if (!V) {
+          // The streaming rule: the mean rate since the start (rel started at 1) against the
+          // whole budget, as tuned.
+          const double rate = std::pow(rel, 1.0 / it);
+          return rate < 1 && need / -std::log(rate) <= pass_budget;
+        }
+        return fast_may_finish(history, need, pass_budget - it, decelerating);
       });
   out.coeffs = cg.x;
   out.iterations = cg.iterations;
@@ -218,17 +244,20 @@ bool expand_cg_streaming(const SpherePoints& pts, const LegendreTable& table, in
                          double pass_budget, ExpandResult& out) {
   return expand_cg(
       L, b, [&](const Packed& p) { return normal_apply(pts, table, p); }, M, nullptr, opt, progress,
-      pass_budget, out);
+      pass_budget, false, out);
 }
 
 // cg through the fast passes; pass_budget counts fast iterations.
 bool expand_fast(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, int L, const DensityPreconditioner& M,
                  const ExpandOptions& opt, const Progress& progress, double pass_budget, ExpandResult& out) {
+  // Where the preconditioner's density falls below half the mean somewhere, the sampling is
+  // uneven at scales it models only in part.
+  constexpr double kUneven = 0.5;
   const FastPass fast(pts, L, opt.fast_eps);
   const MatrixX3d Vc = V;
   return expand_cg(
       L, fast.analyse(V), [&](const Packed& p) { return fast.normal_apply(p); }, M, &Vc, opt, progress,
-      pass_budget, out);
+      pass_budget, M.min_relative_density() < kUneven, out);
 }
 
 // The paper's IRF: degrees [0, L0] first, then bands of `band` degrees fitted to the

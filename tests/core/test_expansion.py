@@ -337,3 +337,15 @@ def test_auto_takes_the_fast_pass_where_it_pays_and_says_so():
     r2 = [((V - sp.reconstruct(C, S)) ** 2).sum() for C in (got, exact)]
     assert abs(r2[0] / r2[1] - 1) <= 1e-6
 
+
+@needs_fast
+def test_auto_hands_an_uneven_map_over_to_the_exact_solve(shared_data):
+    # fsaverage5 on its Praun-Hoppe map at degree 70: the direct solve costs dozens of fast
+    # iterations, so auto tries the fast pass first, which stalls on this sampling (its
+    # density falls below half the mean); auto must hand over and return the optimum.
+    V, F, S = load_pair(shared_data, "fsaverage5_white_lh", "fsaverage5_white_lh_sphere_praunhoppe")
+    got, info = sp.expand(V, S, 70, "auto", return_info=True)
+    assert info["method"] == "lsf", info
+    exact = sp.expand(V, S, 70, "lsf")
+    assert np.abs(got - exact).max() <= 1e-9 * np.abs(exact).max()
+
