@@ -120,8 +120,12 @@ void expand_lsf(const SpherePoints& pts, const Eigen::Ref<const MatrixX3d>& V, i
 // Gauss-Legendre grid: O(L^3) per application against O(N L^2) for a pass over the points.
 class DensityPreconditioner {
  public:
-  DensityPreconditioner(const SpherePoints& pts, int L, int smooth_degree)
-      : grid_(L, 2 * L + smooth_degree) {
+  DensityPreconditioner(const SpherePoints& pts, int L, int smooth_degree) {
+    // ducc0's transforms where built (the same grid and operator, faster), else SphereGrid's.
+    if (fast_pass_available())
+      fast_grid_.emplace(L, 2 * L + smooth_degree);
+    else
+      grid_.emplace(L, 2 * L + smooth_degree);
     const int Lg = std::min(L, smooth_degree);
     const LegendreTable tg(Lg);
     Packed rho = Packed::Zero(num_packed(Lg), 6);
@@ -134,7 +138,7 @@ class DensityPreconditioner {
         const double t = double(l) / (Lg + 1);
         rho.row(packed_offset(Lg, m) + (l - m)) *= (1 - t * t) * (1 - t * t);
       }
-    const MatrixX3d g = grid_.points();
+    const MatrixX3d g = fast_grid_ ? fast_grid_->points() : grid_->points();
     const Eigen::VectorXd r = synthesize(SpherePoints(g), tg, rho).col(0);
     const double mean = double(pts.size()) / (4 * kPi);
     min_relative_density_ = r.minCoeff() / mean;
@@ -143,11 +147,13 @@ class DensityPreconditioner {
   // The filtered density's minimum over the sphere, relative to its mean.
   double min_relative_density() const { return min_relative_density_; }
   Packed apply(const Packed& p) const {
-    return grid_.integrate(inv_rho_.asDiagonal() * grid_.synthesize(p));
+    if (fast_grid_) return fast_grid_->weighted_projection(inv_rho_, p);
+    return grid_->integrate(inv_rho_.asDiagonal() * grid_->synthesize(p));
   }
 
  private:
-  SphereGrid grid_;
+  std::optional<SphereGrid> grid_;
+  std::optional<FastGrid> fast_grid_;
   Eigen::VectorXd inv_rho_;
   double min_relative_density_;
 };

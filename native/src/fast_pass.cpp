@@ -7,6 +7,7 @@
 
 #ifdef SPHARM_HAVE_DUCC0
 #include "ducc0/sht/sphere_interpol.h"
+#include "ducc0/math/gl_integrator.h"  // after ducc0's constants (it does not include them)
 #endif
 
 namespace spharm {
@@ -21,6 +22,37 @@ constexpr double kSigmaMin = 1.1, kSigmaMax = 2.6;
 // Points per cell side of the sort: ducc0's interpolation sorts by cells of this many grid
 // steps; ours only has to make its order nearly sequential in memory.
 constexpr double kCell = 32;
+
+// ducc0's complex a_lm, m >= 0 only (a real map: a_l,-m = (-1)^m conj(a_lm)), are stored at
+// mstart[m] + l, which is our packed row packed_offset(L, m) + (l - m).
+std::vector<size_t> mstart_of(int L) {
+  std::vector<size_t> s(L + 1);
+  for (int m = 0; m <= L; ++m) s[m] = size_t(packed_offset(L, m) - m);
+  return s;
+}
+
+// Our real basis is u_l0 = Y_l0, u_lm = sqrt(2) Re Y_lm, u_l,-m = sqrt(2) Im Y_lm (m > 0),
+// with Condon-Shortley phase as in ducc0's Y_lm; so a real map sum c u_lm + s u_l,-m is
+// ducc0's sum_m>0 2 Re(a_lm Y_lm) with a_lm = (c - i s) / sqrt(2), and B^T X follows from
+// its adjoint, sum X conj(Y_lm), as cos part sqrt(2) Re, sin part -sqrt(2) Im.
+void to_alm(const Packed& c, int k, int L, std::vector<std::complex<double>>& alm) {
+  const double h = 1 / std::sqrt(2.0);
+  for (int m = 0; m <= L; ++m)
+    for (int l = m; l <= L; ++l) {
+      const Eigen::Index r = packed_offset(L, m) + (l - m);
+      alm[r] = m == 0 ? std::complex<double>(c(r, k), 0) : std::complex<double>(h * c(r, k), -h * c(r, 3 + k));
+    }
+}
+// Coordinate k of `out` from the adjoint's a_lm.
+void from_alm(const std::vector<std::complex<double>>& alm, int k, int L, Packed& out) {
+  const double s2 = std::sqrt(2.0);
+  for (int m = 0; m <= L; ++m)
+    for (int l = m; l <= L; ++l) {
+      const Eigen::Index r = packed_offset(L, m) + (l - m);
+      out(r, k) = m == 0 ? alm[r].real() : s2 * alm[r].real();
+      out(r, 3 + k) = m == 0 ? 0.0 : -s2 * alm[r].imag();
+    }
+}
 }  // namespace
 
 // The plan: ducc0's interpolator (grid and kernel chosen once for this point set and
@@ -36,10 +68,7 @@ struct FastPass::Plan {
   Plan(const SpherePoints& pts, int L_, double epsilon)
       : L(L_), inter(size_t(L_), size_t(L_), 0, size_t(pts.size()), kSigmaMin, kSigmaMax, epsilon,
                      size_t(num_threads())) {
-    // Its complex a_lm, m >= 0 only (a real map: a_l,-m = (-1)^m conj(a_lm)), are stored at
-    // mstart[m] + l, which is our packed row packed_offset(L, m) + (l - m).
-    mstart.resize(L + 1);
-    for (int m = 0; m <= L; ++m) mstart[m] = size_t(packed_offset(L, m) - m);
+    mstart = mstart_of(L);
     const Eigen::Index n = pts.size();
     std::vector<double> t(n), p(n);
     for (Eigen::Index i = 0; i < n; ++i) {
@@ -86,22 +115,13 @@ struct FastPass::Plan {
   cmav<double, 1> th() const { return cmav<double, 1>(theta.data(), {theta.size()}); }
   cmav<double, 1> ph() const { return cmav<double, 1>(phi.data(), {phi.size()}); }
 
-  // Our real basis is u_l0 = Y_l0, u_lm = sqrt(2) Re Y_lm, u_l,-m = sqrt(2) Im Y_lm (m > 0),
-  // with Condon-Shortley phase as in ducc0's Y_lm; so a real map sum c u_lm + s u_l,-m is
-  // ducc0's sum_m>0 2 Re(a_lm Y_lm) with a_lm = (c - i s) / sqrt(2), and B^T X follows from
-  // its adjoint, sum X conj(Y_lm), as cos part sqrt(2) Re, sin part -sqrt(2) Im.
   // Each coordinate's Legendre and phi transforms onto its plane.
   void to_planes(const Packed& c, const vmav<double, 3>& planes) const {
     const size_t nalm = size_t(num_packed(L));
     std::vector<std::complex<double>> alm(nalm);
-    const double h = 1 / std::sqrt(2.0);
     ducc0::TimerHierarchy timers;
     for (int k = 0; k < 3; ++k) {
-      for (int m = 0; m <= L; ++m)
-        for (int l = m; l <= L; ++l) {
-          const Eigen::Index r = packed_offset(L, m) + (l - m);
-          alm[r] = m == 0 ? std::complex<double>(c(r, k), 0) : std::complex<double>(h * c(r, k), -h * c(r, 3 + k));
-        }
+      to_alm(c, k, L, alm);
       inter.getPlane(cmav<std::complex<double>, 2>(alm.data(), {1, nalm}), mst(), 1, plane(planes, size_t(k)),
                      ducc0::STANDARD, timers);
     }
@@ -110,22 +130,12 @@ struct FastPass::Plan {
   Packed from_planes(const vmav<double, 3>& planes) const {
     const size_t nalm = size_t(num_packed(L));
     std::vector<std::complex<double>> alm(nalm);
-    Packed out = Packed::Zero(Eigen::Index(nalm), 6);
-    const double s2 = std::sqrt(2.0);
+    Packed out(Eigen::Index(nalm), 6);
     ducc0::TimerHierarchy timers;
     for (int k = 0; k < 3; ++k) {
       inter.updateAlm(vmav<std::complex<double>, 2>(alm.data(), {1, nalm}), mst(), 1, plane(planes, size_t(k)),
                       ducc0::STANDARD, timers);
-      for (int m = 0; m <= L; ++m)
-        for (int l = m; l <= L; ++l) {
-          const Eigen::Index r = packed_offset(L, m) + (l - m);
-          if (m == 0) {
-            out(r, k) = alm[r].real();
-          } else {
-            out(r, k) = s2 * alm[r].real();
-            out(r, 3 + k) = -s2 * alm[r].imag();
-          }
-        }
+      from_alm(alm, k, L, out);
     }
     return out;
   }
@@ -185,6 +195,46 @@ Packed FastPass::normal_apply(const Packed& p) const {
   return plan_->from_planes(planes);
 }
 
+FastGrid::FastGrid(int L, int exact_degree)
+    : L_(L), n_lat_(exact_degree / 2 + 1), n_lon_(exact_degree + 1), mstart_(mstart_of(L)) {
+  // ducc0's Gauss-Legendre rings, in its order (as its get_ringtheta_2d).
+  const auto th = ducc0::GL_Integrator(size_t(n_lat_)).thetas();
+  theta_.resize(n_lat_);
+  for (int r = 0; r < n_lat_; ++r) theta_[r] = th[n_lat_ - 1 - r];
+}
+
+MatrixX3d FastGrid::points() const {
+  MatrixX3d X(Eigen::Index(n_lat_) * n_lon_, 3);
+  for (int r = 0; r < n_lat_; ++r)
+    for (int j = 0; j < n_lon_; ++j) {
+      const double ph = 2 * constants::kPi * j / n_lon_;
+      X.row(Eigen::Index(r) * n_lon_ + j) << std::sin(theta_[r]) * std::cos(ph), std::sin(theta_[r]) * std::sin(ph),
+          std::cos(theta_[r]);
+    }
+  return X;
+}
+
+Packed FastGrid::weighted_projection(const Eigen::VectorXd& g, const Packed& p) const {
+  const size_t nalm = size_t(num_packed(L_)), nt = size_t(n_lat_), np = size_t(n_lon_);
+  const cmav<size_t, 1> mst(mstart_.data(), {mstart_.size()});
+  const auto ones = cmav<double, 1>::build_uniform({nt}, 1.0);
+  std::vector<std::complex<double>> alm(nalm);
+  std::vector<double> map(nt * np);
+  Packed out(Eigen::Index(nalm), 6);
+  for (int k = 0; k < 3; ++k) {
+    to_alm(p, k, L_, alm);
+    ducc0::synthesis_2d(cmav<std::complex<double>, 2>(alm.data(), {1, nalm}), vmav<double, 3>(map.data(), {1, nt, np}),
+                        0, size_t(L_), mst, 1, "GL", 0.0, ones, size_t(num_threads()), ducc0::STANDARD);
+    Eigen::Map<Eigen::VectorXd>(map.data(), Eigen::Index(map.size())).array() *= g.array();
+    // Its analysis on this grid is the exact quadrature, the adjoint of synthesis times the
+    // nodes' weights: so this is symmetric, as a preconditioner must be.
+    ducc0::analysis_2d(vmav<std::complex<double>, 2>(alm.data(), {1, nalm}), cmav<double, 3>(map.data(), {1, nt, np}),
+                       0, size_t(L_), mst, 1, "GL", 0.0, ones, size_t(num_threads()));
+    from_alm(alm, k, L_, out);
+  }
+  return out;
+}
+
 #else
 
 struct FastPass::Plan {};
@@ -199,6 +249,11 @@ FastPass::~FastPass() = default;
 MatrixX3d FastPass::synthesize(const Packed&) const { return {}; }
 Packed FastPass::analyse(const Eigen::Ref<const MatrixX3d>&) const { return {}; }
 Packed FastPass::normal_apply(const Packed&) const { return {}; }
+FastGrid::FastGrid(int L, int) : L_(L), n_lat_(0), n_lon_(0) {
+  throw std::invalid_argument("this build has no fast transforms (built without ducc0's sources)");
+}
+MatrixX3d FastGrid::points() const { return {}; }
+Packed FastGrid::weighted_projection(const Eigen::VectorXd&, const Packed&) const { return {}; }
 
 #endif
 

@@ -13,6 +13,7 @@
 #pragma once
 #include <Eigen/Dense>
 #include <memory>
+#include <vector>
 
 #include "spharm/basis_pass.hpp"
 
@@ -34,6 +35,22 @@ class FastPass {
  private:
   struct Plan;
   std::unique_ptr<Plan> plan_;
+};
+
+// T_g p = P_L(g f_p), the band-limited projection of the product with a weight function g, on
+// a Gauss-Legendre grid exact for products up to total degree `exact_degree` (as SphereGrid,
+// sphere_grid.hpp, with the same nodes) by ducc0's transforms: FFTs in azimuth and its
+// vectorised, threaded Legendre sums, where SphereGrid sums densely on one thread.
+class FastGrid {
+ public:
+  FastGrid(int L, int exact_degree);
+  MatrixX3d points() const;  // the nodes' unit vectors, ring by ring (row r * n_lon + j)
+  Packed weighted_projection(const Eigen::VectorXd& g, const Packed& p) const;  // g: one value a node
+
+ private:
+  int L_, n_lat_, n_lon_;
+  std::vector<size_t> mstart_;
+  std::vector<double> theta_;
 };
 
 }  // namespace spharm
