@@ -2,6 +2,7 @@
 
     python3 bench/bench_expand_peers.py [--degree 85] [--repeats 3] [--threads 1 2]
         [--methods auto lsf cg] [--cases random_134k horse_48k ...] [--maps moai_48k ...]
+        [--baseline-pkg DIR --baseline-label main]
 
 spharm-tools' expand (each method asked for) against ducc0's LSMR fit of scattered points,
 ducc0.sht.pseudo_analysis_general (epsilon 1e-6, at most 200 iterations, one LSMR per
@@ -18,7 +19,10 @@ Cases: random_134k, 134,000 uniform random sphere points carrying a random surfa
 85 (coefficients decaying as 1/sqrt(1 + index)) plus Gaussian noise of 0.0173 per
 coordinate; every pair of the shared meshes/ and spheres/ with at least (L+1)^2 vertices; and
 with --maps, shared meshes on spharm-tools' own map (sp.parameterize, computed once before the
-timings and kept in --map-cache). Writes bench/results/expand_peers.md.
+timings and kept in --map-cache). With --baseline-pkg (the addon/ folder of another build, e.g. a
+checkout of main), each case's child runs also on that build, right before this one's, its
+spharm-tools rows labelled with --baseline-label: before and after side by side at one load.
+Writes bench/results/expand_peers.md.
 """
 import argparse
 import json
@@ -82,9 +86,10 @@ def ours(method):
     C, info = sp.expand(V, S, L, method, return_info=True)
     return C, dict(used=info["method"], iterations=str(info["iterations"]))
 
-contenders = {"ducc0": ducc_fit}
+contenders = {} if args.get("label") else {"ducc0": ducc_fit}
 for m in args["methods"]:
-    contenders["spharm " + m] = (lambda m: lambda: ours(m))(m)
+    name = "spharm " + m + (f" [{args['label']}]" if args.get("label") else "")
+    contenders[name] = (lambda m: lambda: ours(m))(m)
 res = {k: dict(times=[]) for k in contenders}
 for r in range(args["repeats"]):
     for name, fn in contenders.items():
@@ -101,12 +106,12 @@ def load():
     return "/".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def run_case(case, surface, sphere, threads, args):
+def run_case(case, surface, sphere, threads, args, pkg, label=""):
     env = dict(os.environ, OMP_NUM_THREADS=str(threads))
     payload = json.dumps(dict(L=args.degree, threads=threads, case=case, surface=surface, sphere=sphere,
-                              methods=args.methods, repeats=args.repeats))
+                              methods=args.methods, repeats=args.repeats, label=label))
     l0 = load()
-    out = subprocess.run([sys.executable, "-c", CHILD, args.pkg, payload], capture_output=True, text=True, env=env)
+    out = subprocess.run([sys.executable, "-c", CHILD, pkg, payload], capture_output=True, text=True, env=env)
     if out.returncode != 0:
         return dict(error=out.stderr.strip().splitlines()[-1]), l0, load()
     return json.loads(out.stdout.strip().splitlines()[-1]), l0, load()
@@ -135,6 +140,8 @@ def main():
     ap.add_argument("--maps", nargs="+", default=[], help="shared meshes to fit on spharm-tools' own map")
     ap.add_argument("--map-cache", default="/tmp/spharm_bench_maps")
     ap.add_argument("--pkg", default=str(ROOT / "addon"))
+    ap.add_argument("--baseline-pkg", default=None, help="addon/ folder of another build to run alongside")
+    ap.add_argument("--baseline-label", default="baseline")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "expand_peers.md"))
     args = ap.parse_args()
     K = (args.degree + 1) ** 2
@@ -152,22 +159,27 @@ def main():
     rows = []
     for case, surface, sphere, thread_list in cases:
         for threads in thread_list:
-            r, l0, l1 = run_case(case, surface, sphere, threads, args)
-            if "error" in r:
-                print(f"{case} {threads} threads: {r['error']}", flush=True)
+            runs = [(args.baseline_pkg, args.baseline_label)] if args.baseline_pkg else []
+            results, n = {}, None
+            for pkg, label in runs + [(args.pkg, "")]:
+                r, l0, l1 = run_case(case, surface, sphere, threads, args, pkg, label)
+                if "error" in r:
+                    print(f"{case} {threads} threads {label}: {r['error']}", flush=True)
+                    continue
+                n = r["n"]
+                results.update({k: dict(v, load=f"{l0} -> {l1}") for k, v in r["results"].items()})
+            if n is None or n < K:
                 continue
-            if r["n"] < K:
-                continue
-            best = r["results"].get("spharm lsf", {}).get("rms")
-            for name, x in r["results"].items():
+            best = results.get("spharm lsf", {}).get("rms")
+            for name, x in sorted(results.items(), key=lambda kv: kv[0] != "ducc0"):
                 t = x["times"]
                 excess = "" if best is None else f"{x['rms'] ** 2 / best ** 2 - 1:.1e}"
-                row = (case, r["n"], threads, name, f"{statistics.median(t):.2f} ({min(t):.2f}-{max(t):.2f})",
-                       f"{x['rms']:.6e}", excess, x["used"], x["iterations"], f"{l0} -> {l1}")
+                row = (case, n, threads, name, f"{statistics.median(t):.2f} ({min(t):.2f}-{max(t):.2f})",
+                       f"{x['rms']:.6e}", excess, x["used"], x["iterations"], x["load"])
                 rows.append(row)
                 print(" | ".join(map(str, row)), flush=True)
     lines = ["# Expansion against ducc0, side by side", "",
-             f"Command: `python3 bench/bench_expand_peers.py {' '.join(a for a in sys.argv[1:] if not a.startswith('--pkg') and not a.startswith('--out'))}`".replace("  ", " "),
+             f"Command: `python3 bench/bench_expand_peers.py {' '.join(sys.argv[1:])}`",
              f"Machine: {platform.machine()}, {os.cpu_count()} cores, shared with other sessions; started {start}, "
              f"load average (1/5/15 min) {l_start} at the start, {load()} at the end. Degree {args.degree}. "
              f"Times: median (min-max) of {args.repeats} rounds, the contenders alternating within each round.",
