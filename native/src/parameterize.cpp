@@ -126,7 +126,16 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
         }
         const Classes classes = colour_alive(pm, n);
         rx.freeze();
-        for (int s = 0; s < o.level_sweeps; ++s) sweep(rx, classes);
+        // The next sweep only if this one lowered the energy by kLevelStall (relative) or
+        // more: on nearly uniform meshes the rest changes the map little.
+        double e_level = o.level_sweeps > 1 ? rx.total_energy() : 0;
+        for (int s = 0; s < o.level_sweeps; ++s) {
+          sweep(rx, classes);
+          if (s + 1 == o.level_sweeps) break;
+          const double e = rx.total_energy();
+          if (e_level - e < kLevelStall * e) break;
+          e_level = e;
+        }
         rx.thaw();
         next_level = pm.alive_vertices() * o.level_growth;
         report(progress, 0.1 + 0.4 * double(K - k) / K);
@@ -141,7 +150,7 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
   rx.freeze();  // the mesh is whole from here on
   double e_prev = rx.total_energy();
   for (int s = 0; s < o.final_sweeps; ++s) {
-    global.run(S, rx.params(), o.global_steps);
+    global.run(S, rx.params(), o.global_steps, kFinalStall);
     rx.renormalise(kFineFloor);
     sweep(rx, classes);
     polish_worst(rx, pm, n, kPolishDistortion, kPolishIterations);

@@ -23,10 +23,9 @@ constexpr int kParallelVertices = 2000;
 // kParallelVector vertices on.
 constexpr int kParallelVector = 8000;
 // L-BFGS stops when the mean relative energy decrease of its last kStallSteps steps is
-// under kStall (on horse_48k steps lower it by 4e-5 or more, on igea_134k by ~1e-6), or
-// when one step lowers it by under kNegligibleDecrease.
+// under the caller's stall fraction, or when one step lowers it by under kNegligibleDecrease.
 constexpr int kStallSteps = 3;
-constexpr double kStall = 1e-6, kNegligibleDecrease = 1e-9;
+constexpr double kNegligibleDecrease = 1e-9;
 // Line search: sufficient decrease (Armijo) constant and tries; a step pair enters the
 // L-BFGS history when its curvature s.y exceeds kCurvature |s|^2.
 constexpr double kArmijo = 1e-4, kCurvature = 1e-12;
@@ -195,8 +194,9 @@ double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, doub
 
 // `iterations` steps of L-BFGS (memory `memory`) with the Laplacian as the initial inverse
 // Hessian, each with a backtracking line search that never accepts a fold (the energy is
-// infinite there) or an increase. Positions are kept on the sphere by normalising.
-void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int memory) {
+// infinite there) or an increase; fewer once stalled. Positions are kept on the sphere by
+// normalising.
+void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, double stall, int memory) {
   const int n = n_;
   // History: entries 0..k-1, oldest first, in buffers reused for the whole run. The
   // reductions are Eigen's whole-array sums: a blocked or parallel order changes the last
@@ -281,11 +281,11 @@ void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int m
     const double de = e0 - e1;
     e0 = e1;
     if (de <= kNegligibleDecrease * std::abs(e0)) return;
-    // Stalled: the last kStallSteps steps lowered the energy by less than kStall each on
+    // Stalled: the last kStallSteps steps lowered the energy by less than `stall` each on
     // average (nearly uniform meshes reach this long before `iterations`).
     recent[it % kStallSteps] = de / std::abs(e0);
     if (it + 1 >= kStallSteps &&
-        std::accumulate(std::begin(recent), std::end(recent), 0.0) < kStallSteps * kStall)
+        std::accumulate(std::begin(recent), std::end(recent), 0.0) < kStallSteps * stall)
       return;
   }
 }
@@ -315,7 +315,7 @@ void level_global(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points
     Sl.row(i) = S.row(verts[i]);
   }
   GlobalStepper gs(Vl, Fl);
-  gs.run(Sl, ep, iterations);
+  gs.run(Sl, ep, iterations, kLevelStall);
   for (std::size_t i = 0; i < verts.size(); ++i) S.row(verts[i]) = Sl.row(i);
 }
 

@@ -29,6 +29,12 @@ constexpr double kInitialStepFraction = 0.1, kLoneStep = 1e-3;
 // L-BFGS: history length, a small diagonal shift that makes the graph Laplacian definite.
 constexpr int kLbfgsMemory = 6;
 constexpr double kLaplacianShift = 1e-2;
+// L-BFGS stops when its last steps lowered the energy by under this fraction each on
+// average: at full resolution (on horse_48k steps lower it by 4e-5 or more, on igea_134k
+// by ~1e-6), and on the coarser levels, which the next levels and the final rounds refine
+// anyway (their steps lower the energy by ~1e-3 on horse_48k's levels, by 1e-5 and less on
+// nearly uniform meshes, where the rest of a level's steps changes the map little).
+constexpr double kFinalStall = 1e-6, kLevelStall = 1e-5;
 
 class Relaxer {
  public:
@@ -177,6 +183,7 @@ class Relaxer {
       }
       if (!moved) return;
       S_.row(i) = p;
+      if (it + 1 == iterations) return;  // the gradient there would go unused
       e0 = star_energy(i, p, &g);
     }
   }
@@ -283,8 +290,9 @@ class GlobalStepper {
 
   // `iterations` steps of L-BFGS (memory `memory`) with the Laplacian as the initial inverse
   // Hessian, each with a backtracking line search that never accepts a fold (the energy is
-  // infinite there) or an increase. Positions are kept on the sphere by normalising.
-  void run(Points& S, const EnergyParams& ep, int iterations, int memory = kLbfgsMemory);
+  // infinite there) or an increase; fewer once stalled (mean relative decrease under
+  // `stall`). Positions are kept on the sphere by normalising.
+  void run(Points& S, const EnergyParams& ep, int iterations, double stall, int memory = kLbfgsMemory);
 
  private:
   // r = K^-1 q (three columns).
