@@ -120,18 +120,21 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
       rx.relax(rec.v);
       if (pm.alive_vertices() >= next_level || k == 0) {
         rx.renormalise(k == 0 ? kFineFloor : kCoarseFloor);
+        bool stalled = false;
         if (o.level_global_steps > 0 && pm.alive_vertices() >= kMinGlobalVertices && k > 0) {
-          level_global(V, pm, S, rx.params(), o.level_global_steps);
+          stalled = level_global(V, pm, S, rx.params(), o.level_global_steps);
           rx.renormalise(kCoarseFloor);
         }
         const Classes classes = colour_alive(pm, n);
         rx.freeze();
-        // The next sweep only if this one lowered the energy by kLevelStall (relative) or
-        // more: on nearly uniform meshes the rest changes the map little.
-        double e_level = o.level_sweeps > 1 ? rx.total_energy() : 0;
-        for (int s = 0; s < o.level_sweeps; ++s) {
+        // No sweep after a stalled L-BFGS, and the next sweep only if this one lowered the
+        // energy by kLevelStall (relative) or more: on nearly uniform meshes the rest
+        // changes the map little (the next levels and the final rounds refine it anyway).
+        const int sweeps = stalled ? 0 : o.level_sweeps;
+        double e_level = sweeps > 1 ? rx.total_energy() : 0;
+        for (int s = 0; s < sweeps; ++s) {
           sweep(rx, classes);
-          if (s + 1 == o.level_sweeps) break;
+          if (s + 1 == sweeps) break;
           const double e = rx.total_energy();
           if (e_level - e < kLevelStall * e) break;
           e_level = e;
