@@ -140,7 +140,9 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
           e_level = e;
         }
         rx.thaw();
-        next_level = pm.alive_vertices() * o.level_growth;
+        // After a stalled level the next one comes a growth factor later (nearly uniform
+        // meshes need fewer levels; hard shapes never stall there).
+        next_level = pm.alive_vertices() * (stalled ? o.level_growth * o.level_growth : o.level_growth);
         report(progress, 0.1 + 0.4 * double(K - k) / K);
       }
     }
