@@ -120,29 +120,15 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
       rx.relax(rec.v);
       if (pm.alive_vertices() >= next_level || k == 0) {
         rx.renormalise(k == 0 ? kFineFloor : kCoarseFloor);
-        bool stalled = false;
         if (o.level_global_steps > 0 && pm.alive_vertices() >= kMinGlobalVertices && k > 0) {
-          stalled = level_global(V, pm, S, rx.params(), o.level_global_steps);
+          level_global(V, pm, S, rx.params(), o.level_global_steps);
           rx.renormalise(kCoarseFloor);
         }
         const Classes classes = colour_alive(pm, n);
         rx.freeze();
-        // No sweep after a stalled L-BFGS, and the next sweep only if this one lowered the
-        // energy by kLevelStall (relative) or more: on nearly uniform meshes the rest
-        // changes the map little (the next levels and the final rounds refine it anyway).
-        const int sweeps = stalled ? 0 : o.level_sweeps;
-        double e_level = sweeps > 1 ? rx.total_energy() : 0;
-        for (int s = 0; s < sweeps; ++s) {
-          sweep(rx, classes);
-          if (s + 1 == sweeps) break;
-          const double e = rx.total_energy();
-          if (e_level - e < kLevelStall * e) break;
-          e_level = e;
-        }
+        for (int s = 0; s < o.level_sweeps; ++s) sweep(rx, classes);
         rx.thaw();
-        // After a stalled level the next one comes a growth factor later (nearly uniform
-        // meshes need fewer levels; hard shapes never stall there).
-        next_level = pm.alive_vertices() * (stalled ? o.level_growth * o.level_growth : o.level_growth);
+        next_level = pm.alive_vertices() * o.level_growth;
         report(progress, 0.1 + 0.4 * double(K - k) / K);
       }
     }
@@ -155,7 +141,7 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
   rx.freeze();  // the mesh is whole from here on
   double e_prev = rx.total_energy();
   for (int s = 0; s < o.final_sweeps; ++s) {
-    global.run(S, rx.params(), o.global_steps, kFinalStall);
+    global.run(S, rx.params(), o.global_steps);
     rx.renormalise(kFineFloor);
     sweep(rx, classes);
     polish_worst(rx, pm, n, kPolishDistortion, kPolishIterations);

@@ -22,12 +22,11 @@ constexpr int kParallelVertices = 2000;
 // The L-BFGS trial points and the Laplacian solves (two tasks) run in parallel from
 // kParallelVector vertices on.
 constexpr int kParallelVector = 8000;
-// Laplacians of fewer vertices are factorised simplicially (bench/results/parameterize_speed.md).
-constexpr Eigen::Index kSupernodalVertices = 10000;
 // L-BFGS stops when the mean relative energy decrease of its last kStallSteps steps is
-// under the caller's stall fraction, or when one step lowers it by under kNegligibleDecrease.
+// under kStall (on horse_48k steps lower it by 4e-5 or more, on igea_134k by ~1e-6), or
+// when one step lowers it by under kNegligibleDecrease.
 constexpr int kStallSteps = 3;
-constexpr double kNegligibleDecrease = 1e-9;
+constexpr double kStall = 1e-6, kNegligibleDecrease = 1e-9;
 // Line search: sufficient decrease (Armijo) constant and tries; a step pair enters the
 // L-BFGS history when its curvature s.y exceeds kCurvature |s|^2.
 constexpr double kArmijo = 1e-4, kCurvature = 1e-12;
@@ -40,12 +39,6 @@ constexpr int kPolishRounds = 3;
 
 #ifdef SPHARM_HAVE_CHOLMOD
 void LaplacianSolver::compute(const Eigen::SparseMatrix<double>& K) {
-  // Small levels: a simplicial factor directly (the supernodal one's BLAS calls on tiny
-  // supernodes cost more than they save there).
-  if (K.rows() < kSupernodalVertices) {
-    cholmod().supernodal = CHOLMOD_SIMPLICIAL;
-    cholmod().final_ll = 1;
-  }
   CholmodSupernodalLLT::compute(K);
   if (info() == Eigen::Success &&
       !cholmod_change_factor(CHOLMOD_REAL, 1, 0, 1, 1, m_cholmodFactor, &cholmod()))
@@ -202,9 +195,8 @@ double GlobalStepper::first_fold(const Points& S, const Eigen::MatrixXd& D, doub
 
 // `iterations` steps of L-BFGS (memory `memory`) with the Laplacian as the initial inverse
 // Hessian, each with a backtracking line search that never accepts a fold (the energy is
-// infinite there) or an increase; fewer once stalled. Positions are kept on the sphere by
-// normalising.
-bool GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, double stall, int memory) {
+// infinite there) or an increase. Positions are kept on the sphere by normalising.
+void GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, int memory) {
   const int n = n_;
   // History: entries 0..k-1, oldest first, in buffers reused for the whole run. The
   // reductions are Eigen's whole-array sums: a blocked or parallel order changes the last
@@ -249,7 +241,7 @@ bool GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, doubl
       k = 0;
       precondition(G, r);
       slope = project();
-      if (!(slope < 0)) return false;
+      if (!(slope < 0)) return;
     }
     // With memory the natural step is 1; without, reuse the last accepted scale.
     double t = k == 0 ? t_ : 1.0;
@@ -267,7 +259,7 @@ bool GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, doubl
       // folded faces instead of halving until they clear (several energy evaluations).
       t = e1 < kInf ? 0.5 * t : 0.5 * first_fold(S, D, t);
     }
-    if (!accepted) return false;
+    if (!accepted) return;
     if (k == 0) t_ = 2 * t;
     gradient(X, ep, G1);
     sk = X - S;
@@ -288,19 +280,18 @@ bool GlobalStepper::run(Points& S, const EnergyParams& ep, int iterations, doubl
     G.swap(G1);
     const double de = e0 - e1;
     e0 = e1;
-    if (de <= kNegligibleDecrease * std::abs(e0)) return true;
-    // Stalled: the last kStallSteps steps lowered the energy by less than `stall` each on
+    if (de <= kNegligibleDecrease * std::abs(e0)) return;
+    // Stalled: the last kStallSteps steps lowered the energy by less than kStall each on
     // average (nearly uniform meshes reach this long before `iterations`).
     recent[it % kStallSteps] = de / std::abs(e0);
     if (it + 1 >= kStallSteps &&
-        std::accumulate(std::begin(recent), std::end(recent), 0.0) < kStallSteps * stall)
-      return true;
+        std::accumulate(std::begin(recent), std::end(recent), 0.0) < kStallSteps * kStall)
+      return;
   }
-  return false;
 }
 
 // L-BFGS on the current level's mesh (alive vertices and faces, compacted).
-bool level_global(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, const EnergyParams& ep,
+void level_global(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, const EnergyParams& ep,
                   int iterations) {
   const int n = int(V.rows());
   std::vector<int> idx(n, -1), verts;
@@ -324,9 +315,8 @@ bool level_global(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points
     Sl.row(i) = S.row(verts[i]);
   }
   GlobalStepper gs(Vl, Fl);
-  const bool stalled = gs.run(Sl, ep, iterations, kLevelStall);
+  gs.run(Sl, ep, iterations);
   for (std::size_t i = 0; i < verts.size(); ++i) S.row(verts[i]) = Sl.row(i);
-  return stalled;
 }
 
 // Vertices of `verts` in colour classes: greedy, in the given order, so that no two

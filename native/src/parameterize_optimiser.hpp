@@ -29,11 +29,6 @@ constexpr double kInitialStepFraction = 0.1, kLoneStep = 1e-3;
 // L-BFGS: history length, a small diagonal shift that makes the graph Laplacian definite.
 constexpr int kLbfgsMemory = 6;
 constexpr double kLaplacianShift = 1e-2;
-// L-BFGS stops when its last steps lowered the energy by under this fraction each on
-// average: at full resolution, and (looser) on the coarser levels, which the next levels
-// and the final rounds refine anyway. Hard shapes lower it far faster at every level and
-// never stop early; nearly uniform meshes do (bench/results/parameterize_speed.md).
-constexpr double kFinalStall = 1e-6, kLevelStall = 1e-5;
 
 class Relaxer {
  public:
@@ -182,7 +177,6 @@ class Relaxer {
       }
       if (!moved) return;
       S_.row(i) = p;
-      if (it + 1 == iterations) return;  // the gradient there would go unused
       e0 = star_energy(i, p, &g);
     }
   }
@@ -289,9 +283,8 @@ class GlobalStepper {
 
   // `iterations` steps of L-BFGS (memory `memory`) with the Laplacian as the initial inverse
   // Hessian, each with a backtracking line search that never accepts a fold (the energy is
-  // infinite there) or an increase; fewer once stalled (mean relative decrease under
-  // `stall`: then returns true). Positions are kept on the sphere by normalising.
-  bool run(Points& S, const EnergyParams& ep, int iterations, double stall, int memory = kLbfgsMemory);
+  // infinite there) or an increase. Positions are kept on the sphere by normalising.
+  void run(Points& S, const EnergyParams& ep, int iterations, int memory = kLbfgsMemory);
 
  private:
   // r = K^-1 q (three columns).
@@ -313,9 +306,8 @@ class GlobalStepper {
 #endif
 };
 
-// L-BFGS on the current level's mesh (alive vertices and faces, compacted); true if it
-// stalled (kLevelStall) before `iterations` steps.
-bool level_global(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, const EnergyParams& ep,
+// L-BFGS on the current level's mesh (alive vertices and faces, compacted).
+void level_global(const Eigen::Ref<const Points>& V, ProgressiveMesh& pm, Points& S, const EnergyParams& ep,
                   int iterations);
 
 // Vertices of `verts` in colour classes: greedy, in the given order, so that no two

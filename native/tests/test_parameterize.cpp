@@ -1,6 +1,6 @@
 // Units for the spherical parameterization: certified maps of generated closed meshes,
-// the certificate itself, refusal of unusable meshes, cancellation, determinism, the
-// per-face energy's gradients against finite differences, and the Laplacian solves.
+// the certificate itself, refusal of unusable meshes, cancellation, determinism, and the
+// per-face energy's gradients against finite differences.
 #include <gtest/gtest.h>
 
 #include <omp.h>
@@ -8,14 +8,12 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
-#include <vector>
 
 #include "spharm/distortion.hpp"
 #include "spharm/mesh_check.hpp"
 #include "spharm/parameterize.hpp"
 #include "spharm/sampling.hpp"
 #include "../src/parameterize_energy.hpp"
-#include "../src/parameterize_optimiser.hpp"
 
 namespace {
 
@@ -228,37 +226,3 @@ TEST(ParameterizeEnergy, GradientsMatchFiniteDifferences) {
   const double a = 0.5 * rest.area2 * ep.inv_a;
   EXPECT_NEAR(e1 - e0, 0.5 * ep.lambda * a * (G.inverse() * H).trace(), 1e-9 * e1);
 }
-
-#ifdef SPHARM_HAVE_CHOLMOD
-TEST(ParameterizeLaplacian, SimplicialAndSupernodalFactorsSolve) {
-  // 642 and 10242 vertices: below and above the size where the solver's factor turns from
-  // simplicial to supernodal. Each must solve K X = B (K: graph Laplacian of the
-  // icosphere's unique edges plus a small shift, assembled here independently).
-  for (int level : {3, 5}) {
-    const spharm::SphereMesh m = spharm::icosphere(level);
-    const int n = int(m.V.rows());
-    std::vector<Eigen::Triplet<double>> trip;
-    for (Eigen::Index f = 0; f < m.F.rows(); ++f)
-      for (int k = 0; k < 3; ++k) {
-        const int a = m.F(f, k), b = m.F(f, (k + 1) % 3);
-        if (a > b) continue;  // each edge once (its other face has it the other way round)
-        trip.emplace_back(a, b, -1.0);
-        trip.emplace_back(b, a, -1.0);
-        trip.emplace_back(a, a, 1.0);
-        trip.emplace_back(b, b, 1.0);
-      }
-    for (int i = 0; i < n; ++i) trip.emplace_back(i, i, 0.01);
-    Eigen::SparseMatrix<double> K(n, n);
-    K.setFromTriplets(trip.begin(), trip.end());
-    spharm::param::LaplacianSolver solver;
-    solver.compute(K);
-    ASSERT_EQ(solver.info(), Eigen::Success) << n << " vertices";
-    const Eigen::MatrixXd B = Eigen::MatrixXd::Random(n, 3);
-    for (bool split : {false, true}) {
-      Eigen::MatrixXd X;
-      solver.solve3(B, X, split);
-      EXPECT_LT((K * X - B).norm() / B.norm(), 1e-10) << n << " vertices, split " << split;
-    }
-  }
-}
-#endif
