@@ -15,14 +15,14 @@ from pathlib import Path
 
 if __package__:
     from . import core as sp, expansion, proxy
-    from .population import manifest
+    from .population import manifest, pipeline
     from .blender import api, mesh_io, population_batch, storage
     from .blender.render import render_strip, setup_render
 else:  # run as a script by blender --python
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     import spharm_tools.core as sp
     from spharm_tools import expansion, proxy
-    from spharm_tools.population import manifest
+    from spharm_tools.population import manifest, pipeline
     from spharm_tools.blender import api, mesh_io, population_batch, storage
     from spharm_tools.blender.render import render_strip, setup_render
 
@@ -52,7 +52,7 @@ def parse_args(argv):
     p.add_argument("--degree", type=int, default=api.DEFAULTS["degree"], help="expansion degree (default %(default)s)")
     p.add_argument("--expand-method", default=api.DEFAULTS["expand_method"], choices=expansion.METHODS)
     p.add_argument("--register", default=api.DEFAULTS["register"],
-                   choices=api.REGISTRATION_METHODS + ("landmark-free", "auto", "none"),
+                   choices=api.REGISTRATION_METHODS + pipeline.REGISTER,
                    help="registration after object-space alignment (default %(default)s)")
     p.add_argument("--on-template", action="store_true",
                    help="write the morph's shape keys on a copy of the template's own mesh "

@@ -82,7 +82,7 @@ Points parameterize(const Eigen::Ref<const Points>& V, const Eigen::Ref<const Fa
   Faces F = F0;
   if (surface_orientation(V, F0) < 0) F.col(1).swap(F.col(2));
   EnergyParams terms;  // the options' weights; the normalisation is the relaxer's
-  terms.lambda = o.length_weight >= 0 ? o.length_weight : (o.method == ParameterizeMethod::EqualArea ? 0.3 : 1.0);
+  terms.lambda = o.length_weight >= 0 ? o.length_weight : method_length_weight(o.method);
   terms.forward = o.length_term == LengthTerm::Symmetric ? 1.0 : 0.0;
   terms.power = o.area_power;
   ProgressiveMesh pm(F, n);
