@@ -76,7 +76,11 @@ _Y00 = 1.0 / math.sqrt(4.0 * math.pi)
 
 
 # ----------------------------------------------------------------------------- checks
-def _points(X, name="X"):
+def _points(X, name="X", offset=0):
+    """X checked as (n, P, 3) finite real points, as float64 (rows offset.. of a study in the
+    messages); a `PointSource` passes as it is (streaming.Points checks each block it reads)."""
+    if isinstance(X, PointSource):
+        return X
     X = np.asarray(X)
     if X.ndim != 3 or X.shape[2] != 3 or not np.issubdtype(X.dtype, np.number) \
             or np.iscomplexobj(X):
@@ -88,8 +92,42 @@ def _points(X, name="X"):
     bad = ~np.isfinite(X).all(axis=(1, 2))
     if bad.any():
         raise SpharmError(f"{name} has non-finite coordinates in subject rows "
-                          f"{np.flatnonzero(bad)[:10].tolist()}")
+                          f"{(np.flatnonzero(bad)[:10] + offset).tolist()}")
     return X
+
+
+class PointSource:
+    """Corresponding points (n subjects, P points, 3) as the tests (`_linear_test`) read
+    them: point chunk by point chunk. `_Resident` holds them in memory (one chunk);
+    streaming.Points reads them from a store a block at a time, never all at once.
+    shape (n, P, 3); subset(keep) the subjects where the boolean keep (n,) is True;
+    aligned(procrustes) the same points after generalised Procrustes (`_gpa`'s algorithm),
+    which has mean() the aligned mean (P, 3) and chunks(), yielding (a, b, X[:, a:b])
+    over the points, aligned. resident: whether all points are in memory (one chunk)."""
+    resident = True
+    shape = (0, 0, 3)
+
+    def __len__(self):
+        return self.shape[0]
+
+
+class _Resident(PointSource):
+    """Points (n, P, 3) in memory as a `PointSource`: one chunk of all points."""
+
+    def __init__(self, X):
+        self.X, self.shape = X, X.shape
+
+    def subset(self, keep):
+        return _Resident(self.X[keep])
+
+    def aligned(self, procrustes):
+        return _Resident(_align(self.X, procrustes, None)[0])
+
+    def mean(self):
+        return self.X.mean(axis=0)
+
+    def chunks(self):
+        yield 0, self.shape[1], self.X
 
 
 def _choice(value, allowed, name):
@@ -112,12 +150,39 @@ def _weights(weights, P):
 # ----------------------------------------------------------------------------- Procrustes
 def _gpa(Y, mode, w, tau, tol, max_iter):
     """Generalised Procrustes of row sets Y (n, R, 3) under the inner product weighted by w
-    (R,); a translation t moves row r by tau_r t. Returns aligned (n, R, 3) and transforms."""
+    (R,); a translation t moves row r by tau_r t. Returns aligned (n, R, 3) and transforms.
+    (streaming.procrustes runs the same steps, `_centred` to `_frame`, over subject blocks.)"""
     n = Y.shape[0]
-    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
     if mode == "none":
-        return Y.copy(), {"rotation": eye.copy(), "scale": np.ones(n),
-                          "translation": np.zeros((n, 3))}
+        return Y.copy(), _identity(n)
+    t, size, scale, Yc = _centred(Y, mode, w, tau)
+    mean = Yc[0]
+    for _ in range(max_iter):
+        new = _rotated_sum(Yc, mean, w) / n
+        settled = _settled(new, mean, w, tol)
+        mean = new
+        if settled:
+            break
+    R = kabsch(Yc, mean, w)
+    R, t_raw, transforms, _ = _frame(R, np.matmul(Yc, R).mean(axis=0), Y.mean(axis=0), t,
+                                     scale, size, mode, w, tau)
+    if mode == "similarity":
+        Yc = Yc * size.mean()
+    out = np.matmul(Yc, R)
+    out += tau[None, :, None] * t_raw
+    return out, transforms
+
+
+def _identity(n):
+    """The transforms of mode "none" for n subjects."""
+    return {"rotation": np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), "scale": np.ones(n),
+            "translation": np.zeros((n, 3))}
+
+
+def _centred(Y, mode, w, tau, offset=0):
+    """`_gpa`'s first step on subjects Y (B, R, 3) (rows offset.. of the study): the
+    least-squares translations t (B, 3), sizes (B,), scales (B,) and the centred (for
+    "similarity": unit size) rows."""
     wt = w * tau
     t = np.tensordot(Y, wt, axes=(1, 0)) / (wt @ tau)          # least-squares translation
     Yc = Y - tau[None, :, None] * t[:, None, :]
@@ -125,36 +190,44 @@ def _gpa(Y, mode, w, tau, tol, max_iter):
     if mode == "similarity":
         if (size <= 0).any():
             raise SpharmError("similarity Procrustes needs shapes of non-zero size; subjects "
-                              f"{np.flatnonzero(size <= 0)[:10].tolist()} collapse to a point")
+                              f"{(np.flatnonzero(size <= 0)[:10] + offset).tolist()} collapse "
+                              "to a point")
         scale = 1.0 / size
     else:
-        scale = np.ones(n)
-    Yc = Yc * scale[:, None, None]
-    mean = Yc[0]
-    for _ in range(max_iter):
-        R = kabsch(Yc, mean, w)
-        new = np.matmul(Yc, R).mean(axis=0)
-        change = np.sqrt(w @ ((new - mean) ** 2).sum(1))
-        mean = new
-        if change <= tol * max(np.sqrt(w @ (mean ** 2).sum(1)), np.finfo(float).tiny):
-            break
-    R = kabsch(Yc, mean, w)
-    # Express the result in the input's frame: the aligned mean is placed rigidly onto the
-    # plain average of the inputs (so already aligned inputs stay put) and, for similarity,
-    # scaled to the mean size of the inputs.
-    raw = Y.mean(axis=0)
+        scale = np.ones(len(Y))
+    return t, size, scale, Yc * scale[:, None, None]
+
+
+def _rotated_sum(Yc, mean, w):
+    """The sum over subjects of the centred rows Yc (B, R, 3), each rotated onto mean."""
+    return np.matmul(Yc, kabsch(Yc, mean, w)).sum(axis=0)
+
+
+def _settled(new, mean, w, tol):
+    """Whether the iterated mean moved by at most tol relative (`_gpa`'s stopping rule)."""
+    change = np.sqrt(w @ ((new - mean) ** 2).sum(1))
+    return change <= tol * max(np.sqrt(w @ (new ** 2).sum(1)), np.finfo(float).tiny)
+
+
+def _frame(R, aligned_mean, raw, t, scale, size, mode, w, tau):
+    """`_gpa`'s result in the input's frame, from the rotations R (n, 3, 3) of the centred
+    rows onto the converged mean, their rotated average aligned_mean (R, 3) and the plain
+    average raw (R, 3) of the inputs: the aligned mean is placed rigidly onto raw (so already
+    aligned inputs stay put) and, for similarity, scaled to the mean size of the inputs.
+    Returns the final rotations (row-vector convention), the translation of the frame
+    (3,), the transforms and the mean (R, 3) of the aligned rows."""
+    wt = w * tau
     t_raw = (wt @ raw) / (wt @ tau)
-    aligned_mean = np.matmul(Yc, R).mean(axis=0)
     Q = kabsch(aligned_mean[None], raw - tau[:, None] * t_raw, w)[0]
     R = R @ Q
+    mean = aligned_mean @ Q
     if mode == "similarity":
         scale = scale * size.mean()
-        Yc = Yc * size.mean()
-    out = np.matmul(Yc, R)
-    out += tau[None, :, None] * t_raw
+        mean = mean * size.mean()
     rotation = np.swapaxes(R, 1, 2)                           # column-vector convention
     translation = t_raw[None, :] - scale[:, None] * np.einsum("nij,nj->ni", rotation, t)
-    return out, {"rotation": rotation, "scale": scale, "translation": translation}
+    transforms = {"rotation": rotation, "scale": scale, "translation": translation}
+    return R, t_raw, transforms, mean + tau[:, None] * t_raw
 
 
 def procrustes(X, mode=SHAPE_PROCRUSTES, *, weights=None, tol=1e-12, max_iter=100,
@@ -178,6 +251,9 @@ def procrustes(X, mode=SHAPE_PROCRUSTES, *, weights=None, tol=1e-12, max_iter=10
 
 def _align(X, mode, weights, tol=1e-12, max_iter=100):
     """`procrustes` on checked points X: (aligned, transforms)."""
+    if isinstance(X, PointSource):
+        raise SpharmError("these points are read out of core (a streaming.Points): align them "
+                          "with streaming.procrustes, or pass them as an (n, P, 3) array")
     _choice(mode, PROCRUSTES_MODES, "procrustes")
     P = X.shape[1]
     w = _weights(weights, P)
@@ -227,6 +303,24 @@ def _pca(Y, k, w):
     """PCA of aligned rows Y (n, R, 3) under the inner product weighted by w (R,), by the
     SVD of the n x 3R centred (and sqrt(w)-scaled) data matrix."""
     n, R, _ = Y.shape
+    k = _pca_k(n, R, k)
+    mean = Y.mean(axis=0)
+    sw = np.sqrt(w)
+    D = (Y - mean).reshape(n, 3 * R)
+    if not np.all(w == 1):
+        D *= np.repeat(sw, 3)[None, :]
+    total = float(np.vdot(D, D))
+    if n <= D.shape[1]:
+        U, S = _gram_svd(D @ D.T, k)
+        Vt = _right_vectors(U, S, D)
+    else:
+        U, S, Vt = np.linalg.svd(D, full_matrices=False)
+        U, S, Vt = U[:, :k], S[:k], Vt[:k]
+    return (mean,) + _pca_result(U, S, Vt, total, sw)
+
+
+def _pca_k(n, R, k):
+    """The number of modes k of a PCA of n subjects of R rows: checked, None for all."""
     if n < 2:
         raise SpharmError(f"PCA needs at least 2 subjects, got {n}")
     kmax = min(n - 1, 3 * R)
@@ -235,33 +329,40 @@ def _pca(Y, k, w):
     if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or not 1 <= k <= kmax:
         raise SpharmError(f"k must be an integer from 1 to {kmax} (n - 1 for {n} subjects), "
                           f"got {k!r}")
-    mean = Y.mean(axis=0)
-    sw = np.sqrt(w)
-    D = (Y - mean).reshape(n, 3 * R)
-    if not np.all(w == 1):
-        D *= np.repeat(sw, 3)[None, :]
-    total = float(np.vdot(D, D))
-    if n <= D.shape[1]:
-        # D = U S Vt from the n x n Gram matrix D D^T = U S^2 U^T (the method of snapshots):
-        # one matrix product and an n x n eigenproblem instead of LAPACK's SVD of the n x 3P
-        # matrix. Singular values below sqrt(eps) S_1 lose relative precision (their variance
-        # is at rounding level anyway).
-        lam, U = np.linalg.eigh(D @ D.T)
-        # (contiguous copies: numpy multiplies negatively strided views without BLAS)
-        U, S = np.ascontiguousarray(U[:, ::-1][:, :k]), np.sqrt(np.clip(lam[::-1][:k], 0, None))
-        Vt = (U.T @ D) / np.where(S > 0, S, np.inf)[:, None]
-    else:
-        U, S, Vt = np.linalg.svd(D, full_matrices=False)
-        U, S, Vt = U[:, :k], S[:k], Vt[:k]
+    return k
+
+
+def _gram_svd(G, k):
+    """The k leading left singular vectors U (n, k) and values S (k,) of D from its n x n
+    Gram matrix G = D D^T = U S^2 U^T (the method of snapshots): one matrix product and an
+    n x n eigenproblem instead of LAPACK's SVD of the n x 3P matrix. Singular values below
+    sqrt(eps) S_1 lose relative precision (their variance is at rounding level anyway)."""
+    lam, U = np.linalg.eigh(G)
+    # (contiguous copies: numpy multiplies negatively strided views without BLAS)
+    return (np.ascontiguousarray(U[:, ::-1][:, :k]),
+            np.sqrt(np.clip(lam[::-1][:k], 0, None)))
+
+
+def _right_vectors(U, S, D):
+    """The right singular vectors Vt (k, columns) of D (n, columns) given U and S: U^T D / S
+    (column by column, so a chunk of D's columns gives that chunk of Vt)."""
+    return (U.T @ D) / np.where(S > 0, S, np.inf)[:, None]
+
+
+def _pca_result(U, S, Vt, total, sw):
+    """modes (k, R, 3), variance, explained and scores of the SVD U S Vt of the centred,
+    sqrt(w)-scaled n x 3R data of total sum of squares `total`; each mode's sign makes its
+    largest-magnitude coordinate positive."""
+    n, k = U.shape
     flip = np.sign(Vt[np.arange(k), np.abs(Vt).argmax(axis=1)])
     flip[flip == 0] = 1.0
     U, Vt = U * flip, Vt * flip[:, None]
-    modes = Vt.reshape(k, R, 3)
+    modes = Vt.reshape(k, len(sw), 3)
     inv = np.divide(1.0, sw, out=np.zeros_like(sw), where=sw > 0)
     modes = modes * inv[None, :, None]
     variance = S ** 2 / (n - 1)
     explained = S ** 2 / total if total > 0 else np.zeros(k)
-    return mean, modes, variance, explained, U * S
+    return modes, variance, explained, U * S
 
 
 def pca(X, k=None, procrustes=SHAPE_PROCRUSTES, *, weights=None):
@@ -421,10 +522,25 @@ def _design(covariates, n, names, keep):
 
 def _whiten(R, d, shrinkage=0.0):
     """R (n, P, d) residuals -> R_p M_p^(-1/2) with M_p = R_p^T R_p plus `shrinkage` times
-    its mean variance (module docstring); directions without variance (relative 1e-12) map
-    to zero."""
+    its mean variance (module docstring); directions without variance (relative 1e-12 of
+    the largest over all points) map to zero."""
+    return _whitened(R, _whitener(_residual_gram(R), d, shrinkage))
+
+
+def _residual_gram(R):
+    """M_p = R_p^T R_p (P, d, d) of the residuals R (n, P, d)."""
     Rt = np.ascontiguousarray(np.swapaxes(R, 0, 1))         # (P, n, d)
-    M = np.matmul(np.swapaxes(Rt, 1, 2), Rt)
+    return np.matmul(np.swapaxes(Rt, 1, 2), Rt)
+
+
+def _whitened(R, W):
+    """The residuals R (n, P, d) times their points' whiteners W (P, d, d)."""
+    Rt = np.ascontiguousarray(np.swapaxes(R, 0, 1))
+    return np.swapaxes(np.matmul(Rt, W), 0, 1)
+
+
+def _whitener(M, d, shrinkage=0.0):
+    """M_p^(-1/2) (P, d, d) of the residual Gram matrices M (P, d, d) (see `_whiten`)."""
     if shrinkage:
         mean_var = np.trace(M, axis1=1, axis2=2) / d
         M = M + shrinkage * mean_var[:, None, None] * np.eye(d)
@@ -432,8 +548,7 @@ def _whiten(R, d, shrinkage=0.0):
     floor = 1e-12 * max(vals.max(), np.finfo(float).tiny)
     inv = np.divide(1.0, np.sqrt(np.maximum(vals, floor)), out=np.zeros_like(vals),
                     where=vals > floor)
-    W = np.einsum("pik,pk,pjk->pij", vecs, inv, vecs)
-    return np.swapaxes(np.matmul(Rt, W), 0, 1)
+    return np.einsum("pik,pk,pjk->pij", vecs, inv, vecs)
 
 
 def _quadratic(u, w):
@@ -541,7 +656,7 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
     Returns a `GroupTest`.
     """
     X = _points(X)
-    n_all, P, _ = X.shape
+    n_all = X.shape[0]
     _check_options(statistic, procrustes, shrinkage, n_perm)
     labels = np.asarray(labels)
     if labels.shape != (n_all,):
@@ -554,20 +669,23 @@ def group_test(X, labels, a, b, statistic="hotelling", n_perm=N_PERM, covariates
     in_b = _group_mask(labels, b, "b", present)
     keep = in_a | in_b
     Zc, names = _design(covariates, n_all, covariate_names, keep)
-    return _linear_test(X[keep], in_a[keep].astype(np.float64), Zc[keep], names, statistic,
+    X = X.subset(keep) if isinstance(X, PointSource) else X[keep]
+    return _linear_test(X, in_a[keep].astype(np.float64), Zc[keep], names, statistic,
                         n_perm, seed, normals, client, faces, procrustes, shrinkage,
                         chunk_bytes, groups=(a, b), tfce=tfce)
 
 
 def _test_normals(normals, faces, X):
-    """The normals (P, 3) of statistic "normal_t" on the aligned points X (n, P, 3): those
-    given, else the mean surface's (vertex_normals of X's mean on faces)."""
+    """The normals (P, 3) of statistic "normal_t" on the aligned points X (n, P, 3) (or an
+    aligned `PointSource`): those given, else the mean surface's (vertex_normals of X's mean
+    on faces)."""
     P = X.shape[1]
     if normals is None:
         if faces is None:
             raise SpharmError("statistic 'normal_t' needs the mean surface's normals "
                               "(normals=(P, 3)) or the sampling mesh's faces (faces=)")
-        normals = vertex_normals(X.mean(axis=0), faces)
+        normals = vertex_normals(X.mean() if isinstance(X, PointSource) else X.mean(axis=0),
+                                 faces)
     normals = np.asarray(normals, dtype=np.float64)
     if normals.shape != (P, 3):
         raise SpharmError(f"normals must be ({P}, 3), got shape {normals.shape}")
@@ -581,11 +699,15 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
     groups=(a, b): g is the indicator of group a (exact enumeration possible, effect a - b);
     else g is a numeric regressor named `regressor` (effect: displacement per unit of g).
     tfce: False, True (E = 1, H = 2) or a dict of tfce.tfce's options: p_fwe by the maximum
-    TFCE score (tfce module); the point-wise p_fwe then stays in p_fwe_points."""
+    TFCE score (tfce module); the point-wise p_fwe then stays in p_fwe_points.
+    X: (n, P, 3) points or a `PointSource`, read in two passes over its point chunks (all
+    arithmetic is per point but the whitening's floor, set by the first pass, and the
+    maxima over the surface, combined over the chunks by max), every chunk scored by the
+    same relabelings; TFCE needs all points at once (a resident source)."""
     from scipy.stats import false_discovery_control  # scipy is optional (pyproject's formats extra): imported on use
 
-    n, m = X.shape[0], Zc.shape[1]
-    P = X.shape[1]
+    X = X if isinstance(X, PointSource) else _Resident(X)
+    (n, P, _), m = X.shape, Zc.shape[1]
     what = (f"groups {groups[0]!r} and {groups[1]!r}" if groups is not None
             else f"the test of {regressor!r}")
     d = 3 if statistic == "hotelling" else 1
@@ -593,7 +715,11 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
     if dof < d:
         raise SpharmError(f"{statistic} with {m} covariates needs at least {d + 2 + m} "
                           f"subjects in {what}, got {n}")
-    X = _align(X, procrustes, None)[0]
+    if tfce is not False and not X.resident:
+        raise SpharmError("TFCE scores each relabeling over the whole surface at once, and "
+                          "these points are read out of core, a chunk of points at a time: "
+                          "run TFCE in memory (out_of_core=False, or a larger memory=) or "
+                          "test without tfce")
 
     # Nuisance space (intercept + covariates) and the group regressor orthogonal to it.
     N = np.column_stack([np.ones(n), Zc])
@@ -610,25 +736,29 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
                               "cannot be estimated")
         raise SpharmError(f"the covariates {names} explain the grouping {what} "
                           "completely; the group effect cannot be separated from them")
-
-    def residuals(Y):
-        flat = Y.reshape(n, -1)
-        return (flat - Q @ (Q.T @ flat)).reshape(Y.shape)
-
-    R3 = residuals(X)
-    effect = np.tensordot(rg, R3, axes=(0, 0)) / c
+    X = X.aligned(procrustes)
     if statistic == "normal_t":
         normals = _test_normals(normals, faces, X)
-        R = np.einsum("npi,pi->np", R3, normals)[..., None]
-    else:
-        R = R3
     shrinkage = float(shrinkage) if d == 3 else 0.0
-    Z = np.ascontiguousarray(_whiten(R, d, shrinkage))
     V = np.column_stack([rg / math.sqrt(c), Q[:, 1:]])
 
-    # The observed statistic by the same arithmetic as the permuted ones.
-    U = np.tensordot(V, Z, axes=(0, 0))
-    s_obs = _quadratic(U[None, 0], U[None, 1:])[0]
+    def residuals(a, b, Xc):
+        """The chunk's residuals (n, b - a, 3) and those of the tested response (d)."""
+        flat = Xc.reshape(n, -1)
+        R3 = (flat - Q @ (Q.T @ flat)).reshape(Xc.shape)
+        return R3, (np.einsum("npi,pi->np", R3, normals[a:b])[..., None]
+                    if statistic == "normal_t" else R3)
+
+    # Pass 1: the effect and the residual covariances (their largest eigenvalue over all
+    # points sets the whitening's floor).
+    effect, M = [], []
+    for a, b, Xc in X.chunks():
+        R3, R = residuals(a, b, Xc)
+        effect.append(np.tensordot(rg, R3, axes=(0, 0)) / c)
+        M.append(_residual_gram(R))
+    effect = np.concatenate(effect)
+    W = _whitener(np.concatenate(M), d, shrinkage)
+    del M
 
     if groups is not None:
         n_a = int(g.sum())
@@ -642,8 +772,9 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
         if faces is None:
             raise SpharmError("TFCE needs the sampling mesh's faces (faces=(F, 3)): its "
                               "clusters are connected along the surface")
-        graph = tf.mesh_graph(X.mean(axis=0), faces, P)
-    # Bytes per permutation: the product's rows and the temporaries of the quadratic form.
+        graph = tf.mesh_graph(X.mean(), faces, P)
+    # Bytes per permutation: the product's rows and the temporaries of the quadratic form
+    # (over all P points, whatever the chunks: the relabelings do not depend on them).
     per_perm = 8 * P * (V.shape[1] * d + (30 if m and d == 3 else 4))
     per_chunk = max(1, int(chunk_bytes // per_perm))
     if exact:
@@ -655,20 +786,27 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
         seqs = np.random.SeedSequence(seed).spawn(len(sizes))
         specs = [("random", sq, B) for sq, B in zip(seqs, sizes)]
         total = n_perm
-    task, extra = _chunk_task, ()
-    if tfce is not False:
-        sign_obs = np.sign(U[0, :, 0]) if d == 1 else None
-        tfce_obs = tf.tfce_map(_t_scale(s_obs, dof)[None], graph, sign_obs, **options)[0]
-        task, extra = _tfce_chunk_task, (graph, dof, d == 1, options)
-    if client is not None:
-        Zf, Vf, sf = client.scatter([Z, V, s_obs], broadcast=True)
-        futures = client.map(task, [Zf] * len(specs), [Vf] * len(specs), specs,
-                             [sf] * len(specs), *([e] * len(specs) for e in extra), pure=False)
-        parts = client.gather(futures)
-    else:
-        parts = [task(Z, V, spec, s_obs, *extra) for spec in specs]
-    counts = sum(part[0] for part in parts)
-    maxima = np.concatenate([part[1] for part in parts])
+
+    # Pass 2: per chunk, the whitened residuals, the observed statistic (by the same
+    # arithmetic as the permuted ones) and every relabeling's.
+    s_obs, u_obs, counts, maxima, tmax = [], [], [], np.full(total, -np.inf), None
+    for a, b, Xc in X.chunks():
+        Z = np.ascontiguousarray(_whitened(residuals(a, b, Xc)[1], W[a:b]))
+        U = np.tensordot(V, Z, axes=(0, 0))
+        s = _quadratic(U[None, 0], U[None, 1:])[0]
+        task, extra = _chunk_task, ()
+        if tfce is not False:                    # (one chunk: all points)
+            sign_obs = np.sign(U[0, :, 0]) if d == 1 else None
+            tfce_obs = tf.tfce_map(_t_scale(s, dof)[None], graph, sign_obs, **options)[0]
+            task, extra = _tfce_chunk_task, (graph, dof, d == 1, options)
+        parts = _run_tasks(task, Z, V, specs, s, extra, client)
+        counts.append(sum(part[0] for part in parts))
+        np.maximum(maxima, np.concatenate([part[1] for part in parts]), out=maxima)
+        if tfce is not False:
+            tmax = np.concatenate([part[2] for part in parts])
+        s_obs.append(s)
+        u_obs.append(U[0, :, 0])
+    s_obs, u_obs, counts = np.concatenate(s_obs), np.concatenate(u_obs), np.concatenate(counts)
     exceed_max = total - np.searchsorted(np.sort(maxima), s_obs - _TIE, side="left")
     if exact:
         p, p_fwe = counts / total, exceed_max / total
@@ -681,17 +819,16 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
 
     t2 = to_stat(s_obs)
     if d == 1:
-        value = np.sign(U[0, :, 0]) * np.sqrt(t2)
+        value = np.sign(u_obs) * np.sqrt(t2)
         max_null = np.sqrt(to_stat(maxima))
     else:
         value, max_null = t2, to_stat(maxima)
     # beta^T Sigma^-1 beta = T^2 / c; per regressor SD for a numeric regressor.
     size = np.sqrt(t2 / c) * (1.0 if groups is not None else float(np.std(g, ddof=1)))
     if d == 1:
-        size = np.sign(U[0, :, 0]) * size
+        size = np.sign(u_obs) * size
     extra = {}
     if tfce is not False:
-        tmax = np.concatenate([part[2] for part in parts])
         exceed = total - np.searchsorted(np.sort(tmax), np.abs(tfce_obs) * (1 - _TIE), side="left")
         extra = dict(tfce=tfce_obs, p_fwe_points=p_fwe, max_null_tfce=tmax, tfce_options=options)
         p_fwe = exceed / total if exact else (1 + exceed) / (1 + total)
@@ -700,6 +837,17 @@ def _linear_test(X, g, Zc, names, statistic, n_perm, seed, normals, client, face
                      max_null, statistic, a, b, n_a, n_b, total, exact, names, seed,
                      procrustes, dof, normals=normals if d == 1 else None, shrinkage=shrinkage,
                      regressor=regressor, effect_size=size, **extra)
+
+
+def _run_tasks(task, Z, V, specs, s_obs, extra, client):
+    """task(Z, V, spec, s_obs, *extra) for every spec: on the dask.distributed client's
+    workers (Z, V, s_obs scattered once) or here, in order."""
+    if client is None:
+        return [task(Z, V, spec, s_obs, *extra) for spec in specs]
+    Zf, Vf, sf = client.scatter([Z, V, s_obs], broadcast=True)
+    futures = client.map(task, [Zf] * len(specs), [Vf] * len(specs), specs,
+                         [sf] * len(specs), *([e] * len(specs) for e in extra), pure=False)
+    return client.gather(futures)
 
 
 def _t_scale(s, dof):
