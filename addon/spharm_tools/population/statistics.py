@@ -332,12 +332,20 @@ def _pca_k(n, R, k):
     return k
 
 
-def _gram_svd(G, k):
+def _gram_svd(G, k, in_place=False):
     """The k leading left singular vectors U (n, k) and values S (k,) of D from its n x n
     Gram matrix G = D D^T = U S^2 U^T (the method of snapshots): one matrix product and an
     n x n eigenproblem instead of LAPACK's SVD of the n x 3P matrix. Singular values below
-    sqrt(eps) S_1 lose relative precision (their variance is at rounding level anyway)."""
-    lam, U = np.linalg.eigh(G)
+    sqrt(eps) S_1 lose relative precision (their variance is at rounding level anyway).
+    in_place: G (Fortran order) is overwritten and only the k leading eigenpairs are
+    computed (scipy's syevr: no second n x n array; streaming.pca's Gram method)."""
+    if in_place:
+        import scipy.linalg  # scipy is optional (pyproject's formats extra): imported on use
+        n = len(G)
+        lam, U = scipy.linalg.eigh(G, overwrite_a=True, check_finite=False,
+                                   subset_by_index=(n - k, n - 1), driver="evr")
+    else:
+        lam, U = np.linalg.eigh(G)
     # (contiguous copies: numpy multiplies negatively strided views without BLAS)
     return (np.ascontiguousarray(U[:, ::-1][:, :k]),
             np.sqrt(np.clip(lam[::-1][:k], 0, None)))
