@@ -9,6 +9,7 @@ from ..reconstruction import reconstruct
 from . import classify as cl
 from . import glm as lm
 from . import mixed as mx
+from . import streaming as sm
 from .statistics import (N_PERM, SHAPE_PROCRUSTES, SPACES, TEST_PROCRUSTES, TEST_SHRINKAGE,
                          ShapePCA, _align, _choice, _table_column, group_test, mean_shape, pca,
                          pca_coefficients)
@@ -40,20 +41,51 @@ class StatisticsMixin:
     """Statistics of a study, for a class providing ``points()`` (n, P, 3),
     ``coefficients(registered=True)`` (n, (L+1)^2, 3), ``table()`` (dict of (n,) arrays,
     rows in the order of points()) and ``sampling`` ((Vs, Fs): the unit-sphere sampling mesh
-    the points are reconstructed on)."""
+    the points are reconstructed on); with ``points_dask()`` (the points as a dask array
+    chunked by subjects) mean, pca, group_test and glm also run out of core (streaming.py):
+    memory= the budget in bytes (None: streaming.MEMORY_BUDGET), out_of_core= None to go
+    out of core when the points exceed it (streaming.out_of_core), True or False to choose;
+    the results are the same either way (to rounding), the memory each needs is in
+    streaming's docstring."""
 
-    def mean(self, procrustes=SHAPE_PROCRUSTES):
+    def _streamed(self, out_of_core, memory):
+        """The points as a streaming.Points when the statistics run out of core, else None."""
+        if out_of_core is False:
+            return None
+        try:
+            X = self.points_dask() if hasattr(self, "points_dask") else None
+        except ImportError:                        # dask is not installed
+            X = None
+        if X is None:
+            if out_of_core:
+                raise SpharmError("out-of-core statistics read the points block by block "
+                                  "(points_dask, with dask installed); this study has none")
+            return None
+        if out_of_core or sm.out_of_core(X.shape, memory):
+            return sm.Points(X, memory=memory)
+        return None
+
+    def mean(self, procrustes=SHAPE_PROCRUSTES, *, memory=None, out_of_core=None):
         """The mean shape (P, 3) on the sampling mesh, after generalised Procrustes."""
+        X = self._streamed(out_of_core, memory)
+        if X is not None:
+            return sm.align(X, procrustes).mean()
         return mean_shape(self.points(), procrustes)
 
-    def pca(self, k=None, procrustes=SHAPE_PROCRUSTES, space="points"):
+    def pca(self, k=None, procrustes=SHAPE_PROCRUSTES, space="points", *, memory=None,
+            out_of_core=None, method=None):
         """`ShapePCA` of the study. space="points": on the correspondence points;
         "coefficients": on the registered coefficients (`pca_coefficients`), with mean and
         modes then evaluated on the sampling mesh, modes scaled to unit norm there and
         variance and scores rescaled to match (the complex coefficient mean and modes are
-        kept in coefficient_mean and coefficient_modes)."""
+        kept in coefficient_mean and coefficient_modes). Out of core (points only; class
+        docstring) by streaming.pca: method "gram", "randomized" or None (its choice), and
+        k=None there only when all n - 1 modes fit half the budget."""
         _choice(space, SPACES, "space")
         if space == "points":
+            X = self._streamed(out_of_core, memory)
+            if X is not None:
+                return sm.pca(X, k, procrustes, method=method)
             return pca(self.points(), k, procrustes)
         res = pca_coefficients(self.coefficients(registered=True), k, procrustes)
         Vs = np.asarray(self.sampling[0], dtype=np.float64)
@@ -80,41 +112,47 @@ class StatisticsMixin:
         return TEST_SHRINKAGE
 
     def group_test(self, column, a, b, statistic="hotelling", n_perm=N_PERM, covariates=(),
-                   seed=0, client=None, *, procrustes=None, shrinkage=None, tfce=False):
+                   seed=0, client=None, *, procrustes=None, shrinkage=None, tfce=False,
+                   memory=None, out_of_core=None):
         """`group_test` of groups a and b of the table's `column`, per sampling point;
         covariates name numeric table columns (others are coded by level indicators); for
         statistic="normal_t" the normals are those of the aligned mean on the sampling mesh;
-        tfce: TFCE on the sampling mesh (see `group_test`).
-        procrustes: None for `test_procrustes()`; shrinkage: None for `test_shrinkage()`."""
+        tfce: TFCE on the sampling mesh (see `group_test`; in memory only).
+        procrustes: None for `test_procrustes()`; shrinkage: None for `test_shrinkage()`.
+        memory, out_of_core: see the class docstring."""
         X, table, Z, names, faces, procrustes, shrinkage = self._test_inputs(
-            covariates, statistic, tfce, procrustes, shrinkage)
+            covariates, statistic, tfce, procrustes, shrinkage, memory, out_of_core)
         labels = _table_column(table, column, len(X))
         return group_test(X, labels, a, b, statistic, n_perm, Z, seed, None, client,
                           faces=faces, covariate_names=names, procrustes=procrustes,
                           shrinkage=shrinkage, tfce=tfce)
 
-    def _test_inputs(self, covariates, statistic, tfce, procrustes, shrinkage):
-        """Points, table, covariate matrix and names, faces (when the test needs them) and
-        the study's alignment and shrinkage where None is given."""
+    def _test_inputs(self, covariates, statistic, tfce, procrustes, shrinkage, memory=None,
+                     out_of_core=False):
+        """Points (a streaming.Points out of core), table, covariate matrix and names, faces
+        (when the test needs them) and the study's alignment and shrinkage where None is
+        given."""
         if procrustes is None:
             procrustes = self.test_procrustes()
         if shrinkage is None:
             shrinkage = self.test_shrinkage()
-        X = self.points()
+        X = self._streamed(out_of_core, memory)
+        X = self.points() if X is None else X
         table = self.table()
         Z, names = _covariate_matrix(table, covariates, len(X))
         faces = self.sampling[1] if statistic == "normal_t" or tfce is not False else None
         return X, table, Z, names, faces, procrustes, shrinkage
 
     def glm(self, test, covariates=(), statistic="hotelling", n_perm=N_PERM, seed=0,
-            tfce=False, client=None, *, procrustes=None, shrinkage=None):
+            tfce=False, client=None, *, procrustes=None, shrinkage=None, memory=None,
+            out_of_core=None):
         """The per-point test of the table's column `test` with the covariates regressed
         out: a numeric column by its slope (`glm.glm`), a column of two values by the group
         difference (`group_test` with a = the second value sorted, b = the first, so the
         effect is the same as the slope of the second value's indicator). Other options as
         `group_test`. Returns a `GroupTest`."""
         X, table, Z, names, faces, procrustes, shrinkage = self._test_inputs(
-            covariates, statistic, tfce, procrustes, shrinkage)
+            covariates, statistic, tfce, procrustes, shrinkage, memory, out_of_core)
         x = lm.numeric_column(table, test, len(X))
         if x is None:
             values = lm.levels(table[test])
