@@ -17,6 +17,21 @@ each worker, the store's size on disk, and the times of Study(path), status(), t
 one subject's points, points() (numpy, all subjects) and points_dask().sum() (streamed in
 blocks of 256 subjects), then, up to --stats-max subjects, pca() and a 5,000-permutation
 Hotelling group test.
+
+The out-of-core statistics (population/streaming.py) on an existing study:
+
+    python3 bench/bench_scale.py --stats-only STORE [--memory BYTES] [--k 20]
+                                 [--method gram|randomized] [--n-perm 5000] [--in-memory]
+
+time pca(k) and a --n-perm Hotelling group test of the column group, a against b, with the
+covariate age, each in a fresh process, out of core under the budget --memory (default
+streaming.MEMORY_BUDGET; --in-memory: the in-memory functions instead, for comparison),
+with the peak resident memory of that process (ru_maxrss) and its resident memory before
+the statistics (interpreter, packages, the opened study). A study to run it on, written
+directly (no pipeline: points of smooth random shapes on the icosphere of ~--vertices
+points, groups a and b, b with a bump, and an age), in seconds per thousand subjects:
+
+    python3 bench/bench_scale.py --make-store STORE --n 2000 --vertices 2562
 """
 import argparse
 import json
@@ -59,6 +74,89 @@ def make_subjects(folder, n, vertices, seed=0):
         lines.append(f"{sid},{sid}.ply,sphere.ply,{'ab'[k % 2]},{20 + k % 50}")
     (folder / "manifest.csv").write_text("\n".join(lines) + "\n")
     return folder / "manifest.csv"
+
+
+def _rss_mb():
+    """This process' resident memory now (MB), from /proc."""
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+
+
+def make_store(out, n, vertices, seed=0):
+    """A study at out of n subjects' points (no pipeline; module docstring)."""
+    from spharm_tools.population.engine import fingerprint
+    from spharm_tools.population.manifest import read_manifest
+    from spharm_tools.population.store import StudyWriter
+    level = int(round(np.log((vertices - 2) / 10) / np.log(4)))
+    S, F = (np.asarray(a) for a in sp.icosphere(level))
+    out = Path(out)
+    out.mkdir(parents=True)
+    rng = np.random.default_rng(seed)
+    groups = np.array(["a", "b"])[np.arange(n) % 2]
+    age = rng.uniform(20, 80, n)
+    (out / "manifest.csv").write_text("id,mesh,group,age\n" + "".join(
+        f"s{k:05d},s{k:05d}.ply,{groups[k]},{age[k]:.2f}\n" for k in range(n)))
+    settings = {"degree": 8, "level": level, "register": "none", "synthetic": "bench_scale"}
+    w = StudyWriter(out / "study", settings, fingerprint(settings))
+    try:
+        w.write_manifest(read_manifest(out / "manifest.csv", check_files=False))
+        w.write_template({"coefficients": np.zeros((81, 3), complex), "points": S, "source": "sphere",
+                          "frame_rotation": np.eye(3).tolist(), "frame_center": [0.0, 0.0, 0.0]},
+                         S, F, level)
+        bump = np.exp(8 * (S @ np.array([0.0, 0.0, 1.0]) - 1))
+        base = np.array([2.0, 1.0, 0.7])
+        for k in range(n):
+            c = rng.normal(size=(4, 3))
+            c /= np.linalg.norm(c, axis=1, keepdims=True)
+            r = 1 + 0.3 * S[:, 2] ** 2 + 0.1 * np.exp(3 * (S @ c.T - 1)) @ rng.uniform(0.5, 1.5, 4) \
+                + 0.002 * (age[k] - 50) + 0.05 * (groups[k] == "b") * bump
+            X = S * r[:, None] * base + rng.normal(scale=0.005, size=S.shape)
+            w.write_subject(f"s{k:05d}", {"status": "done", "figures": {}, "points": X})
+    finally:
+        w.close()
+    return out / "study"
+
+
+def stats_task(task, store, memory, k, method, n_perm, in_memory):
+    """One statistic on the study in this process: its seconds, peak and prior memory."""
+    import scipy.linalg, scipy.stats, zarr  # noqa: F401 (the statistics' packages, loaded before `before`)
+    st = sp.Study(store)
+    X = st.points_dask()
+    before = _rss_mb()
+    ooc = not in_memory
+    if task == "pca":
+        seconds, res = _timed(lambda: st.pca(k, memory=memory, out_of_core=ooc, method=method))
+        extra = {"variance_1": float(res.variance[0]), "explained_k": float(res.explained.sum())}
+    else:
+        seconds, res = _timed(lambda: st.group_test("group", "a", "b", n_perm=n_perm, covariates=("age",),
+                                                    memory=memory, out_of_core=ooc))
+        extra = {"fwe_points": int((res.p_fwe < 0.05).sum()), "n_perm": res.n_perm}
+    return dict(task=task, n=X.shape[0], P=X.shape[1], memory=memory, in_memory=in_memory, k=k,
+                method=method, seconds=seconds, rss_before_mb=before, peak_mb=_maxrss_mb(), **extra)
+
+
+def stats_only(a):
+    """--stats-only: each task in a fresh process; prints one JSON line each and a table."""
+    from spharm_tools.population import streaming
+    memory = a.memory or streaming.MEMORY_BUDGET
+    rows = []
+    for task in ("pca", "test"):
+        cmd = [sys.executable, __file__, "--stats-task", task, a.stats_only, "--memory", str(memory),
+               "--k", str(a.k), "--n-perm", str(a.n_perm)] + (["--method", a.method] if a.method else []) \
+            + (["--in-memory"] if a.in_memory else [])
+        load = os.getloadavg()[0]
+        r = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
+        if r.returncode:
+            sys.exit(r.stderr)
+        rows.append(dict(json.loads(r.stdout.strip().splitlines()[-1]), load=load))
+        print(json.dumps(rows[-1]), flush=True)
+    f = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)
+    print(f"\n| task | n | P | {'in memory' if a.in_memory else 'memory budget MB'} | method | load | s "
+          "| MB before | peak MB | peak - before MB |\n|" + "---|" * 10)
+    for r in rows:
+        print("| " + " | ".join([r["task"], str(r["n"]), str(r["P"]), "-" if a.in_memory else f(r["memory"] / 2 ** 20),
+                                 str(r["method"] or "auto"), f(r["load"]), f(r["seconds"]), f(r["rss_before_mb"]),
+                                 f(r["peak_mb"]), f(r["peak_mb"] - r["rss_before_mb"])]) + " |")
 
 
 def _timed(fn):
@@ -114,9 +212,28 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--stats-max", type=int, default=2000)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--stats-only", metavar="STORE", help="time the out-of-core pca and group test on STORE")
+    ap.add_argument("--memory", type=int, help="with --stats-only: the memory budget in bytes")
+    ap.add_argument("--k", type=int, default=20, help="with --stats-only: PCA modes")
+    ap.add_argument("--method", choices=("gram", "randomized"), help="with --stats-only: the PCA method")
+    ap.add_argument("--n-perm", type=int, default=5000, help="with --stats-only: permutations")
+    ap.add_argument("--in-memory", action="store_true", help="with --stats-only: the in-memory functions")
+    ap.add_argument("--make-store", metavar="OUT", help="write a study of --n[0] subjects' points at OUT")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--work", help=argparse.SUPPRESS)
+    ap.add_argument("--stats-task", nargs=2, help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.make_store:
+        t, path = _timed(lambda: make_store(a.make_store, a.n[0], a.vertices))
+        print(f"{path}: {a.n[0]} subjects in {t:.1f} s")
+        return
+    if a.stats_task:
+        print(json.dumps(stats_task(a.stats_task[0], a.stats_task[1], a.memory, a.k, a.method,
+                                    a.n_perm, a.in_memory)))
+        return
+    if a.stats_only:
+        stats_only(a)
+        return
     if a.one:
         print(json.dumps(one(a.one, a.vertices, a.degree, a.workers, a.stats_max, a.work)))
         return

@@ -158,10 +158,10 @@ def test_study_goes_out_of_core_and_reads_the_store_once(cohort):
     res = study.pca(5, out_of_core=True)
     assert study.reads == blocks                  # one pass; the others read the copy
     close(res.variance, memory.pca(5).variance)
-    close(study.pca(5, memory=1000).variance, memory.pca(5).variance)
+    close(study.pca(5, memory=200_000).variance, memory.pca(5).variance)
     close(study.mean(out_of_core=True), memory.mean())
     study.reads = 0
-    res = study.group_test("group", "a", "b", n_perm=300, covariates=("age",), memory=1000)
+    res = study.group_test("group", "a", "b", n_perm=300, covariates=("age",), memory=200_000)
     assert study.reads == blocks
     same_test(res, memory.group_test("group", "a", "b", n_perm=300, covariates=("age",)))
     same_test(study.glm("age", statistic="normal_t", n_perm=200, out_of_core=True),
@@ -169,7 +169,7 @@ def test_study_goes_out_of_core_and_reads_the_store_once(cohort):
     # the default budget keeps this study in memory (points() is then read)
     with pytest.raises(AssertionError, match="all points at once"):
         study.pca(5)
-    assert not sm.out_of_core(X.shape) and sm.out_of_core(X.shape, memory=1000)
+    assert not sm.out_of_core(X.shape) and sm.out_of_core(X.shape, memory=200_000)
     with pytest.raises(SpharmError, match="TFCE.*out of core"):
         study.group_test("group", "a", "b", tfce=True, out_of_core=True)
     with pytest.raises(SpharmError, match="points_dask"):
@@ -179,9 +179,11 @@ def test_study_goes_out_of_core_and_reads_the_store_once(cohort):
 def test_point_chunks_fit_the_budget():
     for n, P, memory in ((20000, 10242, sm.MEMORY_BUDGET), (2000, 642, 1 << 20), (10, 5, 1 << 40)):
         p = sm.chunk_points(n, P, memory)
+        fits = lambda p: (sm.CHUNK_COPIES * 24 * n * p <= memory // 2
+                          and st.CHUNK_BYTES * p <= P * (memory // 4))
         assert 1 <= p <= P
-        assert p == 1 or sm.CHUNK_COPIES * 24 * n * p <= memory // 2
-        assert p == P or sm.CHUNK_COPIES * 24 * n * (p + 1) > memory // 2
+        assert p == 1 or fits(p)
+        assert p == P or not fits(p + 1)
 
 
 def test_bad_blocks_are_reported_with_their_rows(cohort):

@@ -35,9 +35,11 @@ subject costs a read per subject, about 15 ms).
     specs, drawn again per chunk), so p, p_fwe, statistic and effect equal the in-memory
     test's. TFCE (whole-surface per relabeling) is refused out of core.
 
-Memory bound (bytes; n subjects, P points, B subjects per block of the source (Study:
-points_dask's 256), p points per chunk, k modes, l = k + OVERSAMPLE, m covariates):
-  blocks (Procrustes, randomised PCA)   BLOCK_COPIES * 24 B P
+Memory bound (bytes; n subjects, P points, B_source subjects per block of the source
+(Study: points_dask's 256), B per block read, p points per chunk, k modes, l = k + OVERSAMPLE, m covariates):
+  the source's blocks (first pass)      2 * 24 B_source P (the one read ahead)
+  blocks (Procrustes, randomised PCA)   BLOCK_COPIES * 24 B P, B chosen so that this is at
+                                        most memory / 2 (`chunk_subjects`), at most B_source
   point chunks (tests, Gram PCA)        CHUNK_COPIES * 24 n p, p chosen so that this is at
                                         most memory / 2 (`chunk_points`)
   tests, besides the chunk              statistics.CHUNK_BYTES (one task's product) +
@@ -90,8 +92,17 @@ def _budget(memory):
 
 
 def chunk_points(n, P, memory=None):
-    """Points per chunk for n subjects: CHUNK_COPIES chunks in half the budget (at least 1)."""
-    return int(max(1, min(P, _budget(memory) // 2 // (CHUNK_COPIES * 24 * max(n, 1)))))
+    """Points per chunk for n subjects: CHUNK_COPIES chunks in half the budget, and a
+    permutation task's temporaries on a chunk (statistics.CHUNK_BYTES for all P points) in
+    a quarter (at least 1 point)."""
+    memory = _budget(memory)
+    return int(max(1, min(P, memory // 2 // (CHUNK_COPIES * 24 * max(n, 1)),
+                          P * (memory // 4) // st.CHUNK_BYTES)))
+
+
+def chunk_subjects(P, memory=None):
+    """Subjects per block of P points: BLOCK_COPIES blocks in half the budget (at least 1)."""
+    return int(max(1, _budget(memory) // 2 // (BLOCK_COPIES * 24 * P)))
 
 
 def gram_bytes(n, P, k):
@@ -154,7 +165,8 @@ class Points(st.PointSource):
 
     def _read(self, s, e, sel):
         self.reads += 1
-        return self._X[s:e].compute(scheduler="synchronous")[sel - s]
+        Y = self._X[s:e].compute(scheduler="synchronous")
+        return Y if len(sel) == e - s else Y[sel - s]
 
     def _source_blocks(self):
         """(i, subjects i.. of the used rows) per source block holding any, checked."""
@@ -179,14 +191,15 @@ class Points(st.PointSource):
             raise SpharmError(f"the out-of-core copy of the points needs {need / 2**30:.1f} GiB "
                               f"in {folder}, which has {free / 2**30:.1f} GiB free: pass "
                               "scratch= a folder on a larger disk")
-        block = max(1, min(n, self._X.chunks[0][0]))
+        block = max(1, min(n, self._X.chunks[0][0], chunk_subjects(P, self.memory)))
         self._copy = zarr.create_array(store=f"{folder}/points.zarr", shape=self.shape,
                                        chunks=(block, self.point_chunk, 3), dtype="float64",
                                        compressors=None, fill_value=0.0)
 
     def blocks(self):
         """(i, points (B, P, 3) of subjects i..i+B), over all subjects in order: from the
-        source (into the copy) the first time, from the copy after."""
+        source (into the copy) the first time, from the copy after; B: chunk_subjects, at
+        most the source's blocks."""
         if self._complete:
             B, n = self._copy.chunks[0], self.shape[0]
             starts = range(0, n, B)
@@ -194,9 +207,11 @@ class Points(st.PointSource):
                 [lambda i=i: self._copy[i:i + B] for i in starts]))
             return
         self._open_copy()
+        B = self._copy.chunks[0]
         for i, Y in self._source_blocks():
-            self._copy[i:i + len(Y)] = Y
-            yield i, Y
+            for j in range(0, len(Y), B):
+                self._copy[i + j:i + j + len(Y[j:j + B])] = Y[j:j + B]
+                yield i + j, Y[j:j + B]
         self._complete = True
 
     def point_chunks(self):
