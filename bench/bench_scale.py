@@ -26,8 +26,11 @@ The out-of-core statistics (population/streaming.py) on an existing study:
 time pca(k) and a --n-perm Hotelling group test of the column group, a against b, with the
 covariate age, each in a fresh process, out of core under the budget --memory (default
 streaming.MEMORY_BUDGET; --in-memory: the in-memory functions instead, for comparison),
-with the peak resident memory of that process (ru_maxrss) and its resident memory before
-the statistics (interpreter, packages, the opened study). A study to run it on, written
+with the peak resident memory of that process (ru_maxrss), its resident memory before
+the statistics (interpreter, packages, the opened study) and the peak of the arrays
+allocated (tracemalloc). glibc keeps freed blocks of up to 32 MB in its heaps (its mmap
+threshold grows as they are freed), so ru_maxrss can exceed what is allocated; with
+--mmap-threshold 131072 the task runs with that threshold fixed. A study to run it on, written
 directly (no pipeline: points of smooth random shapes on the icosphere of ~--vertices
 points, groups a and b, b with a bump, and an age), in seconds per thousand subjects:
 
@@ -119,10 +122,12 @@ def make_store(out, n, vertices, seed=0):
 
 def stats_task(task, store, memory, k, method, n_perm, in_memory):
     """One statistic on the study in this process: its seconds, peak and prior memory."""
+    import tracemalloc
     import scipy.linalg, scipy.stats, zarr  # noqa: F401 (the statistics' packages, loaded before `before`)
     st = sp.Study(store)
     X = st.points_dask()
     before = _rss_mb()
+    tracemalloc.start()   # numpy reports its arrays to it: the peak of what is allocated
     ooc = not in_memory
     if task == "pca":
         seconds, res = _timed(lambda: st.pca(k, memory=memory, out_of_core=ooc, method=method))
@@ -132,7 +137,8 @@ def stats_task(task, store, memory, k, method, n_perm, in_memory):
                                                     memory=memory, out_of_core=ooc))
         extra = {"fwe_points": int((res.p_fwe < 0.05).sum()), "n_perm": res.n_perm}
     return dict(task=task, n=X.shape[0], P=X.shape[1], memory=memory, in_memory=in_memory, k=k,
-                method=method, seconds=seconds, rss_before_mb=before, peak_mb=_maxrss_mb(), **extra)
+                method=method, seconds=seconds, rss_before_mb=before, peak_mb=_maxrss_mb(),
+                traced_mb=tracemalloc.get_traced_memory()[1] / 2 ** 20, **extra)
 
 
 def stats_only(a):
@@ -145,18 +151,21 @@ def stats_only(a):
                "--k", str(a.k), "--n-perm", str(a.n_perm)] + (["--method", a.method] if a.method else []) \
             + (["--in-memory"] if a.in_memory else [])
         load = os.getloadavg()[0]
-        r = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
+        env = dict(os.environ, OMP_NUM_THREADS="1")
+        if a.mmap_threshold:
+            env["MALLOC_MMAP_THRESHOLD_"] = str(a.mmap_threshold)
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if r.returncode:
             sys.exit(r.stderr)
         rows.append(dict(json.loads(r.stdout.strip().splitlines()[-1]), load=load))
         print(json.dumps(rows[-1]), flush=True)
     f = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)
     print(f"\n| task | n | P | {'in memory' if a.in_memory else 'memory budget MB'} | method | load | s "
-          "| MB before | peak MB | peak - before MB |\n|" + "---|" * 10)
+          "| MB before | peak MB | peak - before MB | traced peak MB |\n|" + "---|" * 11)
     for r in rows:
         print("| " + " | ".join([r["task"], str(r["n"]), str(r["P"]), "-" if a.in_memory else f(r["memory"] / 2 ** 20),
                                  str(r["method"] or "auto"), f(r["load"]), f(r["seconds"]), f(r["rss_before_mb"]),
-                                 f(r["peak_mb"]), f(r["peak_mb"] - r["rss_before_mb"])]) + " |")
+                                 f(r["peak_mb"]), f(r["peak_mb"] - r["rss_before_mb"]), f(r["traced_mb"])]) + " |")
 
 
 def _timed(fn):
@@ -218,6 +227,8 @@ def main():
     ap.add_argument("--method", choices=("gram", "randomized"), help="with --stats-only: the PCA method")
     ap.add_argument("--n-perm", type=int, default=5000, help="with --stats-only: permutations")
     ap.add_argument("--in-memory", action="store_true", help="with --stats-only: the in-memory functions")
+    ap.add_argument("--mmap-threshold", type=int, help="with --stats-only: glibc's MALLOC_MMAP_THRESHOLD_ "
+                    "for the task (fixed: freed arrays go back to the system at once)")
     ap.add_argument("--make-store", metavar="OUT", help="write a study of --n[0] subjects' points at OUT")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--work", help=argparse.SUPPRESS)

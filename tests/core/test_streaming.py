@@ -110,6 +110,8 @@ def test_pca_all_modes_and_method_choice(cohort):
         sm.pca(sm.Points(X, memory=small, point_chunk=CHUNK))
     with pytest.raises(SpharmError, match="method"):
         sm.pca(streamed(X), 3, method="lanczos")
+    with pytest.raises(SpharmError, match="did not converge in 2 passes"):
+        sm.pca(streamed(X), 10, method="randomized", max_iter=2)
 
 
 FIELDS = ("statistic", "p", "p_fwe", "p_fdr", "effect", "effect_size", "max_null")

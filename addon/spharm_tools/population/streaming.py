@@ -22,7 +22,7 @@ subject costs a read per subject, about 15 ms).
   * PCA (`pca`): method "gram", exact: the n x n Gram matrix D D^T accumulated over point
     chunks (syrk), its k leading eigenpairs in place (scipy's syevr), the modes U^T D / S a
     second pass over point chunks; or "randomized": block subspace iteration on D^T D over
-    subject blocks, one pass an iteration, l = k + OVERSAMPLE vectors, until every kept
+    subject blocks, one pass an iteration, l = k + max(k, OVERSAMPLE) vectors, until every kept
     Ritz pair's residual |D^T u - s v| is below tol s_1 (or max_iter passes). The default
     (method=None) is "gram" when its memory (below) fits the budget, else "randomized".
     Measured (bench/bench_scale.py --stats-only, see the report of issue 25): on 2,000
@@ -68,9 +68,10 @@ MEMORY_BUDGET = 2 << 30
 # the report of issue 25.
 BLOCK_COPIES = 6
 CHUNK_COPIES = 8
-# The in-memory functions' peak over the points' size (pca: points, aligned, centred copy
-# and their temporaries; group_test: points, aligned, residuals, whitened).
-IN_MEMORY_COPIES = 5
+# The in-memory functions' peak over the points' size (points, aligned, centred or residual
+# and whitened copies, temporaries): measured 5.1 for pca, 7.7 for a group test with a
+# covariate (ru_maxrss less the memory before, 2,000 subjects x 2,562 points).
+IN_MEMORY_COPIES = 8
 OVERSAMPLE = 10
 RANDOMIZED_TOL = 1e-10
 RANDOMIZED_MAX_ITER = 100
@@ -358,7 +359,7 @@ def _randomized(A, k, centred, seed, tol, max_iter):
     """U, S, Vt, total of D by block subspace iteration over subject blocks: each pass
     gives Y = D Q and Z = D^T Y for the orthonormal Q (3P, l); Rayleigh-Ritz on Y."""
     n, P, _ = A.shape
-    l = min(n, 3 * P, k + OVERSAMPLE)
+    l = min(n, 3 * P, k + max(k, OVERSAMPLE))
     Q = np.linalg.qr(np.random.default_rng(seed).standard_normal((3 * P, l)))[0]
     total = 0.0
     every = slice(None)
@@ -374,6 +375,9 @@ def _randomized(A, k, centred, seed, tol, max_iter):
         V = Q @ Wt.T                                       # Ritz vectors: D V = U S
         residual = np.linalg.norm(Z @ Wt.T / np.where(S > 0, S, np.inf) - V * S, axis=0)
         if residual[:k].max() <= tol * S[0]:
-            break
+            return U[:, :k], S[:k], V[:, :k].T, total
         Q = np.linalg.qr(Z)[0]
-    return U[:, :k], S[:k], V[:, :k].T, total
+    raise SpharmError(f"randomized PCA: {k} modes did not converge in {max_iter} passes (largest "
+                      f"residual {residual[:k].max() / S[0]:.1e} of s_1, tol {tol:g}): the variances "
+                      f"after mode {k} are too close to those before it; ask fewer modes, a larger "
+                      "max_iter or tol, or method='gram' (exact; memory gram_bytes)")
