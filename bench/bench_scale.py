@@ -22,13 +22,14 @@ The out-of-core statistics (population/streaming.py) on an existing study:
 
     python3 bench/bench_scale.py --stats-only STORE [--memory BYTES] [--k 20]
                                  [--method gram|randomized] [--n-perm 5000] [--in-memory]
+                                 [--trace] [--mmap-threshold BYTES]
 
 time pca(k) and a --n-perm Hotelling group test of the column group, a against b, with the
 covariate age, each in a fresh process, out of core under the budget --memory (default
 streaming.MEMORY_BUDGET; --in-memory: the in-memory functions instead, for comparison),
 with the peak resident memory of that process (ru_maxrss), its resident memory before
-the statistics (interpreter, packages, the opened study) and the peak of the arrays
-allocated (tracemalloc). glibc keeps freed blocks of up to 32 MB in its heaps (its mmap
+the statistics (interpreter, packages, the opened study) and, with --trace, the peak of
+the arrays allocated (tracemalloc). glibc keeps freed blocks of up to 32 MB in its heaps (its mmap
 threshold grows as they are freed), so ru_maxrss can exceed what is allocated; with
 --mmap-threshold 131072 the task runs with that threshold fixed. A study to run it on, written
 directly (no pipeline: points of smooth random shapes on the icosphere of ~--vertices
@@ -120,14 +121,15 @@ def make_store(out, n, vertices, seed=0):
     return out / "study"
 
 
-def stats_task(task, store, memory, k, method, n_perm, in_memory):
+def stats_task(task, store, memory, k, method, n_perm, in_memory, trace):
     """One statistic on the study in this process: its seconds, peak and prior memory."""
     import tracemalloc
     import scipy.linalg, scipy.stats, zarr  # noqa: F401 (the statistics' packages, loaded before `before`)
     st = sp.Study(store)
     X = st.points_dask()
     before = _rss_mb()
-    tracemalloc.start()   # numpy reports its arrays to it: the peak of what is allocated
+    if trace:
+        tracemalloc.start()   # numpy reports its arrays to it: the peak of what is allocated
     ooc = not in_memory
     if task == "pca":
         seconds, res = _timed(lambda: st.pca(k, memory=memory, out_of_core=ooc, method=method))
@@ -138,7 +140,7 @@ def stats_task(task, store, memory, k, method, n_perm, in_memory):
         extra = {"fwe_points": int((res.p_fwe < 0.05).sum()), "n_perm": res.n_perm}
     return dict(task=task, n=X.shape[0], P=X.shape[1], memory=memory, in_memory=in_memory, k=k,
                 method=method, seconds=seconds, rss_before_mb=before, peak_mb=_maxrss_mb(),
-                traced_mb=tracemalloc.get_traced_memory()[1] / 2 ** 20, **extra)
+                traced_mb=tracemalloc.get_traced_memory()[1] / 2 ** 20 if trace else None, **extra)
 
 
 def stats_only(a):
@@ -149,7 +151,7 @@ def stats_only(a):
     for task in ("pca", "test"):
         cmd = [sys.executable, __file__, "--stats-task", task, a.stats_only, "--memory", str(memory),
                "--k", str(a.k), "--n-perm", str(a.n_perm)] + (["--method", a.method] if a.method else []) \
-            + (["--in-memory"] if a.in_memory else [])
+            + (["--in-memory"] if a.in_memory else []) + (["--trace"] if a.trace else [])
         load = os.getloadavg()[0]
         env = dict(os.environ, OMP_NUM_THREADS="1")
         if a.mmap_threshold:
@@ -227,6 +229,8 @@ def main():
     ap.add_argument("--method", choices=("gram", "randomized"), help="with --stats-only: the PCA method")
     ap.add_argument("--n-perm", type=int, default=5000, help="with --stats-only: permutations")
     ap.add_argument("--in-memory", action="store_true", help="with --stats-only: the in-memory functions")
+    ap.add_argument("--trace", action="store_true", help="with --stats-only: also the peak of the arrays "
+                    "allocated (tracemalloc; slows the Python parts, so the times are not comparable)")
     ap.add_argument("--mmap-threshold", type=int, help="with --stats-only: glibc's MALLOC_MMAP_THRESHOLD_ "
                     "for the task (fixed: freed arrays go back to the system at once)")
     ap.add_argument("--make-store", metavar="OUT", help="write a study of --n[0] subjects' points at OUT")
@@ -240,7 +244,7 @@ def main():
         return
     if a.stats_task:
         print(json.dumps(stats_task(a.stats_task[0], a.stats_task[1], a.memory, a.k, a.method,
-                                    a.n_perm, a.in_memory)))
+                                    a.n_perm, a.in_memory, a.trace)))
         return
     if a.stats_only:
         stats_only(a)
