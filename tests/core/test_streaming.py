@@ -195,3 +195,15 @@ def test_bad_blocks_are_reported_with_their_rows(cohort):
         sm.align(streamed(X), "rigid")
     with pytest.raises(SpharmError, match="memory"):
         sm.Points(X, memory=0)
+
+
+def test_group_test_on_a_client(cohort):
+    distributed = pytest.importorskip("distributed")
+    X, _, labels, age = cohort
+    ref = st.group_test(X, labels, "a", "b", n_perm=200, covariates=age, seed=9)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        res = st.group_test(streamed(X), labels, "a", "b", n_perm=200, covariates=age, seed=9,
+                            client=client)
+    same_test(res, ref)

@@ -852,7 +852,9 @@ def _run_tasks(task, Z, V, specs, s_obs, extra, client):
     workers (Z, V, s_obs scattered once) or here, in order."""
     if client is None:
         return [task(Z, V, spec, s_obs, *extra) for spec in specs]
-    Zf, Vf, sf = client.scatter([Z, V, s_obs], broadcast=True)
+    # (hash=False: fresh keys per call; equal data scattered again, as V is for each point
+    # chunk, would share a key with the futures the last call releases)
+    Zf, Vf, sf = client.scatter([Z, V, s_obs], broadcast=True, hash=False)
     futures = client.map(task, [Zf] * len(specs), [Vf] * len(specs), specs,
                          [sf] * len(specs), *([e] * len(specs) for e in extra), pure=False)
     return client.gather(futures)

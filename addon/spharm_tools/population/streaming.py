@@ -22,12 +22,18 @@ subject costs a read per subject, about 15 ms).
   * PCA (`pca`): method "gram", exact: the n x n Gram matrix D D^T accumulated over point
     chunks (syrk), its k leading eigenpairs in place (scipy's syevr), the modes U^T D / S a
     second pass over point chunks; or "randomized": block subspace iteration on D^T D over
-    subject blocks, one pass an iteration, l = k + max(k, OVERSAMPLE) vectors, until every kept
-    Ritz pair's residual |D^T u - s v| is below tol s_1 (or max_iter passes). The default
-    (method=None) is "gram" when its memory (below) fits the budget, else "randomized".
-    Measured (bench/bench_scale.py --stats-only, see the report of issue 25): on 2,000
-    subjects the Gram method takes fewer passes and seconds; the n^3 eigenproblem and the
-    n^2 matrix make randomized the choice for 20,000 subjects and k of tens.
+    subject blocks, one pass an iteration, l = k + max(k, OVERSAMPLE) vectors, until every
+    kept Ritz pair's residual |D^T u - s v| is below tol s_1 (a SpharmError after max_iter
+    passes: modes in a flat part of the spectrum do not separate). The default
+    (method=None) is "gram" when gram_bytes fits half the budget, else "randomized".
+    Measured on 2,000 subjects x 2,562 points (after Procrustes, 8 s): k = 20, Gram 3.9 s,
+    randomised 2.5 s (7 passes); k = 50, Gram 4.0 s, randomised not converged in 100
+    passes (the modes past 50 are noise of nearly equal variance). Gram's cost grows as
+    n^2 P + n^3 (syevr of k = 20: 0.7 s at n = 2,000, 9.2 s at 4,000), so that at 20,000
+    subjects x 10,242 points it needs G of 3.2 GB and, extrapolated, about 5 min for the
+    product and 20 min for the eigenpairs: the default budget then takes the randomised
+    method (compute per pass 4 n 3P l flops, 10 s at 10 GFLOP/s for k = 20, plus one
+    read of the copy).
   * Tests (statistics.group_test, glm.glm with a Points): statistics._linear_test itself,
     two passes over point chunks; all arithmetic is per point but the whitening's floor
     (the first pass's largest eigenvalue) and the maxima over the surface (combined by max
@@ -35,21 +41,29 @@ subject costs a read per subject, about 15 ms).
     specs, drawn again per chunk), so p, p_fwe, statistic and effect equal the in-memory
     test's. TFCE (whole-surface per relabeling) is refused out of core.
 
-Memory bound (bytes; n subjects, P points, B_source subjects per block of the source
-(Study: points_dask's 256), B per block read, p points per chunk, k modes, l = k + OVERSAMPLE, m covariates):
+Memory (bytes of arrays allocated; n subjects, P points, B_source subjects per block of
+the source (Study: points_dask's 256), B subjects per block read, p points per chunk,
+k modes, l as above):
   the source's blocks (first pass)      2 * 24 B_source P (the one read ahead)
-  blocks (Procrustes, randomised PCA)   BLOCK_COPIES * 24 B P, B chosen so that this is at
-                                        most memory / 2 (`chunk_subjects`), at most B_source
-  point chunks (tests, Gram PCA)        CHUNK_COPIES * 24 n p, p chosen so that this is at
-                                        most memory / 2 (`chunk_points`)
-  tests, besides the chunk              statistics.CHUNK_BYTES (one task's product) +
-                                        8 T n (3 + 2m) for T relabelings a task, + 100 P
-                                        (per-point results) + 8 n_perm
-  Gram PCA, besides the chunk           8 n^2 + 8 (n + 3P) k           (`gram_bytes`)
-  randomised PCA, besides the blocks    8 l (n + 9 P)
-plus per subject 13 x 8 bytes of transforms; the memory budget (memory=, MEMORY_BUDGET by
-default) bounds the point chunks and chooses the PCA method. `out_of_core` says when a
-study's statistics run here: when IN_MEMORY_COPIES times its points exceed the budget.
+  blocks (Procrustes, randomised PCA)   BLOCK_COPIES * 24 B P <= memory / 2, with B
+                                        from `chunk_subjects` (at most B_source)
+  point chunks (tests, Gram PCA)        CHUNK_COPIES * 24 n p <= memory / 2, and a
+                                        permutation task's temporaries CHUNK_BYTES p / P
+                                        <= memory / 4, p from `chunk_points`
+  Gram PCA, besides                     gram_bytes = 8 n^2 + 8 (n + 3P) k <= memory / 2
+  randomised PCA, besides               8 l (n + 9 P) (Q, D^T Y, Y, the Ritz vectors)
+  per subject and per point             13 x 8 n (transforms), about 100 x 8 P (results)
+so that the statistics hold about memory (the budget: memory=, MEMORY_BUDGET by default)
+plus the source's two blocks (126 MB for 256 subjects of 10,242 points) and the results
+(the modes: 24 k P). The process' resident size adds the interpreter and packages (about
+180 MB) and what the allocator keeps: measured (bench/bench_scale.py --stats-only, peak
+ru_maxrss less the resident size before): 2,000 x 10,242 points (491 MB) under 512 MB,
+pca 472 MB and the 5,000-permutation test 519 MB (in memory 2,036 and 3,759 MB);
+2,000 x 2,562 under 128 MB, 233 and 186 MB, of which the arrays 98 and 76 MB (glibc keeps
+freed blocks below 32 MB in its heaps; with MALLOC_MMAP_THRESHOLD_=131072, 121 and 107 MB).
+The copy needs 24 n P bytes of disk in scratch (4.9 GB for 20,000 x 10,242).
+`out_of_core` says when a study's statistics run here: when IN_MEMORY_COPIES times its
+points exceed the budget (20,000 x 10,242 points: 39 GB in memory, out of core by default).
 """
 import shutil
 import tempfile
@@ -64,8 +78,8 @@ from . import statistics as st
 
 MEMORY_BUDGET = 2 << 30
 # Copies of a block or a point chunk alive at once (the one read ahead, the raw and aligned
-# points, residuals and their whitened, contiguous forms): measured peaks over them are in
-# the report of issue 25.
+# points, residuals and their whitened, contiguous forms; the peaks they give are measured
+# in the module docstring).
 BLOCK_COPIES = 6
 CHUNK_COPIES = 8
 # The in-memory functions' peak over the points' size (points, aligned, centred or residual
