@@ -80,7 +80,7 @@ class StatisticsMixin:
         variance and scores rescaled to match (the complex coefficient mean and modes are
         kept in coefficient_mean and coefficient_modes). Out of core (points only; class
         docstring) by streaming.pca: method "gram", "randomized" or None (its choice), and
-        k=None there only when all n - 1 modes fit half the budget."""
+        k=None there only when all the modes fit half the budget."""
         _choice(space, SPACES, "space")
         if space == "points":
             X = self._streamed(out_of_core, memory)

@@ -321,16 +321,17 @@ def pca(points, k=None, procrustes=st.SHAPE_PROCRUSTES, *, weights=None, method=
     """statistics.pca out of core: `points` a Points (or what Points takes, or an Aligned,
     then procrustes is not applied again). method "gram" (exact), "randomized" or None
     (gram when gram_bytes fits half the budget memory; module docstring). k: the modes kept
-    (None: all n - 1, when their (k, P, 3) fit the budget). seed: the randomised start.
+    (None: all, min(n - 1, 3P), when their (k, P, 3) fit half the budget). seed: the randomised start.
     tol, max_iter: the randomised iteration's stopping rule. Returns a statistics.ShapePCA."""
     X = _source(points)
     n, P, _ = X.shape
     budget = _budget(memory if memory is not None else getattr(X, "memory", None))
-    if k is None and 24 * (n - 1) * P > budget // 2:
-        raise SpharmError(f"k=None asks for all {n - 1} modes, {24 * (n - 1) * P / 2**30:.1f} "
-                          f"GiB, more than half the memory budget ({budget / 2**30:.1f} GiB): "
-                          f"pass k (at most {max(1, budget // 2 // (24 * P))}) or a larger memory=")
+    every = k is None
     k = st._pca_k(n, P, k)
+    if every and 24 * k * P > budget // 2:
+        raise SpharmError(f"k=None asks for all {k} modes, {24 * k * P / 2**30:.1f} GiB, more "
+                          f"than half the memory budget ({budget / 2**30:.1f} GiB): pass k (at "
+                          f"most {max(1, budget // 2 // (24 * P))}) or a larger memory=")
     if method is None:
         method = "gram" if gram_bytes(n, P, k) <= budget // 2 else "randomized"
     st._choice(method, METHODS, "method")
