@@ -27,8 +27,9 @@ subject costs a read per subject, about 15 ms).
     passes: modes in a flat part of the spectrum do not separate). The default
     (method=None) is "gram" when gram_bytes fits half the budget, else "randomized".
     Measured on 2,000 subjects x 2,562 points (after Procrustes, 8 s): k = 20, Gram 3.9 s,
-    randomised 2.5 s (7 passes); k = 50, Gram 4.0 s, randomised not converged in 100
-    passes (the modes past 50 are noise of nearly equal variance). Gram's cost grows as
+    randomised 2.5 s (7 passes); k = 50, Gram 4.0 s, randomised not converged in 60
+    passes (l = 100; the modes past 50 are noise of nearly equal variance); whole pca() of 2,000 x
+    10,242 points under 512 MB: Gram 22 s, randomised 44 s. Gram's cost grows as
     n^2 P + n^3 (syevr of k = 20: 0.7 s at n = 2,000, 9.2 s at 4,000), so that at 20,000
     subjects x 10,242 points it needs G of 3.2 GB and, extrapolated, about 5 min for the
     product and 20 min for the eigenpairs: the default budget then takes the randomised
@@ -58,7 +59,8 @@ plus the source's two blocks (126 MB for 256 subjects of 10,242 points) and the 
 (the modes: 24 k P). The process' resident size adds the interpreter and packages (about
 180 MB) and what the allocator keeps: measured (bench/bench_scale.py --stats-only, peak
 ru_maxrss less the resident size before): 2,000 x 10,242 points (491 MB) under 512 MB,
-pca 472 MB and the 5,000-permutation test 519 MB (in memory 2,036 and 3,759 MB);
+pca 472 MB and the 5,000-permutation test 519 MB, of which the arrays 266 MB each (in
+memory 2,036 and 3,759 MB; under the default budget 1,013 and 1,133 MB);
 2,000 x 2,562 under 128 MB, 233 and 186 MB, of which the arrays 98 and 76 MB (glibc keeps
 freed blocks below 32 MB in its heaps; with MALLOC_MMAP_THRESHOLD_=131072, 121 and 107 MB).
 The copy needs 24 n P bytes of disk in scratch (4.9 GB for 20,000 x 10,242).
