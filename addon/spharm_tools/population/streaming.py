@@ -45,7 +45,8 @@ subject costs a read per subject, about 15 ms).
 Memory (bytes of arrays allocated; n subjects, P points, B_source subjects per block of
 the source (Study: points_dask's 256), B subjects per block read, p points per chunk,
 k modes, l as above):
-  the source's blocks (first pass)      2 * 24 B_source P (the one read ahead)
+  the source's blocks (first pass)      3 * 24 B_source P (the one in use, the one read
+                                        ahead and its pieces as Study._stack joins them)
   blocks (Procrustes, randomised PCA)   BLOCK_COPIES * 24 B P <= memory / 2, with B
                                         from `chunk_subjects` (at most B_source)
   point chunks (tests, Gram PCA)        CHUNK_COPIES * 24 n p <= memory / 2, and a
@@ -55,7 +56,7 @@ k modes, l as above):
   randomised PCA, besides               8 l (n + 9 P) (Q, D^T Y, Y, the Ritz vectors)
   per subject and per point             13 x 8 n (transforms), about 100 x 8 P (results)
 so that the statistics hold about memory (the budget: memory=, MEMORY_BUDGET by default)
-plus the source's two blocks (126 MB for 256 subjects of 10,242 points) and the results
+plus the source's blocks (189 MB for 256 subjects of 10,242 points) and the results
 (the modes: 24 k P). The process' resident size adds the interpreter and packages (about
 180 MB) and what the allocator keeps: measured (bench/bench_scale.py --stats-only, peak
 ru_maxrss less the resident size before): 2,000 x 10,242 points (491 MB) under 512 MB,
@@ -63,7 +64,8 @@ pca 472 MB and the 5,000-permutation test 519 MB, of which the arrays 266 MB eac
 memory 2,036 and 3,759 MB; under the default budget 1,013 and 1,133 MB);
 2,000 x 2,562 under 128 MB, 233 and 186 MB, of which the arrays 98 and 76 MB (glibc keeps
 freed blocks below 32 MB in its heaps; with MALLOC_MMAP_THRESHOLD_=131072, 121 and 107 MB).
-The copy needs 24 n P bytes of disk in scratch (4.9 GB for 20,000 x 10,242).
+The copy needs 24 n P bytes of disk in scratch (4.9 GB for 20,000 x 10,242); a process
+killed by a signal leaves it there (a folder spharm-points-*).
 `out_of_core` says when a study's statistics run here: when IN_MEMORY_COPIES times its
 points exceed the budget (20,000 x 10,242 points: 39 GB in memory, out of core by default).
 """
