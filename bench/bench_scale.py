@@ -33,7 +33,7 @@ the arrays allocated (tracemalloc). glibc keeps freed blocks of up to 32 MB in i
 threshold grows as they are freed), so ru_maxrss can exceed what is allocated; with
 --mmap-threshold 131072 the task runs with that threshold fixed. A study to run it on, written
 directly (no pipeline: points of smooth random shapes on the icosphere of ~--vertices
-points, groups a and b, b with a bump, and an age), in seconds per thousand subjects:
+points, groups a and b, b with a bump, and an age), about 10 s a thousand subjects:
 
     python3 bench/bench_scale.py --make-store STORE --n 2000 --vertices 2562
 """
