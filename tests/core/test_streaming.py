@@ -207,3 +207,25 @@ def test_group_test_on_a_client(cohort):
         res = st.group_test(streamed(X), labels, "a", "b", n_perm=200, covariates=age, seed=9,
                             client=client)
     same_test(res, ref)
+
+
+def test_a_study_from_the_pipeline_out_of_core(tmp_path):
+    """Study.points_dask of a real store (the pipeline's): the statistics out of core equal
+    those in memory, and the copy is removed with its Points."""
+    import gc
+    from tiny_cohort import SETTINGS, make
+    cohort = make(tmp_path / "cohort", 10)
+    sp.run_cohort(cohort.manifest, tmp_path / "study", workers=0, progress=False, **SETTINGS)
+    study = sp.Study(tmp_path / "study")
+    small = 300_000                                   # blocks of a few subjects, chunks of a few points
+    close(study.pca(4, out_of_core=True, memory=small).variance, study.pca(4).variance)
+    for statistic in st.STATISTICS:
+        same_test(study.group_test("group", "a", "b", statistic, n_perm=200, covariates=("age",),
+                                   out_of_core=True, memory=small),
+                  study.group_test("group", "a", "b", statistic, n_perm=200, covariates=("age",)))
+    X = sm.Points(study.points_dask(), scratch=tmp_path, memory=small)
+    sm.align(X, "rigid")
+    assert len(list(tmp_path.glob("spharm-points-*"))) == 1
+    del X
+    gc.collect()
+    assert not list(tmp_path.glob("spharm-points-*"))
