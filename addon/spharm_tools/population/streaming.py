@@ -12,8 +12,10 @@ The first pass over it reads the source once, block by block (the next block is 
 this one is used), and copies it into a temporary zarr array (uncompressed, in scratch=, by
 default the system's temporary folder; removed with the Points) chunked by subject blocks
 and by point chunks, so that every later pass, by subjects (Procrustes, randomised PCA) or by
-points (the tests, Gram PCA), reads only that copy (one pass of a store of one group per
-subject costs a read per subject, about 15 ms).
+points (the tests, Gram PCA), reads only that copy. Measured on 2,000 subjects x 2,562
+points (a store of one group per subject): a pass over the store 3.2 s, the first pass
+(writing the copy) 5.6 s, every later pass 0.09 s, by subject blocks or by point chunks
+(15 under 128 MB), where without the copy each point chunk would cost a pass of the store.
 
   * Procrustes (`align`): statistics._gpa's algorithm, initialisation and stopping
     rule, one pass per iteration (the first also the copy), one more for the final
