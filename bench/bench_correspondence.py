@@ -11,10 +11,14 @@ Chains, each a sp.run_cohort (template s00, --degree, sampling --level, workers=
   "truth": the same test on the generating correspondents (PlantedCohort.truth).
 Per chain: Hotelling's T^2 (the study's default: no re-alignment, shrinkage 0.1; the truth:
 statistics.group_test's defaults, as bench_planted's oracle), --perms relabelings, p_fwe < 0.05: Dice with the planted region (bump >= 0.5),
-points significant far (over 2 radii) from the bump; the sliding error: each subject's points
+the share of the planted region found, the points significant in the bump's tail (outside
+that region but within the far radius: real displacement, from half the peak down) and far
+(over FAR radii) from the bump; the sliding error: each subject's points
 fitted (similarity) onto its true correspondents, placed on its generated mesh and read back on
 the base shape, RMS distance to the truth's base points (over subjects, in units of the base
-shape's RMS radius); for landmark chains the largest landmark residual (rad).
+shape's RMS radius) and the bump's own (that RMS over the planted region in group b less
+in group a: how far a chain slides the bump's points beyond its sliding anywhere); for
+landmark chains the largest landmark residual (rad).
 A height of 0 is a null cohort (Dice 0 by definition; any significant point is far).
 
     PYTHONPATH=addon python3 bench/bench_correspondence.py --out bench/results/correspondence.md
@@ -57,12 +61,14 @@ def write(title, t0, load0, intro, lines, out):
     print(text)
 
 
-def sliding(coh, study):
+def sliding(coh, study, planted):
     """RMS sliding error over subjects and points, in units of the base shape's RMS radius:
     each template point placed on the template's generated mesh (closest point: face and
     barycentric coordinates), the same mesh point on subject i is its true correspondent;
     subject i's points, fitted onto those by a similarity (SHREC scales), are placed on its generated mesh in turn,
-    and both are read back on the base shape."""
+    and both are read back on the base shape. Also the bump's own: the RMS sliding over the
+    planted region (mask of the template's points) in group b less that in group a (what a
+    chain slides the bump's points by beyond its sliding anywhere)."""
     base = coh.base
     scale = np.sqrt(np.mean(np.sum((base - base.mean(axis=0)) ** 2, axis=1)))
     frame = study.template()
@@ -76,15 +82,28 @@ def sliding(coh, study):
         Ro, t = _kabsch(P, T, np.ones(len(P)))
         f, b, _ = closest_points(P @ Ro.T + t, X, coh.F)
         err.append(np.sum((_on_mesh(base, coh.F, f, b) - x0) ** 2, axis=1))
-    return float(np.sqrt(np.mean(err)) / scale)
+    err = np.asarray(err)
+    local = {grp: np.sqrt(np.mean(err[coh.groups == grp][:, planted])) for grp in ("a", "b")}
+    return float(np.sqrt(np.mean(err)) / scale), float((local["b"] - local["a"]) / scale)
 
 
 def measure(coh, study, where, perms):
     res = study.group_test("group", "a", "b", n_perm=perms)
-    _, d, far = coh.score(where, res.p_fwe < 0.05)
+    found = detections(coh, where, res.p_fwe < 0.05)
     t = study.table()
     lm = float(np.nanmax(t["landmark_residual"])) if "landmark_residual" in t else np.nan
-    return dict(dice=d, far=far, slide=sliding(coh, study), lm=lm, method=str(t["method"][0]))
+    slide, bump_slide = sliding(coh, study, coh.regions(where)[0])
+    return dict(found, slide=slide, bump_slide=bump_slide, lm=lm, method=str(t["method"][0]))
+
+
+def detections(coh, where, significant):
+    """Dice with the planted region, the share of it found, the significant points in the
+    bump's tail (outside the planted region, within FAR radii: the displacement there is
+    real, from half the peak down to about 1%) and those far from it."""
+    planted, far = coh.regions(where)
+    _, d, n_far = coh.score(where, significant)
+    return dict(dice=d, found=float(np.mean(significant[planted])) if planted.any() else np.nan,
+                tail=int(np.sum(significant & ~planted & ~far)), far=n_far)
 
 
 def run_groupwise(src, dst):
@@ -116,8 +135,8 @@ def one(seed, height, landmarks, args):
             if where is None:
                 _, where, true = coh.truth(study)
                 res = st.group_test(true, coh.groups, "a", "b", n_perm=args.perms)
-                _, d, far = coh.score(where, res.p_fwe < 0.05)
-                cells["truth"] = dict(dice=d, far=far, slide=0.0, lm=np.nan, method="truth")
+                cells["truth"] = dict(detections(coh, where, res.p_fwe < 0.05), slide=0.0,
+                                      bump_slide=0.0, lm=np.nan, method="truth")
             cells[name] = measure(coh, study, where, args.perms)
             cells[name]["seconds"] = time.time() - t0
         last = chains[-1][0]
@@ -192,8 +211,8 @@ def main():
         lines, t0 = hippo(args)
         write("Correspondence quality on SPHARM-MAT's hippocampi (issue 22)", t0, load0, [], lines, args.out)
         return
-    lines = ["| landmarks | height | seed | chain | Dice | far | sliding | landmark residual (rad) | s |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| landmarks | height | seed | chain | Dice | planted found | tail | far | sliding | bump sliding, b - a | landmark residual (rad) | s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     summary = {}
     for lm in args.landmarks:
         for h in args.heights:
@@ -201,17 +220,22 @@ def main():
                 cells = one(seed, h, lm, args)
                 for name, c in cells.items():
                     row = [str(lm), f"{h:g}", str(seed), name + (f" ({c['passes']} passes)" if "passes" in c else ""),
-                           f"{c['dice']:.2f}", str(c["far"]), f"{c['slide']:.4f}",
+                           f"{c['dice']:.2f}", f"{c['found']:.2f}", str(c["tail"]), str(c["far"]),
+                           f"{c['slide']:.4f}", f"{c['bump_slide']:+.4f}",
                            "" if np.isnan(c["lm"]) else f"{c['lm']:.2g}", f"{c.get('seconds', 0):.0f}"]
                     lines.append("| " + " | ".join(row) + " |")
                     print(lines[-1], flush=True)
                     summary.setdefault((lm, h, name), []).append(c)
     lines += ["", "Summary over seeds: Dice median (min-max); cohorts with any far point; sliding "
-              "median.", "", "| landmarks | height | chain | Dice | far in | sliding |", "|---|---|---|---|---|---|"]
+              "median; bump sliding (b - a) median; planted found and tail: medians.", "",
+              "| landmarks | height | chain | Dice | planted found | tail | far in | sliding | bump sliding |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for (lm, h, name), v in summary.items():
         d = [c["dice"] for c in v]
         lines.append(f"| {lm} | {h:g} | {name} | {np.median(d):.2f} ({min(d):.2f}-{max(d):.2f}) | "
-                     f"{sum(c['far'] > 0 for c in v)}/{len(v)} | {np.median([c['slide'] for c in v]):.4f} |")
+                     f"{np.median([c['found'] for c in v]):.2f} | {np.median([c['tail'] for c in v]):.0f} | "
+                     f"{sum(c['far'] > 0 for c in v)}/{len(v)} | {np.median([c['slide'] for c in v]):.4f} | "
+                     f"{np.median([c['bump_slide'] for c in v]):+.4f} |")
     write("Correspondence chains against the truth (issue 22)", t0, load0,
           [f"{args.n} + {args.n} subjects, noise {args.noise:g}, degree {args.degree}, sampling level "
            f"{args.level}, {args.perms} relabelings. Bump: {args.profile}, radius {args.radius:g} rad, "
