@@ -162,12 +162,18 @@ def stats_only(a):
         rows.append(dict(json.loads(r.stdout.strip().splitlines()[-1]), load=load))
         print(json.dumps(rows[-1]), flush=True)
     f = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)
-    print(f"\n| task | n | P | {'in memory' if a.in_memory else 'memory budget MB'} | method | load | s "
-          "| MB before | peak MB | peak - before MB | traced peak MB |\n|" + "---|" * 11)
+    lines = [f"# Out-of-core statistics: `python3 {' '.join(sys.argv)}`", "",
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {platform.node()}, {os.cpu_count()} cores; "
+             f"{a.n_perm} relabelings, {a.k} modes; each task in a fresh process, 1 native thread", "",
+             f"| task | n | P | {'in memory' if a.in_memory else 'memory budget MB'} | method | load | s "
+             "| MB before | peak MB | peak - before MB | traced peak MB |", "|" + "---|" * 11]
     for r in rows:
-        print("| " + " | ".join([r["task"], str(r["n"]), str(r["P"]), "-" if a.in_memory else f(r["memory"] / 2 ** 20),
-                                 str(r["method"] or "auto"), f(r["load"]), f(r["seconds"]), f(r["rss_before_mb"]),
-                                 f(r["peak_mb"]), f(r["peak_mb"] - r["rss_before_mb"]), f(r["traced_mb"])]) + " |")
+        lines.append("| " + " | ".join([r["task"], str(r["n"]), str(r["P"]), "-" if a.in_memory else f(r["memory"] / 2 ** 20),
+                                        str(r["method"] or "auto"), f(r["load"]), f(r["seconds"]), f(r["rss_before_mb"]),
+                                        f(r["peak_mb"]), f(r["peak_mb"] - r["rss_before_mb"]), f(r["traced_mb"])]) + " |")
+    print("\n" + "\n".join(lines))
+    if a.out:
+        Path(a.out).write_text("\n".join(lines) + "\n")
 
 
 def _timed(fn):
