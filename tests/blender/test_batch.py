@@ -75,6 +75,23 @@ def test_batch_command_line_exit_codes(tmp_path):
     assert bad.returncode == 1 and "error:" in bad.stderr
 
 
+@pytest.mark.skipif(shutil.which("blender") is None, reason="no blender executable on PATH")
+@pytest.mark.parametrize("first", ["multiprocessing", "spharm_tools.population.store"])
+def test_a_script_using_the_population_layer_exits_cleanly(tmp_path, first):
+    """Blender 3.x frees a --python script's __main__ namespace; multiprocessing (which zarr's
+    codecs import) aliases __mp_main__ to it, and Blender crashed at exit (139) reading it,
+    in whichever order the script imports them."""
+    second = "multiprocessing" if first != "multiprocessing" else "spharm_tools.population.store"
+    script = tmp_path / "uses_store.py"
+    script.write_text(f"import sys\nsys.path.insert(0, {str(ROOT / 'addon')!r})\n"
+                      f"import {first}\nimport {second}\nprint('imported')\n")
+    run = subprocess.run(["blender", "--background", "--factory-startup", "--python-exit-code", "1",
+                          "--python", str(script)], capture_output=True, text=True, timeout=120,
+                         env=blender_env())
+    assert "imported" in run.stdout
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+
+
 def load_example_builder():
     spec = importlib.util.spec_from_file_location("make_example", ROOT / "blend_examples" / "make_example.py")
     mod = importlib.util.module_from_spec(spec)
