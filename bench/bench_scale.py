@@ -2,7 +2,8 @@
 subjects through run_cohort on a local Dask cluster.
 
     python3 bench/bench_scale.py [--n 10 100 1000 2000] [--vertices 642] [--degree 8]
-                                 [--workers 2] [--stats-max 2000] [--out bench/results/scale.md]
+                                 [--workers 2] [--stats-max 2000] [--rss-every K]
+                                 [--out bench/results/scale.md]
 
 Subjects: a smooth blob on the icosphere of ~--vertices vertices, each deformed by random
 smooth radial bumps, rotated and shifted, written as binary PLY with its map given (the
@@ -16,7 +17,8 @@ subjects per minute, peak resident memory of the client (this process, ru_maxrss
 each worker, the store's size on disk, and the times of Study(path), status(), table(),
 one subject's points, points() (numpy, all subjects) and points_dask().sum() (streamed in
 blocks of 256 subjects), then, up to --stats-max subjects, pca() and a 5,000-permutation
-Hotelling group test.
+Hotelling group test; with --rss-every K, the client's resident memory now (not its peak)
+after every K subjects written, to tell a leak from the allocator's high-water mark.
 
 The out-of-core statistics (population/streaming.py) on an existing study:
 
@@ -57,6 +59,12 @@ import spharm_tools.core as sp  # noqa: E402
 
 def _maxrss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _rss_mb():
+    """This process's resident memory now (Linux), in MB."""
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmRSS")) / 1024
 
 
 def make_subjects(folder, n, vertices, seed=0):
@@ -182,21 +190,29 @@ def _timed(fn):
     return time.perf_counter() - t0, out
 
 
-def one(n, vertices, degree, workers, stats_max, work):
-    """One N in this process: returns a dict of figures."""
+def one(n, vertices, degree, workers, stats_max, work, rss_every=0):
+    """One N in this process: returns a dict of figures (with rss_every, also the client's
+    resident memory after every rss_every subjects written: rss_mb)."""
     from distributed import Client, LocalCluster
     folder = Path(work) / f"n{n}"
     folder.mkdir(parents=True)
     t_gen, manifest = _timed(lambda: make_subjects(folder, n, vertices))
     level = int(round(np.log((vertices - 2) / 10) / np.log(4)))
     out = folder / "study"
+    samples, lines = [], [0]
+
+    def log(line):  # one line a subject written (and a summary line at the end)
+        lines[0] += 1
+        if rss_every and lines[0] % rss_every == 0:
+            samples.append(round(_rss_mb()))
+
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=":0", env={"OMP_NUM_THREADS": "1"}, silence_logs=50) as cl, \
             Client(cl) as client:
         wall, summ = _timed(lambda: sp.run_cohort(
             manifest, out, scheduler=cl.scheduler_address, template="s00000", degree=degree,
             level=level, register="landmark-free", landmark_free="foe", progress=False,
-            log=lambda s: None))
+            log=log))
         peaks = client.run(_maxrss_mb)
     client_run = _maxrss_mb()
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
@@ -212,7 +228,7 @@ def one(n, vertices, degree, workers, stats_max, work):
                failed=len(summ["failed"]), gen_s=t_gen, wall_s=wall, per_min=60 * n / wall,
                client_mb=client_run, worker_mb=sorted(peaks.values()), store_mb=size / 2 ** 20,
                files=files, open_s=t_open, status_s=t_status, table_s=t_table, one_s=t_one,
-               points_s=t_points, points_dask_s=t_dask)
+               points_s=t_points, points_dask_s=t_dask, rss_mb=samples)
     if n <= stats_max:
         fig["pca_s"], _ = _timed(lambda: st.pca())
         fig["perm5000_s"], _ = _timed(lambda: st.group_test("group", "a", "b", n_perm=5000))
@@ -240,6 +256,8 @@ def main():
     ap.add_argument("--mmap-threshold", type=int, help="with --stats-only: glibc's MALLOC_MMAP_THRESHOLD_ "
                     "for the task (fixed: freed arrays go back to the system at once)")
     ap.add_argument("--make-store", metavar="OUT", help="write a study of --n[0] subjects' points at OUT")
+    ap.add_argument("--rss-every", type=int, default=0,
+                    help="also the client's resident memory after every this many subjects")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--work", help=argparse.SUPPRESS)
     ap.add_argument("--stats-task", nargs=2, help=argparse.SUPPRESS)
@@ -256,14 +274,15 @@ def main():
         stats_only(a)
         return
     if a.one:
-        print(json.dumps(one(a.one, a.vertices, a.degree, a.workers, a.stats_max, a.work)))
+        print(json.dumps(one(a.one, a.vertices, a.degree, a.workers, a.stats_max, a.work, a.rss_every)))
         return
     rows = []
     work = tempfile.mkdtemp(prefix="bench_scale_")
     try:
         for n in a.n:
             cmd = [sys.executable, __file__, "--one", str(n), "--work", work, "--vertices", str(a.vertices),
-                   "--degree", str(a.degree), "--workers", str(a.workers), "--stats-max", str(a.stats_max)]
+                   "--degree", str(a.degree), "--workers", str(a.workers), "--stats-max", str(a.stats_max),
+                   "--rss-every", str(a.rss_every)]
             load = os.getloadavg()[0]
             r = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
             if r.returncode:
@@ -299,6 +318,11 @@ def table(rows, command):
               f"FOE alignment; {rows[0]['workers']} worker processes x 1 native thread; every run: "
               "all subjects done, none failed" if all(r["failed"] == 0 and r["done"] == r["n"] for r in rows)
               else "SOME SUBJECTS FAILED: see the rows", ""]
+    for r in rows:
+        if r.get("rss_mb"):
+            every = r["n"] // max(len(r["rss_mb"]), 1)
+            lines += [f"N = {r['n']}: the client's resident memory (MB) after every {every} subjects written: "
+                      + ", ".join(map(str, r["rss_mb"])), ""]
     return "\n".join(lines)
 
 
