@@ -107,6 +107,30 @@ def _when_processing(client, prefix="subject-"):
     raise AssertionError("no worker ever ran a subject")
 
 
+def test_subjects_in_flight_are_bounded(cohort, cluster, clean, tmp_path, monkeypatch):
+    """The client submits a window of subjects and the next as one is written (its memory and
+    the scheduler's are per submitted task): with a window of 2 on the 2 workers, the
+    scheduler never holds more than the window and the batch being written (4) of the 10
+    subjects; the study equals the clean run."""
+    from spharm_tools.population import engine
+    monkeypatch.setattr(engine, "IN_FLIGHT_PER_THREAD", 1)
+    monkeypatch.setattr(engine, "MIN_IN_FLIGHT", 1)
+    seen = []
+
+    def count(dask_scheduler):
+        return sum(1 for k in dask_scheduler.tasks if str(k).startswith("subject-"))
+
+    def log(line):
+        if ": done" in line:
+            seen.append(cluster.client.run_on_scheduler(count))
+
+    out = tmp_path / "study"
+    sp.run_cohort(cohort.manifest, out, scheduler=cluster.address, progress=False, log=log,
+                  **tc.SETTINGS)
+    assert len(seen) == N and max(seen) <= 4, seen
+    tc.same_study(sp.Study(out), sp.Study(clean))
+
+
 def test_killed_worker_loses_nothing(cohort, cluster, clean, tmp_path):
     out = tmp_path / "study"
     proc = _run(cohort, out, cluster.address)

@@ -27,6 +27,7 @@ sampling mesh; the template is the candidate nearest (RMS over the sampling poin
 mean shape.
 """
 import hashlib
+import itertools
 import json
 import multiprocessing
 import os
@@ -55,6 +56,12 @@ TEMPLATE_CANDIDATES = 16
 CONNECT_TIMEOUT = 30
 WORKER_TIMEOUT = 60
 ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc)://[^\s/:]+(:\d+)?$")
+# Subjects in flight on a Dask cluster: at most this many per worker thread (and at least
+# MIN_IN_FLIGHT), the next submitted as one is written. The client and its scheduler keep
+# state per submitted task: 20,000 subjects submitted at once held about 1.9 GB in the client
+# (BENCHMARKS.md, "Study scale").
+IN_FLIGHT_PER_THREAD = 4
+MIN_IN_FLIGHT = 16
 
 
 def fingerprint(settings):
@@ -206,6 +213,10 @@ class _Dask:
         futs = [self.client.submit(fn, x, *args, pure=False) for x in items]
         return self.client.gather(futs)
 
+    def _threads(self):
+        """Worker threads the scheduler knows now (at least 1)."""
+        return max(1, sum(w.get("nthreads", 1) for w in self.client.scheduler_info()["workers"].values()))
+
     def _memory_limit(self):
         try:
             limits = {w.get("memory_limit") for w in self.client.scheduler_info()["workers"].values()}
@@ -223,10 +234,16 @@ class _Dask:
         # them again elsewhere, where scattered data would be lost with it.
         big = [self.client.submit(_identity, a, pure=False) if isinstance(a, (dict, np.ndarray)) else a
                for a in args]
-        futs = {self.client.submit(fn, x, *big, pure=False, key=f"subject-{k}-{x.id}"): x
-                for k, x in enumerate(items)}
-        pending, idle_since = set(futs), None
-        while pending:
+        todo, futs, pending, idle_since = iter(enumerate(items)), {}, set(), None
+        remaining = len(items)
+        while True:
+            window = max(MIN_IN_FLIGHT, IN_FLIGHT_PER_THREAD * self._threads())
+            for k, x in itertools.islice(todo, max(0, window - len(pending))):
+                fut = self.client.submit(fn, x, *big, pure=False, key=f"subject-{k}-{x.id}")
+                futs[fut] = x
+                pending.add(fut)
+            if not pending:
+                break
             try:
                 done, pending = wait(pending, timeout=5, return_when="FIRST_COMPLETED")
             except TimeoutError:
@@ -240,11 +257,12 @@ class _Dask:
                 idle_since = None if n else (idle_since or time.monotonic())
                 if idle_since and time.monotonic() - idle_since > WORKER_TIMEOUT:
                     raise SpharmError(f"every Dask worker is gone for {WORKER_TIMEOUT} s; "
-                                      f"{len(pending)} subjects not run (kept pending): start "
+                                      f"{remaining} subjects not run (kept pending): start "
                                       "workers again and run the same command to resume")
                 continue
             for fut in done:
                 x = futs.pop(fut)   # the last reference: the worker then frees the result
+                remaining -= 1
                 try:
                     yield x, fut.result()
                 except KilledWorker as e:  # its workers died running it: this subject fails
