@@ -96,6 +96,7 @@ def test_pca(cohort, method, tol, mode):
         close(res.modes * sign[:, None, None], ref.modes, tol)
 
 
+@pytest.mark.slow  # a pipeline study or many passes: the full suite runs it
 def test_pca_all_modes_and_method_choice(cohort):
     X = cohort[0]
     ref = st.pca(X)
@@ -150,6 +151,7 @@ def test_glm(cohort):
     same_test(lm.glm(streamed(X), age, n_perm=300, seed=2, name="age"), ref)
 
 
+@pytest.mark.slow  # a pipeline study or many passes: the full suite runs it
 def test_study_goes_out_of_core_and_reads_the_store_once(cohort):
     X, F, labels, age = cohort
     table = {"group": labels, "age": age, "id": np.arange(len(X)).astype(str)}
@@ -209,6 +211,7 @@ def test_group_test_on_a_client(cohort):
     same_test(res, ref)
 
 
+@pytest.mark.slow  # a pipeline study or many passes: the full suite runs it
 def test_a_study_from_the_pipeline_out_of_core(tmp_path):
     """Study.points_dask of a real store (the pipeline's): the statistics out of core equal
     those in memory, and the copy is removed with its Points."""
