@@ -2,6 +2,7 @@
 `dask worker` processes started as separate commands, as the README says, and the cohort
 command run against them with --scheduler. Tiny subjects (tiny_cohort); bounded waits."""
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -31,16 +32,21 @@ class Cluster:
     """A scheduler and `workers` worker commands (each its own nanny and one worker process
     with one task thread), started as a user would; stop() kills what is left."""
 
-    def __init__(self, workers=2, worker_args=(), env=None):
+    def __init__(self, workers=2, worker_args=(), env=None, hosts=None, prefix=None):
+        """hosts: the scheduler's address and each worker's (default all 127.0.0.1);
+        prefix(k): the command that runs process k (0 the scheduler), e.g. ip netns exec."""
+        hosts = hosts or ["127.0.0.1"] * (workers + 1)
+        prefix = prefix or (lambda k: [])
         self.port = _port()
-        self.address = f"tcp://127.0.0.1:{self.port}"
+        self.address = f"tcp://{hosts[0]}:{self.port}"
         e = tc.env(DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1", **(env or {}))
         self.scheduler = subprocess.Popen(
-            ["dask", "scheduler", "--host", "127.0.0.1", "--port", str(self.port), "--no-dashboard"],
-            env=e, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            [*prefix(0), "dask", "scheduler", "--host", hosts[0], "--port", str(self.port),
+             "--no-dashboard"], env=e, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         self.workers = [subprocess.Popen(
-            ["dask", "worker", self.address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard",
-             "--name", f"w{k}", "--death-timeout", "60", *worker_args],
+            [*prefix(k + 1), "dask", "worker", self.address, "--host", hosts[k + 1], "--nthreads", "1",
+             "--nworkers", "1", "--no-dashboard", "--name", f"w{k}", "--death-timeout", "60",
+             *worker_args],
             env=e, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for k in range(workers)]
         self.client = distributed.Client(self.address, timeout=WAIT)
         self.client.wait_for_workers(workers, timeout=WAIT)
@@ -129,6 +135,74 @@ def test_subjects_in_flight_are_bounded(cohort, cluster, clean, tmp_path, monkey
                   **tc.SETTINGS)
     assert len(seen) == N and max(seen) <= 4, seen
     tc.same_study(sp.Study(out), sp.Study(clean))
+
+
+NETNS = ("spt-sched", "spt-w0", "spt-w1")   # the scheduler's host and two workers'
+
+
+def _ip(*args):
+    return subprocess.run(["ip", *args], capture_output=True, text=True, check=True)
+
+
+def _remove_hosts():
+    """Kill what runs in the namespaces (a killed nanny leaves its worker process), delete
+    them, the veth pairs and the bridge; whatever of them exists."""
+    for ns in NETNS:
+        pids = subprocess.run(["ip", "netns", "pids", ns], capture_output=True, text=True).stdout
+        for pid in map(int, pids.split()):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+    for dev in [f"spt-v{k}" for k in range(len(NETNS))] + ["spt-br"]:
+        subprocess.run(["ip", "link", "del", dev], capture_output=True)
+
+
+@pytest.fixture
+def hosts():
+    """Three hosts on a private network: a network namespace each, joined by veth pairs to a
+    bridge in this one (10.231.0.1); yields their addresses, removes them after."""
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2's ip")
+    _remove_hosts()   # what an interrupted run left
+    try:
+        _ip("link", "add", "spt-br", "type", "bridge")
+    except subprocess.CalledProcessError as e:
+        pytest.skip(f"this machine refuses network devices ({e.stderr.strip()})")
+    addresses = []
+    try:
+        _ip("addr", "add", "10.231.0.1/24", "dev", "spt-br")
+        _ip("link", "set", "spt-br", "up")
+        for k, ns in enumerate(NETNS):
+            _ip("netns", "add", ns)
+            _ip("link", "add", f"spt-v{k}", "type", "veth", "peer", "name", f"spt-p{k}")
+            _ip("link", "set", f"spt-p{k}", "netns", ns)
+            _ip("link", "set", f"spt-v{k}", "master", "spt-br", "up")
+            for cmd in (("addr", "add", f"10.231.0.{k + 2}/24", "dev", f"spt-p{k}"),
+                        ("link", "set", f"spt-p{k}", "up"), ("link", "set", "lo", "up")):
+                _ip("netns", "exec", ns, "ip", *cmd)
+            addresses.append(f"10.231.0.{k + 2}")
+        yield addresses
+    finally:
+        _remove_hosts()
+
+
+def test_workers_on_their_own_hosts(cohort, clean, hosts, tmp_path):
+    """The scheduler and each worker in a network namespace of its own (separate hosts on a
+    private network), the workers writing under a folder of the test (not the system's temporary
+    one): the study equals the loopback
+    cluster's, so nothing crosses between them but the network."""
+    c = Cluster(hosts=hosts, prefix=lambda k: ["ip", "netns", "exec", NETNS[k]],
+                worker_args=("--local-directory", str(tmp_path / "worker")))
+    try:
+        out = tmp_path / "study"
+        code, log = _finish(_run(cohort, out, c.address))
+        assert code == 0, log
+        assert "2 workers" in log and c.address in log
+        tc.same_study(sp.Study(out), sp.Study(clean), tol=1e-9)
+    finally:
+        c.stop()
 
 
 def test_killed_worker_loses_nothing(cohort, cluster, clean, tmp_path):
