@@ -6,6 +6,7 @@ add-on; bpy is imported only when Blender registers it.
 import sys
 
 from . import _load_native
+from ._version import VERSION
 
 if "bpy" in sys.modules:
     # Blender 3.x runs a --python script in a __main__ module whose namespace it frees when
@@ -25,7 +26,7 @@ native_isa = _load_native.native_isa  # which build was loaded: "x86-64-v4", ...
 bl_info = {
     "name": "SPHARM Tools",
     "author": "spharm-tools developers",
-    "version": (0, 1, 0),
+    "version": VERSION,
     "blender": (3, 4, 0),
     "location": "View3D > Sidebar > SPHARM",
     "description": "SPHARM modeling, registration and morphing of surfaces",  # longer is cut in Preferences

@@ -135,7 +135,7 @@ def test_cli_forwards_the_report_options(monkeypatch):
     def record(study, out, **options):
         seen.update(study=study, out=out, options=options)
 
-    monkeypatch.setattr(report, "make_report", record)
+    monkeypatch.setattr(cli, "make_report", record)   # the name the CLI calls
     assert cli.main(["report", "S", "--out", "D", "--column", "dx", "--a", "ctl",
                      "--n-perm", "99", "--covariates", "age,sex", "--shrinkage", "0", "--no-renders"]) == 0
     assert seen == {"study": "S", "out": "D",

@@ -64,7 +64,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpharmError
-from .. import bl_info
+from .._version import VERSION
 from .evaluation import shape_model_quality
 from .manifest import FILE_COLUMNS, column_values, read_manifest, subject_key  # noqa: F401 (subject_key: API)
 
@@ -87,7 +87,7 @@ def _zarr():
 
 
 def version():
-    return ".".join(map(str, bl_info["version"]))
+    return ".".join(map(str, VERSION))
 
 
 def _group(path, mode):
