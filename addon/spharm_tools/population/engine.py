@@ -57,9 +57,9 @@ CONNECT_TIMEOUT = 30
 WORKER_TIMEOUT = 60
 ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc)://[^\s/:]+(:\d+)?$")
 # Subjects in flight on a Dask cluster: at most this many per worker thread (and at least
-# MIN_IN_FLIGHT), the next submitted as one is written. The client and its scheduler keep
-# state per submitted task: 20,000 subjects submitted at once held about 1.9 GB in the client
-# (BENCHMARKS.md, "Study scale").
+# MIN_IN_FLIGHT), the next submitted as one is written: the client and its scheduler keep
+# state per submitted task, so submitting a whole study at once grew the client with the
+# study (BENCHMARKS.md, "Study scale").
 IN_FLIGHT_PER_THREAD = 4
 MIN_IN_FLIGHT = 16
 

@@ -12,10 +12,8 @@ The first pass over it reads the source once, block by block (the next block is 
 this one is used), and copies it into a temporary zarr array (uncompressed, in scratch=, by
 default the system's temporary folder; removed with the Points) chunked by subject blocks
 and by point chunks, so that every later pass, by subjects (Procrustes, randomised PCA) or by
-points (the tests, Gram PCA), reads only that copy. Measured on 2,000 subjects x 2,562
-points (a store of one group per subject): a pass over the store 3.2 s, the first pass
-(writing the copy) 5.6 s, every later pass 0.09 s, by subject blocks or by point chunks
-(15 under 128 MB), where without the copy each point chunk would cost a pass of the store.
+points (the tests, Gram PCA), reads only that copy (without it each point chunk would cost
+a pass of the store; the passes' costs: bench/results/streaming.md).
 
   * Procrustes (`align`): statistics._gpa's algorithm, initialisation and stopping
     rule, one pass per iteration (the first also the copy), one more for the final
@@ -28,15 +26,9 @@ points (a store of one group per subject): a pass over the store 3.2 s, the firs
     kept Ritz pair's residual |D^T u - s v| is below tol s_1 (a SpharmError after max_iter
     passes: modes in a flat part of the spectrum do not separate). The default
     (method=None) is "gram" when gram_bytes fits half the budget, else "randomized".
-    Measured on 2,000 subjects x 2,562 points (after Procrustes, 8 s): k = 20, Gram 3.9 s,
-    randomised 2.5 s (7 passes); k = 50, Gram 4.0 s, randomised not converged in 60
-    passes (l = 100; the modes past 50 are noise of nearly equal variance); whole pca() of 2,000 x
-    10,242 points under 512 MB: Gram 22 s, randomised 44 s. Gram's cost grows as
-    n^2 P + n^3 (syevr of k = 20: 0.7 s at n = 2,000, 9.2 s at 4,000), so that at 20,000
-    subjects x 10,242 points it needs G of 3.2 GB and, extrapolated, about 5 min for the
-    product and 20 min for the eigenpairs: the default budget then takes the randomised
-    method (compute per pass 4 n 3P l flops, 10 s at 10 GFLOP/s for k = 20, plus one
-    read of the copy).
+    Gram's cost grows as n^2 P + n^3 and its matrix as n^2, so for tens of thousands of
+    subjects the default budget takes the randomised method (compute per pass 4 n 3P l
+    flops plus one read of the copy); the methods measured: bench/results/streaming.md.
   * Tests (statistics.group_test, glm.glm with a Points): statistics._linear_test itself,
     two passes over point chunks; all arithmetic is per point but the whitening's floor
     (the first pass's largest eigenvalue) and the maxima over the surface (combined by max
@@ -58,18 +50,13 @@ k modes, l as above):
   randomised PCA, besides               8 l (n + 9 P) (Q, D^T Y, Y, the Ritz vectors)
   per subject and per point             13 x 8 n (transforms), about 100 x 8 P (results)
 so that the statistics hold about memory (the budget: memory=, MEMORY_BUDGET by default)
-plus the source's blocks (189 MB for 256 subjects of 10,242 points) and the results
-(the modes: 24 k P). The process' resident size adds the interpreter and packages (about
-180 MB) and what the allocator keeps: measured (bench/bench_scale.py --stats-only, peak
-ru_maxrss less the resident size before): 2,000 x 10,242 points (491 MB) under 512 MB,
-pca 472 MB and the 5,000-permutation test 519 MB, of which the arrays 266 MB each (in
-memory 2,036 and 3,759 MB; under the default budget 1,013 and 1,133 MB);
-2,000 x 2,562 under 128 MB, 233 and 186 MB, of which the arrays 98 and 76 MB (glibc keeps
-freed blocks below 32 MB in its heaps; with MALLOC_MMAP_THRESHOLD_=131072, 121 and 107 MB).
+plus the source's blocks and the results (the modes: 24 k P). The process' resident size
+adds the interpreter and packages and what the allocator keeps (glibc keeps freed blocks
+below 32 MB in its heaps); the peaks measured: bench/results/streaming.md.
 The copy needs 24 n P bytes of disk in scratch (4.9 GB for 20,000 x 10,242); a process
 killed by a signal leaves it there (a folder spharm-points-*).
 `out_of_core` says when a study's statistics run here: when IN_MEMORY_COPIES times its
-points exceed the budget (20,000 x 10,242 points: 39 GB in memory, out of core by default).
+points exceed the budget.
 """
 import shutil
 import tempfile
@@ -89,8 +76,7 @@ MEMORY_BUDGET = 2 << 30
 BLOCK_COPIES = 6
 CHUNK_COPIES = 8
 # The in-memory functions' peak over the points' size (points, aligned, centred or residual
-# and whitened copies, temporaries): measured 5.1 for pca, 7.7 for a group test with a
-# covariate (ru_maxrss less the memory before, 2,000 subjects x 2,562 points).
+# and whitened copies, temporaries; measured: bench/results/streaming.md).
 IN_MEMORY_COPIES = 8
 OVERSAMPLE = 10
 RANDOMIZED_TOL = 1e-10
