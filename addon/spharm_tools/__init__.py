@@ -6,7 +6,6 @@ add-on; bpy is imported only when Blender registers it.
 import sys
 
 from . import _load_native
-from ._version import VERSION
 
 if "bpy" in sys.modules:
     # Blender 3.x runs a --python script in a __main__ module whose namespace it frees when
@@ -26,7 +25,7 @@ native_isa = _load_native.native_isa  # which build was loaded: "x86-64-v4", ...
 bl_info = {
     "name": "SPHARM Tools",
     "author": "spharm-tools developers",
-    "version": VERSION,
+    "version": (0, 1, 0),  # a literal: see _version.py
     "blender": (3, 4, 0),
     "location": "View3D > Sidebar > SPHARM",
     "description": "SPHARM modeling, registration and morphing of surfaces",  # longer is cut in Preferences
