@@ -105,9 +105,8 @@ rm -f "$work"/wheels/numpy-*.whl
 
 # 3. The package, its manifest listing the wheels, built by Blender's builder.
 pkg="$work/stage/spharm_tools"
+bash scripts/stage_addon.sh "$work/stage"  # the modules, manifest and package data
 mkdir -p "$pkg/wheels"
-(cd addon && find spharm_tools \( -name '*.py' -o -name '*.toml' \) -not -path '*/_wheels/*') | while read -r f; do
-  mkdir -p "$work/stage/$(dirname "$f")"; cp "addon/$f" "$work/stage/$f"; done
 cp "$work"/wheels/*.whl "$pkg/wheels/"
 "$py" - "$pkg" <<'PY'
 import sys
