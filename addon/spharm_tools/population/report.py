@@ -16,16 +16,15 @@ from ..errors import SpharmError
 from . import report_figures, report_page
 from .glm import numeric_column
 from .report_figures import draw_surface, significance_colours
-from .report_renders import (BATCH, RENDER_MODES, SIGMAS, blender_command, blender_env,
+from .report_renders import (BATCH, RENDER_MODES, blender_command, blender_env,
                              regress_render_names, render, render_names)
 from .statistics import ALPHA, N_PERM, SHAPE_PROCRUSTES
 from .store import Study
 from .view import RENDER_PERCENTILES
 
 __all__ = ["make_report", "regression_section", "glm_section", "mixed_section",
-           "classification_section", "BATCH", "RENDER_MODES", "SIGMAS", "blender_command",
-           "blender_env", "render_names", "regress_render_names", "draw_surface",
-           "significance_colours"]
+           "classification_section", "BATCH", "RENDER_MODES", "blender_command", "blender_env",
+           "render_names", "regress_render_names", "draw_surface", "significance_colours"]
 
 
 def _open_study(study):
@@ -128,7 +127,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
                      f"{failed} failed, {len(left) - failed} pending (Study.status() says why)")
     if renders:
         found, note = render(blender, path, column, a, b, test, covariates, alpha, out / "renders",
-                              timeout, regress)
+                             timeout, regress)
         if note:
             notes.append(note)
     else:

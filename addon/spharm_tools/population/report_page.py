@@ -129,10 +129,11 @@ def _test_section(title, what, facts, alpha):
 
 def glm_section(column, test, tfce, facts, alpha):
     """The section of the per-point GLM `test` of a column (facts: its report.json entry)."""
-    what = (f"{_statistic_name(test.test)} of "
-            f"<code>{html.escape(column)}</code> per point, {test.n_perm} Freedman-Lane "
-            f"permutations, family-wise p by {'TFCE (E = 1, H = 2)' if tfce else 'the maximum statistic'}"
-            f"; covariates: {html.escape(', '.join(test.covariates) or 'none')}.")
+    fwe = "TFCE (E = 1, H = 2)" if tfce else "the maximum statistic"
+    covariates = html.escape(", ".join(test.covariates) or "none")
+    what = (f"{_statistic_name(test.test)} of <code>{html.escape(column)}</code> per point, "
+            f"{test.n_perm} Freedman-Lane permutations, family-wise p by {fwe}; covariates: "
+            f"{covariates}.")
     return _test_section(f"GLM: {column}", what, facts, alpha)
 
 
