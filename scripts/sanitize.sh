@@ -25,12 +25,9 @@ if grep -q '^build spharm_gtest[ :]' "$dir/build.ninja"; then
   ctest --test-dir "$dir" --output-on-failure
 fi
 cmake --build "$dir"
-# The add-on's Python files beside the sanitized module, so the tree's own build is untouched.
-mkdir -p "$dir/python/spharm_tools"
-(cd addon/spharm_tools && find . -name '*.py' -o -name '*.toml') | while read -r f; do
-  mkdir -p "$dir/python/spharm_tools/$(dirname "$f")"
-  cp "addon/spharm_tools/$f" "$dir/python/spharm_tools/$f"
-done
+# The add-on's package (modules and package data) beside the sanitized module, so the tree's
+# own build is untouched.
+bash scripts/stage_addon.sh "$dir/python"
 # Python is not built with ASan: the runtime must be loaded first. Leak checking is off (the
 # interpreter's own allocations at exit are not ours).
 asan=$(${CXX:-c++} -print-file-name=libasan.so)
