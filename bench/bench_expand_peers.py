@@ -6,7 +6,8 @@
 
 spharm-tools' expand (each method asked for) against ducc0's LSMR fit of scattered points,
 ducc0.sht.pseudo_analysis_general (epsilon 1e-6, at most 200 iterations, one LSMR per
-coordinate): ducc0 is installed in the benchmark's environment only (pip install ducc0), it
+coordinate; --ducc-maxiter 200 1000 3000 adds a contender per cap, to see how many iterations
+ducc0 needs to reach the optimum where 200 stop short of it): ducc0 is installed in the benchmark's environment only (pip install ducc0), it
 is no dependency of the package. Per case and thread count one child process (OMP_NUM_THREADS
 and ducc0's nthreads set alike) runs the contenders in turn, --repeats rounds, so that the
 load of the shared machine falls on all alike; the table gives the median and min-max time.
@@ -63,7 +64,7 @@ else:
 def rms(C):
     return float(np.sqrt(((V - sp.reconstruct(C, S)) ** 2).sum() / len(V)))
 
-def ducc_fit():
+def ducc_fit(maxiter):
     import ducc0
     theta, phi = sp.sphere_angles(S)
     loc = np.ascontiguousarray(np.stack([theta, phi], 1))
@@ -74,7 +75,7 @@ def ducc_fit():
     for k in range(3):
         alm, stop, it, *_ = ducc0.sht.pseudo_analysis_general(
             lmax=L, map=np.ascontiguousarray(V[:, k][None]), loc=loc, spin=0, nthreads=threads,
-            maxiter=200, epsilon=1e-6)
+            maxiter=maxiter, epsilon=1e-6)
         a = alm[0]
         C[l_of * l_of + l_of + m_of, k] = a
         neg = m_of > 0
@@ -86,7 +87,9 @@ def ours(method):
     C, info = sp.expand(V, S, L, method, return_info=True)
     return C, dict(used=info["method"], iterations=str(info["iterations"]))
 
-contenders = {} if args.get("label") else {"ducc0": ducc_fit}
+caps = args["ducc_maxiter"]
+contenders = {} if args.get("label") else {
+    "ducc0" + ("" if cap == 200 else f" ({cap} it.)"): (lambda cap: lambda: ducc_fit(cap))(cap) for cap in caps}
 for m in args["methods"]:
     name = "spharm " + m + (f" [{args['label']}]" if args.get("label") else "")
     contenders[name] = (lambda m: lambda: ours(m))(m)
@@ -109,7 +112,8 @@ def load():
 def run_case(case, surface, sphere, threads, args, pkg, label=""):
     env = dict(os.environ, OMP_NUM_THREADS=str(threads))
     payload = json.dumps(dict(L=args.degree, threads=threads, case=case, surface=surface, sphere=sphere,
-                              methods=args.methods, repeats=args.repeats, label=label))
+                              methods=args.methods, repeats=args.repeats, label=label,
+                              ducc_maxiter=args.ducc_maxiter))
     l0 = load()
     out = subprocess.run([sys.executable, "-c", CHILD, pkg, payload], capture_output=True, text=True, env=env)
     if out.returncode != 0:
@@ -139,6 +143,8 @@ def main():
     ap.add_argument("--cases", nargs="+", default=None, help="random_134k and/or shared surface names")
     ap.add_argument("--maps", nargs="+", default=[], help="shared meshes to fit on spharm-tools' own map")
     ap.add_argument("--map-cache", default="/tmp/spharm_bench_maps")
+    ap.add_argument("--ducc-maxiter", type=int, nargs="+", default=[200],
+                    help="ducc0's iteration caps, one contender each (200: the issue's)")
     ap.add_argument("--pkg", default=str(ROOT / "addon"))
     ap.add_argument("--baseline-pkg", default=None, help="addon/ folder of another build to run alongside")
     ap.add_argument("--baseline-label", default="baseline")
@@ -171,7 +177,7 @@ def main():
             if n is None or n < K:
                 continue
             best = results.get("spharm lsf", {}).get("rms")
-            for name, x in sorted(results.items(), key=lambda kv: kv[0] != "ducc0"):
+            for name, x in sorted(results.items(), key=lambda kv: not kv[0].startswith("ducc0")):
                 t = x["times"]
                 excess = "" if best is None else f"{x['rms'] ** 2 / best ** 2 - 1:.1e}"
                 row = (case, n, threads, name, f"{statistics.median(t):.2f} ({min(t):.2f}-{max(t):.2f})",

@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
 import spharm_tools.core as sp  # noqa: E402
-from spharm_tools.population import report, statistics as st  # noqa: E402
+from spharm_tools.population import report_figures, statistics as st  # noqa: E402
 
 DEGREE, LEVEL = 15, 4
 
@@ -78,14 +78,14 @@ def figure(results, F, path):
             ax = fig.add_subplot(len(results), len(cols), r * len(cols) + c + 1,
                                  projection="3d")
             if c < 3:
-                report.draw_surface(ax, shapes[c], F)
+                report_figures.draw_surface(ax, shapes[c], F)
             elif c == 3:
-                colour, _ = report.significance_colours(hot.p, F, 0.05, hot.n_perm, plt)
-                report.draw_surface(ax, mean, F, colour)
+                colour, _ = report_figures.significance_colours(hot.p, F, 0.05, hot.n_perm, plt)
+                report_figures.draw_surface(ax, mean, F, colour)
             else:
                 lim = np.abs(nt.statistic).max()
                 face = nt.statistic[F].mean(axis=1)
-                report.draw_surface(ax, mean, F, plt.get_cmap("RdBu_r")(0.5 + face / (2 * lim)))
+                report_figures.draw_surface(ax, mean, F, plt.get_cmap("RdBu_r")(0.5 + face / (2 * lim)))
             ax.set_title(f"{name}: {cols[c]}" if c == 0 else cols[c], fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=90)

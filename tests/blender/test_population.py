@@ -299,10 +299,10 @@ def test_report_renders_from_the_reports_own_test_settings(ctx, study, tmp_path,
     # The report's Blender command line carries every setting of its group test, so the
     # rendered significance map is the page's test, not the defaults.
     from types import SimpleNamespace
-    from spharm_tools.population import report
+    from spharm_tools.population import report_renders
     population.open_study(study)
     test = SimpleNamespace(test="normal_t", n_perm=252, seed=7, procrustes="similarity", shrinkage=0.25)
-    cmd = report.blender_command("blender", study.path, "group", "a", "b", test, ("age", "site"), 0.01,
+    cmd = report_renders.blender_command("blender", study.path, "group", "a", "b", test, ("age", "site"), 0.01,
                                  tmp_path / "renders")
     argv = cmd[cmd.index("--") + 1:]
     argv = argv[:argv.index("--renders")] + ["--output", str(tmp_path / "r.blend"), "--modes", "1"]

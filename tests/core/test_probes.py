@@ -273,7 +273,8 @@ def test_points_dask_equals_points(clean):
 
 @pytest.mark.slow  # Dask processes or a whole report
 def test_report_counts_failed_subjects_and_shows_no_stale_renders(tmp_path):
-    from spharm_tools.population.report import make_report, render_names
+    from spharm_tools.population.report import make_report
+    from spharm_tools.population.report_renders import render_names
     c = tc.make(tmp_path / "c", 8)
     V, F = tc.blob()
     sp.save_mesh(tmp_path / "c" / "hole.ply", V, F[2:])

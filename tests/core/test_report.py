@@ -13,7 +13,7 @@ import pytest
 
 import spharm_tools.core as sp
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import analyses, report, statistics as st
+from spharm_tools.population import analyses, report, report_renders, statistics as st
 
 pytestmark = pytest.mark.slow  # see the development loop in README
 
@@ -56,7 +56,7 @@ import json, sys, pathlib
 json.dump(sys.argv[1:], open({str(log)!r}, "w"))
 if {write!r}:
     out = pathlib.Path(sys.argv[sys.argv.index("--renders") + 1])
-    for name in {report.render_names()!r}:
+    for name in {report_renders.render_names()!r}:
         (out / name).write_bytes({PNG!r})
 if {exit_code}:
     print("batch.py: error: unrecognized arguments: --study", file=sys.stderr)
@@ -92,13 +92,13 @@ def test_report_runs_blender_headless_with_the_documented_command(tmp_path):
     out = tmp_path / "report"
     res = report.make_report(study, out, n_perm=100, blender=str(exe))
     argv = json.loads(log.read_text())
-    assert argv == ["-b", "--python-exit-code", "1", "--python", str(report.BATCH), "--",
+    assert argv == ["-b", "--python-exit-code", "1", "--python", str(report_renders.BATCH), "--",
                     "--study", str(tmp_path / "study"), "--stats", "group:ctl:pat",
                     "--statistic", "hotelling", "--n-perm", "100", "--seed", "0", "--alpha", "0.05",
                     "--test-procrustes", "rigid", "--shrinkage", "0.0", "--renders", str(out / "renders")]
-    assert report.BATCH.name == "batch.py" and report.BATCH.is_file()
+    assert report_renders.BATCH.name == "batch.py" and report_renders.BATCH.is_file()
     page = res["html"].read_text()
-    names = report.render_names()
+    names = report_renders.render_names()
     assert len(names) == 1 + 3 * 3 + 2 and res["notes"] == []
     for name in names:
         assert f'src="renders/{name}"' in page
@@ -153,6 +153,6 @@ def test_blender_child_keeps_its_own_python(tmp_path):
         pytest.skip("no blender on PATH")
     run = subprocess.run([exe, "-b", "--factory-startup", "--python-exit-code", "1", "--python-expr",
                           "import numpy, sys; print('numpy from', numpy.__file__)"],
-                         capture_output=True, text=True, timeout=300, env=report.blender_env())
+                         capture_output=True, text=True, timeout=300, env=report_renders.blender_env())
     assert run.returncode == 0, run.stdout[-600:] + run.stderr[-600:]
     assert "numpy from" in run.stdout

@@ -26,11 +26,9 @@ import bpy
 import numpy as np
 
 from ..errors import SpharmError
+from ..population.report_renders import RENDER_MODES, SIGMAS  # the renders the report shows
 from . import morph, population
 from .render import setup_render
-
-RENDER_SIGMAS = (("m2", -2.0), ("0", 0.0), ("p2", 2.0))
-RENDER_MODES = 3
 
 
 def parse_args(argv):
@@ -191,7 +189,7 @@ def render_all(scene, mean, plain, folder, stats):
         population.set_mode(mean, k, 0.0)
     render_still(scene, folder / "mean.png")
     for k in range(1, min(RENDER_MODES, modes) + 1):
-        for tag, sigma in RENDER_SIGMAS:
+        for tag, sigma in SIGMAS:
             population.set_mode(mean, k, sigma)
             render_still(scene, folder / f"mode{k}_{tag}.png")
         population.set_mode(mean, k, 0.0)

@@ -5,7 +5,7 @@ of modes 1-3 at -2, 0 and +2 sigma and of the significance map.
 
 make_report composes three parts: report_figures (the matplotlib figures), report_renders
 (the headless Blender child that renders, and its command line) and report_page (the HTML,
-filled into the template report_page.html). The names others call stay importable from here.
+filled into the template report_page.html).
 """
 import json
 from pathlib import Path
@@ -15,16 +15,13 @@ import numpy as np
 from ..errors import SpharmError
 from . import report_figures, report_page
 from .glm import numeric_column
-from .report_figures import draw_surface, significance_colours
-from .report_renders import (BATCH, RENDER_MODES, blender_command, blender_env,
-                             regress_render_names, render, render_names)
+from .report_renders import RENDER_MODES, regress_render_names, render, render_names
 from .statistics import ALPHA, N_PERM, SHAPE_PROCRUSTES
 from .store import Study
 from .view import RENDER_PERCENTILES
 
 __all__ = ["make_report", "regression_section", "glm_section", "mixed_section",
-           "classification_section", "BATCH", "RENDER_MODES", "blender_command", "blender_env",
-           "render_names", "regress_render_names", "draw_surface", "significance_colours"]
+           "classification_section"]
 
 
 def _open_study(study):
