@@ -1,5 +1,5 @@
 """The Python layer's one Kabsch solve: the proper rotation that best fits weighted point
-sets (statistics.py's Procrustes; correspondence.py's rigid fit, which adds the centroids).
+sets (shape_model.py's Procrustes; correspondence.py's rigid fit, which adds the centroids).
 The native core has its own (native/src), used by registration and SHREC."""
 import numpy as np
 

@@ -10,7 +10,7 @@ from bpy.props import BoolProperty, EnumProperty, IntProperty, PointerProperty, 
 from ..errors import SpharmError
 from ..population import view
 from ..population.classify import METHODS
-from ..population.statistics import N_PERM, STATISTICS
+from ..population.inference import N_PERM, STATISTICS
 from . import operators, population, properties
 
 _STATISTIC_TEXT = {"hotelling": ("Hotelling T\u00b2", "Per point, on the 3-D displacement"),

@@ -6,8 +6,9 @@
 
 manifest.py: the CSV; pipeline.py: one subject; engine.py: Dask execution; store.py: the
 zarr study store and its reader (API in its docstring); cli.py: the console script;
-statistics.py (with glm.py, mixed.py, classify.py, tfce.py): the analyses, and analyses.py
-the study's methods for them (StatisticsMixin).
+shape_model.py (Procrustes, mean, PCA) and inference.py (the permutation tests; with glm.py,
+mixed.py, classify.py, tfce.py): the analyses; streaming.py: the same out of core;
+analyses.py: the analyses of a study by name (Analyses, which Study holds and delegates to).
 Above the step modules, which it imports directly (core.py, the facade, re-exports this package).
 """
 from .engine import run_cohort

@@ -1,7 +1,11 @@
-"""A study's statistics by name: `StatisticsMixin` gives a class providing points(),
-coefficients(registered=True), table() and sampling the functions of statistics.py, glm.py,
-classify.py and mixed.py (those modules build on statistics.py; this one sits above them all,
-so each dependency points one way)."""
+"""A study's analyses by name: an `Analyses` is built from a study's point source (an object
+giving points(), coefficients(registered=True), table() and sampling) and runs on it the
+functions of shape_model.py, inference.py, glm.py, classify.py and mixed.py (those modules
+build on shape_model.py and inference.py; this one sits above them all, so each dependency
+points one way). A study holds one (Study.analyses) and gives its methods by name, each a
+thin delegation made by `delegate`: study.pca(...) is study.analyses.pca(...)."""
+import functools
+
 import numpy as np
 
 from ..errors import SpharmError
@@ -10,9 +14,9 @@ from . import classify as cl
 from . import glm as lm
 from . import mixed as mx
 from . import streaming as sm
-from .statistics import (N_PERM, SHAPE_PROCRUSTES, SPACES, TEST_PROCRUSTES, TEST_SHRINKAGE,
-                         ShapePCA, _align, _choice, _table_column, group_test, mean_shape, pca,
-                         pca_coefficients)
+from .inference import N_PERM, TEST_PROCRUSTES, TEST_SHRINKAGE, _table_column, group_test
+from .shape_model import (SHAPE_PROCRUSTES, SPACES, ShapePCA, _align, _choice, mean_shape, pca,
+                          pca_coefficients)
 
 
 def _covariate_matrix(table, covariates, n):
@@ -37,8 +41,8 @@ def _covariate_matrix(table, covariates, n):
 
 
 
-class StatisticsMixin:
-    """Statistics of a study, for a class providing ``points()`` (n, P, 3),
+class Analyses:
+    """Statistics of a study, read from `source`: an object with ``points()`` (n, P, 3),
     ``coefficients(registered=True)`` (n, (L+1)^2, 3), ``table()`` (dict of (n,) arrays,
     rows in the order of points()) and ``sampling`` ((Vs, Fs): the unit-sphere sampling mesh
     the points are reconstructed on); with ``points_dask()`` (the points as a dask array
@@ -46,14 +50,19 @@ class StatisticsMixin:
     memory= the budget in bytes (None: streaming.MEMORY_BUDGET), out_of_core= None to go
     out of core when the points exceed it (streaming.out_of_core), True or False to choose;
     the results are the same either way (to rounding), the memory each needs is in
-    streaming's docstring."""
+    streaming's docstring. procrustes, shrinkage: the tests' alignment and Hotelling's
+    covariance shrinkage where a call gives none (test_procrustes(), test_shrinkage())."""
+
+    def __init__(self, source, procrustes=TEST_PROCRUSTES, shrinkage=TEST_SHRINKAGE):
+        self.source = source
+        self._procrustes, self._shrinkage = procrustes, shrinkage
 
     def _streamed(self, out_of_core, memory):
         """The points as a streaming.Points when the statistics run out of core, else None."""
         if out_of_core is False:
             return None
         try:
-            X = self.points_dask() if hasattr(self, "points_dask") else None
+            X = self.source.points_dask() if hasattr(self.source, "points_dask") else None
         except ImportError:                        # dask is not installed
             X = None
         if X is None:
@@ -70,7 +79,7 @@ class StatisticsMixin:
         X = self._streamed(out_of_core, memory)
         if X is not None:
             return sm.align(X, procrustes).mean()
-        return mean_shape(self.points(), procrustes)
+        return mean_shape(self.source.points(), procrustes)
 
     def pca(self, k=None, procrustes=SHAPE_PROCRUSTES, space="points", *, memory=None,
             out_of_core=None, method=None):
@@ -78,17 +87,17 @@ class StatisticsMixin:
         "coefficients": on the registered coefficients (`pca_coefficients`), with mean and
         modes then evaluated on the sampling mesh, modes scaled to unit norm there and
         variance and scores rescaled to match (the complex coefficient mean and modes are
-        kept in coefficient_mean and coefficient_modes). Out of core (points only; class
-        docstring) by streaming.pca: method "gram", "randomized" or None (its choice), and
+        kept in coefficient_mean and coefficient_modes). Out of core (points only; see
+        `Analyses`) by streaming.pca: method "gram", "randomized" or None (its choice), and
         k=None there only when all the modes fit half the budget."""
         _choice(space, SPACES, "space")
         if space == "points":
             X = self._streamed(out_of_core, memory)
             if X is not None:
                 return sm.pca(X, k, procrustes, method=method)
-            return pca(self.points(), k, procrustes)
-        res = pca_coefficients(self.coefficients(registered=True), k, procrustes)
-        Vs = np.asarray(self.sampling[0], dtype=np.float64)
+            return pca(self.source.points(), k, procrustes)
+        res = pca_coefficients(self.source.coefficients(registered=True), k, procrustes)
+        Vs = np.asarray(self.source.sampling[0], dtype=np.float64)
         modes = np.stack([reconstruct(M, Vs) for M in res.coefficient_modes])
         norm = np.sqrt((modes ** 2).sum(axis=(1, 2)))
         k_ = len(norm)
@@ -103,13 +112,14 @@ class StatisticsMixin:
 
     def test_procrustes(self):
         """The alignment group_test uses when none is given: TEST_PROCRUSTES, unless the
-        class knows its points are already in one frame."""
-        return TEST_PROCRUSTES
+        analyses were built with another (for points already in one frame)."""
+        return self._procrustes
 
     def test_shrinkage(self):
         """Hotelling's covariance shrinkage group_test uses when none is given:
-        TEST_SHRINKAGE, unless the class knows its points are registered."""
-        return TEST_SHRINKAGE
+        TEST_SHRINKAGE, unless the analyses were built with another (for registered
+        points)."""
+        return self._shrinkage
 
     def group_test(self, column, a, b, statistic="hotelling", n_perm=N_PERM, covariates=(),
                    seed=0, client=None, *, procrustes=None, shrinkage=None, tfce=False,
@@ -119,7 +129,7 @@ class StatisticsMixin:
         statistic="normal_t" the normals are those of the aligned mean on the sampling mesh;
         tfce: TFCE on the sampling mesh (see `group_test`; in memory only).
         procrustes: None for `test_procrustes()`; shrinkage: None for `test_shrinkage()`.
-        memory, out_of_core: see the class docstring."""
+        memory, out_of_core: see `Analyses`."""
         X, table, Z, names, faces, procrustes, shrinkage = self._test_inputs(
             covariates, statistic, tfce, procrustes, shrinkage, memory, out_of_core)
         labels = _table_column(table, column, len(X))
@@ -137,10 +147,10 @@ class StatisticsMixin:
         if shrinkage is None:
             shrinkage = self.test_shrinkage()
         X = self._streamed(out_of_core, memory)
-        X = self.points() if X is None else X
-        table = self.table()
+        X = self.source.points() if X is None else X
+        table = self.source.table()
         Z, names = _covariate_matrix(table, covariates, len(X))
-        faces = self.sampling[1] if statistic == "normal_t" or tfce is not False else None
+        faces = self.source.sampling[1] if statistic == "normal_t" or tfce is not False else None
         return X, table, Z, names, faces, procrustes, shrinkage
 
     def glm(self, test, covariates=(), statistic="hotelling", n_perm=N_PERM, seed=0,
@@ -175,13 +185,13 @@ class StatisticsMixin:
         "points", "coefficients" (registered) or "pca:k"; cv "loo" or k folds), with its
         permutation p-value. The points are aligned by `test_procrustes()` unless
         procrustes is given. Returns a `classify.Classification`."""
-        X = _align(self.points(), self.test_procrustes() if procrustes is None else procrustes,
-                   None)[0]
-        table = self.table()
+        X = _align(self.source.points(),
+                   self.test_procrustes() if procrustes is None else procrustes, None)[0]
+        table = self.source.table()
         labels = _table_column(table, column, len(X))
         ids = table.get("id")
         if features == "coefficients":
-            C = self.coefficients(registered=True)
+            C = self.source.coefficients(registered=True)
             F = np.concatenate([C.real, C.imag], axis=1)
             return cl.classify(F, labels, a, b, method, features, cv, n_perm, seed, points=X,
                                ids=ids)
@@ -207,8 +217,8 @@ class StatisticsMixin:
         """The fitted shapes (len(at), P, 3) on the sampling mesh at the values `at` of the
         numeric column, the covariates (coded as in `group_test`) held at their means, in
         the study's frame (aligned by `test_procrustes()` unless procrustes is given)."""
-        X = self.points()
-        table = self.table()
+        X = self.source.points()
+        table = self.source.table()
         x = lm.numeric_column(table, column, len(X))
         if x is None:
             raise SpharmError(f"column {column!r} is not numeric: regress sweeps a number "
@@ -221,3 +231,15 @@ class StatisticsMixin:
                               f"{np.flatnonzero(bad)[:10].tolist()}")
         return lm.regress(X, cols, 0, at, self.test_procrustes() if procrustes is None
                           else procrustes)
+
+
+def delegate(name):
+    """The method `name` of `Analyses` as a method of a class holding an Analyses in
+    self.analyses (Study): a call of self.analyses.<name> with the same arguments, the
+    same signature and docstring (functools.wraps) and the same result."""
+    method = getattr(Analyses, name)
+
+    @functools.wraps(method)
+    def call(self, *args, **kwargs):
+        return getattr(self.analyses, name)(*args, **kwargs)
+    return call

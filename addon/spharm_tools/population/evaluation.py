@@ -6,7 +6,7 @@ surface (so that points sliding along the surface earn nothing).
 
 points (n, P, 3): corresponding points of n shapes; faces (M, 3): a triangulation of the
 point indices (a study's sampling mesh), so that shape i's points triangulate its surface.
-Before anything, the shapes are aligned by similarity Procrustes (statistics.procrustes)
+Before anything, the shapes are aligned by similarity Procrustes (shape_model.procrustes)
 and each is scaled to unit RMS radius (sqrt(mean_p |x_p - centroid|^2) = 1), so that every
 distance is a fraction of the shape's size. The model: PCA of the aligned shapes as 3P
 vectors. Index k - 1 of each array is the model with k modes, k = 1..k_max:
@@ -37,7 +37,7 @@ between correspondences.
 import numpy as np
 
 from ..errors import SpharmError
-from .statistics import _pca, _points, procrustes
+from .shape_model import _pca, _points, procrustes
 from .synthetic import TriangleSurface
 
 N_SAMPLES = 200
@@ -54,7 +54,7 @@ def unit_rms(points):
 
 
 def _model(Z, P):
-    """Mean (D,), modes (D, r) and variances (r,) of the rows of Z (m, D = 3P): statistics._pca
+    """Mean (D,), modes (D, r) and variances (r,) of the rows of Z (m, D = 3P): shape_model._pca
     (unweighted; each mode's largest component positive, so that the random shapes of the
     specificity are reproducible)."""
     mean, modes, variance, _, _ = _pca(Z.reshape(len(Z), P, 3), None, np.ones(P))

@@ -1,5 +1,5 @@
 """The general linear model per point: shape against a numeric regressor (age, a score, a
-dose) with covariates, tested exactly as `statistics.group_test` tests a grouping (the same
+dose) with covariates, tested exactly as `inference.group_test` tests a grouping (the same
 engine: Freedman-Lane permutations, max-statistic FWE, Benjamini-Hochberg FDR, optional
 TFCE), and the fitted shapes at chosen values of a regressor (`regress`).
 
@@ -12,20 +12,22 @@ two-level grouping is the case x = the indicator of one group, which is `group_t
 import numpy as np
 
 from ..errors import SpharmError
-from . import statistics as st
+from .inference import (CHUNK_BYTES, N_PERM, TEST_PROCRUSTES, TEST_SHRINKAGE, _check_options,
+                        _design, _linear_test, _table_column)
+from .shape_model import _align, _points
 
 
-def glm(X, regressor, statistic="hotelling", n_perm=st.N_PERM, covariates=None, seed=0,
+def glm(X, regressor, statistic="hotelling", n_perm=N_PERM, covariates=None, seed=0,
         normals=None, client=None, *, faces=None, covariate_names=None, name="regressor",
-        procrustes=st.TEST_PROCRUSTES, shrinkage=st.TEST_SHRINKAGE,
-        chunk_bytes=st.CHUNK_BYTES, tfce=False):
+        procrustes=TEST_PROCRUSTES, shrinkage=TEST_SHRINKAGE,
+        chunk_bytes=CHUNK_BYTES, tfce=False):
     """Per-point test of the numeric regressor (n,) on the points X (n, P, 3), with
-    covariates (None, (n,) or (n, m)) regressed out; options as `statistics.group_test`
+    covariates (None, (n,) or (n, m)) regressed out; options as `inference.group_test`
     (random permutations always: no exact enumeration for a numeric regressor). name: the
-    regressor's name in the result. Returns a `statistics.GroupTest`."""
-    X = st._points(X)
+    regressor's name in the result. Returns a `inference.GroupTest`."""
+    X = _points(X)
     n = X.shape[0]
-    st._check_options(statistic, procrustes, shrinkage, n_perm)
+    _check_options(statistic, procrustes, shrinkage, n_perm)
     x = np.asarray(regressor)
     try:
         x = x.astype(np.float64)
@@ -39,16 +41,16 @@ def glm(X, regressor, statistic="hotelling", n_perm=st.N_PERM, covariates=None, 
     if bad.any():
         raise SpharmError(f"the regressor {name!r} is missing or not finite in subject rows "
                           f"{np.flatnonzero(bad)[:10].tolist()}")
-    Zc, names = st._design(covariates, n, covariate_names, np.ones(n, bool))
-    return st._linear_test(X, x, Zc, names, statistic, n_perm, seed, normals, client, faces,
-                           procrustes, shrinkage, chunk_bytes, regressor=name, tfce=tfce)
+    Zc, names = _design(covariates, n, covariate_names, np.ones(n, bool))
+    return _linear_test(X, x, Zc, names, statistic, n_perm, seed, normals, client, faces,
+                        procrustes, shrinkage, chunk_bytes, regressor=name, tfce=tfce)
 
 
-def regress(X, columns, column, at, procrustes=st.TEST_PROCRUSTES):
+def regress(X, columns, column, at, procrustes=TEST_PROCRUSTES):
     """The fitted shapes (len(at), P, 3) of the least-squares model X ~ 1 + columns (an
     (n, k) matrix whose column `column` is the regressor swept) at the values `at` of that
     regressor, the other columns held at their means. X (n, P, 3) is aligned first."""
-    X = st._align(st._points(X), procrustes, None)[0]
+    X = _align(_points(X), procrustes, None)[0]
     n, P, _ = X.shape
     D = np.column_stack([np.ones(n), np.asarray(columns, dtype=np.float64).reshape(n, -1)])
     at = np.atleast_1d(np.asarray(at, dtype=np.float64))
@@ -65,7 +67,7 @@ def regress(X, columns, column, at, procrustes=st.TEST_PROCRUSTES):
 
 def numeric_column(table, column, n):
     """The table's column as (n,) float, or None when it is not numeric."""
-    values = st._table_column(table, column, n)
+    values = _table_column(table, column, n)
     try:
         return values.astype(np.float64)
     except (TypeError, ValueError):

@@ -29,7 +29,9 @@ the subject's value. p, max-statistic p_fwe and Benjamini-Hochberg p_fdr as in
 import numpy as np
 
 from ..errors import SpharmError
-from . import statistics as st
+from .inference import (CHUNK_BYTES, GroupTest, N_PERM, TEST_PROCRUSTES, _TIE, _check_options,
+                        _design, _test_normals, _whiten)
+from .shape_model import _align, _points
 
 GRID = np.linspace(-10.0, 8.0, 37)    # log gamma
 GOLDEN_STEPS = 40
@@ -121,7 +123,7 @@ class _Fit:
         self.Q = np.linalg.qr(Ns)[0]
         Ys = _transform(np.ascontiguousarray(np.swapaxes(Y, 0, 1)), self.theta, blk, self.S)
         self.R = Ys - np.einsum("pnk,pkd->pnd", self.Q, np.einsum("pnk,pnd->pkd", self.Q, Ys))
-        self.W = np.swapaxes(st._whiten(np.swapaxes(self.R, 0, 1), Y.shape[2]), 0, 1)
+        self.W = np.swapaxes(_whiten(np.swapaxes(self.R, 0, 1), Y.shape[2]), 0, 1)
 
     def regressor(self, x):
         """The regressors x (B, n) transformed and made orthogonal to the nuisance: (B, P, n)."""
@@ -137,20 +139,20 @@ class _Fit:
         return (u * u).sum(-1), np.sign(u[..., 0]), c
 
 
-def mixed(X, regressor, subjects, statistic="hotelling", n_perm=st.N_PERM, covariates=None,
+def mixed(X, regressor, subjects, statistic="hotelling", n_perm=N_PERM, covariates=None,
           seed=0, normals=None, *, faces=None, covariate_names=None, name="regressor",
-          procrustes=st.TEST_PROCRUSTES, chunk_bytes=st.CHUNK_BYTES):
+          procrustes=TEST_PROCRUSTES, chunk_bytes=CHUNK_BYTES):
     """The repeated-measures test (module docstring) of the numeric regressor (n,) on the
     scans X (n, P, 3), scans grouped by `subjects` (n,); covariates, statistic, normals or
-    faces, procrustes as `statistics.group_test` (no shrinkage, no TFCE). Returns a
-    `statistics.GroupTest` with permutation "within-subject" or "between-subject" and
+    faces, procrustes as `inference.group_test` (no shrinkage, no TFCE). Returns a
+    `inference.GroupTest` with permutation "within-subject" or "between-subject" and
     variance_ratio (P,) the fitted gamma; effect (P, 3) the displacement per unit of the
     regressor (for time: the rate of change)."""
     from scipy.stats import false_discovery_control  # scipy is optional (pyproject's formats extra): imported on use
 
-    X = st._points(X)
+    X = _points(X)
     n, P, _ = X.shape
-    st._check_options(statistic, procrustes, 0.0, n_perm)
+    _check_options(statistic, procrustes, 0.0, n_perm)
     x = np.asarray(regressor, dtype=np.float64)
     if x.shape != (n,) or not np.isfinite(x).all():
         raise SpharmError(f"the regressor {name!r} must hold one finite number per scan ({n})")
@@ -158,7 +160,7 @@ def mixed(X, regressor, subjects, statistic="hotelling", n_perm=st.N_PERM, covar
     if subjects.shape != (n,):
         raise SpharmError(f"subjects must name one subject per scan ({n}), got shape {subjects.shape}")
     names_s, blk, sizes = _blocks(subjects)
-    Zc, names = st._design(covariates, n, covariate_names, np.ones(n, bool))
+    Zc, names = _design(covariates, n, covariate_names, np.ones(n, bool))
     m = Zc.shape[1]
     d = 3 if statistic == "hotelling" else 1
     dof = n - 2 - m
@@ -168,9 +170,9 @@ def mixed(X, regressor, subjects, statistic="hotelling", n_perm=st.N_PERM, covar
     within = any(np.ptp(x[blk == i]) > 0 for i in range(len(sizes)))
     if sizes.max() < 2:
         raise SpharmError("every subject has one scan: use glm (no repeated measures)")
-    X = st._align(X, procrustes, None)[0]
+    X = _align(X, procrustes, None)[0]
     if d == 1:
-        normals = st._test_normals(normals, faces, X)
+        normals = _test_normals(normals, faces, X)
         Y = np.einsum("npi,pi->np", X, normals)[..., None]
     else:
         Y = X
@@ -197,10 +199,10 @@ def mixed(X, regressor, subjects, statistic="hotelling", n_perm=st.N_PERM, covar
         else:
             xb = x[first][rng.permuted(np.tile(np.arange(len(sizes)), (B, 1)), axis=1)][:, blk]
         s = fit.stats(xb)[0]
-        counts += (s >= s_obs[None] - st._TIE).sum(axis=0)
+        counts += (s >= s_obs[None] - _TIE).sum(axis=0)
         maxima.append(s.max(axis=1))
     maxima = np.concatenate(maxima)
-    exceed = n_perm - np.searchsorted(np.sort(maxima), s_obs - st._TIE, side="left")
+    exceed = n_perm - np.searchsorted(np.sort(maxima), s_obs - _TIE, side="left")
     p, p_fwe = (1 + counts) / (1 + n_perm), (1 + exceed) / (1 + n_perm)
 
     def to_stat(s):
@@ -217,8 +219,8 @@ def mixed(X, regressor, subjects, statistic="hotelling", n_perm=st.N_PERM, covar
         value, max_null, size = sign * np.sqrt(t2), np.sqrt(to_stat(maxima)), sign * size
     else:
         value, max_null = t2, to_stat(maxima)
-    return st.GroupTest(value, p, p_fwe, false_discovery_control(p, method="bh"), effect,
-                        max_null, statistic, None, None, n, 0, int(n_perm), False, names, seed,
-                        procrustes, dof, permutation="within-subject" if within else "between-subject",
-                        normals=normals if d == 1 else None, regressor=name, effect_size=size,
-                        variance_ratio=gamma)
+    return GroupTest(value, p, p_fwe, false_discovery_control(p, method="bh"), effect,
+                     max_null, statistic, None, None, n, 0, int(n_perm), False, names, seed,
+                     procrustes, dof, permutation="within-subject" if within else "between-subject",
+                     normals=normals if d == 1 else None, regressor=name, effect_size=size,
+                     variance_ratio=gamma)

@@ -24,7 +24,8 @@ import numpy as np
 
 from ..errors import SpharmError
 from .glm import numeric_column
-from .statistics import ALPHA, N_PERM, SHAPE_PROCRUSTES
+from .inference import ALPHA, N_PERM
+from .shape_model import SHAPE_PROCRUSTES
 from .store import Study
 from .view import RENDER_PERCENTILES
 
@@ -266,7 +267,7 @@ def make_report(study_path, out_dir, *, column="group", a=None, b=None, modes=RE
     Study interface. column, a, b: the grouping column and the two groups compared (default:
     the column's two values, sorted). modes: how many modes the page tabulates. procrustes:
     alignment of mean and PCA; statistic, n_perm, covariates, seed, test_procrustes,
-    shrinkage, client: the group test's settings (see statistics.group_test; test_procrustes
+    shrinkage, client: the group test's settings (see inference.group_test; test_procrustes
     and shrinkage None: the study's test_procrustes() and test_shrinkage()); the renders'
     significance map comes from the same settings; alpha: the significance level
     shown. blender: the Blender executable for the renders (renders=False skips them).

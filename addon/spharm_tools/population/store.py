@@ -50,6 +50,9 @@ Reader API (others code against it):
   .array(id, name)            one subject's stored array (checked: SpharmError if damaged)
   .points_dask(chunk=256)     points() as a dask array read from the store chunk subjects a
                               block (for statistics that stream over subjects)
+  .analyses                   the study's statistics (analyses.Analyses over the study);
+                              .mean, .pca, .group_test, .glm, .classify, .mixed, .regress
+                              call it (test_procrustes(), test_shrinkage(): its defaults)
 """
 import asyncio
 import errno
@@ -68,8 +71,8 @@ from .._version import VERSION
 from .evaluation import shape_model_quality
 from .manifest import FILE_COLUMNS, column_values, read_manifest, subject_key  # noqa: F401 (subject_key: API)
 
-from .analyses import StatisticsMixin
-from .statistics import REGISTERED_SHRINKAGE
+from .analyses import Analyses, delegate
+from .inference import REGISTERED_SHRINKAGE, TEST_PROCRUSTES, TEST_SHRINKAGE
 
 FORMAT = "spharm-tools study"
 FORMAT_VERSION = 2          # 2: crc32c chunks, checksummed inputs, index.jsonl
@@ -404,8 +407,19 @@ def _figure(v):
     return float(v)
 
 
-class Study(StatisticsMixin):
-    """Read-only view of a study folder (module docstring)."""
+class Study:
+    """Read-only view of a study folder (module docstring). Its statistics are an
+    `analyses.Analyses` over the study itself (its points, coefficients, table, sampling
+    and points_dask), built with the study's test defaults and held in self.analyses; the
+    methods below made by `analyses.delegate` call it, with its signatures and docstrings."""
+
+    mean = delegate("mean")
+    pca = delegate("pca")
+    group_test = delegate("group_test")
+    glm = delegate("glm")
+    classify = delegate("classify")
+    mixed = delegate("mixed")
+    regress = delegate("regress")
 
     def _registered(self):
         """Whether the pipeline registered every subject into the template's frame."""
@@ -413,15 +427,15 @@ class Study(StatisticsMixin):
 
     def test_procrustes(self):
         """"none" for registered subjects (a robust rigid fit put them in one frame), else
-        the statistics default. A least-squares re-alignment of all subjects would spread a
+        inference.TEST_PROCRUSTES. A least-squares re-alignment of all subjects would spread a
         local group difference over the whole surface and show it as significant far from
         where it is (bench/results/planted_bump.md)."""
-        return "none" if self._registered() else super().test_procrustes()
+        return "none" if self._registered() else TEST_PROCRUSTES
 
     def test_shrinkage(self):
         """REGISTERED_SHRINKAGE for registered subjects (their points' tangential variance
-        is then nearly zero, see statistics), else the statistics default."""
-        return REGISTERED_SHRINKAGE if self._registered() else super().test_shrinkage()
+        is then nearly zero, see inference), else inference.TEST_SHRINKAGE."""
+        return REGISTERED_SHRINKAGE if self._registered() else TEST_SHRINKAGE
 
     def __init__(self, path):
         self.path = str(path)
@@ -444,6 +458,7 @@ class Study(StatisticsMixin):
         # one file read gives every subject's status and figures (format 2); format 1 reads
         # each subject's group
         self._index = _read_index(p)
+        self.analyses = Analyses(self, self.test_procrustes(), self.test_shrinkage())
 
     def __repr__(self):
         st = list(self.status().values())

@@ -1,11 +1,11 @@
-"""Out-of-core statistics (issue 25): generalised Procrustes, PCA and the permutation tests
-of statistics.py on points read a block at a time, never all at once, with the same results
-(to rounding) as the in-memory functions.
+"""Out-of-core statistics (issue 25): generalised Procrustes and PCA of shape_model.py and
+the permutation tests of inference.py on points read a block at a time, never all at once,
+with the same results (to rounding) as the in-memory functions.
 
     X = Points(study.points_dask())          # or Points(array); study.pca(..., memory=)
     aligned = align(X, "similarity")         # aligned.transforms, aligned.mean()
-    res = pca(X, k=20)                       # a statistics.ShapePCA
-    test = statistics.group_test(X, labels, "a", "b", covariates=age)   # (or glm.glm)
+    res = pca(X, k=20)                       # a shape_model.ShapePCA
+    test = inference.group_test(X, labels, "a", "b", covariates=age)   # (or glm.glm)
 
 `Points` wraps a dask array (n, P, 3) chunked by subjects (Study.points_dask) or an array.
 The first pass over it reads the source once, block by block (the next block is read while
@@ -15,7 +15,7 @@ and by point chunks, so that every later pass, by subjects (Procrustes, randomis
 points (the tests, Gram PCA), reads only that copy (without it each point chunk would cost
 a pass of the store; the passes' costs: bench/results/streaming.md).
 
-  * Procrustes (`align`): statistics._gpa's algorithm, initialisation and stopping
+  * Procrustes (`align`): shape_model._gpa's algorithm, initialisation and stopping
     rule, one pass per iteration (the first also the copy), one more for the final
     rotations; keeps per subject the transform (rotation, scale, translation), applied to
     each block or point chunk as it is read.
@@ -29,7 +29,7 @@ a pass of the store; the passes' costs: bench/results/streaming.md).
     Gram's cost grows as n^2 P + n^3 and its matrix as n^2, so for tens of thousands of
     subjects the default budget takes the randomised method (compute per pass 4 n 3P l
     flops plus one read of the copy); the methods measured: bench/results/streaming.md.
-  * Tests (statistics.group_test, glm.glm with a Points): statistics._linear_test itself,
+  * Tests (inference.group_test, glm.glm with a Points): inference._linear_test itself,
     two passes over point chunks; all arithmetic is per point but the whitening's floor
     (the first pass's largest eigenvalue) and the maxima over the surface (combined by max
     over the chunks); every chunk is scored by the same relabelings (the same SeedSequence
@@ -67,7 +67,10 @@ import numpy as np
 
 from ..errors import SpharmError
 from ..rigid import kabsch
-from . import statistics as st
+from .inference import CHUNK_BYTES
+from .shape_model import (PROCRUSTES_MODES, PointSource, SHAPE_PROCRUSTES, ShapePCA, _centred,
+                          _choice, _frame, _gram_svd, _pca_k, _pca_result, _points, _right_vectors,
+                          _rotated_sum, _settled, _weights)
 
 MEMORY_BUDGET = 2 << 30
 # Copies of a block or a point chunk alive at once (the one read ahead, the raw and aligned
@@ -100,11 +103,11 @@ def _budget(memory):
 
 def chunk_points(n, P, memory=None):
     """Points per chunk for n subjects: CHUNK_COPIES chunks in half the budget, and a
-    permutation task's temporaries on a chunk (statistics.CHUNK_BYTES for all P points) in
+    permutation task's temporaries on a chunk (inference.CHUNK_BYTES for all P points) in
     a quarter (at least 1 point)."""
     memory = _budget(memory)
     return int(max(1, min(P, memory // 2 // (CHUNK_COPIES * 24 * max(n, 1)),
-                          P * (memory // 4) // st.CHUNK_BYTES)))
+                          P * (memory // 4) // CHUNK_BYTES)))
 
 
 def chunk_subjects(P, memory=None):
@@ -132,7 +135,7 @@ def _prefetched(reads):
         yield ahead.result()
 
 
-class Points(st.PointSource):
+class Points(PointSource):
     """Corresponding points (n, P, 3) read out of core (module docstring): X a dask array
     chunked by subjects (Study.points_dask()) or an array (then blocks of about
     64 MB). rows: the subjects used (indices into X, increasing; None: all). memory: the
@@ -184,7 +187,7 @@ class Points(st.PointSource):
         i = 0
         for (s, e, sel), Y in zip(spans, _prefetched(
                 [lambda s=s, e=e, sel=sel: self._read(s, e, sel) for s, e, sel in spans])):
-            yield i, st._points(Y, "points", offset=i)
+            yield i, _points(Y, "points", offset=i)
             i += len(sel)
 
     def _open_copy(self):
@@ -232,7 +235,7 @@ class Points(st.PointSource):
             [lambda a=a: self._copy[:, a:a + p] for a in starts])))
 
 
-class Aligned(st.PointSource):
+class Aligned(PointSource):
     """Points after generalised Procrustes: the source `points`, the transforms (rotation
     (n, 3, 3), scale (n,), translation (n, 3); None for mode "none"), applied to each
     block or chunk read, aligned = scale R x + translation; mean() the aligned mean."""
@@ -267,15 +270,15 @@ def _source(points):
     return Points(points)
 
 
-def align(points, mode=st.SHAPE_PROCRUSTES, *, weights=None, tol=1e-12, max_iter=100):
-    """Generalised Procrustes of `points` (a Points, or what Points takes) by statistics'
-    algorithm (see statistics.procrustes: the same initialisation, stopping rule and frame),
+def align(points, mode=SHAPE_PROCRUSTES, *, weights=None, tol=1e-12, max_iter=100):
+    """Generalised Procrustes of `points` (a Points, or what Points takes) by shape_model's
+    algorithm (see shape_model.procrustes: the same initialisation, stopping rule and frame),
     one pass over subject blocks per iteration. Returns an `Aligned` (its transforms and
     mean; chunks() and blocks() give the aligned points)."""
     X = _source(points)
-    st._choice(mode, st.PROCRUSTES_MODES, "procrustes")
+    _choice(mode, PROCRUSTES_MODES, "procrustes")
     n, P, _ = X.shape
-    w = st._weights(weights, P)
+    w = _weights(weights, P)
     w = np.ones(P) if w is None else w
     tau = np.ones(P)
     raw = np.zeros((P, 3))
@@ -288,46 +291,46 @@ def align(points, mode=st.SHAPE_PROCRUSTES, *, weights=None, tol=1e-12, max_iter
     for it in range(max_iter):
         total = np.zeros((P, 3))
         for i, Y in X.blocks():
-            tb, sb, cb, Yc = st._centred(Y, mode, w, tau, i)
+            tb, sb, cb, Yc = _centred(Y, mode, w, tau, i)
             if it == 0:
                 t[i:i + len(Y)], size[i:i + len(Y)], scale[i:i + len(Y)] = tb, sb, cb
                 raw += Y.sum(axis=0)
                 mean = Yc[0] if mean is None else mean
-            total += st._rotated_sum(Yc, mean, w)
+            total += _rotated_sum(Yc, mean, w)
         new = total / n
-        settled = st._settled(new, mean, w, tol)
+        settled = _settled(new, mean, w, tol)
         mean = new
         if settled:
             break
     R, aligned = np.empty((n, 3, 3)), np.zeros((P, 3))
     for i, Y in X.blocks():
-        Yc = st._centred(Y, mode, w, tau, i)[3]
+        Yc = _centred(Y, mode, w, tau, i)[3]
         R[i:i + len(Y)] = kabsch(Yc, mean, w)
         aligned += np.matmul(Yc, R[i:i + len(Y)]).sum(axis=0)
-    _, _, transforms, mean = st._frame(R, aligned / n, raw / n, t, scale, size, mode, w, tau)
+    _, _, transforms, mean = _frame(R, aligned / n, raw / n, t, scale, size, mode, w, tau)
     return Aligned(X, transforms, mean, mode)
 
 
-def pca(points, k=None, procrustes=st.SHAPE_PROCRUSTES, *, weights=None, method=None,
+def pca(points, k=None, procrustes=SHAPE_PROCRUSTES, *, weights=None, method=None,
         memory=None, seed=0, tol=RANDOMIZED_TOL, max_iter=RANDOMIZED_MAX_ITER):
-    """statistics.pca out of core: `points` a Points (or what Points takes, or an Aligned,
+    """shape_model.pca out of core: `points` a Points (or what Points takes, or an Aligned,
     then procrustes is not applied again). method "gram" (exact), "randomized" or None
     (gram when gram_bytes fits half the budget memory; module docstring). k: the modes kept
     (None: all, min(n - 1, 3P), when their (k, P, 3) fit half the budget). seed: the randomised start.
-    tol, max_iter: the randomised iteration's stopping rule. Returns a statistics.ShapePCA."""
+    tol, max_iter: the randomised iteration's stopping rule. Returns a shape_model.ShapePCA."""
     X = _source(points)
     n, P, _ = X.shape
     budget = _budget(memory if memory is not None else getattr(X, "memory", None))
     every = k is None
-    k = st._pca_k(n, P, k)
+    k = _pca_k(n, P, k)
     if every and 24 * k * P > budget // 2:
         raise SpharmError(f"k=None asks for all {k} modes, {24 * k * P / 2**30:.1f} GiB, more "
                           f"than half the memory budget ({budget / 2**30:.1f} GiB): pass k (at "
                           f"most {max(1, budget // 2 // (24 * P))}) or a larger memory=")
     if method is None:
         method = "gram" if gram_bytes(n, P, k) <= budget // 2 else "randomized"
-    st._choice(method, METHODS, "method")
-    w = st._weights(weights, P)
+    _choice(method, METHODS, "method")
+    w = _weights(weights, P)
     A = X if isinstance(X, Aligned) else align(X, procrustes, weights=w)
     sw = np.sqrt(np.ones(P) if w is None else w)
     mean = A.mean()
@@ -340,8 +343,8 @@ def pca(points, k=None, procrustes=st.SHAPE_PROCRUSTES, *, weights=None, method=
         U, S, Vt, total = _gram(A, k, centred)
     else:
         U, S, Vt, total = _randomized(A, k, centred, seed, tol, max_iter)
-    modes, variance, explained, scores = st._pca_result(U, S, Vt, total, sw)
-    return st.ShapePCA(mean, modes, variance, explained, scores, A.procrustes, "points", w)
+    modes, variance, explained, scores = _pca_result(U, S, Vt, total, sw)
+    return ShapePCA(mean, modes, variance, explained, scores, A.procrustes, "points", w)
 
 
 def _gram(A, k, centred):
@@ -354,11 +357,11 @@ def _gram(A, k, centred):
         G = dsyrk(1.0, D.T, beta=1.0, c=G, trans=1, lower=1, overwrite_c=1)
     G += np.tril(G, -1).T                   # syrk fills the lower triangle
     total = float(np.trace(G))
-    U, S = st._gram_svd(G, k, in_place=True)
+    U, S = _gram_svd(G, k, in_place=True)
     del G
     Vt = np.empty((k, 3 * P))
     for a, b, Xc in A.chunks():
-        Vt[:, 3 * a:3 * b] = st._right_vectors(U, S, centred(Xc, slice(a, b)))
+        Vt[:, 3 * a:3 * b] = _right_vectors(U, S, centred(Xc, slice(a, b)))
     return U, S, Vt, total
 
 

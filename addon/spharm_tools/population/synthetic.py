@@ -24,7 +24,7 @@ from ..correspondence import _kabsch
 from ..mesh_io import save_mesh
 from ..reconstruction import reconstruct
 from ..sampling import icosphere
-from .statistics import vertex_normals
+from .shape_model import vertex_normals
 
 
 def random_rotation(rng):

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SpharmError
-from .statistics import ALPHA  # noqa: F401 (view.ALPHA: the level the maps mark)
+from .inference import ALPHA  # noqa: F401 (view.ALPHA: the level the maps mark)
 
 SIGMA_KEY = 3.0          # a mode's shape key holds the mean + 3 sigma along the mode
 SIGMA_RANGE = 3.0        # its "Mode k (sigma)" property spans -3..+3
