@@ -20,7 +20,7 @@ subjects on a 16-worker cluster assuming the measured per-worker rate and effici
 CALD+LSF degree-15 coefficients (fvec) reconstructed on the same level-4 icosphere, as
 stored ("CALD") and FOE-normalised on its own CALD map ("CALD+FOE", what SPHARM-MAT's
 alignment step starts from). Each set of correspondence points is aligned by generalised
-Procrustes (similarity, statistics.procrustes) and scored: total variance (compactness: the
+Procrustes (similarity, shape_model.procrustes) and scored: total variance (compactness: the
 same surfaces, so less is better), per-point RMS distance to the mean, variance explained
 by the first modes, and leave-one-out generalisation error (the left-out shape's RMS
 residual after projection on the other subjects' first k modes).
@@ -77,7 +77,7 @@ def run_dask(manifest, out, degree, workers):
 
 def correspondence_scores(X, ks=(1, 2, 3)):
     """Compactness and generalisation of corresponding points X (n, P, 3) (docstring)."""
-    from spharm_tools.population.statistics import pca, procrustes
+    from spharm_tools.population.shape_model import pca, procrustes
     Y = procrustes(X, "similarity")
     n = len(Y)
     mean = Y.mean(axis=0)

@@ -10,7 +10,7 @@ Chains, each a sp.run_cohort (template s00, --degree, sampling --level, workers=
       (landmarks held in the refinement), "+groupwise" (that study, then the group-wise pass);
   "truth": the same test on the generating correspondents (PlantedCohort.truth).
 Per chain: Hotelling's T^2 (the study's default: no re-alignment, shrinkage 0.1; the truth:
-statistics.group_test's defaults, as bench_planted's oracle), --perms relabelings, p_fwe < 0.05: Dice with the planted region (bump >= 0.5),
+inference.group_test's defaults, as bench_planted's oracle), --perms relabelings, p_fwe < 0.05: Dice with the planted region (bump >= 0.5),
 the share of the planted region found, the points significant in the bump's tail (outside
 that region but within the far radius: real displacement, from half the peak down) and far
 (over FAR radii) from the bump; the sliding error: each subject's points
@@ -42,7 +42,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import spharm_tools.core as sp  # noqa: E402
-from spharm_tools.population import groupwise, pipeline, statistics as st  # noqa: E402
+from spharm_tools.population import groupwise, inference, pipeline  # noqa: E402
 from spharm_tools.population.store import StudyWriter  # noqa: E402
 from spharm_tools.population.synthetic import (FAR, _on_mesh, closest_points,  # noqa: E402
                                                planted_bump_cohort)
@@ -134,7 +134,7 @@ def one(seed, height, landmarks, args):
             study = sp.Study(str(tmp / name))
             if where is None:
                 _, where, true = coh.truth(study)
-                res = st.group_test(true, coh.groups, "a", "b", n_perm=args.perms)
+                res = inference.group_test(true, coh.groups, "a", "b", n_perm=args.perms)
                 cells["truth"] = dict(detections(coh, where, res.p_fwe < 0.05), slide=0.0,
                                       bump_slide=0.0, lm=np.nan, method="truth")
             cells[name] = measure(coh, study, where, args.perms)

@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
 import spharm_tools.core as sp  # noqa: E402
-from spharm_tools.population import statistics as st  # noqa: E402
+from spharm_tools.population import inference  # noqa: E402
 from spharm_tools.population.synthetic import planted_bump_cohort  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -42,7 +42,7 @@ def one(seed, noise, bend, n, perms):
         def score(name, res):
             cells[name] = coh.score(where, res.p_fwe < 0.05)
 
-        score("oracle", st.group_test(true_points, coh.groups, "a", "b", n_perm=perms))
+        score("oracle", inference.group_test(true_points, coh.groups, "a", "b", n_perm=perms))
         for stat in ("hotelling", "normal_t"):
             for pr in ("none", "rigid"):
                 score(f"{stat}/{pr}", study.group_test("group", "a", "b", stat, n_perm=perms,

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
-from spharm_tools.population import statistics as st  # noqa: E402
+from spharm_tools.population import inference, shape_model  # noqa: E402
 
 
 def sphere_points(P):
@@ -146,17 +146,17 @@ def main():
     for line in lines:
         print(line, flush=True)
     if not args.skip_pca:
-        res, times, peak, loads = measure(lambda: st.pca(X, procrustes="none"), args.repeat)
+        res, times, peak, loads = measure(lambda: shape_model.pca(X, procrustes="none"), args.repeat)
         emit(row("PCA, SVD of the n x 3P matrix (all modes)", times, peak, loads,
                          f"{len(res.variance)} modes"))
-        _, times, peak, loads = measure(lambda: st.procrustes(X, "similarity"), args.repeat)
+        _, times, peak, loads = measure(lambda: shape_model.procrustes(X, "similarity"), args.repeat)
         emit(row("generalised Procrustes (similarity)", times, peak, loads))
-        res, times, peak, loads = measure(lambda: st.pca(X, procrustes="similarity"),
+        res, times, peak, loads = measure(lambda: shape_model.pca(X, procrustes="similarity"),
                                           args.repeat)
         emit(row("PCA with similarity Procrustes (`pca` default)", times, peak, loads))
 
     test, times, peak, loads = measure(
-        lambda: st.group_test(X, labels, "a", "b", n_perm=args.perms, seed=0), 1)
+        lambda: inference.group_test(X, labels, "a", "b", n_perm=args.perms, seed=0), 1)
     emit(row(f"Hotelling T^2, {args.perms} permutations, in process", times, peak,
                      loads, f"{int((test.p_fwe < 0.05).sum())} points p_fwe < 0.05"))
     serial_p = test.p
@@ -167,7 +167,7 @@ def main():
                                       processes=True, dashboard_address=None) as cluster, \
                 distributed.Client(cluster) as client:
             par, times, peak, loads = measure(
-                lambda: st.group_test(X, labels, "a", "b", n_perm=args.perms, seed=0,
+                lambda: inference.group_test(X, labels, "a", "b", n_perm=args.perms, seed=0,
                                       client=client), 1)
         same = "same p as in process" if np.array_equal(par.p, serial_p) else "p DIFFER"
         emit(row(f"Hotelling T^2, {args.perms} permutations, dask {args.workers} "

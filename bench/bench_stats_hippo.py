@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "addon"))
 import spharm_tools.core as sp  # noqa: E402
-from spharm_tools.population import report, statistics as st  # noqa: E402
+from spharm_tools.population import inference, report, shape_model  # noqa: E402
 
 DEGREE, LEVEL = 15, 4
 
@@ -55,11 +55,11 @@ def study_points(des, work):
 
 
 def analyse(X, labels):
-    pca = st.pca(X)
-    mean = st.mean_shape(X)
-    hot = st.group_test(X, labels, "a", "b")
+    pca = shape_model.pca(X)
+    mean = shape_model.mean_shape(X)
+    hot = inference.group_test(X, labels, "a", "b")
     faces = sp.icosphere(LEVEL)[1]
-    nt = st.group_test(X, labels, "a", "b", "normal_t", faces=np.asarray(faces))
+    nt = inference.group_test(X, labels, "a", "b", "normal_t", faces=np.asarray(faces))
     return pca, mean, hot, nt
 
 

@@ -17,7 +17,7 @@ import spharm_tools.core as sp
 from spharm_tools import batch
 from spharm_tools.blender import morph, population
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import analyses, statistics, view
+from spharm_tools.population import analyses, shape_model, view
 
 from conftest import ROOT
 from helpers import blender_env
@@ -93,8 +93,18 @@ class FakeStudy:
                     effect=self.bump.copy())
 
 
-class StatsStudy(analyses.StatisticsMixin, FakeStudy):
-    """The same subjects with the real statistics layer's mean, pca and group_test."""
+class StatsStudy(FakeStudy):
+    """The same subjects with the real analyses in place of the fakes: an analyses.Analyses
+    over them, held and delegated to as Study holds and delegates its own."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.analyses = analyses.Analyses(self)
+
+
+for _name in ("mean", "pca", "group_test", "glm", "mixed", "classify", "regress",
+              "test_procrustes", "test_shrinkage"):
+    setattr(StatsStudy, _name, analyses.delegate(_name))
 
 
 @pytest.fixture
@@ -324,7 +334,7 @@ def test_with_the_statistics_layer(ctx, tmp_path):
     population._open.clear()
     st = StatsStudy(tmp_path / "real", n=12, bump=1.0)
     mean = population.load_study(st, k=2, subjects="none")
-    pca = statistics.pca(st.points(), 2)
+    pca = shape_model.pca(st.points(), 2)
     assert np.abs(coords(mean) - pca.mean).max() < 1e-5
     population.set_mode(mean, 1, -2.0)
     want = pca.shape(0, -2.0)

@@ -7,7 +7,7 @@ import pytest
 
 import bpy
 from spharm_tools.blender import morph, population
-from spharm_tools.population import view
+from spharm_tools.population import analyses, view
 
 from test_population import StatsStudy, coords, evaluated
 
@@ -17,6 +17,7 @@ class AgeStudy(StatsStudy):
 
     def __init__(self, path, n=12):
         super().__init__(path, n=n, bump=1.0)
+        self.analyses = analyses.Analyses(self, procrustes="none")
         rng = np.random.default_rng(4)
         self.age = rng.uniform(55, 85, n)
         self.X = self.X * (1 + 0.01 * (self.age[:, None, None] - 70))
@@ -25,9 +26,6 @@ class AgeStudy(StatsStudy):
     def table(self):
         return {"id": np.array(self.ids), "group": self.groups, "age": self.age,
                 "subject": self.subject}
-
-    def test_procrustes(self):
-        return "none"
 
 
 @pytest.fixture

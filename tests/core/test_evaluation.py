@@ -136,9 +136,11 @@ def test_report_carries_the_curves(tmp_path):
     Study.evaluate, and says which chain ran."""
     import json
 
-    from spharm_tools.population import analyses, report, statistics as st
+    from spharm_tools.population import analyses, report
+    from study_stub import with_analyses
 
-    class Points(analyses.StatisticsMixin):
+    @with_analyses
+    class Points:
         path = str(tmp_path / "study")
 
         def __init__(self):
@@ -146,6 +148,7 @@ def test_report_carries_the_curves(tmp_path):
             self.sampling = (V, F)
             rng = np.random.default_rng(0)
             self._X = V * np.array([2.0, 1.2, 0.8]) + rng.normal(scale=0.03, size=(8, len(V), 3))
+            self.analyses = analyses.Analyses(self)
 
         def points(self):
             return self._X

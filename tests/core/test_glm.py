@@ -10,7 +10,7 @@ import scipy.sparse.csgraph
 import spharm_tools.core as sp
 from spharm_tools.errors import SpharmError
 from spharm_tools.population import glm as lm
-from spharm_tools.population import statistics as st
+from spharm_tools.population import inference
 from spharm_tools.population import tfce as tf
 from spharm_tools.population.synthetic import bump, cap_angle
 from study_stub import ArrayStudy
@@ -77,7 +77,8 @@ def test_glm_of_two_groups_is_group_test():
     X, age, Z = cohort(5, n=12, P=6)
     labels = np.array(["ctl", "pat"] * 6)
     g = (labels == "pat").astype(float)
-    gt = st.group_test(X, labels, "pat", "ctl", n_perm=300, covariates=Z, seed=3, procrustes="none")
+    gt = inference.group_test(X, labels, "pat", "ctl", n_perm=300, covariates=Z, seed=3,
+                              procrustes="none")
     # the same design by a numeric indicator: the same statistic, effect and permutations
     num = lm.glm(X, g, n_perm=300, covariates=Z, seed=3, procrustes="none")
     np.testing.assert_allclose(num.statistic, gt.statistic, rtol=1e-12)
@@ -176,8 +177,8 @@ def test_tfce_finds_a_planted_cluster_with_fewer_subjects(sphere):
         X = np.repeat(V[None], 2 * n, axis=0) + 0.05 * rng.normal(size=(2 * n, len(V), 3)) * V[None]
         X[:n] += 0.05 * (mask[:, None] * V)[None]
         labels = np.array(["a"] * n + ["b"] * n)
-        return st.group_test(X, labels, "a", "b", "normal_t", n_perm=500, seed=seed, normals=V,
-                             faces=F, procrustes="none", tfce=tfce)
+        return inference.group_test(X, labels, "a", "b", "normal_t", n_perm=500, seed=seed,
+                                    normals=V, faces=F, procrustes="none", tfce=tfce)
 
     points, cluster = [], []
     for seed in range(3):
@@ -197,6 +198,6 @@ def test_tfce_refusals(sphere):
     X = np.repeat(V[None], 6, axis=0) + 0.01 * np.random.default_rng(1).normal(size=(6, len(V), 3))
     labels = np.array(["a", "b"] * 3)
     with pytest.raises(SpharmError, match="faces"):
-        st.group_test(X, labels, "a", "b", n_perm=10, tfce=True)
+        inference.group_test(X, labels, "a", "b", n_perm=10, tfce=True)
     with pytest.raises(SpharmError, match="tfce must be"):
-        st.group_test(X, labels, "a", "b", n_perm=10, faces=F, tfce={"E": 1, "h": 2})
+        inference.group_test(X, labels, "a", "b", n_perm=10, faces=F, tfce={"E": 1, "h": 2})

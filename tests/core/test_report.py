@@ -13,7 +13,8 @@ import pytest
 
 import spharm_tools.core as sp
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import analyses, report, statistics as st
+from spharm_tools.population import analyses, report
+from study_stub import with_analyses
 
 pytestmark = pytest.mark.slow  # see the development loop in README
 
@@ -22,7 +23,8 @@ PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR4
                        "PchI7wAAAABJRU5ErkJggg==")
 
 
-class PointStudy(analyses.StatisticsMixin):
+@with_analyses
+class PointStudy:
     """A study of 12 subjects on icosphere level 2, group b with a bump (points only)."""
 
     def __init__(self, path):
@@ -36,6 +38,7 @@ class PointStudy(analyses.StatisticsMixin):
         self._table = {"id": np.array([f"s{i}" for i in range(12)]),
                        "group": np.array(["ctl"] * 6 + ["pat"] * 6),
                        "site": np.array(["x", "y", "z"] * 4)}
+        self.analyses = analyses.Analyses(self)
 
     def points(self):
         return self._X

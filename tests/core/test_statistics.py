@@ -1,7 +1,9 @@
-"""Population statistics (spharm_tools.population.statistics) against independent oracles:
-direct numpy formulas for Hotelling's T^2 and the MANCOVA coefficient test, SciPy's t-test
-and Benjamini-Hochberg, exact enumeration of all relabelings, planted effects and planted
-modes on cohorts with known correspondence, Parseval between point and coefficient space."""
+"""Population statistics (spharm_tools.population.shape_model and .inference) against
+independent oracles: direct numpy formulas for Hotelling's T^2 and the MANCOVA coefficient
+test, SciPy's t-test and Benjamini-Hochberg, exact enumeration of all relabelings, planted
+effects and planted modes on cohorts with known correspondence, Parseval between point and
+coefficient space."""
+import inspect
 import itertools
 import math
 
@@ -15,8 +17,9 @@ from scipy.spatial.transform import Rotation
 
 import spharm_tools.core as sp
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import analyses, statistics as st
+from spharm_tools.population import analyses, inference, shape_model
 from spharm_tools.population.synthetic import bump, cap_angle, dice, ellipsoid, planted_bump_cohort, smooth_fields
+from study_stub import with_analyses
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -61,7 +64,7 @@ def test_procrustes_recovers_similarity_transforms():
     base = rng.normal(size=(40, 3))
     R = Rotation.random(6, random_state=1).as_matrix()
     X = np.stack([(1 + k) * base @ R[k].T + rng.normal(size=3) for k in range(6)])
-    Y, T = st.procrustes(X, "similarity", return_transforms=True)
+    Y, T = shape_model.procrustes(X, "similarity", return_transforms=True)
     assert np.abs(Y - Y[0]).max() < 1e-10 * np.abs(Y).max()          # all the same shape
     back = T["scale"][:, None, None] * np.einsum("nij,npj->npi", T["rotation"], X) \
         + T["translation"][:, None, :]
@@ -71,7 +74,7 @@ def test_procrustes_recovers_similarity_transforms():
     size = lambda A: np.sqrt(((A - A.mean(0)) ** 2).sum())
     assert math.isclose(size(Y[0]), np.mean([size(x) for x in X]), rel_tol=1e-12)
     # rigid keeps each size; the pairwise oracle is SciPy's orthogonal Procrustes
-    Yr = st.procrustes(X[:2], "rigid")
+    Yr = shape_model.procrustes(X[:2], "rigid")
     Rq, _ = scipy.linalg.orthogonal_procrustes(X[1] - X[1].mean(0), X[0] - X[0].mean(0))
     np.testing.assert_allclose(size(Yr[1]), size(X[1]))
     a0, a1 = Yr[0] - Yr[0].mean(0), Yr[1] - Yr[1].mean(0)
@@ -84,12 +87,12 @@ def test_procrustes_keeps_aligned_input_in_place():
     rng = np.random.default_rng(1)
     X = rng.normal(size=(1, 30, 3)) + 5.0
     X = np.repeat(X, 4, axis=0) + rng.normal(scale=1e-3, size=(4, 30, 3))
-    Y = st.procrustes(X, "rigid")
+    Y = shape_model.procrustes(X, "rigid")
     assert np.abs(Y - X).max() < 1e-2            # only the small noise is aligned away
     with pytest.raises(SpharmError, match="procrustes"):
-        st.procrustes(X, "affine")
+        shape_model.procrustes(X, "affine")
     with pytest.raises(SpharmError, match="non-finite.*\\[2\\]"):
-        st.procrustes(np.where(np.arange(4)[:, None, None] == 2, np.nan, X))
+        shape_model.procrustes(np.where(np.arange(4)[:, None, None] == 2, np.nan, X))
 
 
 # ----------------------------------------------------------------------------- PCA
@@ -97,7 +100,7 @@ def test_procrustes_keeps_aligned_input_in_place():
 def test_pca_matches_covariance_eigenvectors(n, P):
     rng = np.random.default_rng(2)
     X = rng.normal(size=(n, P, 3)) * np.array([1.0, 2.0, 0.5])
-    res = st.pca(X, procrustes="none")
+    res = shape_model.pca(X, procrustes="none")
     k = min(n - 1, 3 * P)
     D = (X - X.mean(0)).reshape(n, -1)
     vals, vecs = np.linalg.eigh(np.cov(D, rowvar=False))             # 3P x 3P oracle
@@ -112,7 +115,7 @@ def test_pca_matches_covariance_eigenvectors(n, P):
     np.testing.assert_allclose(res.shape(0, 2.0), X.mean(0) + 2 * np.sqrt(vals[0]) *
                                res.modes[0])
     with pytest.raises(SpharmError, match="k must be"):
-        st.pca(X, k=k + 1)
+        shape_model.pca(X, k=k + 1)
 
 
 def test_pca_recovers_two_planted_modes(sampling):
@@ -134,7 +137,7 @@ def test_pca_recovers_two_planted_modes(sampling):
                                                                    size=(n, P, 3))
     R = Rotation.random(n, random_state=4).as_matrix()
     X = np.einsum("nij,npj->npi", R, X) + rng.normal(size=(n, 1, 3))   # random rigid motion
-    res = st.pca(X, k=2, procrustes="rigid")
+    res = shape_model.pca(X, k=2, procrustes="rigid")
     # the aligned frame is that of the inputs' average, a rotation of the generating frame:
     # find it from the mean and rotate the planted modes into it
     Rm, _ = scipy.linalg.orthogonal_procrustes(base - base.mean(0), res.mean - res.mean.mean(0))
@@ -143,7 +146,7 @@ def test_pca_recovers_two_planted_modes(sampling):
     assert angles.max() < 10, angles
     assert res.explained[:2].sum() > 0.9
     # without the alignment the random rotations dominate: the planted modes are not found
-    raw = st.pca(X, k=2, procrustes="none")
+    raw = shape_model.pca(X, k=2, procrustes="none")
     assert np.degrees(scipy.linalg.subspace_angles(raw.modes.reshape(2, -1).T,
                                                    rotated)).max() > 30
 
@@ -193,8 +196,8 @@ def test_coefficient_pca_equals_weighted_point_pca_on_exact_quadrature(mode):
     C = real_coefficients(rng, n, L)
     S, w = gauss_legendre_sphere(L + 2, 2 * L + 2)    # exact for products of degree 2L
     X = np.stack([scipy_reconstruct(c, S) for c in C])
-    pts = st.pca(X, procrustes=mode, weights=w)
-    coef = st.pca_coefficients(C, procrustes=mode)
+    pts = shape_model.pca(X, procrustes=mode, weights=w)
+    coef = shape_model.pca_coefficients(C, procrustes=mode)
     np.testing.assert_allclose(coef.variance, pts.variance, rtol=1e-9)
     np.testing.assert_allclose(coef.explained, pts.explained, rtol=1e-9)
     np.testing.assert_allclose(scipy_reconstruct(coef.mean, S), pts.mean, atol=1e-9)
@@ -205,7 +208,7 @@ def test_coefficient_pca_equals_weighted_point_pca_on_exact_quadrature(mode):
         np.testing.assert_allclose(sign * mc, pts.modes[j], atol=1e-7)
         np.testing.assert_allclose(sign * coef.scores[:, j], pts.scores[:, j], atol=1e-7)
     # without the weights (not an inner product of functions) the two disagree
-    plain = st.pca(X, procrustes=mode)
+    plain = shape_model.pca(X, procrustes=mode)
     assert not np.allclose(plain.explained[:3], coef.explained[:3], rtol=1e-3)
 
 
@@ -217,8 +220,8 @@ def test_coefficient_pca_matches_area_weighted_icosphere_pca():
     V = np.asarray(V)
     w = sp.vertex_sphere_areas(V, np.asarray(F))
     X = np.stack([np.asarray(sp.reconstruct(c, V)) for c in C])
-    pts = st.pca(X, weights=w)
-    coef = st.pca_coefficients(C)
+    pts = shape_model.pca(X, weights=w)
+    coef = shape_model.pca_coefficients(C)
     np.testing.assert_allclose(coef.variance[:4], pts.variance[:4], rtol=2e-2)
     modes_c = np.stack([np.asarray(sp.reconstruct(m, V)) for m in coef.modes[:3]])
     angles = np.degrees(scipy.linalg.subspace_angles(
@@ -238,7 +241,7 @@ def small_data(seed, n_a=5, n_b=5, P=6):
 
 def test_hotelling_matches_direct_formula():
     X, labels = small_data(7, 6, 8, 9)
-    res = st.group_test(X, labels, "a", "b", n_perm=50, procrustes="none")
+    res = inference.group_test(X, labels, "a", "b", n_perm=50, procrustes="none")
     np.testing.assert_allclose(res.statistic, direct_hotelling(X, labels == "a"), rtol=1e-10)
     np.testing.assert_allclose(res.effect, X[labels == "a"].mean(0) - X[labels == "b"].mean(0),
                                atol=1e-12)
@@ -265,7 +268,7 @@ def test_shrunk_hotelling_matches_direct_formula_and_exact_enumeration():
         return np.array(out)
 
     T = direct((labels == "a").astype(float))
-    res = st.group_test(X, labels, "a", "b", n_perm=10000, procrustes="none", shrinkage=lam)
+    res = inference.group_test(X, labels, "a", "b", n_perm=10000, procrustes="none", shrinkage=lam)
     np.testing.assert_allclose(res.statistic, T, rtol=1e-10)
     assert res.shrinkage == lam and res.exact
     count = np.zeros(X.shape[1])
@@ -273,20 +276,20 @@ def test_shrunk_hotelling_matches_direct_formula_and_exact_enumeration():
         count += direct(np.isin(np.arange(n), combo).astype(float)) >= T * (1 - 1e-9)
     np.testing.assert_allclose(res.p, count / 252, atol=1e-12)
     # lambda = 0 is the textbook T^2; the normal t is unaffected; out-of-range refused
-    plain = st.group_test(X, labels, "a", "b", n_perm=50, procrustes="none", shrinkage=0)
+    plain = inference.group_test(X, labels, "a", "b", n_perm=50, procrustes="none", shrinkage=0)
     np.testing.assert_allclose(plain.statistic, direct_hotelling(X, labels == "a"), rtol=1e-10)
     normals = np.tile([0.0, 0.0, 1.0], (X.shape[1], 1))
-    nt = [st.group_test(X, labels, "a", "b", "normal_t", n_perm=50, normals=normals, procrustes="none",
-                        shrinkage=lam_).statistic for lam_ in (0, lam)]
+    nt = [inference.group_test(X, labels, "a", "b", "normal_t", n_perm=50, normals=normals,
+                               procrustes="none", shrinkage=lam_).statistic for lam_ in (0, lam)]
     np.testing.assert_array_equal(nt[0], nt[1])
     # groups far apart (the contrast is most of the scatter): T^2 and its null stay finite
     Y = X.copy()
     Y[labels == "a"] += 50.0
-    sep = st.group_test(Y, labels, "a", "b", n_perm=10000, procrustes="none", shrinkage=0.5)
+    sep = inference.group_test(Y, labels, "a", "b", n_perm=10000, procrustes="none", shrinkage=0.5)
     assert np.isfinite(sep.statistic).all() and np.isfinite(sep.max_null).all()
     for bad in (-0.1, 1.5, "0.1", True):
         with pytest.raises(SpharmError, match="shrinkage"):
-            st.group_test(X, labels, "a", "b", n_perm=50, shrinkage=bad)
+            inference.group_test(X, labels, "a", "b", n_perm=50, shrinkage=bad)
 
 
 def test_covariates_match_direct_mancova_and_t():
@@ -295,19 +298,19 @@ def test_covariates_match_direct_mancova_and_t():
     g = (labels == "a").astype(float)
     Z = np.column_stack([rng.normal(size=15), g + rng.normal(size=15)])
     X = X + 0.7 * Z[:, 1, None, None]
-    res = st.group_test(X, labels, "a", "b", n_perm=50, covariates=Z, procrustes="none")
+    res = inference.group_test(X, labels, "a", "b", n_perm=50, covariates=Z, procrustes="none")
     t2, beta = direct_mancova(X, g, Z)
     np.testing.assert_allclose(res.statistic, t2, rtol=1e-10)
     np.testing.assert_allclose(res.effect, beta, atol=1e-12)
     normals = rng.normal(size=(5, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     y = np.einsum("npi,pi->np", X, normals)
-    res = st.group_test(X, labels, "a", "b", "normal_t", n_perm=50, normals=normals,
-                        procrustes="none")
+    res = inference.group_test(X, labels, "a", "b", "normal_t", n_perm=50, normals=normals,
+                               procrustes="none")
     ttest = scipy.stats.ttest_ind(y[g == 1], y[g == 0])
     np.testing.assert_allclose(res.statistic, ttest.statistic, rtol=1e-10)
-    res = st.group_test(X, labels, "a", "b", "normal_t", n_perm=50, normals=normals,
-                        covariates=Z, procrustes="none")
+    res = inference.group_test(X, labels, "a", "b", "normal_t", n_perm=50, normals=normals,
+                               covariates=Z, procrustes="none")
     t2, beta = direct_mancova(y[..., None], g, Z)
     np.testing.assert_allclose(res.statistic, np.sign(beta[:, 0]) * np.sqrt(t2), rtol=1e-10)
 
@@ -322,37 +325,38 @@ def test_permutation_p_values_equal_exact_enumeration():
         t = direct_hotelling(X, mask)
         count += t >= T * (1 - 1e-9)
         count_max += t.max() >= T * (1 - 1e-9)
-    res = st.group_test(X, labels, "a", "b", n_perm=10000, procrustes="none")
+    res = inference.group_test(X, labels, "a", "b", n_perm=10000, procrustes="none")
     assert res.exact and res.n_perm == 252
     np.testing.assert_allclose(res.p, count / 252, atol=1e-12)
     np.testing.assert_allclose(res.p_fwe, count_max / 252, atol=1e-12)
     np.testing.assert_allclose(res.p_fdr, scipy.stats.false_discovery_control(count / 252))
     # Monte Carlo with fewer draws than relabelings: within binomial error of the exact p
-    mc = st.group_test(X, labels, "a", "b", n_perm=200, seed=1, procrustes="none")
+    mc = inference.group_test(X, labels, "a", "b", n_perm=200, seed=1, procrustes="none")
     assert not mc.exact
     exact = count / 252
     tol = 4 * np.sqrt(exact * (1 - exact) / 200) + 2 / 200
     assert np.all(np.abs(mc.p - exact) <= tol)
-    again = st.group_test(X, labels, "a", "b", n_perm=200, seed=1, procrustes="none")
+    again = inference.group_test(X, labels, "a", "b", n_perm=200, seed=1, procrustes="none")
     np.testing.assert_array_equal(again.p, mc.p)
-    other = st.group_test(X, labels, "a", "b", n_perm=200, seed=2, procrustes="none")
+    other = inference.group_test(X, labels, "a", "b", n_perm=200, seed=2, procrustes="none")
     assert not np.array_equal(other.p, mc.p)
 
 
 def test_chunking_and_dask_give_the_same_numbers():
     distributed = pytest.importorskip("distributed")
     X, labels = small_data(10, 8, 9, 40)
-    ref = st.group_test(X, labels, "a", "b", n_perm=300, seed=4)
-    tiny = st.group_test(X, labels, "a", "b", n_perm=300, seed=4, chunk_bytes=1)
+    ref = inference.group_test(X, labels, "a", "b", n_perm=300, seed=4)
+    tiny = inference.group_test(X, labels, "a", "b", n_perm=300, seed=4, chunk_bytes=1)
     # threads keep the test quick; bench/bench_stats.py runs the same on processes
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
-        par = st.group_test(X, labels, "a", "b", n_perm=300, seed=4, client=client,
-                            chunk_bytes=8 * 40 * 8 * 40)
+        par = inference.group_test(X, labels, "a", "b", n_perm=300, seed=4, client=client,
+                                   chunk_bytes=8 * 40 * 8 * 40)
     # the chunk size changes which seeds draw which relabelings, not the law: compare the
     # same chunking exactly, and the tiny chunks in distribution
-    serial = st.group_test(X, labels, "a", "b", n_perm=300, seed=4, chunk_bytes=8 * 40 * 8 * 40)
+    serial = inference.group_test(X, labels, "a", "b", n_perm=300, seed=4,
+                                  chunk_bytes=8 * 40 * 8 * 40)
     np.testing.assert_array_equal(par.p, serial.p)
     np.testing.assert_array_equal(par.max_null, serial.max_null)
     assert np.abs(tiny.p - ref.p).max() < 0.2
@@ -366,7 +370,8 @@ def planted_cohort(S, rng, n_a, n_b, amplitude=0.0, centre=None, radius=None, F=
     base = ellipsoid(S)
     X = base + smooth_fields(S, rng, n, 0.05) + rng.normal(scale=0.02, size=(n, len(S), 3))
     if amplitude:
-        X[n_a:] += amplitude * bump(S, centre, radius)[:, None] * st.vertex_normals(base, F)
+        normals = shape_model.vertex_normals(base, F)
+        X[n_a:] += amplitude * bump(S, centre, radius)[:, None] * normals
     return X, np.array(["a"] * n_a + ["b"] * n_b)
 
 
@@ -376,17 +381,17 @@ def test_planted_bump_found_where_it_is(sampling):
     centre = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
     radius = 0.35
     X, labels = planted_cohort(S, rng, 10, 10, 0.3, centre, radius, F)
-    res = st.group_test(X, labels, "a", "b", n_perm=2000, seed=0)
+    res = inference.group_test(X, labels, "a", "b", n_perm=2000, seed=0)
     found = res.p_fwe < 0.05
     planted = bump(S, centre, radius) >= 0.5
     assert dice(found, planted) >= 0.7, (found.sum(), planted.sum(), dice(found, planted))
     assert not np.any(found & (cap_angle(S, centre) > 2 * radius))
     # the effect points along the bump (group a - group b = minus the outward bump)
-    normals = st.vertex_normals(ellipsoid(S), F)
+    normals = shape_model.vertex_normals(ellipsoid(S), F)
     inside = cap_angle(S, centre) < 0.5 * radius
     assert np.all(np.einsum("pi,pi->p", res.effect[inside], normals[inside]) < -0.1)
     # the normal t finds it too, with a negative sign
-    nt = st.group_test(X, labels, "a", "b", "normal_t", n_perm=2000, faces=F)
+    nt = inference.group_test(X, labels, "a", "b", "normal_t", n_perm=2000, faces=F)
     assert dice(nt.p_fwe < 0.05, planted) >= 0.7
     assert np.all(nt.statistic[inside] < 0)
 
@@ -398,14 +403,14 @@ def test_null_cohorts_keep_the_family_wise_rate():
     draws, hits, hits_cov = 50, 0, 0
     for _ in range(draws):
         X, labels = planted_cohort(S, rng, 8, 8)
-        hits += st.group_test(X, labels, "a", "b", n_perm=199, seed=int(rng.integers(1 << 30))
-                              ).p_fwe.min() < 0.05
+        hits += inference.group_test(X, labels, "a", "b", n_perm=199,
+                                     seed=int(rng.integers(1 << 30))).p_fwe.min() < 0.05
         # a covariate that moves the shapes and is unbalanced between the groups: with it in
         # the model (Freedman-Lane) the rate holds
         age = rng.normal(size=16) + (labels == "a") * 1.0
         Xc = X + 0.05 * age[:, None, None] * S
-        hits_cov += st.group_test(Xc, labels, "a", "b", n_perm=199, covariates=age,
-                                  seed=int(rng.integers(1 << 30))).p_fwe.min() < 0.05
+        hits_cov += inference.group_test(Xc, labels, "a", "b", n_perm=199, covariates=age,
+                                         seed=int(rng.integers(1 << 30))).p_fwe.min() < 0.05
     limit = scipy.stats.binom.ppf(0.99, draws, 0.05)
     assert hits <= limit and hits_cov <= limit, (hits, hits_cov, limit)
 
@@ -416,8 +421,8 @@ def test_confounding_covariate_is_regressed_out(sampling):
     X, labels = planted_cohort(S, rng, 10, 10)
     age = 0.5 * rng.normal(size=20) + (labels == "a") * 2.0
     X = X + 0.2 * age[:, None, None] * S
-    naive = st.group_test(X, labels, "a", "b", n_perm=500)
-    adjusted = st.group_test(X, labels, "a", "b", n_perm=500, covariates=age)
+    naive = inference.group_test(X, labels, "a", "b", n_perm=500)
+    adjusted = inference.group_test(X, labels, "a", "b", n_perm=500, covariates=age)
     assert naive.significant().mean() > 0.5          # the age effect looks like a group one
     assert adjusted.significant().sum() == 0
     assert adjusted.covariates == ("covariate 0",) and adjusted.dof == 17
@@ -426,22 +431,23 @@ def test_confounding_covariate_is_regressed_out(sampling):
 def test_group_test_refusals():
     X, labels = small_data(14)
     with pytest.raises(SpharmError, match="'c' has no subjects.*'a', 'b'"):
-        st.group_test(X, labels, "a", "c")
+        inference.group_test(X, labels, "a", "c")
     with pytest.raises(SpharmError, match="normals"):
-        st.group_test(X, labels, "a", "b", "normal_t")
+        inference.group_test(X, labels, "a", "b", "normal_t")
     with pytest.raises(SpharmError, match="at least"):
-        st.group_test(X[[0, 1, 5, 6]], labels[[0, 1, 5, 6]], "a", "b")
+        inference.group_test(X[[0, 1, 5, 6]], labels[[0, 1, 5, 6]], "a", "b")
     with pytest.raises(SpharmError, match="statistic"):
-        st.group_test(X, labels, "a", "b", "wilcoxon")
+        inference.group_test(X, labels, "a", "b", "wilcoxon")
     with pytest.raises(SpharmError, match="explain the grouping"):
-        st.group_test(X, labels, "a", "b", covariates=(labels == "a") * 2.0)
+        inference.group_test(X, labels, "a", "b", covariates=(labels == "a") * 2.0)
     with pytest.raises(SpharmError, match="rows \\[3\\]"):
-        st.group_test(X, labels, "a", "b", covariates=np.where(np.arange(10) == 3, np.nan, 1.0)
-                      + np.arange(10))
+        inference.group_test(X, labels, "a", "b",
+                             covariates=np.where(np.arange(10) == 3, np.nan, 1.0) + np.arange(10))
 
 
-# ----------------------------------------------------------------------------- mixin
-class FakeStudy(analyses.StatisticsMixin):
+# ----------------------------------------------------------------------------- a study's analyses
+@with_analyses
+class FakeStudy:
     """The Study interface (points, coefficients, table, sampling) over arrays."""
 
     def __init__(self, C, level=3, table=None):
@@ -450,6 +456,7 @@ class FakeStudy(analyses.StatisticsMixin):
         self.sampling = (np.asarray(V), np.asarray(F))
         self._X = np.stack([np.asarray(sp.reconstruct(c, self.sampling[0])) for c in C])
         self._table = table
+        self.analyses = analyses.Analyses(self)
 
     def points(self):
         return self._X
@@ -462,7 +469,7 @@ class FakeStudy(analyses.StatisticsMixin):
         return self._table
 
 
-def test_study_mixin():
+def test_study_analyses():
     rng = np.random.default_rng(15)
     C = real_coefficients(rng, 12, 5, decay=0.3)
     C[6:, 6] += 0.4                               # a group difference in one coefficient
@@ -471,7 +478,7 @@ def test_study_mixin():
              "age": rng.normal(60, 5, size=12),
              "sex": np.array(["f", "m"] * 6)}
     study = FakeStudy(C, 3, table)
-    np.testing.assert_allclose(study.mean(), st.mean_shape(study.points()))
+    np.testing.assert_allclose(study.mean(), shape_model.mean_shape(study.points()))
     pts = study.pca(k=3)
     coef = study.pca(k=3, space="coefficients")
     assert coef.modes.shape == pts.modes.shape == (3, 642, 3)
@@ -490,6 +497,28 @@ def test_study_mixin():
         study.pca(space="voxels")
 
 
+def test_study_holds_its_analyses_and_gives_each_by_name():
+    """Study composes its analyses instead of inheriting them: every public method of
+    Analyses is on Study with the same signature and (test_procrustes and test_shrinkage
+    aside: the study's own, from its settings) the same docstring, and a call goes to the
+    object the study holds, with the arguments as given."""
+    public = [name for name in vars(analyses.Analyses) if not name.startswith("_")]
+    assert {"mean", "pca", "group_test", "glm", "classify", "mixed", "regress"} <= set(public)
+    assert sp.Study.__mro__ == (sp.Study, object)          # no base class gives them
+    for name in public:
+        ours, theirs = getattr(sp.Study, name), getattr(analyses.Analyses, name)
+        assert inspect.signature(ours) == inspect.signature(theirs), name
+        if name not in ("test_procrustes", "test_shrinkage"):
+            assert ours.__doc__ == theirs.__doc__, name
+
+    class Recorder:
+        def pca(self, *args, **kwargs):
+            return args, kwargs
+    study = object.__new__(sp.Study)
+    study.analyses = Recorder()
+    assert study.pca(3, space="coefficients") == ((3,), {"space": "coefficients"})
+
+
 PIPELINE_GROUP = 12  # subjects per group: with 8 even the true correspondence finds the bump only in part
 
 
@@ -505,7 +534,9 @@ def test_through_the_pipeline(tmp_path):
                   level=3, workers=0, progress=False)
     study = sp.Study(str(tmp_path / "study"))
     assert study.test_procrustes() == "none"          # registered: no least-squares re-fit
-    assert study.test_shrinkage() == st.REGISTERED_SHRINKAGE  # ... and tangential variance ~0
+    assert study.test_shrinkage() == inference.REGISTERED_SHRINKAGE  # ... tangential variance ~0
+    assert (study.analyses.test_procrustes(), study.analyses.test_shrinkage()) == \
+        ("none", inference.REGISTERED_SHRINKAGE)              # the defaults its analyses use
     res = study.group_test("group", "a", "b", n_perm=1000)
     # Ground truth at each sampling point: the nearest vertex of the template's mesh, moved
     # into the study's frame, is a known vertex of the generating shape.
@@ -514,7 +545,7 @@ def test_through_the_pipeline(tmp_path):
     planted, _ = cohort.regions(where)
     # The oracle: the same test on the true correspondents (the generating vertices) finds
     # the bump, so the cohort is one where a correct correspondence must find it too.
-    truth = st.group_test(true_points, cohort.groups, "a", "b", n_perm=1000)
+    truth = inference.group_test(true_points, cohort.groups, "a", "b", n_perm=1000)
     assert dice(truth.p_fwe < 0.05, planted) >= 0.9
     found = res.p_fwe < 0.05
     n_found, overlap, far = cohort.score(where, found)

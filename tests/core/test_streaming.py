@@ -1,11 +1,12 @@
 """Out-of-core statistics (population/streaming.py) against the in-memory ones
-(statistics.py) on a small study read in blocks of 5 subjects and chunks of 23 points."""
+(shape_model.py, inference.py) on a small study read in blocks of 5 subjects and chunks of
+23 points."""
 import numpy as np
 import pytest
 
 import spharm_tools.core as sp
 from spharm_tools.errors import SpharmError
-from spharm_tools.population import glm as lm, statistics as st, streaming as sm
+from spharm_tools.population import glm as lm, inference, shape_model, streaming as sm
 from study_stub import ArrayStudy
 
 da = pytest.importorskip("dask.array")
@@ -62,10 +63,10 @@ def close(a, b, tol=1e-9):
     np.testing.assert_allclose(a, b, rtol=tol, atol=tol * max(np.abs(b).max(), 1e-300))
 
 
-@pytest.mark.parametrize("mode", st.PROCRUSTES_MODES)
+@pytest.mark.parametrize("mode", shape_model.PROCRUSTES_MODES)
 def test_procrustes_transforms_and_mean(cohort, mode):
     X = cohort[0]
-    Y, T = st.procrustes(X, mode, return_transforms=True)
+    Y, T = shape_model.procrustes(X, mode, return_transforms=True)
     A = sm.align(streamed(X), mode)
     close(A.mean(), Y.mean(axis=0))
     if mode == "none":
@@ -85,7 +86,7 @@ def test_pca(cohort, method, tol, mode):
     X = cohort[0]
     w = np.random.default_rng(1).uniform(0.5, 1.5, X.shape[1])
     for weights in (None, w):
-        ref = st.pca(X, 6, mode, weights=weights)
+        ref = shape_model.pca(X, 6, mode, weights=weights)
         res = sm.pca(streamed(X), 6, mode, weights=weights, method=method)
         assert res.procrustes == mode and res.space == "points"
         close(res.mean, ref.mean)
@@ -99,7 +100,7 @@ def test_pca(cohort, method, tol, mode):
 @pytest.mark.slow  # a pipeline study or many passes: the full suite runs it
 def test_pca_all_modes_and_method_choice(cohort):
     X = cohort[0]
-    ref = st.pca(X)
+    ref = shape_model.pca(X)
     res = sm.pca(streamed(X))                       # k=None: all n - 1, Gram (it fits)
     close(res.variance[:10], ref.variance[:10])
     assert len(res.variance) == len(X) - 1
@@ -137,8 +138,8 @@ def test_group_test(cohort, options):
     kw["covariates"] = age if kw.get("covariates") else None
     kw["faces"] = F if kw.get("faces") else None
     kw.setdefault("n_perm", 400)
-    ref = st.group_test(X, labels, "a", "b", seed=3, **kw)
-    res = st.group_test(streamed(X), labels, "a", "b", seed=3, **kw)
+    ref = inference.group_test(X, labels, "a", "b", seed=3, **kw)
+    res = inference.group_test(streamed(X), labels, "a", "b", seed=3, **kw)
     same_test(res, ref)
     assert ref.exact == (kw["n_perm"] == 20000)
     if kw["statistic"] == "normal_t":
@@ -184,7 +185,7 @@ def test_point_chunks_fit_the_budget():
     for n, P, memory in ((20000, 10242, sm.MEMORY_BUDGET), (2000, 642, 1 << 20), (10, 5, 1 << 40)):
         p = sm.chunk_points(n, P, memory)
         fits = lambda p: (sm.CHUNK_COPIES * 24 * n * p <= memory // 2
-                          and st.CHUNK_BYTES * p <= P * (memory // 4))
+                          and inference.CHUNK_BYTES * p <= P * (memory // 4))
         assert 1 <= p <= P
         assert p == 1 or fits(p)
         assert p == P or not fits(p + 1)
@@ -202,12 +203,12 @@ def test_bad_blocks_are_reported_with_their_rows(cohort):
 def test_group_test_on_a_client(cohort):
     distributed = pytest.importorskip("distributed")
     X, _, labels, age = cohort
-    ref = st.group_test(X, labels, "a", "b", n_perm=200, covariates=age, seed=9)
+    ref = inference.group_test(X, labels, "a", "b", n_perm=200, covariates=age, seed=9)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
-        res = st.group_test(streamed(X), labels, "a", "b", n_perm=200, covariates=age, seed=9,
-                            client=client)
+        res = inference.group_test(streamed(X), labels, "a", "b", n_perm=200, covariates=age,
+                                   seed=9, client=client)
     same_test(res, ref)
 
 
@@ -222,7 +223,7 @@ def test_a_study_from_the_pipeline_out_of_core(tmp_path):
     study = sp.Study(tmp_path / "study")
     small = 300_000                                   # blocks of a few subjects, chunks of a few points
     close(study.pca(4, out_of_core=True, memory=small).variance, study.pca(4).variance)
-    for statistic in st.STATISTICS:
+    for statistic in inference.STATISTICS:
         same_test(study.group_test("group", "a", "b", statistic, n_perm=200, covariates=("age",),
                                    out_of_core=True, memory=small),
                   study.group_test("group", "a", "b", statistic, n_perm=200, covariates=("age",)))
