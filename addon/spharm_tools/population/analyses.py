@@ -40,7 +40,6 @@ def _covariate_matrix(table, covariates, n):
     return np.hstack(blocks), tuple(names)
 
 
-
 class Analyses:
     """Statistics of a study, read from `source`: an object with ``points()`` (n, P, 3),
     ``coefficients(registered=True)`` (n, (L+1)^2, 3), ``table()`` (dict of (n,) arrays,
