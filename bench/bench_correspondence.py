@@ -10,7 +10,7 @@ Chains, each a sp.run_cohort (template s00, --degree, sampling --level, workers=
       (landmarks held in the refinement), "+groupwise" (that study, then the group-wise pass);
   "truth": the same test on the generating correspondents (PlantedCohort.truth).
 Per chain: Hotelling's T^2 (the study's default: no re-alignment, shrinkage 0.1; the truth:
-inference.group_test's defaults, as bench_planted's oracle), --perms relabelings, p_fwe < 0.05: Dice with the planted region (bump >= 0.5),
+inference.group_test's defaults, as bench_planted's oracle), --perms relabelings, p_fwe < 0.05: Dice with the planted region (bump >= 0.5) and with the wider one (bump >= 0.3),
 the share of the planted region found, the points significant in the bump's tail (outside
 that region but within the far radius: real displacement, from half the peak down) and far
 (over FAR radii) from the bump; the sliding error: each subject's points
@@ -96,13 +96,21 @@ def measure(coh, study, where, perms):
     return dict(found, slide=slide, bump_slide=bump_slide, lm=lm, method=str(t["method"][0]))
 
 
+# A wider planted region (the bump from 0.3 of its peak), Dice's second column: the test on
+# the true correspondence finds points down to about there, so half the peak alone marks
+# a correspondence that finds more of the real displacement as wrong.
+WIDE_LEVEL = 0.3
+
+
 def detections(coh, where, significant):
-    """Dice with the planted region, the share of it found, the significant points in the
-    bump's tail (outside the planted region, within FAR radii: the displacement there is
-    real, from half the peak down to about 1%) and those far from it."""
+    """Dice with the planted region (and with the wider one, from WIDE_LEVEL of the peak),
+    the share of the planted region found, the significant points in the bump's tail
+    (outside the planted region, within FAR radii: the displacement there is real, from
+    half the peak down to about 1%) and those far from it."""
     planted, far = coh.regions(where)
     _, d, n_far = coh.score(where, significant)
-    return dict(dice=d, found=float(np.mean(significant[planted])) if planted.any() else np.nan,
+    return dict(dice=d, dice_wide=coh.score(where, significant, WIDE_LEVEL)[1],
+                found=float(np.mean(significant[planted])) if planted.any() else np.nan,
                 tail=int(np.sum(significant & ~planted & ~far)), far=n_far)
 
 
@@ -211,8 +219,8 @@ def main():
         lines, t0 = hippo(args)
         write("Correspondence quality on SPHARM-MAT's hippocampi (issue 22)", t0, load0, [], lines, args.out)
         return
-    lines = ["| landmarks | height | seed | chain | Dice | planted found | tail | far | sliding | bump sliding, b - a | landmark residual (rad) | s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [f"| landmarks | height | seed | chain | Dice | Dice, bump >= {WIDE_LEVEL:g} | planted found | tail | far | sliding | bump sliding, b - a | landmark residual (rad) | s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     summary = {}
     for lm in args.landmarks:
         for h in args.heights:
@@ -220,7 +228,7 @@ def main():
                 cells = one(seed, h, lm, args)
                 for name, c in cells.items():
                     row = [str(lm), f"{h:g}", str(seed), name + (f" ({c['passes']} passes)" if "passes" in c else ""),
-                           f"{c['dice']:.2f}", f"{c['found']:.2f}", str(c["tail"]), str(c["far"]),
+                           f"{c['dice']:.2f}", f"{c['dice_wide']:.2f}", f"{c['found']:.2f}", str(c["tail"]), str(c["far"]),
                            f"{c['slide']:.4f}", f"{c['bump_slide']:+.4f}",
                            "" if np.isnan(c["lm"]) else f"{c['lm']:.2g}", f"{c.get('seconds', 0):.0f}"]
                     lines.append("| " + " | ".join(row) + " |")
@@ -228,11 +236,14 @@ def main():
                     summary.setdefault((lm, h, name), []).append(c)
     lines += ["", "Summary over seeds: Dice median (min-max); cohorts with any far point; sliding "
               "median; bump sliding (b - a) median; planted found and tail: medians.", "",
-              "| landmarks | height | chain | Dice | planted found | tail | far in | sliding | bump sliding |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              f"| landmarks | height | chain | Dice | Dice, bump >= {WIDE_LEVEL:g} | planted found | tail | far in | sliding | bump sliding |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def spread(v):
+        return f"{np.median(v):.2f} ({min(v):.2f}-{max(v):.2f})"
     for (lm, h, name), v in summary.items():
-        d = [c["dice"] for c in v]
-        lines.append(f"| {lm} | {h:g} | {name} | {np.median(d):.2f} ({min(d):.2f}-{max(d):.2f}) | "
+        lines.append(f"| {lm} | {h:g} | {name} | {spread([c['dice'] for c in v])} | "
+                     f"{spread([c['dice_wide'] for c in v])} | "
                      f"{np.median([c['found'] for c in v]):.2f} | {np.median([c['tail'] for c in v]):.0f} | "
                      f"{sum(c['far'] > 0 for c in v)}/{len(v)} | {np.median([c['slide'] for c in v]):.4f} | "
                      f"{np.median([c['bump_slide'] for c in v]):+.4f} |")

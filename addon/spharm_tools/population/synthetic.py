@@ -260,6 +260,8 @@ def bump(S, centre, radius, profile="plateau"):
 # the plateau's taper (1.3 radii), and beyond 3 standard deviations of a Gaussian (1% of
 # its height), so that nothing planted is left there to find.
 FAR = {"plateau": 2.0, "gaussian": 3.0}
+# The planted region: where the bump reaches this share of its peak (half its height).
+PLANTED_LEVEL = 0.5
 
 
 BUMP_CENTRE = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
@@ -290,16 +292,16 @@ class PlantedCohort:
         j = order[k]
         return d, self.V[j], np.stack([X[j] for X in self.X])
 
-    def regions(self, where):
-        """Masks at generating sphere points where: the planted region (bump >= 0.5) and the
-        points far from the bump (over FAR[profile] radii)."""
-        return (bump(where, self.centre, self.radius, self.profile) >= 0.5,
+    def regions(self, where, level=PLANTED_LEVEL):
+        """Masks at generating sphere points where: the planted region (bump >= level of its
+        peak) and the points far from the bump (over FAR[profile] radii)."""
+        return (bump(where, self.centre, self.radius, self.profile) >= level,
                 cap_angle(where, self.centre) > FAR[self.profile] * self.radius)
 
-    def score(self, where, significant):
+    def score(self, where, significant, level=PLANTED_LEVEL):
         """(points significant, Dice with the planted region, points significant far from
         the bump) for the boolean mask significant at generating sphere points where."""
-        planted, far = self.regions(where)
+        planted, far = self.regions(where, level)
         return int(significant.sum()), dice(significant, planted), int(np.sum(significant & far))
 
 
