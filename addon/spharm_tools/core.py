@@ -17,7 +17,7 @@ from .formats import load_coefficients, load_segmentation, load_sphere, save_coe
 from .segmentation import segmentation_to_mesh
 from .mesh_check import check_mesh, mesh_facts
 from .expansion import expand, sph_harm, sphere_angles, vertex_sphere_areas
-from .reconstruction import compression_ratio, reconstruct, reconstruction_error
+from .reconstruction import compression_ratio, reconstruct, reconstruction_error, vertex_normals
 from .sampling import icosphere, latlong_grid
 from .distortion import distortion_costs
 from .parameterization import parameterization_quality, parameterize
@@ -37,7 +37,7 @@ __all__ = [
     "load_sphere", "load_coefficients", "save_coefficients", "load_segmentation",
     "segmentation_to_mesh",
     "expand", "sph_harm", "sphere_angles", "vertex_sphere_areas",
-    "reconstruct", "reconstruction_error", "compression_ratio",
+    "reconstruct", "reconstruction_error", "compression_ratio", "vertex_normals",
     "icosphere", "latlong_grid",
     "distortion_costs",
     "parameterize", "parameterization_quality",

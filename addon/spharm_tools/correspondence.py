@@ -10,13 +10,17 @@ subject's sample points on its own sphere instead.
 The warp: w(s) = (s + u(s)) / |s + u(s)|, u a tangent field spanned by the gradients and
 curls of the real harmonics of degrees 1..warp_degree (each field scaled to unit L2 norm
 over the sphere; the degree-1 curls are the rotations). Its coefficients minimise
-    E = sum_i a_i rho(|Ro X(w(s_i)) + t - Y(s_i)|) / sum_i a_i
+    E = sum_i a_i rho(|P_i (Ro X(w(s_i)) + t - Y(s_i))|) / sum_i a_i
         + smoothness * R^2 * sum_k (l_k (l_k + 1) / 2)^2 alpha_k^2
 (a_i the spherical areas of the sample points, Y the template, R^2 its mean squared radius
 so that `smoothness` has no unit, rho Tukey's biweight (or Huber's loss) so that a local
-difference such as a bump is an outlier the warp does not chase), by Gauss-Newton with
+difference such as a bump is an outlier the warp does not chase, P_i = I - (1 - nu) n_i n_i^T
+with n_i the template's normal at sample i: a residual counts its component along the
+template's normal with weight nu = normal_weight, since a local difference of shape lies
+mostly along the normal and a full match of it slides the points along the surface towards
+it), by Gauss-Newton with
 iteratively re-weighted residuals; each step also refits the object rotation and
-translation (Ro, t) by weighted Kabsch when rigid=True. A step is taken only if it lowers
+translation (Ro, t) by weighted Kabsch (positions in full) when rigid=True. A step is taken only if it lowers
 E and keeps the warped sampling mesh bijective (parameterization_quality of the sampling mesh and its warped copy: no face
 flipped, signed areas summing to 4 pi), so the result is certified fold-free.
 """
@@ -29,7 +33,7 @@ from . import _validate
 from .errors import SpharmError
 from .expansion import expand, sph_harm, sphere_angles, vertex_sphere_areas
 from .parameterization import parameterization_quality
-from .reconstruction import reconstruct
+from .reconstruction import reconstruct, vertex_normals
 from .rigid import kabsch
 from .sampling import icosphere
 
@@ -138,6 +142,11 @@ LANDMARK_WEIGHT = 1e3
 
 ROBUST = {"tukey": 4.685, "huber": 1.345}   # tuning constants: 95% efficiency at the normal
 
+# Weight of a residual's component along the template's normal (module docstring): with 1
+# (positions matched in full) a planted bump slides its neighbours' points towards it and a
+# group test finds the sliding too (bench/results/correspondence_normal_weight.md).
+NORMAL_WEIGHT = 0.3
+
 
 def _robust_weights(r, how, scale):
     """IRLS weights of the residual norms r (P, 3) for the loss `how` at tuning * scale. A
@@ -178,7 +187,7 @@ def _normal_equations(D, M, rig, a, r):
 
 def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothness=1e-6, robust="tukey",
                           rigid=True, max_iter=40, tol=1e-3, coeffs_degree=None, landmarks=None,
-                          landmark_weight=LANDMARK_WEIGHT):
+                          landmark_weight=LANDMARK_WEIGHT, normal_weight=NORMAL_WEIGHT):
     """Warp the subject's sphere so that its sampled surface matches the template's points.
 
     C, C_template: ((L+1)^2, 3) complex coefficients, already aligned (object and parameter
@@ -202,6 +211,8 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
     subject's on its own), by the penalty landmark_weight * R^2 * mean_j |w(p_j) - q_j|^2
     added to E (LANDMARK_WEIGHT by default). Landmarks add to the shape match, they do not
     replace it; the largest remaining angle is Correspondence.landmark_residual.
+    normal_weight (NORMAL_WEIGHT): in [0, 1], the weight of a residual's component along the
+    template's normal (module docstring); 1 matches positions in full.
     Returns a Correspondence. The inputs are not modified.
     """
     C, L = _validate.coefficients(C, "C")
@@ -241,6 +252,8 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
                               "give one target q_j per landmark p_j")
         if not np.isfinite(landmark_weight) or landmark_weight <= 0:
             raise SpharmError(f"landmark_weight must be a finite number > 0, got {landmark_weight!r}")
+    if not np.isfinite(normal_weight) or not 0 <= normal_weight <= 1:
+        raise SpharmError(f"normal_weight must be a number in [0, 1], got {normal_weight!r}")
     q0 = parameterization_quality(S, F, S)
     if not q0["bijective"]:
         raise SpharmError("the sampling mesh is not a bijective sphere mesh "
@@ -252,6 +265,14 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
     R2 = float(area @ np.sum((Y - area @ Y / area.sum()) ** 2, axis=1) / area.sum())
     B, deg = cached_warp_basis(warp_degree, S)
     K = B.shape[2]
+    normal = vertex_normals(Y, F)
+
+    def along_surface(v):
+        """P_i v_i for v (P, 3) or (P, 3, k): the normal component scaled by normal_weight."""
+        if v.ndim == 2:
+            return v - (1 - normal_weight) * np.sum(v * normal, axis=1, keepdims=True) * normal
+        return v - (1 - normal_weight) * np.einsum("pi,pik->pk", normal, v)[:, None, :] * normal[:, :, None]
+
     Lam = smoothness * R2 * (deg * (deg + 1.0) / 2) ** 2
     if landmarks is not None:
         Bl, _ = warp_basis(warp_degree, Pl)
@@ -272,7 +293,7 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
             Ro, t = _kabsch(X, Y, area if weights is None else area * weights)
         elif Ro is None:
             Ro, t = np.eye(3), np.zeros(3)
-        r = X @ Ro.T + t - Y
+        r = along_surface(X @ Ro.T + t - Y)
         return W, X, Ro, t, r, Z
 
     def energy(r, alpha, weights):
@@ -284,7 +305,8 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
 
     alpha = np.zeros(K)
     W, X, Ro, t, r, Z = evaluate(alpha)
-    rms_before = float(np.sqrt(area @ np.sum(r * r, axis=1) / area.sum()))
+    d = X @ Ro.T + t - Y
+    rms_before = float(np.sqrt(area @ np.sum(d * d, axis=1) / area.sum()))
     weights = np.ones(len(S))
     converged, it = False, 0
     h = 1e-5
@@ -302,7 +324,7 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
         for e in (e1, e2):
             Xp = reconstruct(C, (W + h * e) / np.linalg.norm(W + h * e, axis=1, keepdims=True))
             Xm = reconstruct(C, (W - h * e) / np.linalg.norm(W - h * e, axis=1, keepdims=True))
-            D.append(((Xp - Xm) / (2 * h)) @ Ro.T)                  # dX/de (P, 3)
+            D.append(along_surface(((Xp - Xm) / (2 * h)) @ Ro.T))   # P dX/de (P, 3)
             M.append(np.einsum("pj,pjk->pk", e, B) / nz[:, None])   # de/dalpha (P, K)
         rig = None
         if rigid:
@@ -315,6 +337,7 @@ def refine_correspondence(C, C_template, sampling=4, *, warp_degree=10, smoothne
             rig[:, 0, 1], rig[:, 0, 2], rig[:, 1, 2] = Xr[:, 2], -Xr[:, 1], Xr[:, 0]
             rig[:, :, :3] -= np.swapaxes(rig[:, :, :3], 1, 2)     # d(w x Xr)/dw = -[Xr]x
             rig[:, :, 3:] = np.eye(3)
+            rig = along_surface(rig)
         a = area * weights / np.sum(area * weights)
         A, g = _normal_equations(D, M, rig, a, r)
         A[:K, :K] += np.diag(Lam)

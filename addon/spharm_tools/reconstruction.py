@@ -38,3 +38,16 @@ def compression_ratio(n_vertices, L):
     L = _validate.degree(L)
     n = _validate.integer(n_vertices, "n_vertices")
     return _native.compression_ratio(n, L)
+
+
+def vertex_normals(V, F):
+    """Outward unit vertex normals (P, 3) of the triangle mesh (V, F): the area-weighted sum
+    of the incident faces' normals (faces counter-clockwise seen from outside)."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = np.zeros_like(V)
+    for j in range(3):
+        np.add.at(N, F[:, j], fn)
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)

@@ -83,6 +83,23 @@ def test_bump_is_not_slid_away(case):
     assert np.mean(kept) > 0.7 * np.mean(truth)
 
 
+def test_a_bump_along_the_normal_slides_its_neighbours_less(case):
+    """The true correspondence is psi: with the template-normal component of the residual
+    weighed down (the default), the bump's top and flank stay nearer it than with positions
+    matched in full, and the far points stay on it."""
+    Ct, C, g, h, res = case
+    S, _ = sp.icosphere(3)
+    full = sp.refine_correspondence(C, Ct, sampling=3, normal_weight=1.0)
+
+    def error(r, mask):
+        return np.sqrt(np.mean(np.arccos(np.clip(np.sum(r.sphere * psi(S), axis=1), -1, 1))[mask] ** 2))
+    near = g(S) > 0.05
+    assert error(res, near) < 0.7 * error(full, near)
+    far = g(S) < 1e-3
+    ang0 = np.arccos(np.clip(np.sum(S * psi(S), axis=1), -1, 1))[far]
+    assert error(res, far) < 0.02 * np.sqrt(np.mean(ang0 ** 2))
+
+
 def test_warp_is_certified_fold_free(case):
     *_, res = case
     S, F = sp.icosphere(3)
@@ -147,6 +164,9 @@ def test_refuses_bad_arguments():
         sp.refine_correspondence(Ct, Ct, sampling=1, smoothness=-1)
     with pytest.raises(sp.SpharmError, match="robust must be one of 'tukey', 'huber'"):
         sp.refine_correspondence(Ct, Ct, sampling=1, robust="cauchy")
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(sp.SpharmError, match=r"normal_weight must be a number in \[0, 1\]"):
+            sp.refine_correspondence(Ct, Ct, sampling=1, normal_weight=bad)
 
 
 def test_robust_losses_weigh_as_defined():

@@ -370,7 +370,7 @@ def planted_cohort(S, rng, n_a, n_b, amplitude=0.0, centre=None, radius=None, F=
     base = ellipsoid(S)
     X = base + smooth_fields(S, rng, n, 0.05) + rng.normal(scale=0.02, size=(n, len(S), 3))
     if amplitude:
-        normals = shape_model.vertex_normals(base, F)
+        normals = sp.vertex_normals(base, F)
         X[n_a:] += amplitude * bump(S, centre, radius)[:, None] * normals
     return X, np.array(["a"] * n_a + ["b"] * n_b)
 
@@ -387,7 +387,7 @@ def test_planted_bump_found_where_it_is(sampling):
     assert dice(found, planted) >= 0.7, (found.sum(), planted.sum(), dice(found, planted))
     assert not np.any(found & (cap_angle(S, centre) > 2 * radius))
     # the effect points along the bump (group a - group b = minus the outward bump)
-    normals = shape_model.vertex_normals(ellipsoid(S), F)
+    normals = sp.vertex_normals(ellipsoid(S), F)
     inside = cap_angle(S, centre) < 0.5 * radius
     assert np.all(np.einsum("pi,pi->p", res.effect[inside], normals[inside]) < -0.1)
     # the normal t finds it too, with a negative sign

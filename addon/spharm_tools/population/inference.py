@@ -49,7 +49,8 @@ import numpy as np
 
 from ..errors import SpharmError
 from . import tfce as tf
-from .shape_model import PROCRUSTES_MODES, PointSource, _align, _choice, _points, vertex_normals
+from ..reconstruction import vertex_normals
+from .shape_model import PROCRUSTES_MODES, PointSource, _align, _choice, _points
 
 STATISTICS = ("hotelling", "normal_t")
 # A group test keeps size, because size differences (atrophy, growth) are often the finding

@@ -357,17 +357,3 @@ def pca_coefficients(C, k=None, procrustes=SHAPE_PROCRUSTES):
     cmodes = modes[:, :K] + 1j * modes[:, K:]
     return ShapePCA(cmean, cmodes, variance, explained, scores, procrustes, "coefficients",
                     None, cmean, cmodes)
-
-
-def vertex_normals(V, F):
-    """Outward unit vertex normals (P, 3) of the triangle mesh (V, F): the area-weighted sum
-    of the incident faces' normals (faces counter-clockwise seen from outside)."""
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F)
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    N = np.zeros_like(V)
-    for j in range(3):
-        np.add.at(N, F[:, j], fn)
-    norm = np.linalg.norm(N, axis=1, keepdims=True)
-    return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
-

@@ -22,9 +22,8 @@ import numpy as np
 
 from ..correspondence import _kabsch
 from ..mesh_io import save_mesh
-from ..reconstruction import reconstruct
+from ..reconstruction import reconstruct, vertex_normals
 from ..sampling import icosphere
-from .shape_model import vertex_normals
 
 
 def random_rotation(rng):
