@@ -1,6 +1,7 @@
 #include "spharm/register.hpp"
 
 #include "spharm/orientation.hpp"
+#include "spharm/rigid.hpp"
 #include "spharm/untangle.hpp"
 
 #include <algorithm>
@@ -190,13 +191,11 @@ LandmarkAlignment align_landmarks(const Eigen::Ref<const Points>& A, const Eigen
   const double sa = A0.squaredNorm(), sb = B0.squaredNorm();
   if (!(sa > 0) || !(sb > 0)) throw std::invalid_argument("landmarks all coincide");
   const Eigen::Matrix3d H = A0.transpose() * B0;
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::Vector3d sv = svd.singularValues();
+  const KabschRotation rot = kabsch_rotation(H);
+  const Eigen::Vector3d sv = rot.singular_values;
   if (sv[1] <= 1e-12 * sv[0]) throw std::invalid_argument("landmarks are collinear: the rotation is undetermined");
-  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-  D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;  // no reflection
   LandmarkAlignment out;
-  out.R = svd.matrixV() * D * svd.matrixU().transpose();
+  out.R = rot.R;
   out.scale = scale ? std::sqrt(sb / sa) : 1.0;
   out.t = cb.transpose() - out.scale * out.R * ca.transpose();
   out.T.topLeftCorner<3, 3>() = out.scale * out.R;

@@ -2,6 +2,8 @@
 // scoring.
 #include "spharm/sh_rotation.hpp"
 
+#include "spharm/rigid.hpp"
+
 #include <cmath>
 #include <complex>
 #include <memory>
@@ -220,13 +222,12 @@ std::vector<RotationScore> score_rotations(const Eigen::Ref<const MatrixX3d>& a,
       rot.apply(l, x);
       H.noalias() += x.transpose() * B.middleRows(coeff_index(l, -l), 2 * l + 1);
     }
-    // Kabsch: max over proper Ro of tr(Ro H) = s1 + s2 + d s3, Ro = V D U^T.
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    const double d = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1.0 : 1.0;
-    Eigen::Vector3d D(1, 1, d);
+    // Kabsch: max over proper Ro of tr(Ro H) = s1 + s2 + d s3.
+    const KabschRotation fit = kabsch_rotation(H);
     RotationScore s;
-    s.object_rotation = svd.matrixV() * D.asDiagonal() * svd.matrixU().transpose();
-    const Eigen::Vector3d sv = svd.singularValues();
+    s.object_rotation = fit.R;
+    const Eigen::Vector3d sv = fit.singular_values;
+    const double d = fit.d;
     const double T = sv[0] + sv[1] + d * sv[2];
     if (scale && nA > 0 && T > 0) {
       s.scale = T / nA;
