@@ -62,12 +62,8 @@ SPHARM_BIND(register) {
       .def_readwrite("max_steps", &O::max_steps)
       .def_readwrite("repair_faces", &O::repair_faces)
       .def_property(
-          "spin", [](const O& o) { return std::string(o.fit_spin ? "fit" : "zero"); },
-          [](O& o, const std::string& s) {
-            if (s != "fit" && s != "zero")
-              throw std::invalid_argument("unknown spin '" + s + "': choose fit or zero");
-            o.fit_spin = s == "fit";
-          });
+          "spin", [](const O& o) { return spharm::spin_name(o.fit_spin); },
+          [](O& o, const std::string& s) { o.fit_spin = spharm::parse_spin(s); });
   m.def(
       "register_landmarks",
       [](const spharm::Points& S, const spharm::Faces& F, const spharm::Points& P, const spharm::Points& Q,

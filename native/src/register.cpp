@@ -274,13 +274,22 @@ bool selection_better(const DistortionCosts& a, const DistortionCosts& b) {
   return a.ldc_avg < b.ldc_avg;
 }
 
+namespace {
+
+// The method names for messages: "bstps, hstps, r-bstps or r-hstps".
+std::string method_choices() {
+  std::string s;
+  for (size_t i = 0; i < kRegisterMethods.size(); ++i)
+    s += (i == 0 ? "" : i + 1 < kRegisterMethods.size() ? ", " : " or ") + to_string(kRegisterMethods[i]);
+  return s;
+}
+
+}  // namespace
+
 RegisterMethod parse_register_method(const std::string& name) {
-  if (name == "bstps") return RegisterMethod::Bstps;
-  if (name == "hstps") return RegisterMethod::Hstps;
-  if (name == "r-bstps") return RegisterMethod::RBstps;
-  if (name == "r-hstps") return RegisterMethod::RHstps;
-  throw std::invalid_argument("unknown registration method '" + name +
-                              "': choose bstps, hstps, r-bstps or r-hstps");
+  for (const RegisterMethod m : kRegisterMethods)
+    if (name == to_string(m)) return m;
+  throw std::invalid_argument("unknown registration method '" + name + "': choose " + method_choices());
 }
 
 std::string to_string(RegisterMethod m) {
@@ -293,21 +302,38 @@ std::string to_string(RegisterMethod m) {
   return "?";
 }
 
-RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Eigen::Ref<const Faces>& F,
-                                  const Eigen::Ref<const Points>& Praw, const Eigen::Ref<const Points>& Qraw,
-                                  const RegisterOptions& o, const Progress& progress) {
-  if (Praw.rows() != Qraw.rows() || Praw.rows() < 1)
-    throw std::invalid_argument("individual and template need the same number of landmarks (at least one)");
-  auto need = [](bool ok, const char* name, const char* rule, int value) {
+bool parse_spin(const std::string& name) {
+  if (name == "fit" || name == "zero") return name == "fit";
+  throw std::invalid_argument("unknown spin '" + name + "': choose fit or zero");
+}
+
+std::string spin_name(bool fit_spin) { return fit_spin ? "fit" : "zero"; }
+
+void RegisterOptions::validate() const {
+  auto need = [](bool ok, const char* name, const std::string& rule, int value) {
     if (!ok)
       throw std::invalid_argument(std::string("register_landmarks: ") + name + " must be " + rule + ", got " +
                                   std::to_string(value));
   };
-  need(o.top_k >= 1, "top_k", ">= 1", o.top_k);
-  need(o.max_level >= 1 && o.max_level <= 7, "max_level", "in 1..7", o.max_level);
-  need(o.max_steps >= 1, "max_steps", ">= 1", o.max_steps);
-  need(o.search_faces >= 20, "search_faces", ">= 20", o.search_faces);
-  need(o.repair_faces >= -1, "repair_faces", ">= 0 (or -1 for max(64, M/200))", o.repair_faces);
+  const bool known_method =
+      std::find(kRegisterMethods.begin(), kRegisterMethods.end(), method) != kRegisterMethods.end();
+  need(known_method, "method", "one of " + method_choices(), int(method));
+  const bool known_scheme = scheme == StpsScheme::Tangent || scheme == StpsScheme::Chord || scheme == StpsScheme::Angles;
+  need(known_scheme, "scheme", "tangent, chord or angles", int(scheme));
+  need(top_k >= 1, "top_k (candidates kept per HSTPS level)", ">= 1", top_k);
+  need(max_level >= 1 && max_level <= 7, "max_level (finest icosphere level of rotation axes)", "in 1..7", max_level);
+  need(max_steps >= 1, "max_steps (most STPS steps of the fold avoidance)", ">= 1", max_steps);
+  need(search_faces >= 20, "search_faces (faces of the scoring mesh)", ">= 20", search_faces);
+  need(repair_faces >= -1, "repair_faces (most flipped faces untangled locally)", ">= 0 (or -1 for max(64, M/200))",
+       repair_faces);
+}
+
+RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Eigen::Ref<const Faces>& F,
+                                  const Eigen::Ref<const Points>& Praw, const Eigen::Ref<const Points>& Qraw,
+                                  const RegisterOptions& o, const Progress& progress) {
+  o.validate();
+  if (Praw.rows() != Qraw.rows() || Praw.rows() < 1)
+    throw std::invalid_argument("individual and template need the same number of landmarks (at least one)");
   if (F.rows() == 0 || F.minCoeff() < 0 || F.maxCoeff() >= Sraw.rows())
     throw std::invalid_argument("faces are empty or index outside the sphere's vertices");
   const Points S = normalized_rows(Sraw), P0 = normalized_rows(Praw), Q0 = normalized_rows(Qraw);

@@ -350,6 +350,18 @@ def test_bad_inputs_are_refused(generated_case):
         sp.register_landmarks(folded, F, idx, Q)
 
 
+def test_bad_options_are_refused_by_the_core_check(generated_case):
+    # RegisterOptions::validate is the options' one check: its message reaches Python as a
+    # SpharmError naming the option (Python declares no ranges of its own).
+    S, F, idx, Q = generated_case
+    for bad, name in ((dict(top_k=0), "top_k"), (dict(max_level=8), "max_level.*in 1..7"),
+                      (dict(max_steps=0), "max_steps"), (dict(search_faces=19), "search_faces"),
+                      (dict(repair_faces=-2), "repair_faces"), (dict(spin="none"), "spin"),
+                      (dict(scheme="tps"), "scheme")):
+        with pytest.raises(SpharmError, match=name):
+            sp.register_landmarks(S, F, idx, Q, **bad)
+
+
 def test_progress_and_cancel(generated_case):
     S, F, idx, Q = generated_case
     seen = []

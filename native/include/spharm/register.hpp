@@ -95,7 +95,15 @@ struct RegisterOptions {
   int max_steps = 64;         // fold avoidance: at most this many STPS steps
   bool fit_spin = true;       // spin about the pole in closed form; false: gamma = 0 (the paper)
   int repair_faces = -1;      // untangle locally up to this many flipped faces (-1: max(64, M/200))
+
+  // The one check of these fields (register_landmarks runs it first; the Python layer relies
+  // on it): throws std::invalid_argument naming the first bad field, its rule and its value.
+  void validate() const;
 };
+// The spin names of the bindings: "fit" (fit_spin = true) or "zero" (false, the paper's
+// gamma = 0); parse_spin throws std::invalid_argument for any other name.
+bool parse_spin(const std::string& name);
+std::string spin_name(bool fit_spin);
 
 struct RegisterResult {
   Points sphere;                       // the individual's new map
