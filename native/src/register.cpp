@@ -302,12 +302,13 @@ std::string to_string(RegisterMethod m) {
   return "?";
 }
 
+std::string spin_name(bool fit_spin) { return fit_spin ? "fit" : "zero"; }
+
 bool parse_spin(const std::string& name) {
-  if (name == "fit" || name == "zero") return name == "fit";
+  for (const bool fit : {true, false})
+    if (name == spin_name(fit)) return fit;
   throw std::invalid_argument("unknown spin '" + name + "': choose fit or zero");
 }
-
-std::string spin_name(bool fit_spin) { return fit_spin ? "fit" : "zero"; }
 
 void RegisterOptions::validate() const {
   auto need = [](bool ok, const char* name, const std::string& rule, int value) {
@@ -328,146 +329,194 @@ void RegisterOptions::validate() const {
        repair_faces);
 }
 
-RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Eigen::Ref<const Faces>& F,
-                                  const Eigen::Ref<const Points>& Praw, const Eigen::Ref<const Points>& Qraw,
-                                  const RegisterOptions& o, const Progress& progress) {
-  o.validate();
-  if (Praw.rows() != Qraw.rows() || Praw.rows() < 1)
+namespace {
+
+// ---- the stages of register_landmarks, in the order it runs them ----
+
+// Input: the individual's map S (N, 3), its faces F (M, 3), landmarks P on S and targets Q on
+// the template's sphere (n, 3 each, any length). Gives S, P, Q as unit vectors and F's
+// orientation sign; refuses faces outside S, unequal or empty landmark sets, and with
+// fold_free a starting map that is not a bijection (no certified warp of it exists).
+struct UnitMaps {
+  Points S, P, Q;
+  int orient = 1;
+};
+UnitMaps unit_maps(const Eigen::Ref<const Points>& S, const Eigen::Ref<const Faces>& F,
+                   const Eigen::Ref<const Points>& P, const Eigen::Ref<const Points>& Q, bool fold_free) {
+  if (P.rows() != Q.rows() || P.rows() < 1)
     throw std::invalid_argument("individual and template need the same number of landmarks (at least one)");
-  if (F.rows() == 0 || F.minCoeff() < 0 || F.maxCoeff() >= Sraw.rows())
+  if (F.rows() == 0 || F.minCoeff() < 0 || F.maxCoeff() >= S.rows())
     throw std::invalid_argument("faces are empty or index outside the sphere's vertices");
-  const Points S = normalized_rows(Sraw), P0 = normalized_rows(Praw), Q0 = normalized_rows(Qraw);
-  const bool rotated = o.method == RegisterMethod::RBstps || o.method == RegisterMethod::RHstps;
-  const bool hierarchical = o.method == RegisterMethod::Hstps || o.method == RegisterMethod::RHstps;
-  const int orient = surface_orientation(S, F);
-  if (o.fold_free) {
-    const SphereCertificate own = certify_sphere(S, F, orient);
+  UnitMaps u{normalized_rows(S), normalized_rows(P), normalized_rows(Q), 1};
+  u.orient = surface_orientation(u.S, F);
+  if (fold_free) {
+    const SphereCertificate own = certify_sphere(u.S, F, u.orient);
     if (!own.bijective)
       throw std::invalid_argument("the individual's map S is not bijective (" + std::to_string(own.flipped) +
                                   " flipped faces, covers the sphere " + std::to_string(own.coverings()) +
                                   " times): a fold-free registration needs a bijective map; "
                                   "repair the parameterization (sp.parameterize)");
   }
-  report(progress, 0);
+  return u;
+}
+
+// Refusal before any search: targets that coincide while their sources do not (`pairs`, from
+// coincident_targets). Gives the unchanged map S with its costs (4.2) and area, uncertified.
+RegisterResult coincident_refusal(const UnitMaps& u, const Eigen::Ref<const Faces>& F,
+                                  std::vector<std::pair<int, int>> pairs) {
   RegisterResult out;
-  // Two landmarks sent to one point: no warp can be a bijection; refuse before searching.
-  out.fault_pairs = coincident_targets(P0, Q0);
-  if (!out.fault_pairs.empty()) {
-    out.sphere = S;
-    out.costs = distortion_costs(S, S, F);
-    out.area_sum = certify_sphere(S, F, orient).area_sum;
-    out.folded = true;
-    out.fault = "coincident_targets";
-    return out;
-  }
+  out.fault_pairs = std::move(pairs);
+  out.sphere = u.S;
+  out.costs = distortion_costs(u.S, u.S, F);
+  out.area_sum = certify_sphere(u.S, F, u.orient).area_sum;
+  out.folded = true;
+  out.fault = "coincident_targets";
+  return out;
+}
 
-  // 4.3.3: pole rotations. The individual's pole sign and spin are chosen to match the template.
+// Landmark rotation (4.3.3), for the R-variants: Rt takes the template's pole point (the
+// minimiser of max_i |P . Q_i|) to the north pole; Ri does the same for the individual's,
+// with the sign of its pole point and (fit_spin) the spin about the pole chosen to bring the
+// rotated individual landmarks closest to the rotated template's. Identities for BSTPS and
+// HSTPS. Takes the unit landmarks P0 (individual), Q0 (template).
+struct PoleRotations {
   Eigen::Matrix3d Rt = Eigen::Matrix3d::Identity(), Ri = Eigen::Matrix3d::Identity();
-  if (rotated) {
-    Rt = rotation_between(pole_point(Q0), Eigen::Vector3d::UnitZ());
-    const Points Qt = rotate_rows(Q0, Rt);
-    const Eigen::Vector3d pi = pole_point(P0);
-    double best = kInf;
-    for (double sgn : {1.0, -1.0}) {
-      const Eigen::Matrix3d R0 = rotation_between(sgn * pi, Eigen::Vector3d::UnitZ());
-      const Points Pr = rotate_rows(P0, R0);
-      const Eigen::Matrix3d R = o.fit_spin ? Eigen::Matrix3d(best_spin(Pr, Qt) * R0) : R0;
-      const double miss = (rotate_rows(P0, R) - Qt).squaredNorm();
-      if (miss < best) best = miss, Ri = R;
-    }
+};
+PoleRotations landmark_rotation(const Points& P0, const Points& Q0, const RegisterOptions& o) {
+  PoleRotations r;
+  if (o.method != RegisterMethod::RBstps && o.method != RegisterMethod::RHstps) return r;
+  r.Rt = rotation_between(pole_point(Q0), Eigen::Vector3d::UnitZ());
+  const Points Qt = rotate_rows(Q0, r.Rt);
+  const Eigen::Vector3d pi = pole_point(P0);
+  double best = kInf;
+  for (double sgn : {1.0, -1.0}) {
+    const Eigen::Matrix3d R0 = rotation_between(sgn * pi, Eigen::Vector3d::UnitZ());
+    const Points Pr = rotate_rows(P0, R0);
+    const Eigen::Matrix3d R = o.fit_spin ? Eigen::Matrix3d(best_spin(Pr, Qt) * R0) : R0;
+    const double miss = (rotate_rows(P0, R) - Qt).squaredNorm();
+    if (miss < best) best = miss, r.Ri = R;
   }
-  const Points P = rotate_rows(P0, Ri), Q = rotate_rows(Q0, Rt);
-  const Points Sr = rotate_rows(S, Ri);
+  return r;
+}
 
-  // Scoring mesh for the search: own mesh when small enough, else an icosphere.
-  const bool own_mesh = F.rows() <= o.search_faces;
+// The mesh the rotation search scores candidates on: the individual's own (pre-rotated) map
+// Sr with faces F when F has at most search_faces faces, else an icosphere of about
+// search_faces faces (the distortion of a warp does not depend on the mesh measuring it, up to
+// sampling). P, Q: the landmarks in the frames of Sr and of the rotated template.
+Scorer search_mesh(const Eigen::Ref<const Faces>& F, const Points& Sr, const Points& P, const Points& Q,
+                   const RegisterOptions& o) {
   Scorer search{F, Sr, P, Q, o.scheme, {}};
-  if (!own_mesh) {
+  if (F.rows() > o.search_faces) {
     int level = 2;
     while (level < 10 && 20.0 * std::pow(4.0, level + 1) <= o.search_faces) ++level;
     const SphereMesh ico = icosphere(level);
     search.F = ico.F;
     search.X = ico.V;
   }
-  out.search_faces = int(search.F.rows());
+  return search;
+}
 
-  auto candidate_at = [&](const Eigen::Vector3d& axis) {
-    Candidate c;
-    c.axis = axis.normalized();
-    const Eigen::Matrix3d R0 = rotation_between(c.axis, Eigen::Vector3d::UnitZ());
-    c.G = o.fit_spin ? Eigen::Matrix3d(best_spin(rotate_rows(P, R0), Q) * R0) : R0;
-    return c;
-  };
+// A rotation sample (Alg. 2, step 3): the net rotated so that `axis` becomes the north pole,
+// then spun about it by the closed-form spin (fit_spin) or not at all (the paper's gamma = 0).
+Candidate candidate_at(const Eigen::Vector3d& axis, const Points& P, const Points& Q, bool fit_spin) {
+  Candidate c;
+  c.axis = axis.normalized();
+  const Eigen::Matrix3d R0 = rotation_between(c.axis, Eigen::Vector3d::UnitZ());
+  c.G = fit_spin ? Eigen::Matrix3d(best_spin(rotate_rows(P, R0), Q) * R0) : R0;
+  return c;
+}
 
+// The rotation search, scored by `search` with the selection rule (4.2.3). BSTPS (Alg. 1):
+// the unrotated net alone. HSTPS (Alg. 2): also every axis of icosphere level 1, then at each
+// finer level up to max_level the axes within one coarser spacing of the current top K, until
+// the best cost stops improving. Gives the top K candidates, best first (one for BSTPS), and
+// counts candidates and levels into `out`; reports progress up to 0.7.
+std::vector<Candidate> rotation_search(Scorer& search, const Points& P, const Points& Q, const RegisterOptions& o,
+                                       RegisterResult& out, const Progress& progress) {
   std::vector<Candidate> top(1);  // the unrotated net (BSTPS / R-BSTPS)
   search.score(top);
   out.candidates = 1;
-  if (hierarchical) {
-    // Alg. 2: level 1 exhaustive, later levels only around the current top K.
-    SphereMesh coarse = icosphere(1);
-    std::vector<Candidate> cs;
-    for (Eigen::Index i = 0; i < coarse.V.rows(); ++i) cs.push_back(candidate_at(coarse.V.row(i).transpose()));
-    search.score(cs);
-    out.candidates += int(cs.size());
-    cs.insert(cs.end(), top.begin(), top.end());
-    sort_candidates(cs);
-    cs.resize(std::min<size_t>(cs.size(), size_t(o.top_k)));
-    top = cs;
-    out.levels = 1;
-    report(progress, 0.15);
-    for (int level = 2; level <= o.max_level; ++level) {
-      const double spacing = max_edge_angle(coarse) * 1.0001;
-      const SphereMesh fine = icosphere(level);
-      std::vector<Candidate> fresh;
-      for (Eigen::Index i = 0; i < fine.V.rows(); ++i) {
-        const Eigen::Vector3d v = fine.V.row(i).transpose();
-        bool near = false, seen = false;
-        for (const auto& t : top) {
-          near = near || angle_between(v, t.axis) <= spacing;
-          seen = seen || angle_between(v, t.axis) < 1e-9;
-        }
-        if (near && !seen) fresh.push_back(candidate_at(v));
+  if (o.method != RegisterMethod::Hstps && o.method != RegisterMethod::RHstps) return top;
+  // Alg. 2: level 1 exhaustive, later levels only around the current top K.
+  SphereMesh coarse = icosphere(1);
+  std::vector<Candidate> cs;
+  for (Eigen::Index i = 0; i < coarse.V.rows(); ++i) cs.push_back(candidate_at(coarse.V.row(i).transpose(), P, Q, o.fit_spin));
+  search.score(cs);
+  out.candidates += int(cs.size());
+  cs.insert(cs.end(), top.begin(), top.end());
+  sort_candidates(cs);
+  cs.resize(std::min<size_t>(cs.size(), size_t(o.top_k)));
+  top = cs;
+  out.levels = 1;
+  report(progress, 0.15);
+  for (int level = 2; level <= o.max_level; ++level) {
+    const double spacing = max_edge_angle(coarse) * 1.0001;
+    const SphereMesh fine = icosphere(level);
+    std::vector<Candidate> fresh;
+    for (Eigen::Index i = 0; i < fine.V.rows(); ++i) {
+      const Eigen::Vector3d v = fine.V.row(i).transpose();
+      bool near = false, seen = false;
+      for (const auto& t : top) {
+        near = near || angle_between(v, t.axis) <= spacing;
+        seen = seen || angle_between(v, t.axis) < 1e-9;
       }
-      search.score(fresh);
-      out.candidates += int(fresh.size());
-      const DistortionCosts previous = top.front().costs;
-      fresh.insert(fresh.end(), top.begin(), top.end());
-      sort_candidates(fresh);
-      fresh.resize(std::min<size_t>(fresh.size(), size_t(o.top_k)));
-      top = fresh;
-      out.levels = level;
-      coarse = fine;
-      report(progress, 0.15 + 0.55 * (level - 1) / std::max(1, o.max_level - 1));
-      if (!selection_better(top.front().costs, previous)) break;  // the best stopped improving
+      if (near && !seen) fresh.push_back(candidate_at(v, P, Q, o.fit_spin));
     }
+    search.score(fresh);
+    out.candidates += int(fresh.size());
+    const DistortionCosts previous = top.front().costs;
+    fresh.insert(fresh.end(), top.begin(), top.end());
+    sort_candidates(fresh);
+    fresh.resize(std::min<size_t>(fresh.size(), size_t(o.top_k)));
+    top = fresh;
+    out.levels = level;
+    coarse = fine;
+    report(progress, 0.15 + 0.55 * (level - 1) / std::max(1, o.max_level - 1));
+    if (!selection_better(top.front().costs, previous)) break;  // the best stopped improving
+  }
+  return top;
+}
+
+// One candidate's warp made into a map: its STPS steps applied to the full mesh, untangled
+// locally (fold_free) when it flips few faces, then certified.
+struct Realised {
+  Candidate c;
+  Points Y;
+  DistortionCosts costs;
+  int moved = 0;
+  bool certified = false;
+};
+
+// Realises candidates on the full mesh `full` (the pre-rotated map Sr, faces F). `fixed`
+// marks the vertices that carry a landmark (never moved by the untangling); repair_limit is
+// the most flipped faces untangled locally.
+struct Realiser {
+  const Scorer& full;
+  const Points& Sr;
+  const Eigen::Ref<const Faces>& F;
+  int orient;
+  bool fold_free;
+  std::vector<bool> fixed;
+  Eigen::Index repair_limit;
+
+  Realiser(const Scorer& full_, const Points& Sr_, const Eigen::Ref<const Faces>& F_, const UnitMaps& u,
+           const RegisterOptions& o)
+      : full(full_), Sr(Sr_), F(F_), orient(u.orient), fold_free(o.fold_free),
+        fixed(size_t(u.S.rows()), false),
+        repair_limit(o.repair_faces >= 0 ? Eigen::Index(o.repair_faces)
+                                         : std::max<Eigen::Index>(64, F_.rows() / 200)) {
+    // Vertices that carry a landmark never move in the untangling (which only fold_free runs).
+    for (Eigen::Index i = 0; o.fold_free && i < u.S.rows(); ++i)
+      for (Eigen::Index j = 0; j < u.P.rows(); ++j)
+        if ((u.S.row(i) - u.P.row(j)).squaredNorm() < 1e-24) fixed[size_t(i)] = true;
   }
 
-  // Final scoring on the full mesh (exact when the search already used it).
-  Scorer full_mesh{F, Sr, P, Q, o.scheme, {}};
-  Scorer& full = own_mesh ? search : full_mesh;  // the search's kernel when it used this mesh
-  if (!own_mesh) full.score(top);
-  sort_candidates(top);
-  report(progress, 0.8);
-  // Vertices that carry a landmark never move in the untangling (which only fold_free runs).
-  std::vector<bool> fixed(size_t(S.rows()), false);
-  for (Eigen::Index i = 0; o.fold_free && i < S.rows(); ++i)
-    for (Eigen::Index j = 0; j < P0.rows(); ++j)
-      if ((S.row(i) - P0.row(j)).squaredNorm() < 1e-24) fixed[size_t(i)] = true;
-  const Eigen::Index repair_limit =
-      o.repair_faces >= 0 ? Eigen::Index(o.repair_faces) : std::max<Eigen::Index>(64, F.rows() / 200);
-  struct Realised {
-    Candidate c;
-    Points Y;
-    DistortionCosts costs;
-    int moved = 0;
-    bool certified = false;
-  };
   // The candidate's warp (costs known from the scoring when its steps were scored), untangled
   // when few faces fold. A warp that fails (e.g. a landmark sent antipodal to its target)
   // keeps the scorer's failed costs, as in the ranking.
   // The certificate (no flipped face and a single covering) is what `found` means: a warp
   // can flip nothing and still wrap the sphere several times (landmarks in another order).
-  auto realise = [&](const Candidate& c, bool scored, Ticker* tick) {
+  Realised operator()(const Candidate& c, bool scored, Ticker* tick) const {
     Realised r{c, {}, scored ? c.costs : DistortionCosts{}, 0};
     try {
       r.Y = full.warped(c.G, c.steps, tick);
@@ -476,58 +525,111 @@ RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Ei
       return r;
     }
     if (!scored) r.costs = distortion_costs(Sr, r.Y, F);
-    if (o.fold_free && r.costs.flipped > 0 && r.costs.flipped <= repair_limit) {
+    if (fold_free && r.costs.flipped > 0 && r.costs.flipped <= repair_limit) {
       Points Yr = r.Y;
       const int moved = untangle(Sr, F, Yr, fixed);
       if (moved >= 0) r.Y = Yr, r.moved = moved, r.costs = distortion_costs(Sr, r.Y, F);
     }
     r.certified = r.costs.flipped == 0 && certify_sphere(r.Y, F, orient).bijective;
     return r;
-  };
+  }
+};
+
+// The parameter-space warp chosen from the top K (`top`, best first, scored on the full
+// mesh): the best candidate's one-step STPS (Alg. 1 / 2's result). With fold_free, when that
+// is not certified, each candidate in turn is split into 2, 4, ..., max_steps STPS steps along
+// the landmark geodesics until one is certified; otherwise the least-folding result is kept.
+// Throws the warp's error when the best candidate's warp itself fails. Reports progress in
+// [0.8, 0.95].
+Realised fold_free_warp(const Realiser& realise, const std::vector<Candidate>& top, const Points& P,
+                        const Points& Q, const Points& Sr, const RegisterOptions& o, const Progress& progress) {
   Realised chosen = realise(top.front(), true, nullptr);
   if (chosen.Y.rows() == 0) warp(top.front().G, P, Q, Sr, top.front().steps, o.scheme);  // its error
-  if (!chosen.certified && o.fold_free) {
-    Realised least = chosen;
-    bool found = false;
-    int doublings = 1;
-    while ((std::int64_t(2) << doublings) <= o.max_steps) ++doublings;
-    for (size_t k = 0; k < top.size() && !found; ++k) {
-      int round = 0;
-      for (int steps = k == 0 ? 2 : 1; steps <= o.max_steps && !found; steps *= 2, ++round) {
-        Candidate c = top[k];
-        c.steps = steps;
-        // This candidate's share of [0.8, 0.95], split evenly over its step doublings.
-        const double share = 0.15 / double(top.size());
-        const double q0 = 0.8 + share * (double(k) + double(round) / (doublings + 1));
-        Ticker tick(progress, q0, q0 + share / (doublings + 1));
-        Realised r = realise(c, steps == 1, &tick);
-        found = r.certified;
-        if (found || (!least.certified && selection_better(r.costs, least.costs))) least = std::move(r);
-        if (steps > o.max_steps / 2) break;  // the next doubling would overflow past max_steps
-      }
-      report(progress, 0.8 + 0.15 * double(k + 1) / double(top.size()));
+  if (chosen.certified || !o.fold_free) return chosen;
+  Realised least = chosen;
+  bool found = false;
+  int doublings = 1;
+  while ((std::int64_t(2) << doublings) <= o.max_steps) ++doublings;
+  for (size_t k = 0; k < top.size() && !found; ++k) {
+    int round = 0;
+    for (int steps = k == 0 ? 2 : 1; steps <= o.max_steps && !found; steps *= 2, ++round) {
+      Candidate c = top[k];
+      c.steps = steps;
+      // This candidate's share of [0.8, 0.95], split evenly over its step doublings.
+      const double share = 0.15 / double(top.size());
+      const double q0 = 0.8 + share * (double(k) + double(round) / (doublings + 1));
+      Ticker tick(progress, q0, q0 + share / (doublings + 1));
+      Realised r = realise(c, steps == 1, &tick);
+      found = r.certified;
+      if (found || (!least.certified && selection_better(r.costs, least.costs))) least = std::move(r);
+      if (steps > o.max_steps / 2) break;  // the next doubling would overflow past max_steps
     }
-    chosen = std::move(least);
+    report(progress, 0.8 + 0.15 * double(k + 1) / double(top.size()));
   }
+  return least;
+}
 
-  // The result in the template's frame, its costs against the original map, landmark error.
-  out.sphere = rotate_rows(chosen.Y, Rt.transpose());
-  out.costs = distortion_costs(S, out.sphere, F);
-  const SphereCertificate cert = certify_sphere(out.sphere, F, orient);
+// The largest angle between corresponding rows of X and Y.
+double max_row_angle(const Points& X, const Points& Y) {
+  double w = 0;
+  for (Eigen::Index i = 0; i < X.rows(); ++i) w = std::max(w, angle_between(X.row(i).transpose(), Y.row(i).transpose()));
+  return w;
+}
+
+// The result in the template's frame (4.3.3: the inverse of the template's pole rotation Rt
+// applied to the warped map), its distortion costs (4.2) against the original map, its
+// certificate and, when uncertified, the landmark pairs at fault; the rigid rotation of the
+// net and the landmark error (max angle between warped P and Q). Fills `out`.
+void template_frame_result(RegisterResult& out, const Realised& chosen, const UnitMaps& u,
+                           const Eigen::Ref<const Faces>& F, const PoleRotations& pr, const Points& P,
+                           const Points& Q, StpsScheme scheme) {
+  out.sphere = rotate_rows(chosen.Y, pr.Rt.transpose());
+  out.costs = distortion_costs(u.S, out.sphere, F);
+  const SphereCertificate cert = certify_sphere(out.sphere, F, u.orient);
   out.area_sum = cert.area_sum;
   out.certified = cert.bijective;
   out.folded = !out.certified;
   if (!out.certified) {
-    out.fault_pairs = order_conflicts(P0, Q0);
+    out.fault_pairs = order_conflicts(u.P, u.Q);
     out.fault = out.costs.flipped > 0 ? "flipped_faces" : "multiple_covering";
   }
   out.steps = chosen.c.steps;
   out.repaired = chosen.moved;
-  out.template_rotation = Rt;
-  out.rotation = Rt.transpose() * chosen.c.G * Ri;
-  const Points moved = rotate_rows(warp(chosen.c.G, P, Q, P, chosen.c.steps, o.scheme), Rt.transpose());
-  for (Eigen::Index i = 0; i < P0.rows(); ++i)
-    out.landmark_error = std::max(out.landmark_error, angle_between(moved.row(i).transpose(), Q0.row(i).transpose()));
+  out.template_rotation = pr.Rt;
+  out.rotation = pr.Rt.transpose() * chosen.c.G * pr.Ri;
+  out.landmark_error =
+      max_row_angle(rotate_rows(warp(chosen.c.G, P, Q, P, chosen.c.steps, scheme), pr.Rt.transpose()), u.Q);
+}
+
+}  // namespace
+
+RegisterResult register_landmarks(const Eigen::Ref<const Points>& Sraw, const Eigen::Ref<const Faces>& F,
+                                  const Eigen::Ref<const Points>& Praw, const Eigen::Ref<const Points>& Qraw,
+                                  const RegisterOptions& o, const Progress& progress) {
+  o.validate();
+  const UnitMaps u = unit_maps(Sraw, F, Praw, Qraw, o.fold_free);
+  report(progress, 0);
+  // Two landmarks sent to one point: no warp can be a bijection; refuse before searching.
+  std::vector<std::pair<int, int>> coincident = coincident_targets(u.P, u.Q);
+  if (!coincident.empty()) return coincident_refusal(u, F, std::move(coincident));
+
+  const PoleRotations pr = landmark_rotation(u.P, u.Q, o);
+  const Points P = rotate_rows(u.P, pr.Ri), Q = rotate_rows(u.Q, pr.Rt);
+  const Points Sr = rotate_rows(u.S, pr.Ri);
+  RegisterResult out;
+  Scorer search = search_mesh(F, Sr, P, Q, o);
+  out.search_faces = int(search.F.rows());
+  std::vector<Candidate> top = rotation_search(search, P, Q, o, out, progress);
+
+  // Final scoring on the full mesh (exact when the search already used it).
+  const bool own_mesh = F.rows() <= o.search_faces;
+  Scorer full_mesh{F, Sr, P, Q, o.scheme, {}};
+  Scorer& full = own_mesh ? search : full_mesh;  // the search's kernel when it used this mesh
+  if (!own_mesh) full.score(top);
+  sort_candidates(top);
+  report(progress, 0.8);
+  const Realised chosen = fold_free_warp(Realiser(full, Sr, F, u, o), top, P, Q, Sr, o, progress);
+  template_frame_result(out, chosen, u, F, pr, P, Q, o.scheme);
   report(progress, 1);
   return out;
 }

@@ -127,6 +127,11 @@ struct RegisterResult {
   std::vector<std::pair<int, int>> fault_pairs;
 };
 
+// Stages (register.cpp): the options' and inputs' checks; coincident targets refused; the
+// landmark rotation of 4.3.3 (R-variants); the rotation search scored by 4.2.3 (Alg. 1 or 2);
+// the top K re-scored on the full mesh; the parameter-space warp with fold avoidance; the
+// result rotated back to the template's frame with its costs (4.2) and certificate.
+// Throws std::invalid_argument for bad options (RegisterOptions::validate) or inputs.
 RegisterResult register_landmarks(const Eigen::Ref<const Points>& S, const Eigen::Ref<const Faces>& F,
                                   const Eigen::Ref<const Points>& P, const Eigen::Ref<const Points>& Q,
                                   const RegisterOptions& options = {}, const Progress& progress = {});
