@@ -15,6 +15,7 @@ import numpy as np
 
 from . import _native, _validate
 from .errors import SpharmError
+from .rigid import nearest_rotation
 
 
 def euler_zyz(alpha, beta, gamma):
@@ -45,8 +46,7 @@ def rotation(R, name="R", tol=1e-6):
     if err > tol or np.linalg.det(A) < 0:
         raise SpharmError(f"{name} is not a rotation (|R^T R - I| = {err:.3g}, det = {np.linalg.det(A):.6g}); "
                           "pass an orthogonal matrix with determinant +1")
-    U, _, Vt = np.linalg.svd(A)
-    return U @ Vt
+    return nearest_rotation(A)
 
 
 def rotate_coefficients(C, R):

@@ -32,6 +32,7 @@ import numpy as np
 
 from . import _native, _validate
 from .errors import SpharmError
+from .rigid import nearest_rotation
 from .sh_rotation import rotate_coefficients
 
 _FOUR_PI = 4 * np.pi
@@ -174,9 +175,7 @@ def _refine(score, R0, degree, gtol, h=1e-4, max_iter=60):
 
     res = minimize(f_and_g, np.zeros(3), jac=True, method="BFGS",
                    options=dict(maxiter=max_iter, gtol=gtol))
-    R = _expm(res.x) @ R0
-    U, _, Vt = np.linalg.svd(R)
-    return U @ Vt
+    return nearest_rotation(_expm(res.x) @ R0)
 
 
 def align_shrec(C, C_template, *, degree=None, search_degree=12, max_level=4, n_starts=6,

@@ -1,10 +1,13 @@
-"""The Python layer's one Kabsch solve (rigid.kabsch) against SciPy's rotation fit, and the
-rigid fit built on it (correspondence._kabsch) recovering a known motion."""
+"""The Python layer's one Kabsch solve (rigid.kabsch) against SciPy's rotation fit, the nearest
+rotation it rests on (rigid.nearest_rotation) against SciPy's polar decomposition and, for a
+reflection, against sampled rotations, and the rigid fit built on it (correspondence._kabsch)
+recovering a known motion."""
 import numpy as np
+from scipy.linalg import polar
 from scipy.spatial.transform import Rotation
 
 from spharm_tools.correspondence import _kabsch
-from spharm_tools.rigid import kabsch
+from spharm_tools.rigid import kabsch, nearest_rotation
 
 
 def test_kabsch_matches_scipy_align_vectors():
@@ -34,3 +37,20 @@ def test_rigid_fit_recovers_a_known_motion():
     t = np.array([0.5, -2.0, 1.5])
     R, tt = _kabsch(X, X @ Ro.T + t, rng.random(40) + 0.1)
     assert np.allclose(R, Ro, atol=1e-12) and np.allclose(tt, t, atol=1e-12)
+
+
+def test_nearest_rotation_of_a_perturbed_rotation_is_its_polar_factor():
+    rng = np.random.default_rng(3)
+    Ms = Rotation.random(5, random_state=4).as_matrix() + 1e-3 * rng.normal(size=(5, 3, 3))
+    R = nearest_rotation(Ms)
+    for i, M in enumerate(Ms):
+        assert np.allclose(R[i], polar(M)[0], atol=1e-13)
+        assert np.allclose(nearest_rotation(M), R[i], atol=1e-15)
+
+
+def test_nearest_rotation_of_a_reflection_is_the_best_proper_rotation():
+    M = Rotation.from_rotvec([0.4, 1.0, -0.3]).as_matrix() @ np.diag([1.0, 2.0, -3.0])
+    R = nearest_rotation(M)
+    assert np.isclose(np.linalg.det(R), 1.0) and np.allclose(R.T @ R, np.eye(3), atol=1e-13)
+    samples = Rotation.random(5000, random_state=1).as_matrix()
+    assert np.einsum("nij,ij->n", samples, M).max() <= np.trace(R.T @ M) + 1e-12
