@@ -215,7 +215,8 @@ def register_landmarks(S_ind, F_ind, lm_ind_sphere, lm_tpl_sphere, method=None, 
     fold-avoidance loops report at least every ~0.1 s.
     Returns a certified Registration (no flipped face, the sphere covered once); raises
     RegistrationFoldError when no certified warp exists or was found (it names the landmark
-    pairs at fault and carries the best uncertified result), SpharmError for bad input.
+    pairs at fault and carries the best uncertified result), SpharmError for bad input (an
+    option out of range is refused by the core's one check, RegisterOptions::validate).
     """
     S = _validate.unit_vectors(S_ind, "S_ind")
     F = _validate.faces(F_ind, len(S), "F_ind")

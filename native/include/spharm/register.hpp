@@ -1,7 +1,8 @@
 // Landmark-guided SPHARM registration (paper section 4).
 //
 // Object space: size normalisation and a least-squares rigid fit of corresponding landmarks
-// (ICP with known correspondence converges in one closed-form step: Kabsch, no reflection).
+// (ICP with known correspondence converges in one closed-form step: Kabsch without reflection,
+// rigid.hpp).
 //
 // Parameter space: the individual's map S is warped by an STPS (stps.hpp) so that its landmarks
 // land on the template's. The four methods of section 4.3:
