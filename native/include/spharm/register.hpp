@@ -1,7 +1,8 @@
 // Landmark-guided SPHARM registration (paper section 4).
 //
 // Object space: size normalisation and a least-squares rigid fit of corresponding landmarks
-// (ICP with known correspondence converges in one closed-form step: Kabsch, no reflection).
+// (ICP with known correspondence converges in one closed-form step: Kabsch without reflection,
+// rigid.hpp).
 //
 // Parameter space: the individual's map S is warped by an STPS (stps.hpp) so that its landmarks
 // land on the template's. The four methods of section 4.3:
@@ -95,7 +96,15 @@ struct RegisterOptions {
   int max_steps = 64;         // fold avoidance: at most this many STPS steps
   bool fit_spin = true;       // spin about the pole in closed form; false: gamma = 0 (the paper)
   int repair_faces = -1;      // untangle locally up to this many flipped faces (-1: max(64, M/200))
+
+  // The one check of these fields (register_landmarks runs it first; the Python layer relies
+  // on it): throws std::invalid_argument naming the first bad field, its rule and its value.
+  void validate() const;
 };
+// The spin names of the bindings: "fit" (fit_spin = true) or "zero" (false, the paper's
+// gamma = 0); parse_spin throws std::invalid_argument for any other name.
+bool parse_spin(const std::string& name);
+std::string spin_name(bool fit_spin);
 
 struct RegisterResult {
   Points sphere;                       // the individual's new map
@@ -119,6 +128,11 @@ struct RegisterResult {
   std::vector<std::pair<int, int>> fault_pairs;
 };
 
+// Stages (register.cpp): the options' and inputs' checks; coincident targets refused; the
+// landmark rotation of 4.3.3 (R-variants); the rotation search scored by 4.2.3 (Alg. 1 or 2);
+// the top K re-scored on the full mesh; the parameter-space warp with fold avoidance; the
+// result rotated back to the template's frame with its costs (4.2) and certificate.
+// Throws std::invalid_argument for bad options (RegisterOptions::validate) or inputs.
 RegisterResult register_landmarks(const Eigen::Ref<const Points>& S, const Eigen::Ref<const Faces>& F,
                                   const Eigen::Ref<const Points>& P, const Eigen::Ref<const Points>& Q,
                                   const RegisterOptions& options = {}, const Progress& progress = {});
