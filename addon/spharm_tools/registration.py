@@ -69,7 +69,7 @@ from .sh_rotation import rotate_coefficients
 
 METHODS = _native.REGISTER_METHODS  # RegisterMethod's names, in the core's order
 DEFAULT_METHOD = _validate.option_defaults(_native.RegisterOptions)["method"]
-SCHEMES = ("tangent", "chord", "angles")
+SCHEMES = _native.STPS_SCHEMES  # StpsScheme's names (the core parses and checks them)
 
 
 def _landmarks(X, name, tol=1e-2):
@@ -80,12 +80,6 @@ def _landmarks(X, name, tol=1e-2):
     if bad.size:
         raise SpharmError(f"{name} must lie on the unit sphere: row {int(bad[0])} has norm {r[bad[0]]:.6g}")
     return A / r[:, None]
-
-
-def _choice(value, allowed, name):
-    if value not in allowed:
-        raise SpharmError(f"unknown {name} {value!r}: choose one of {', '.join(allowed)}")
-    return value
 
 
 # ---------------------------------------------------------------- object space
@@ -122,9 +116,8 @@ class STPS:
         Q = _landmarks(Q, "Q")
         if P.shape != Q.shape:
             raise SpharmError(f"P {P.shape} and Q {Q.shape} must correspond row by row")
-        self.scheme = _choice(scheme, SCHEMES, "scheme")
-        self.P, self.Q = P, Q
         self._warp = _native.Stps(P, Q, scheme)
+        self.scheme, self.P, self.Q = scheme, P, Q
 
     def __call__(self, X):
         return self._warp(_landmarks(X, "X", tol=1e-6))

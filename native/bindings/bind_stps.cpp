@@ -3,6 +3,7 @@
 
 SPHARM_BIND(stps) {
   namespace py = pybind11;
+  m.attr("STPS_SCHEMES") = spharm::bind::enum_names(spharm::kStpsSchemes);
   m.def("stps_kernel", py::vectorize(&spharm::stps_kernel), py::arg("z"),
         "Wahba's pseudo-spline kernel R(z), m = 2 (paper eq. 4, factorials restored)");
   m.def("stps_q2", py::vectorize(&spharm::stps_q2), py::arg("W"), "q2 of eq. 5 at W = (1 - z)/2");

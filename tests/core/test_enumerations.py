@@ -13,6 +13,7 @@ ENUMS = [  # (exported names, option struct, its field)
     (parameterization.METHODS, _native.ParameterizeOptions, "method"),
     (parameterization.LENGTH_TERMS, _native.ParameterizeOptions, "length_term"),
     (registration.METHODS, _native.RegisterOptions, "method"),
+    (registration.SCHEMES, _native.RegisterOptions, "scheme"),
 ]
 
 

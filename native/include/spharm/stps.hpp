@@ -18,11 +18,15 @@
 #include <Eigen/Dense>
 #include <string>
 
+#include <array>
+
 #include "spharm/sampling.hpp"
 
 namespace spharm {
 
 enum class StpsScheme { Tangent, Chord, Angles };
+inline constexpr std::array<StpsScheme, 3> kStpsSchemes{StpsScheme::Tangent, StpsScheme::Chord,
+                                                        StpsScheme::Angles};
 StpsScheme parse_stps_scheme(const std::string& name);
 std::string to_string(StpsScheme s);
 
