@@ -28,6 +28,7 @@ import numpy as np
 from ..errors import SpharmError
 from ..population.report_renders import RENDER_MODES, SIGMAS  # the renders the report shows
 from . import morph, population
+from .jobs import say
 from .render import setup_render
 
 
@@ -69,10 +70,6 @@ def parse_args(argv):
     p.add_argument("--samples", type=int, default=16, help="Cycles samples (default %(default)s)")
     p.add_argument("--resolution", type=int, nargs=2, default=(480, 360), metavar=("X", "Y"))
     return p.parse_args(argv)
-
-
-def say(step, text):
-    print(f"{step}: {text}", flush=True)
 
 
 def parse_stats(spec):
