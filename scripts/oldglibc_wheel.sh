@@ -11,10 +11,8 @@
 #      runs it through the add-on's loader: closed-form expansion of the sphere, an ellipsoid
 #      parameterized (certificate checked), expanded and reconstructed, and the map and
 #      coefficients compared with those of the host's own build (the reference).
-# Needs root (debootstrap, chroot, mount) and the network to Debian's mirror and PyPI (pip).
-#   ROOT=/var/tmp/spharm-bullseye  the Debian 11 root (made once, reused)
+# The root and its Python: scripts/oldglibc_root.sh (ROOT, MIRROR; root and the network).
 #   OUT=build-oldglibc             wheel, auditwheel show and check output land here
-#   MIRROR=http://deb.debian.org/debian
 #   REBUILD=1                      builds the wheel again (by default one already built in
 #                                  ROOT/build/wheels is reused)
 # The reference is made by the `python3` on PATH from this tree's in-tree build (scripts/build.sh).
@@ -22,39 +20,17 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
-C=${ROOT:-/var/tmp/spharm-bullseye}
 out=$root/${OUT:-build-oldglibc}
-mirror=${MIRROR:-http://deb.debian.org/debian}
 mkdir -p "$out"
-# pip inside trusts what the host trusts (a proxy's CA included).
-in_root() { chroot "$C" /usr/bin/env -i PATH=/opt/py311/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root \
-  PIP_CERT=/etc/ssl/certs/host-ca.crt PIP_DISABLE_PIP_VERSION_CHECK=1 \
-  OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" /bin/bash -euo pipefail -c "$1"; }
+. scripts/oldglibc_root.sh
 
-# 0. The Debian 11 root: its toolchain, Eigen, SuiteSparse (CHOLMOD), LAPACK/OpenBLAS as the
-#    host build uses them, and what CPython's build needs.
-if [ ! -x "$C/usr/bin/g++" ]; then
-  command -v debootstrap >/dev/null || apt-get install -y -qq debootstrap
-  nice debootstrap --variant=buildd --include=cmake,ninja-build,libeigen3-dev,libsuitesparse-dev,liblapack-dev,libopenblas0-pthread,patchelf,zlib1g-dev,libffi-dev,libssl-dev,libbz2-dev,liblzma-dev,ca-certificates,dpkg-dev,xz-utils \
-    bullseye "$C" "$mirror" >&2
-fi
-mountpoint -q "$C/proc" || mount -t proc proc "$C/proc"
-trap 'umount "$C/proc" 2>/dev/null || true' EXIT
-cp /etc/resolv.conf "$C/etc/resolv.conf"
-cp "${SSL_CERT_FILE:-/etc/ssl/certs/ca-certificates.crt}" "$C/etc/ssl/certs/host-ca.crt"
+# 0-1. The Debian 11 root and its CPython 3.11.
+oldglibc_root
+oldglibc_python 3.11
 
-# 1. CPython 3.11 from Debian's source package, plain upstream build (no Debian patches).
-if [ ! -x "$C/opt/py311/bin/python3.11" ]; then
-  echo "deb-src $mirror bookworm main" >"$C/etc/apt/sources.list.d/bookworm-src.list"
-  in_root 'apt-get update -qq && mkdir -p /src && cd /src && apt-get source -qq --download-only python3.11
-    rm -rf Python-3.11.* && tar xzf python3.11_3.11.*.orig.tar.gz && cd Python-3.11.*
-    ./configure -q --prefix=/opt/py311 --with-ensurepip=install >/dev/null
-    make -s -j2 >/dev/null 2>&1 && make -s install >/dev/null 2>&1' >&2
-fi
-
-# 2. The wheel, from a copy of this tree's files (those git does not ignore).
-rm -rf "$C/build/src" && mkdir -p "$C/build/src" "$C/build/raw" "$C/build/wheels"
-git ls-files -z --cached --others --exclude-standard | tar --null -T - -cf - | tar -xf - -C "$C/build/src"
+# 2. The wheel, from a copy of this tree.
+oldglibc_tree
+mkdir -p "$C/build/raw" "$C/build/wheels"
 [ "${REBUILD:-0}" = 1 ] && rm -f "$C"/build/raw/*.whl "$C"/build/wheels/*.whl
 ls "$C"/build/wheels/spharm_native-*.whl >/dev/null 2>&1 || in_root 'rm -f /build/raw/*.whl
   cd /build/src/packaging/native_wheel
