@@ -10,7 +10,7 @@
 #   oldglibc_root           makes the root (once), mounts /proc, lets pip trust the host's CA
 #   oldglibc_python V       CPython V (3.11, 3.13) built there (once), in /opt/pyVV
 #   oldglibc_tree           copies this tree's files (those git does not ignore) to /build/src
-#                           there; its build-extension/ is /build/extension, kept across copies
+#                           there, keeping the build-extension/ of earlier copies
 #   oldglibc_mount SRC DST  bind-mounts SRC read-only at DST inside the root
 #   in_root CMD             runs CMD in bash in the root (PATH: /opt/py311/bin first)
 # Every mount is undone when the script exits.
@@ -54,10 +54,12 @@ oldglibc_python() {
     make -s -j2 >/dev/null 2>&1 && make -s install >/dev/null 2>&1" >&2
 }
 
+# (A real folder: CMake 3.18's Ninja build loops re-configuring in a build folder reached
+# through a symbolic link.)
 oldglibc_tree() {
-  rm -rf "$C/build/src" && mkdir -p "$C/build/src" "$C/build/extension"
+  mkdir -p "$C/build/src"
+  find "$C/build/src" -mindepth 1 -maxdepth 1 ! -name build-extension -exec rm -rf {} +
   git ls-files -z --cached --others --exclude-standard | tar --null -T - -cf - | tar -xf - -C "$C/build/src"
-  ln -s /build/extension "$C/build/src/build-extension"
 }
 
 oldglibc_mount() {

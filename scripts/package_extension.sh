@@ -111,8 +111,8 @@ if [ "${OLDGLIBC:-0}" = 1 ]; then
   done
   oldglibc_tree
   in_root "cd /build/src && PYTHONS='$in_pythons' WHEELS_ONLY=1 REBUILD=${REBUILD:-0} nice bash scripts/package_extension.sh" >&2
-  cp "$C"/build/extension/wheels/spharm_native-*.whl "$work/wheels/"
-  cp "$C/build/extension/auditwheel.txt" "$work/auditwheel.txt"
+  cp "$C"/build/src/build-extension/wheels/spharm_native-*.whl "$work/wheels/"
+  cp "$C/build/src/build-extension/auditwheel.txt" "$work/auditwheel.txt"
 else
   native_wheels
 fi
