@@ -46,12 +46,15 @@ oldglibc_root() {
 oldglibc_python() {
   local v=$1 vv=${1/./} suite
   suite=$(tr ' ' '\n' <<<"$OLDGLIBC_PYTHONS" | sed -n "s/^$v://p")
-  [ -x "$C/opt/py$vv/bin/python$v" ] && return 0
-  echo "deb-src $mirror $suite main" >"$C/etc/apt/sources.list.d/$suite-src.list"
-  in_root "apt-get update -qq && mkdir -p /src && cd /src && apt-get source -qq --download-only python$v
-    rm -rf Python-$v.* && tar xf \$(ls python${v}_$v.*.orig.tar.[gx]z | tail -1) && cd Python-$v.*
-    ./configure -q --prefix=/opt/py$vv --with-ensurepip=install >/dev/null
-    make -s -j2 >/dev/null 2>&1 && make -s install >/dev/null 2>&1" >&2
+  if [ ! -x "$C/opt/py$vv/bin/python$v" ]; then
+    echo "deb-src $mirror $suite main" >"$C/etc/apt/sources.list.d/$suite-src.list"
+    in_root "apt-get update -qq && mkdir -p /src && cd /src && apt-get source -qq --download-only python$v
+      rm -rf Python-$v.* && tar xf \$(ls python${v}_$v.*.orig.tar.[gx]z | tail -1) && cd Python-$v.*
+      ./configure -q --prefix=/opt/py$vv --with-ensurepip=install >/dev/null
+      make -s -j2 >/dev/null 2>&1 && make -s install >/dev/null 2>&1" >&2
+  fi
+  # ensurepip's pip of 3.11.2 predates `pip wheel -C` (config settings)
+  in_root "/opt/py$vv/bin/python$v -m pip install -q --root-user-action=ignore --upgrade pip" >&2
 }
 
 # (A real folder: CMake 3.18's Ninja build loops re-configuring in a build folder reached

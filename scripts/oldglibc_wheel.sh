@@ -34,7 +34,7 @@ mkdir -p "$C/build/raw" "$C/build/wheels"
 [ "${REBUILD:-0}" = 1 ] && rm -f "$C"/build/raw/*.whl "$C"/build/wheels/*.whl
 ls "$C"/build/wheels/spharm_native-*.whl >/dev/null 2>&1 || in_root 'rm -f /build/raw/*.whl
   cd /build/src/packaging/native_wheel
-  python3.11 -m pip install -q --upgrade pip auditwheel patchelf
+  python3.11 -m pip install -q auditwheel patchelf
   python3.11 -m pip wheel -q --no-deps -C cmake.define.SPHARM_ISA_LEVELS=x86-64-v2 \
     -C build-dir=/build/cmake -w /build/raw .
   python3.11 -m auditwheel repair -w /build/wheels /build/raw/spharm_native-*.whl >/build/repair.log 2>&1 \
