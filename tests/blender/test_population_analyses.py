@@ -62,6 +62,7 @@ def test_trajectory_expressions_are_the_linear_interpolation():
         assert np.dot(w, at) == pytest.approx(v)
 
 
+@pytest.mark.slow  # 9-13 s: many mixed-model fits
 def test_glm_and_mixed_maps_and_keys(ctx, age_study):
     mean = population.load_study(age_study, k=2, subjects="none")
     job = population.LinearModelJob(mean, "age", "glm", n_perm=99)

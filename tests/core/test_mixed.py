@@ -33,6 +33,7 @@ def mixedlm(y, D, groups):
         return sm.MixedLM(y, D, groups=groups).fit(reml=True)
 
 
+@pytest.mark.slow  # 9-13 s: many mixed-model fits
 def test_normal_t_matches_statsmodels_mixedlm():
     X, time, subject, age = longitudinal(1, rate=0.2)
     age = np.random.default_rng(3).normal(size=len(time))    # a per-scan covariate
@@ -96,6 +97,7 @@ def test_hotelling_is_the_gls_mancova_at_the_reml_ratio():
         np.testing.assert_allclose(res.effect[p], B[2], rtol=1e-8, atol=1e-12)
 
 
+@pytest.mark.slow  # 9-13 s: many mixed-model fits
 def test_rate_of_change_is_found_and_the_null_is_not():
     X, time, subject, age = longitudinal(4, S=14, P=20, rate=0.35)
     res = mx.mixed(X, time, subject, n_perm=300, seed=1, procrustes="none")
