@@ -83,6 +83,7 @@ def test_glm_and_mixed_maps_and_keys(ctx, age_study):
     assert set(population.analyses(mean)) == {"glm age", "mixed age"}
 
 
+@pytest.mark.slow  # 1.4 s
 def test_classification_direction_key_and_scores(ctx, age_study):
     pytest.importorskip("sklearn")
     mean = population.load_study(age_study, k=2, subjects="none")

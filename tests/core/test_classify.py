@@ -64,6 +64,7 @@ def test_null_p_values_are_uniform():
     assert res.p_value == 1 / 20 and res.null.shape == (19,)
 
 
+@pytest.mark.slow  # 2 s: cross-validated permutation scores
 def test_study_classify_and_refusals():
     X, labels, u = separated(3, 10, 12, P=5, delta=4.0)
     ids = np.array([f"s{i}" for i in range(22)])

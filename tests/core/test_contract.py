@@ -192,6 +192,7 @@ def test_binary_stl_count_must_match_the_file_size(tmp_path):
 
 # ------------------------------------------------------------- defect 4: long loops report
 
+@pytest.mark.slow  # 1.4 s
 def test_register_with_a_million_steps_reports_progress_and_cancels():
     # Two landmarks trading places with the local untangling off: one STPS folds, so the
     # fold-free search splits the warp, here up to 2^20 steps, which must stay cancellable.

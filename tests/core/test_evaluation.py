@@ -83,6 +83,7 @@ def test_pure_rotations_are_one_shape():
     assert np.abs(q["specificity_surface"]).max() < 1e-8
 
 
+@pytest.mark.slow  # 1.3 s
 def test_two_planted_modes():
     """Shapes = base + a_i m1 + b_i m2 (two smooth normal fields): two modes explain all of
     it, and a third adds nothing."""
@@ -101,6 +102,7 @@ def test_two_planted_modes():
     assert np.all(np.diff(q["compactness"]) >= -1e-12)
 
 
+@pytest.mark.slow  # 1.3 s
 def test_sliding_along_the_surface_costs_nothing_on_the_surface():
     """Points of one sphere slid along it (twists about random axes by angles c z'^2, even
     in z' so that the points' centroid stays at the centre): point to point the model sees

@@ -61,6 +61,7 @@ def test_freesurfer_and_gifti_store_float32(tmp_path):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("vtk") is None, reason="needs the vtk package for .vtp")
+@pytest.mark.slow  # 1.5 s: imports vtk
 def test_vtp_round_trip(tmp_path):
     sp.save_mesh(tmp_path / "s.vtp", V1, F0)
     V, F = sp.load_mesh(tmp_path / "s.vtp")

@@ -80,7 +80,8 @@ def test_procrustes_transforms_and_mean(cohort, mode):
     close(np.concatenate([b for _, b in A.blocks()]), Y)
 
 
-@pytest.mark.parametrize("method,tol", [("gram", 1e-9), ("randomized", 1e-7)])
+@pytest.mark.parametrize("method,tol", [("gram", 1e-9),
+                                        pytest.param("randomized", 1e-7, marks=pytest.mark.slow)])  # 2-3 s
 @pytest.mark.parametrize("mode", ["similarity", "rigid"])
 def test_pca(cohort, method, tol, mode):
     X = cohort[0]
@@ -130,7 +131,8 @@ def same_test(res, ref):
     dict(statistic="hotelling", covariates="age"),
     dict(statistic="hotelling", covariates="age", procrustes="similarity", shrinkage=0.1),
     dict(statistic="normal_t", faces=True),
-    dict(statistic="hotelling", procrustes="none", n_perm=20000),   # exact: C(16, 8) = 12870
+    pytest.param(dict(statistic="hotelling", procrustes="none", n_perm=20000),  # exact: C(16, 8) = 12870
+                 marks=pytest.mark.slow),  # 2.5 s
 ])
 def test_group_test(cohort, options):
     X, F, labels, age = cohort
