@@ -44,7 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import spharm_tools.core as sp  # noqa: E402
 from spharm_tools.population import groupwise, inference, pipeline  # noqa: E402
 from spharm_tools.population.store import StudyWriter  # noqa: E402
-from spharm_tools.population.synthetic import (FAR, _on_mesh, closest_points,  # noqa: E402
+from spharm_tools.population.synthetic import (FAR, _on_mesh, closest_points, dice,  # noqa: E402
                                                planted_bump_cohort)
 from spharm_tools.correspondence import _kabsch  # noqa: E402
 
@@ -108,10 +108,10 @@ def detections(coh, where, significant):
     (outside the planted region, within FAR radii: the displacement there is real, from
     half the peak down to about 1%) and those far from it."""
     planted, far = coh.regions(where)
-    _, d, n_far = coh.score(where, significant)
-    return dict(dice=d, dice_wide=coh.score(where, significant, WIDE_LEVEL)[1],
+    wide, _ = coh.regions(where, WIDE_LEVEL)
+    return dict(dice=dice(significant, planted), dice_wide=dice(significant, wide),
                 found=float(np.mean(significant[planted])) if planted.any() else np.nan,
-                tail=int(np.sum(significant & ~planted & ~far)), far=n_far)
+                tail=int(np.sum(significant & ~planted & ~far)), far=int(np.sum(significant & far)))
 
 
 def run_groupwise(src, dst):

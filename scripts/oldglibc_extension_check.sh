@@ -21,9 +21,7 @@ matrix=${MATRIX:-"4.2.23 5.3.1"}
 data=$(realpath "${DATA:-$root/../shared/data}")
 mkdir -p "$out"
 . scripts/oldglibc_root.sh
-oldglibc_root
-for pv in $OLDGLIBC_PYTHONS; do oldglibc_python "${pv%%:*}"; done
-oldglibc_tree
+oldglibc_prepare
 mkdir -p "$C/build/src/dist" && cp "$zip" "$C/build/src/dist/"
 oldglibc_mount "$data" /build/shared/data  # conftest's ../shared/data of /build/src
 
@@ -33,7 +31,7 @@ log=$out/check-extension.txt
 {
   echo "\$ ldd --version | head -1"; in_root 'ldd --version | head -1'
   for v in $matrix; do
-    case $v in 4.*|5.0.*) p=/opt/py311/bin/python3.11 ;; *) p=/opt/py313/bin/python3.13 ;; esac
+    case $v in 4.*|5.0.*) p=$(oldglibc_python_path 3.11) ;; *) p=$(oldglibc_python_path 3.13) ;; esac
     echo "\$ $p -m pip download --no-deps -d /build/pkgs bpy==$v"
     in_root "$p -m pip download -q --no-deps -d /build/pkgs bpy==$v && ls /build/pkgs | grep -F 'bpy-$v-'"
   done

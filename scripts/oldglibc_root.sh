@@ -65,6 +65,18 @@ oldglibc_tree() {
   git ls-files -z --cached --others --exclude-standard | tar --null -T - -cf - | tar -xf - -C "$C/build/src"
 }
 
+# Where the root's CPython of version $1 (3.11, 3.13) is.
+oldglibc_python_path() { echo "/opt/py${1/./}/bin/python$1"; }
+
+# The root, CPython of each version given (default: every one of OLDGLIBC_PYTHONS) and the
+# tree's copy: what every script working in the root needs first.
+oldglibc_prepare() {
+  oldglibc_root
+  local v
+  for v in ${@:-$(for pv in $OLDGLIBC_PYTHONS; do echo "${pv%%:*}"; done)}; do oldglibc_python "$v"; done
+  oldglibc_tree
+}
+
 oldglibc_mount() {
   mkdir -p "$C$2"
   if ! mountpoint -q "$C$2"; then

@@ -24,12 +24,10 @@ out=$root/${OUT:-build-oldglibc}
 mkdir -p "$out"
 . scripts/oldglibc_root.sh
 
-# 0-1. The Debian 11 root and its CPython 3.11.
-oldglibc_root
-oldglibc_python 3.11
+# 0-1. The Debian 11 root, its CPython 3.11 and a copy of this tree.
+oldglibc_prepare 3.11
 
-# 2. The wheel, from a copy of this tree.
-oldglibc_tree
+# 2. The wheel, from that copy.
 mkdir -p "$C/build/raw" "$C/build/wheels"
 [ "${REBUILD:-0}" = 1 ] && rm -f "$C"/build/raw/*.whl "$C"/build/wheels/*.whl
 ls "$C"/build/wheels/spharm_native-*.whl >/dev/null 2>&1 || in_root 'rm -f /build/raw/*.whl

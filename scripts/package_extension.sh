@@ -104,12 +104,9 @@ PY
 }
 if [ "${OLDGLIBC:-0}" = 1 ]; then
   . scripts/oldglibc_root.sh
-  oldglibc_root
+  oldglibc_prepare
   in_pythons=""
-  for pv in $OLDGLIBC_PYTHONS; do
-    v=${pv%%:*}; oldglibc_python "$v"; in_pythons+=" /opt/py${v/./}/bin/python$v"
-  done
-  oldglibc_tree
+  for pv in $OLDGLIBC_PYTHONS; do in_pythons+=" $(oldglibc_python_path "${pv%%:*}")"; done
   in_root "cd /build/src && PYTHONS='$in_pythons' WHEELS_ONLY=1 REBUILD=${REBUILD:-0} nice bash scripts/package_extension.sh" >&2
   cp "$C"/build/src/build-extension/wheels/spharm_native-*.whl "$work/wheels/"
   cp "$C/build/src/build-extension/auditwheel.txt" "$work/auditwheel.txt"
